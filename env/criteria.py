@@ -1,0 +1,98 @@
+"""The four criteria, limit penalties, scaling and the metrics of a sampled trajectory.
+
+All functions are pure: they take sampled arrays (rows per instant) and return
+numbers, so they can be checked against hand calculations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "CRITERIA",
+    "INFEASIBLE_COST",
+    "LIMIT_PENALTY",
+    "Scaling",
+    "energy",
+    "limit_excess",
+    "obstacle_criterion",
+    "power_criterion",
+    "validate_weights",
+]
+
+#: Criterion names, in the order f1..f4.
+CRITERIA = ("obstacle", "time", "power", "position")
+#: Cost given to a candidate whose evaluation is not finite (large, but finite).
+INFEASIBLE_COST = 1e15
+#: Penalty per squared unit of limit excess: rad^2 for joint limits, and squared
+#: relative excess (excess / limit) for velocity and torque limits.
+LIMIT_PENALTY = 1e6
+
+
+def obstacle_criterion(clearances: np.ndarray, safety_distance: float) -> float:
+    """f1 = sum_k (1 / d_k)^2 over the smallest signed distance d_k to each obstacle.
+
+    Below ``safety_distance`` the term continues along its tangent, so it stays
+    finite, continuous and grows linearly with penetration depth.
+    """
+    d = np.asarray(clearances, dtype=float)
+    s = safety_distance
+    far = 1.0 / np.maximum(d, s) ** 2
+    near = 1.0 / s**2 + 2.0 * (s - d) / s**3
+    return float(np.sum(np.where(d >= s, far, near)))
+
+
+def joint_power(torque: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    """Mechanical power u_i * qd_i per joint, rows per instant (W)."""
+    return np.asarray(torque) * np.asarray(qd)
+
+
+def power_criterion(t: np.ndarray, torque: np.ndarray, qd: np.ndarray) -> float:
+    """f3 = integral of sum_i (u_i qd_i)^2 dt, trapezoid rule on the samples (W^2 s)."""
+    return float(np.trapezoid(np.sum(joint_power(torque, qd) ** 2, axis=1), t))
+
+
+def energy(t: np.ndarray, torque: np.ndarray, qd: np.ndarray) -> float:
+    """Integral of sum_i |u_i qd_i| dt (J): the work the actuators put in or take out."""
+    return float(np.trapezoid(np.sum(np.abs(joint_power(torque, qd)), axis=1), t))
+
+
+def limit_excess(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Largest excess beyond [lower, upper] per column over all rows (0 inside)."""
+    values = np.asarray(values)
+    above = np.max(values - upper, axis=0)
+    below = np.max(lower - values, axis=0)
+    return np.maximum(np.maximum(above, below), 0.0)
+
+
+def validate_weights(weights: Mapping[str, float]) -> dict[str, float]:
+    """Full weight dict (missing criteria get 0); raises ValueError naming a bad entry."""
+    unknown = sorted(set(weights) - set(CRITERIA))
+    if unknown:
+        raise ValueError(f"weights: unknown criterion {unknown[0]!r}; choose from {list(CRITERIA)}")
+    out = {}
+    for name in CRITERIA:
+        value = float(weights.get(name, 0.0))
+        if not np.isfinite(value) or value < 0:
+            raise ValueError(f"weights.{name}: must be a finite number >= 0, got {weights[name]!r}")
+        out[name] = value
+    return out
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """Scale references f_i^0 and weights a_i; coefficients c_i = a_i / f_i^0."""
+
+    weights: Mapping[str, float]
+    references: Mapping[str, float]
+
+    def coefficients(self) -> dict[str, float]:
+        return {k: self.weights[k] / self.references[k] for k in CRITERIA}
+
+    def scaled(self, criteria: Mapping[str, float]) -> dict[str, float]:
+        """c_i f_i for each criterion (exactly 0 where a_i = 0, even if f_i is huge)."""
+        c = self.coefficients()
+        return {k: (c[k] * criteria[k] if c[k] != 0.0 else 0.0) for k in CRITERIA}

@@ -1,0 +1,229 @@
+"""Scenario files: schema, validation with field-level messages, and the loader.
+
+A scenario names a robot (from the catalogue, or inline as a DH table or a URDF
+path), the gravity, the start (a configuration, or a position with an IK branch),
+the goal position, the reference duration, the obstacles and named variants
+(weights and via-point counts).  Files are YAML under ``env/scenarios/``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from env.criteria import CRITERIA
+from env.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot
+from env.scene import Obstacle
+
+__all__ = [
+    "SCENARIO_DIR",
+    "Scenario",
+    "ScenarioError",
+    "Variant",
+    "list_scenarios",
+    "load_scenario",
+    "parse_scenario",
+]
+
+SCENARIO_DIR = Path(__file__).with_name("scenarios")
+
+Vector3 = tuple[float, float, float]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; the message names the field and the reason."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ObstacleModel(_Strict):
+    type: Literal["point", "sphere", "box"]
+    position: tuple[Finite, Finite, Finite]
+    radius: NonNegative = 0.0
+    half_extents: tuple[Positive, Positive, Positive] | None = None
+
+    @model_validator(mode="after")
+    def _shape_fields(self) -> ObstacleModel:
+        if self.type == "box" and self.half_extents is None:
+            raise ValueError("a box needs half_extents")
+        if self.type != "box" and self.half_extents is not None:
+            raise ValueError(f"half_extents only apply to boxes, not to a {self.type}")
+        if self.type == "point" and self.radius != 0:
+            raise ValueError("a point has no radius; use type: sphere")
+        if self.type == "sphere" and self.radius <= 0:
+            raise ValueError("a sphere needs a radius > 0")
+        return self
+
+    def to_obstacle(self) -> Obstacle:
+        return Obstacle(self.type, self.position, self.radius, self.half_extents or (0.0, 0.0, 0.0))
+
+
+class DHRobotModel(_Strict):
+    name: str = "custom-dh"
+    dh: list[tuple[Finite, Finite, Finite]] = Field(min_length=1, max_length=12)
+    masses: list[Positive]
+    inertia_radius: NonNegative
+    joint_limits: list[tuple[Finite, Finite]]
+    actuator_inertia: list[NonNegative] | None = None
+    collision_radius: Positive = 0.05
+
+    @model_validator(mode="after")
+    def _lengths(self) -> DHRobotModel:
+        n = len(self.dh)
+        for field in ("masses", "joint_limits", "actuator_inertia"):
+            value = getattr(self, field)
+            if value is not None and len(value) != n:
+                raise ValueError(f"{field} needs {n} entries (one per DH row), got {len(value)}")
+        for i, (lo, hi) in enumerate(self.joint_limits):
+            if lo >= hi:
+                raise ValueError(f"joint_limits[{i}]: lower {lo} must be below upper {hi}")
+        return self
+
+    def to_spec(self) -> DHRobot:
+        return DHRobot(
+            name=self.name,
+            dh=tuple(self.dh),
+            masses=tuple(self.masses),
+            inertia_radius=self.inertia_radius,
+            joint_limits=tuple(self.joint_limits),
+            actuator_inertia=tuple(self.actuator_inertia or ()),
+            collision_radius=self.collision_radius,
+        )
+
+
+class URDFRobotModel(_Strict):
+    name: str = "custom-urdf"
+    urdf: str
+    ee_link: str
+    joints: list[str] = []
+    actuator_inertia: list[NonNegative] | None = None
+
+    def to_spec(self) -> URDFRobot:
+        return URDFRobot(
+            self.name, self.urdf, self.ee_link, tuple(self.joints), tuple(self.actuator_inertia or ())
+        )
+
+
+class StartModel(_Strict):
+    configuration: list[Finite] | None = None
+    position: tuple[Finite, Finite, Finite] | None = None
+    branch: list[Literal[-1, 0, 1]] | None = None
+
+    @model_validator(mode="after")
+    def _one_of(self) -> StartModel:
+        if (self.configuration is None) == (self.position is None):
+            raise ValueError("give exactly one of configuration or position")
+        if self.branch is not None and self.position is None:
+            raise ValueError("branch only applies with position")
+        return self
+
+
+class Variant(_Strict):
+    """Weights per criterion and a number of via points."""
+
+    weights: dict[str, NonNegative]
+    via_points: int = Field(1, ge=0, le=20)
+
+    @field_validator("weights")
+    @classmethod
+    def _known_criteria(cls, value: dict[str, float]) -> dict[str, float]:
+        unknown = sorted(set(value) - set(CRITERIA))
+        if unknown:
+            raise ValueError(f"unknown criterion {unknown[0]!r}; choose from {list(CRITERIA)}")
+        return {k: float(value.get(k, 0.0)) for k in CRITERIA}
+
+
+class Scenario(_Strict):
+    """A validated scenario (see the module docstring for the fields)."""
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    robot: str | DHRobotModel | URDFRobotModel
+    gravity: tuple[Finite, Finite, Finite] = (0.0, 0.0, -9.81)
+    start: StartModel
+    goal: tuple[Finite, Finite, Finite]
+    reference_duration: Positive
+    duration_bounds: tuple[Positive, Positive] | None = None
+    samples: int = Field(50, ge=3, le=5000)
+    dense_factor: int = Field(20, ge=1, le=100)
+    obstacles: list[ObstacleModel] = Field(default_factory=list, max_length=64)
+    variants: dict[str, Variant] = Field(default_factory=dict)
+    clearance_ref: Positive = 0.1
+    position_tolerance: Positive = 1e-3
+    safety_distance: Positive = 0.01
+    min_gap_fraction: Annotated[float, Field(gt=0, lt=0.5)] = 0.01
+    velocity_limits: list[Positive] | None = None
+    torque_limits: list[Positive] | None = None
+
+    @field_validator("robot")
+    @classmethod
+    def _known_robot(cls, value: Any) -> Any:
+        if isinstance(value, str) and value not in CATALOGUE:
+            raise ValueError(f"unknown robot {value!r}; choose from {sorted(CATALOGUE)}")
+        return value
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Scenario:
+        if self.duration_bounds is not None:
+            lo, hi = self.duration_bounds
+            if not lo <= self.reference_duration <= hi:
+                raise ValueError("duration_bounds must contain reference_duration")
+        return self
+
+    def robot_spec(self) -> RobotSpec:
+        return CATALOGUE[self.robot] if isinstance(self.robot, str) else self.robot.to_spec()
+
+    def obstacle_list(self) -> list[Obstacle]:
+        return [o.to_obstacle() for o in self.obstacles]
+
+    def duration_range(self) -> tuple[float, float]:
+        if self.duration_bounds is not None:
+            return self.duration_bounds
+        return 0.5 * self.reference_duration, 2.0 * self.reference_duration
+
+
+def _describe(error: ValidationError, source: str) -> str:
+    lines = []
+    for item in error.errors():
+        where = ".".join(str(p) for p in item["loc"]) or "(top level)"
+        lines.append(f"{source}: field '{where}': {item['msg']}")
+    return "\n".join(lines)
+
+
+def parse_scenario(data: Any, source: str = "scenario") -> Scenario:
+    """Validate a mapping as a scenario; raises ScenarioError naming each bad field."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: must be a mapping of fields, got {type(data).__name__}")
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as error:
+        raise ScenarioError(_describe(error, source)) from None
+
+
+def list_scenarios() -> list[str]:
+    """Names of the scenarios shipped under ``env/scenarios/``."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """A shipped scenario by name, or a scenario file by path."""
+    path = Path(name_or_path)
+    if not path.is_file():
+        path = SCENARIO_DIR / f"{name_or_path}.yaml"
+        if not path.is_file():
+            raise ScenarioError(
+                f"unknown scenario {str(name_or_path)!r}; choose from {list_scenarios()} or give a file"
+            )
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise ScenarioError(f"{path}: not valid YAML: {error}") from None
+    return parse_scenario(data, str(path.name))

@@ -1,0 +1,216 @@
+"""One PyBullet world (DIRECT client) holding a robot and its obstacles.
+
+The scene is built once and then queried in batches over whole trajectories:
+forward kinematics, inverse dynamics and signed robot–obstacle distances.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+from env.robots import RobotSpec, URDFRobot, dh_to_urdf
+
+__all__ = ["MAX_DISTANCE", "Obstacle", "Scene"]
+
+#: Distances beyond this (m) are not resolved; they are reported as this value.
+MAX_DISTANCE = 10.0
+#: Point obstacles are spheres of this radius in Bullet; the radius is added back.
+_POINT_RADIUS = 1e-3
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A static obstacle: a point, a sphere or an axis-aligned box.
+
+    Attributes:
+        kind: ``"point"``, ``"sphere"`` or ``"box"``.
+        position: Centre in world coordinates (m).
+        radius: Sphere radius (m); 0 for points.
+        half_extents: Box half sizes along x, y, z (m).
+    """
+
+    kind: str
+    position: tuple[float, float, float]
+    radius: float = 0.0
+    half_extents: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class Scene:
+    """A robot and its obstacles in a private PyBullet DIRECT client.
+
+    Args:
+        robot: The robot description.
+        obstacles: Static obstacles.
+        gravity: Gravity vector used by inverse dynamics (m/s^2).
+    """
+
+    def __init__(
+        self,
+        robot: RobotSpec,
+        obstacles: Sequence[Obstacle] = (),
+        gravity: Sequence[float] = (0.0, 0.0, -9.81),
+    ) -> None:
+        self.robot = robot
+        self.obstacles = tuple(obstacles)
+        self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        self.client.setGravity(*gravity)
+        self.body = self._load_robot(robot)
+        self._index_joints(robot)
+        self._obstacle_bodies = [self._add_obstacle(o) for o in self.obstacles]
+        self._distance_offset = np.array(
+            [_POINT_RADIUS if o.kind == "point" else 0.0 for o in self.obstacles]
+        )
+
+    # -- construction -----------------------------------------------------------------
+    def _load_robot(self, robot: RobotSpec) -> int:
+        flags = pybullet.URDF_USE_INERTIA_FROM_FILE
+        if isinstance(robot, URDFRobot):
+            return self.client.loadURDF(robot.resolved_path(), useFixedBase=True, flags=flags)
+        fd, path = tempfile.mkstemp(suffix=".urdf", prefix=f"viapoint-{robot.name}-")
+        try:
+            with os.fdopen(fd, "w") as handle:
+                handle.write(dh_to_urdf(robot))
+            return self.client.loadURDF(path, useFixedBase=True, flags=flags)
+        finally:
+            os.unlink(path)
+
+    def _index_joints(self, robot: RobotSpec) -> None:
+        count = self.client.getNumJoints(self.body)
+        infos = [self.client.getJointInfo(self.body, j) for j in range(count)]
+        movable = [info for info in infos if info[2] != pybullet.JOINT_FIXED]
+        names = [info[1].decode() for info in movable]
+        if isinstance(robot, URDFRobot):
+            revolute = [info[1].decode() for info in movable if info[2] == pybullet.JOINT_REVOLUTE]
+            wanted = list(robot.joints) or revolute
+            missing = sorted(set(wanted) - set(names))
+            if missing:
+                raise ValueError(f"robot {robot.name!r}: no movable joints named {missing}")
+            link_names = [info[12].decode() for info in infos]
+            if robot.ee_link not in link_names:
+                raise ValueError(f"robot {robot.name!r}: no link named {robot.ee_link!r}")
+            self.ee_link = link_names.index(robot.ee_link)
+            self.ee_offset = np.zeros(3)
+        else:
+            wanted = names
+            self.ee_link = len(infos) - 1
+            a, _, d = robot.dh[-1]
+            self.ee_offset = np.array([a, 0.0, d])
+        self.joint_indices = [movable[names.index(n)][0] for n in wanted]
+        #: Position of each controlled joint in PyBullet's DoF vector.
+        self._dof_slot = np.array([names.index(n) for n in wanted])
+        self.n_dof_total = len(movable)
+        self.joint_limits = np.array([[infos[j][8], infos[j][9]] for j in self.joint_indices])
+        inertia = robot.actuator_inertia or (0.0,) * len(wanted)
+        self.actuator_inertia = np.asarray(inertia, dtype=float)
+        self.chain_links = self._chain_to(self.ee_link, infos)
+
+    @staticmethod
+    def _chain_to(link: int, infos: list) -> list[int]:
+        chain = [link]
+        while infos[chain[-1]][16] != -1:
+            chain.append(infos[chain[-1]][16])
+        return chain[::-1]
+
+    def _add_obstacle(self, obstacle: Obstacle) -> int:
+        if obstacle.kind == "box":
+            shape = self.client.createCollisionShape(
+                pybullet.GEOM_BOX, halfExtents=list(obstacle.half_extents)
+            )
+        else:
+            radius = obstacle.radius if obstacle.kind == "sphere" else _POINT_RADIUS
+            shape = self.client.createCollisionShape(pybullet.GEOM_SPHERE, radius=radius)
+        return self.client.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=shape, basePosition=list(obstacle.position)
+        )
+
+    # -- queries ----------------------------------------------------------------------
+    @property
+    def dof(self) -> int:
+        return len(self.joint_indices)
+
+    def set_configuration(self, q: Sequence[float]) -> None:
+        self.client.resetJointStatesMultiDof(
+            self.body, self.joint_indices, [[float(v)] for v in q]
+        )
+
+    def _frames(self, links: Sequence[int]) -> list:
+        return self.client.getLinkStates(self.body, list(links), computeForwardKinematics=True)
+
+    def end_effector(self, q: Sequence[float]) -> np.ndarray:
+        """End-effector position at configuration ``q``."""
+        self.set_configuration(q)
+        state = self._frames([self.ee_link])[0]
+        rotation = np.reshape(self.client.getMatrixFromQuaternion(state[5]), (3, 3))
+        return np.asarray(state[4]) + rotation @ self.ee_offset
+
+    def chain_points(self, qs: np.ndarray) -> np.ndarray:
+        """Joint origins from the base to the end effector, shape ``(N, L, 3)``."""
+        out = []
+        for q in np.atleast_2d(qs):
+            self.set_configuration(q)
+            states = self._frames(self.chain_links)
+            # DH link 1 starts at the base origin; a URDF's first joint may not.
+            points = [np.asarray(s[4]) for s in states]
+            if isinstance(self.robot, URDFRobot):
+                points.insert(0, np.zeros(3))
+            rotation = np.reshape(self.client.getMatrixFromQuaternion(states[-1][5]), (3, 3))
+            if np.any(self.ee_offset):
+                points.append(points[-1] + rotation @ self.ee_offset)
+            out.append(points)
+        return np.asarray(out)
+
+    def _full_dof(self, values: np.ndarray) -> np.ndarray:
+        full = np.zeros((values.shape[0], self.n_dof_total))
+        full[:, self._dof_slot] = values
+        return full
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Joint torques (N m) for each row of ``q, qd, qdd``, actuator inertia included."""
+        fq, fqd, fqdd = (self._full_dof(np.atleast_2d(v)) for v in (q, qd, qdd))
+        torques = np.array(
+            [
+                self.client.calculateInverseDynamics(self.body, a.tolist(), b.tolist(), c.tolist())
+                for a, b, c in zip(fq, fqd, fqdd, strict=True)
+            ]
+        )
+        return torques[:, self._dof_slot] + self.actuator_inertia * np.atleast_2d(qdd)
+
+    def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
+        """Joint-space mass matrix of the controlled joints (actuator inertia excluded)."""
+        full = self._full_dof(np.atleast_2d(np.asarray(q, dtype=float)))[0]
+        matrix = np.asarray(self.client.calculateMassMatrix(self.body, full.tolist()))
+        return matrix[np.ix_(self._dof_slot, self._dof_slot)]
+
+    def distances(self, qs: np.ndarray) -> np.ndarray:
+        """Signed distance (m) from the robot to each obstacle, shape ``(N, K)``.
+
+        Negative values are penetration depths.
+        """
+        qs = np.atleast_2d(qs)
+        out = np.full((qs.shape[0], len(self._obstacle_bodies)), MAX_DISTANCE)
+        for row, q in enumerate(qs):
+            self.set_configuration(q)
+            for k, body in enumerate(self._obstacle_bodies):
+                points = self.client.getClosestPoints(self.body, body, MAX_DISTANCE)
+                if points:
+                    out[row, k] = min(p[8] for p in points)
+        return out + self._distance_offset
+
+    def close(self) -> None:
+        """Disconnect the PyBullet client (safe to call twice)."""
+        if getattr(self, "client", None) is not None:
+            with contextlib.suppress(pybullet.error):
+                self.client.disconnect()
+            self.client = None
+
+    def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
+        with contextlib.suppress(Exception):
+            self.close()

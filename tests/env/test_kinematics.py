@@ -1,0 +1,107 @@
+"""The generated URDF in PyBullet against the DH product formula."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from env import Obstacle, Scene, get_robot
+from env.kinematics import dh_frames, dh_transform
+from env.robots import cylinder_inertia
+
+DH_ROBOTS = ["two-link-planar", "elbow-3r"]
+
+
+def _segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    s = np.clip(np.dot(point - a, ab) / np.dot(ab, ab), 0.0, 1.0)
+    return float(np.linalg.norm(a + s * ab - point))
+
+
+def test_dh_transform_matches_elementary_product():
+    theta, a, alpha, d = 0.3, 0.7, -1.1, 0.4
+    rz = np.array([[np.cos(theta), -np.sin(theta), 0, 0], [np.sin(theta), np.cos(theta), 0, 0],
+                   [0, 0, 1, 0], [0, 0, 0, 1]])
+    tz = np.eye(4)
+    tz[2, 3] = d
+    tx = np.eye(4)
+    tx[0, 3] = a
+    rx = np.array([[1, 0, 0, 0], [0, np.cos(alpha), -np.sin(alpha), 0],
+                   [0, np.sin(alpha), np.cos(alpha), 0], [0, 0, 0, 1]])
+    np.testing.assert_allclose(dh_transform(theta, a, alpha, d), rz @ tz @ tx @ rx, atol=1e-15)
+
+
+@pytest.mark.parametrize("name", DH_ROBOTS)
+def test_link_geometry_in_pybullet_is_the_dh_chain(name):
+    """Distances from probe points to the URDF capsules equal those to the DH segments.
+
+    Bullet's collision world is double precision, so this checks the frame origins
+    that PyBullet places to 1e-9 for random configurations and probe points.
+    """
+    robot = get_robot(name)
+    rng = np.random.default_rng(7)
+    probes = rng.uniform(-2.5, 2.5, size=(6, 3))
+    scene = Scene(robot, [Obstacle("point", tuple(p)) for p in probes])
+    try:
+        for q in rng.uniform(robot.limits[:, 0], robot.limits[:, 1], size=(40, robot.dof)):
+            origins = dh_frames(robot.dh, q)[:, :3, 3]
+            expected = [
+                min(_segment_distance(p, a, b) for a, b in itertools.pairwise(origins))
+                - robot.collision_radius
+                for p in probes
+            ]
+            np.testing.assert_allclose(scene.distances(q)[0], expected, atol=1e-9)
+    finally:
+        scene.close()
+
+
+@pytest.mark.parametrize("name", DH_ROBOTS)
+def test_link_frames_from_pybullet_state_match_dh(name):
+    """PyBullet's link-state API reports single-precision poses: 1e-6 is its resolution."""
+    robot = get_robot(name)
+    scene = Scene(robot)
+    rng = np.random.default_rng(3)
+    try:
+        for q in rng.uniform(robot.limits[:, 0], robot.limits[:, 1], size=(25, robot.dof)):
+            origins = dh_frames(robot.dh, q)[:, :3, 3]
+            np.testing.assert_allclose(scene.chain_points(q)[0], origins, atol=1e-6)
+            np.testing.assert_allclose(scene.end_effector(q), origins[-1], atol=1e-6)
+    finally:
+        scene.close()
+
+
+def _dh_mass_matrix(robot, q: np.ndarray) -> np.ndarray:
+    """M = sum_i m_i Jv_i^T Jv_i + Jw_i^T I_i Jw_i, from the DH frames and cylinder inertia."""
+    frames = dh_frames(robot.dh, q)
+    origins, axes = frames[:, :3, 3], frames[:, :3, 2]
+    n = robot.dof
+    matrix = np.zeros((n, n))
+    for i in range(n):
+        segment = origins[i + 1] - origins[i]
+        length = np.linalg.norm(segment)
+        axial, transverse = cylinder_inertia(robot.masses[i], robot.inertia_radius, length)
+        u = segment / length
+        inertia = transverse * np.eye(3) + (axial - transverse) * np.outer(u, u)
+        centre = origins[i] + segment / 2
+        jv = np.zeros((3, n))
+        jw = np.zeros((3, n))
+        for j in range(i + 1):
+            jv[:, j] = np.cross(axes[j], centre - origins[j])
+            jw[:, j] = axes[j]
+        matrix += robot.masses[i] * jv.T @ jv + jw.T @ inertia @ jw
+    return matrix
+
+
+@pytest.mark.parametrize("name", DH_ROBOTS)
+def test_mass_matrix_matches_cylinder_links(name):
+    """Checks the URDF's inertial frames (orientation of each cylinder) as well as masses."""
+    robot = get_robot(name)
+    scene = Scene(robot)
+    rng = np.random.default_rng(11)
+    try:
+        for q in rng.uniform(robot.limits[:, 0], robot.limits[:, 1], size=(20, robot.dof)):
+            np.testing.assert_allclose(scene.mass_matrix(q), _dh_mass_matrix(robot, q), rtol=1e-9, atol=1e-12)
+    finally:
+        scene.close()

@@ -45,6 +45,31 @@ def obstacle_criterion(clearances: np.ndarray, safety_distance: float) -> float:
     return float(np.sum(np.where(d >= s, far, near)))
 
 
+def refined_minimum(values: np.ndarray) -> np.ndarray:
+    """Per column, the vertex of the parabola through the smallest sample and its neighbours.
+
+    The samples of a sweep past an obstacle straddle its closest approach; the
+    vertex estimates the continuous-time minimum, so it does not jump or stall as
+    the motion slides past a sample instant.  It is never above the sampled
+    minimum; at an end sample, or where the samples are not convex, it is the
+    sampled minimum.
+    """
+    values = np.atleast_2d(values)
+    rows = values.shape[0]
+    index = np.argmin(values, axis=0)
+    lowest = values[index, np.arange(values.shape[1])]
+    if rows < 3:
+        return lowest
+    inner = np.clip(index, 1, rows - 2)
+    cols = np.arange(values.shape[1])
+    left, mid, right = values[inner - 1, cols], values[inner, cols], values[inner + 1, cols]
+    curvature = left - 2.0 * mid + right
+    interior = (index == inner) & (curvature > 0)
+    safe = np.where(interior, curvature, 1.0)
+    vertex = mid - (right - left) ** 2 / (8.0 * safe)
+    return np.where(interior, np.minimum(vertex, lowest), lowest)
+
+
 def joint_power(torque: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """Mechanical power u_i * qd_i per joint, rows per instant (W)."""
     return np.asarray(torque) * np.asarray(qd)

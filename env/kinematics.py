@@ -36,6 +36,28 @@ def dh_frames(dh: Sequence[Sequence[float]], q: Sequence[float]) -> np.ndarray:
     return np.stack(frames)
 
 
+def dh_origins(dh: Sequence[Sequence[float]], qs: np.ndarray) -> np.ndarray:
+    """Origins of DH frames 0..n for many configurations at once, shape ``(N, n + 1, 3)``."""
+    qs = np.atleast_2d(np.asarray(qs, dtype=float))
+    count = qs.shape[0]
+    rotation = np.broadcast_to(np.eye(3), (count, 3, 3))
+    origin = np.zeros((count, 3))
+    origins = [origin]
+    for (a, alpha, d), theta in zip(dh, qs.T, strict=True):
+        ct, st = np.cos(theta), np.sin(theta)
+        # Rz(theta) Tz(d) Tx(a): the next origin is o + R (a cos, a sin, d).
+        step = np.stack([a * ct, a * st, np.full(count, d)], axis=1)
+        origin = origin + np.einsum("nij,nj->ni", rotation, step)
+        ca, sa = np.cos(alpha), np.sin(alpha)
+        local = np.zeros((count, 3, 3))
+        local[:, 0, 0], local[:, 0, 1], local[:, 0, 2] = ct, -st * ca, st * sa
+        local[:, 1, 0], local[:, 1, 1], local[:, 1, 2] = st, ct * ca, -ct * sa
+        local[:, 2, 1], local[:, 2, 2] = sa, ca
+        rotation = rotation @ local
+        origins.append(origin)
+    return np.stack(origins, axis=1)
+
+
 def dh_end_effector(dh: Sequence[Sequence[float]], q: Sequence[float]) -> np.ndarray:
     """Origin of the last DH frame."""
     return dh_frames(dh, q)[-1, :3, 3]

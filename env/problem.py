@@ -70,8 +70,10 @@ class Problem:
         self.variant = variant
         self.weights, m = self._resolve_variant(variant, weights, via_points)
         self.samples = int(samples or self.scenario.samples)
-        if self.samples < 3:
-            raise ValueError(f"samples: must be >= 3, got {samples}")
+        if not 3 <= self.samples <= 5000:
+            raise ValueError(f"samples: must be between 3 and 5000, got {samples}")
+        # What rebuilds this problem elsewhere (worker processes, pickled envs).
+        self._arguments = (self.scenario, variant, dict(weights or {}), via_points, samples)
         self.dense_samples = self.samples * self.scenario.dense_factor
         self.robot = self.scenario.robot_spec()
         self.scene = Scene(self.robot, self.scenario.obstacle_list(), self.scenario.gravity)
@@ -180,7 +182,7 @@ class Problem:
         if not finals:
             raise ScenarioError("goal: no inverse-kinematics solution inside the joint limits")
         designs = [self._initial_design(q) for q in finals]
-        powers = [self._raw(x, self.samples)[0]["power"] for x in designs]
+        powers = [self._raw(x, self.samples, 1)[0]["power"] for x in designs]
         best = int(np.argmin(powers))
         references = {
             "obstacle": 1.0 / self.scenario.clearance_ref**2,
@@ -196,42 +198,58 @@ class Problem:
         self.layout.validate(x)
         return JointSpline(*self.layout.knots(x, self.start))
 
-    def _raw(self, x: np.ndarray, samples: int):
+    def _raw(self, x: np.ndarray, samples: int, oversampling: int):
         spline = self.spline(x)
-        motion = spline.sample_uniform(samples)
+        # Distances are checked on a grid `oversampling` times finer than the cost
+        # grid (which it contains), so that a fast link cannot slip past an obstacle
+        # between two cost samples; dynamics need only the cost grid.
+        fine = spline.sample_uniform((samples - 1) * oversampling + 1)
+        k = oversampling
+        motion = SampledMotion(fine.t[::k], fine.q[::k], fine.qd[::k], fine.qdd[::k])
         torque = self.scene.inverse_dynamics(motion.q, motion.qd, motion.qdd)
-        distances = self.scene.distances(motion.q)
+        distances = self.scene.distances(fine.q)
         ee_error = float(np.linalg.norm(self.end_effector(motion.q[-1]) - self.goal))
-        clearances = distances.min(axis=0)
+        clearances = C.refined_minimum(distances) if distances.size else np.zeros(0)
         criteria = {
             "obstacle": C.obstacle_criterion(clearances, self.scenario.safety_distance),
             "time": spline.duration**2,
             "power": C.power_criterion(motion.t, torque, motion.qd),
             "position": ee_error**2,
         }
-        excess = self._limit_excess(motion, torque)
+        excess = self._limit_excess(spline, torque)
         penalty = C.LIMIT_PENALTY * sum(float(np.sum(e**2)) for e in excess.values())
         return criteria, penalty, motion, torque, distances, ee_error, excess
 
-    def _limit_excess(self, motion: SampledMotion, torque: np.ndarray) -> dict[str, np.ndarray]:
+    def _limit_excess(self, spline: JointSpline, torque: np.ndarray) -> dict[str, np.ndarray]:
+        """Excess beyond each limit: exact over the spline for joint values and speeds
+        (so no optimiser can slip an overshoot between samples), sampled for torques."""
+        lowest, highest = spline.position_range()
         lo, hi = self.limits[:, 0], self.limits[:, 1]
-        excess = {"joint": C.limit_excess(motion.q, lo, hi)}
-        for name, values in (("velocity", motion.qd), ("torque", torque)):
-            limit = getattr(self.scenario, f"{name}_limits")
-            if limit is not None:
-                limit = np.asarray(limit)
-                excess[name] = C.limit_excess(values, -limit, limit) / limit
+        excess = {"joint": np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)}
+        if self.scenario.velocity_limits is not None:
+            limit = np.asarray(self.scenario.velocity_limits)
+            excess["velocity"] = np.maximum(spline.peak_speed() - limit, 0.0) / limit
+        if self.scenario.torque_limits is not None:
+            limit = np.asarray(self.scenario.torque_limits)
+            excess["torque"] = C.limit_excess(torque, -limit, limit) / limit
         return excess
 
-    def evaluate(self, x: np.ndarray, samples: int | None = None) -> Evaluation:
+    def evaluate(
+        self, x: np.ndarray, samples: int | None = None, oversampling: int | None = None
+    ) -> Evaluation:
         """Cost and metrics of physical design vector ``x`` on ``samples`` instants.
+
+        Obstacle distances use a grid ``oversampling`` times finer (default: the
+        scenario's ``collision_oversampling``).
 
         Raises:
             ValueError: If ``x`` is not finite or not a valid design (the message
                 names the variable).
         """
         criteria, penalty, motion, torque, distances, ee_error, excess = self._raw(
-            np.asarray(x, dtype=float), samples or self.samples
+            np.asarray(x, dtype=float),
+            samples or self.samples,
+            oversampling or self.scenario.collision_oversampling,
         )
         scaled = self.scaling.scaled(criteria)
         objective = sum(scaled.values()) + penalty
@@ -247,7 +265,7 @@ class Problem:
 
     def report(self, x: np.ndarray) -> Evaluation:
         """``evaluate`` on the dense grid (``dense_factor`` x samples): reported metrics."""
-        return self.evaluate(x, self.dense_samples)
+        return self.evaluate(x, self.dense_samples, oversampling=1)
 
     def _metrics(self, motion, torque, distances, ee_error, excess) -> dict:
         power = np.sum(np.abs(C.joint_power(torque, motion.qd)), axis=1)
@@ -276,8 +294,16 @@ class Problem:
         """Release the PyBullet client."""
         self.scene.close()
 
+    def __reduce__(self):
+        # A PyBullet client cannot be pickled: a copy rebuilds its own scene.
+        return _rebuild, self._arguments
+
     def __enter__(self) -> Problem:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _rebuild(scenario, variant, weights, via_points, samples) -> Problem:
+    return Problem(scenario, variant=variant, weights=weights, via_points=via_points, samples=samples)

@@ -154,6 +154,7 @@ class Scenario(_Strict):
     duration_bounds: tuple[Positive, Positive] | None = None
     samples: int = Field(50, ge=3, le=5000)
     dense_factor: int = Field(20, ge=1, le=100)
+    collision_oversampling: int = Field(4, ge=1, le=50)
     obstacles: list[ObstacleModel] = Field(default_factory=list, max_length=64)
     variants: dict[str, Variant] = Field(default_factory=dict)
     clearance_ref: Positive = 0.1

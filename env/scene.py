@@ -16,7 +16,8 @@ import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
-from env.robots import RobotSpec, URDFRobot, dh_to_urdf
+from env.kinematics import dh_origins
+from env.robots import DHRobot, RobotSpec, URDFRobot, dh_to_urdf
 
 __all__ = ["MAX_DISTANCE", "Obstacle", "Scene"]
 
@@ -67,6 +68,11 @@ class Scene:
         self._obstacle_bodies = [self._add_obstacle(o) for o in self.obstacles]
         self._distance_offset = np.array(
             [_POINT_RADIUS if o.kind == "point" else 0.0 for o in self.obstacles]
+        )
+        # DH links are capsules on the frame-origin segments: their distance to a
+        # sphere is closed-form, so numpy takes all samples at once.
+        self._analytic = np.array(
+            [isinstance(robot, DHRobot) and o.kind != "box" for o in self.obstacles], dtype=bool
         )
 
     # -- construction -----------------------------------------------------------------
@@ -189,20 +195,44 @@ class Scene:
         matrix = np.asarray(self.client.calculateMassMatrix(self.body, full.tolist()))
         return matrix[np.ix_(self._dof_slot, self._dof_slot)]
 
-    def distances(self, qs: np.ndarray) -> np.ndarray:
+    def distances(self, qs: np.ndarray, method: str = "auto") -> np.ndarray:
         """Signed distance (m) from the robot to each obstacle, shape ``(N, K)``.
 
-        Negative values are penetration depths.
+        Negative values are penetration depths.  ``method="bullet"`` forces
+        PyBullet's closest-point queries for every obstacle; ``"auto"`` uses the
+        closed form for DH capsules against points and spheres.
         """
         qs = np.atleast_2d(qs)
-        out = np.full((qs.shape[0], len(self._obstacle_bodies)), MAX_DISTANCE)
+        analytic = self._analytic if method == "auto" else np.zeros_like(self._analytic)
+        out = np.empty((qs.shape[0], len(self.obstacles)))
+        if analytic.any():
+            out[:, analytic] = self._capsule_sphere_distances(qs, analytic)
+        if (~analytic).any():
+            out[:, ~analytic] = self._bullet_distances(qs, np.flatnonzero(~analytic))
+        return out
+
+    def _capsule_sphere_distances(self, qs: np.ndarray, which: np.ndarray) -> np.ndarray:
+        origins = dh_origins(self.robot.dh, qs)  # (N, n + 1, 3)
+        start, segment = origins[:, :-1, None, :], np.diff(origins, axis=1)[:, :, None, :]
+        centres = np.array([o.position for o, w in zip(self.obstacles, which, strict=True) if w])
+        radii = np.array([o.radius for o, w in zip(self.obstacles, which, strict=True) if w])
+        offset = centres[None, None] - start  # (N, n, K, 3)
+        length_sq = np.sum(segment**2, axis=-1)
+        along = np.sum(offset * segment, axis=-1) / np.where(length_sq > 0, length_sq, 1.0)
+        nearest = np.clip(along, 0.0, 1.0)[..., None] * segment
+        gap = np.linalg.norm(offset - nearest, axis=-1).min(axis=1)  # (N, K)
+        return gap - self.robot.collision_radius - radii
+
+    def _bullet_distances(self, qs: np.ndarray, indices: np.ndarray) -> np.ndarray:
+        out = np.full((qs.shape[0], indices.size), MAX_DISTANCE)
+        bodies = [self._obstacle_bodies[k] for k in indices]
         for row, q in enumerate(qs):
             self.set_configuration(q)
-            for k, body in enumerate(self._obstacle_bodies):
+            for column, body in enumerate(bodies):
                 points = self.client.getClosestPoints(self.body, body, MAX_DISTANCE)
                 if points:
-                    out[row, k] = min(p[8] for p in points)
-        return out + self._distance_offset
+                    out[row, column] = min(p[8] for p in points)
+        return out + self._distance_offset[indices]
 
     def close(self) -> None:
         """Disconnect the PyBullet client (safe to call twice)."""

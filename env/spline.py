@@ -57,6 +57,37 @@ class JointSpline:
         t = np.asarray(t, dtype=float)
         return SampledMotion(t, self._spline(t), self._velocity(t), self._acceleration(t))
 
+    def position_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """Exact smallest and largest value of each joint over the whole motion.
+
+        Each segment is a cubic; its extremes lie at the knots or where its
+        derivative (a quadratic) vanishes inside the segment.
+        """
+        c = self._spline.c  # (4, segments, joints): c0 s^3 + c1 s^2 + c2 s + c3
+        h = np.diff(self.knot_times)[:, None]
+        a, b, d = 3.0 * c[0], 2.0 * c[1], c[2]
+        disc = b * b - 4.0 * a * d
+        root = np.sqrt(np.maximum(disc, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            quadratic = np.stack([(-b - root) / (2 * a), (-b + root) / (2 * a)])
+            linear = np.where(b != 0, -d / b, np.nan)
+        candidates = np.where(np.abs(a) > 1e-300, quadratic, linear[None])
+        candidates = np.where((disc >= 0) & (candidates > 0) & (candidates < h), candidates, 0.0)
+        values = ((c[0] * candidates + c[1]) * candidates + c[2]) * candidates + c[3]
+        values = np.concatenate([values.reshape(-1, c.shape[2]), self.knot_positions])
+        return values.min(axis=0), values.max(axis=0)
+
+    def peak_speed(self) -> np.ndarray:
+        """Exact largest |velocity| of each joint (velocity is quadratic per segment)."""
+        c = self._spline.c
+        h = np.diff(self.knot_times)[:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vertex = np.where(c[0] != 0, -c[1] / (3.0 * c[0]), 0.0)
+        vertex = np.clip(vertex, 0.0, h)
+        ends = np.stack([np.zeros_like(vertex), np.broadcast_to(h, vertex.shape), vertex])
+        speeds = np.abs((3.0 * c[0] * ends + 2.0 * c[1]) * ends + c[2])
+        return speeds.reshape(-1, c.shape[2]).max(axis=0)
+
     def sample_uniform(self, count: int) -> SampledMotion:
         """``count`` equally spaced instants over the whole duration, both ends included."""
         return self.sample(np.linspace(self.knot_times[0], self.knot_times[-1], count))

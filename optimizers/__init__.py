@@ -1,0 +1,16 @@
+"""Optimisers behind one interface: BFGS, L-BFGS-B, CMA-ES, Nelder-Mead, random search."""
+
+from optimizers.objective import Objective, Progress, Stop, safe_cost
+from optimizers.registry import DEFAULT_BUDGET, OPTIMIZERS, OptimizeResult, minimize, validate_options
+
+__all__ = [
+    "DEFAULT_BUDGET",
+    "OPTIMIZERS",
+    "Objective",
+    "OptimizeResult",
+    "Progress",
+    "Stop",
+    "minimize",
+    "safe_cost",
+    "validate_options",
+]

@@ -33,12 +33,14 @@ def test_dh_transform_matches_elementary_product():
     np.testing.assert_allclose(dh_transform(theta, a, alpha, d), rz @ tz @ tx @ rx, atol=1e-15)
 
 
+@pytest.mark.parametrize("method", ["bullet", "auto"])
 @pytest.mark.parametrize("name", DH_ROBOTS)
-def test_link_geometry_in_pybullet_is_the_dh_chain(name):
+def test_link_geometry_in_pybullet_is_the_dh_chain(name, method):
     """Distances from probe points to the URDF capsules equal those to the DH segments.
 
     Bullet's collision world is double precision, so this checks the frame origins
-    that PyBullet places to 1e-9 for random configurations and probe points.
+    that PyBullet places to 1e-9 for random configurations and probe points; the
+    closed-form path ("auto" for DH capsules and spheres) must agree with it.
     """
     robot = get_robot(name)
     rng = np.random.default_rng(7)
@@ -52,7 +54,7 @@ def test_link_geometry_in_pybullet_is_the_dh_chain(name):
                 - robot.collision_radius
                 for p in probes
             ]
-            np.testing.assert_allclose(scene.distances(q)[0], expected, atol=1e-9)
+            np.testing.assert_allclose(scene.distances(q, method)[0], expected, atol=1e-9)
     finally:
         scene.close()
 
@@ -103,5 +105,19 @@ def test_mass_matrix_matches_cylinder_links(name):
     try:
         for q in rng.uniform(robot.limits[:, 0], robot.limits[:, 1], size=(20, robot.dof)):
             np.testing.assert_allclose(scene.mass_matrix(q), _dh_mass_matrix(robot, q), rtol=1e-9, atol=1e-12)
+    finally:
+        scene.close()
+
+
+def test_box_distance_and_penetration():
+    """A straight two-link arm along x under a box: gap and depth by hand."""
+    robot = get_robot("two-link-planar")
+    above = Obstacle("box", (1.0, 0.5, 0.0), half_extents=(0.2, 0.3, 0.2))  # bottom face at y = 0.2
+    through = Obstacle("box", (1.5, 0.0, 0.0), half_extents=(0.1, 0.08, 0.1))  # arm axis inside
+    scene = Scene(robot, [above, through])
+    try:
+        gap, depth = scene.distances(np.zeros(2))[0]
+        assert gap == pytest.approx(0.2 - robot.collision_radius, abs=1e-6)
+        assert depth == pytest.approx(-(0.08 + robot.collision_radius), abs=1e-6)
     finally:
         scene.close()

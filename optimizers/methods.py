@@ -1,0 +1,174 @@
+"""The optimisation methods. Each runs on an ``Objective`` over the box [-1, 1]^D.
+
+A method returns a short message when it ends by itself; the budget and
+cancellation end it through ``Stop`` (raised by the objective).
+"""
+
+from __future__ import annotations
+
+import cma
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from scipy.optimize import minimize
+
+from optimizers.objective import Objective
+
+__all__ = [
+    "BFGSOptions",
+    "CMAESOptions",
+    "LBFGSBOptions",
+    "NelderMeadOptions",
+    "RandomSearchOptions",
+    "run_bfgs",
+    "run_cmaes",
+    "run_lbfgsb",
+    "run_nelder_mead",
+    "run_random_search",
+]
+
+
+class _Options(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class BFGSOptions(_Options):
+    """scipy BFGS on the normalised variables, forward-difference gradient.
+
+    The default step 1e-6 (in box units, 2e-6 of each variable's range) suits this
+    cost: its distances and dynamics are exact double-precision values (no contact
+    solver noise), so truncation error, not rounding, dominates and a small step is
+    safe; it is still large against the 1e-15 rounding of costs of order 1-1e3.
+    """
+
+    eps: float = Field(1e-6, gt=0, le=0.1, description="finite-difference step in box units")
+    gtol: float = Field(1e-5, gt=0, description="gradient-norm stopping tolerance")
+    restarts: int = Field(20, ge=0, le=1000, description="fresh starts from the best point while it improves")
+
+
+class LBFGSBOptions(BFGSOptions):
+    """scipy L-BFGS-B with the box as bounds."""
+
+
+class NelderMeadOptions(_Options):
+    initial_step: float = Field(0.1, gt=0, le=1, description="simplex edge in box units")
+    xatol: float = Field(1e-6, gt=0)
+    fatol: float = Field(1e-8, gt=0)
+
+
+class CMAESOptions(_Options):
+    popsize: int | None = Field(None, ge=2, le=512, description="default 4 + 3 ln D")
+    sigma0: float = Field(0.2, gt=0, le=2, description="initial step size in box units")
+    restarts: int = Field(0, ge=0, le=9, description="IPOP restarts, doubling popsize each")
+    workers: int = Field(1, ge=1, le=64, description="processes evaluating each population")
+    tolfun: float = Field(1e-9, gt=0)
+
+
+class RandomSearchOptions(_Options):
+    batch: int = Field(32, ge=1, le=4096, description="candidates drawn per iteration")
+    workers: int = Field(1, ge=1, le=64)
+
+
+def _scipy_callback(objective: Objective):
+    def callback(*_args, **_kwargs) -> None:
+        objective.iteration_done()
+
+    return callback
+
+
+def _restarted(objective: Objective, z0: np.ndarray, run_once, restarts: int) -> str:
+    """Run a quasi-Newton method, restarting from the best point while it improves.
+
+    The cost is only piecewise smooth (the closest sample to an obstacle changes
+    as the motion changes), so a line search can stall at a kink with a stale
+    Hessian; a fresh start there usually moves on.
+    """
+    message, start = "", z0
+    for _ in range(restarts + 1):
+        before = objective.best_objective
+        message = run_once(start)
+        start = objective.best_z
+        if objective.best_objective >= before - 1e-9 * max(1.0, abs(before)):
+            break
+    return message
+
+
+def run_bfgs(objective: Objective, z0: np.ndarray, options: BFGSOptions, seed: int) -> str:
+    def once(start: np.ndarray) -> str:
+        result = minimize(
+            objective,
+            start,
+            method="BFGS",
+            options={"eps": options.eps, "gtol": options.gtol, "maxiter": 10**6},
+            callback=_scipy_callback(objective),
+        )
+        return str(result.message)
+
+    return _restarted(objective, z0, once, options.restarts)
+
+
+def run_lbfgsb(objective: Objective, z0: np.ndarray, options: LBFGSBOptions, seed: int) -> str:
+    def once(start: np.ndarray) -> str:
+        result = minimize(
+            objective,
+            start,
+            method="L-BFGS-B",
+            bounds=[(-1.0, 1.0)] * len(start),
+            options={"eps": options.eps, "gtol": options.gtol, "maxiter": 10**6, "maxfun": 10**9},
+            callback=_scipy_callback(objective),
+        )
+        return str(result.message)
+
+    return _restarted(objective, z0, once, options.restarts)
+
+
+def run_nelder_mead(objective: Objective, z0: np.ndarray, options: NelderMeadOptions, seed: int) -> str:
+    simplex = np.vstack([z0, z0 + options.initial_step * np.eye(len(z0))])
+    simplex[1:] = np.where(simplex[1:] > 1.0, simplex[1:] - 2 * options.initial_step, simplex[1:])
+    result = minimize(
+        objective,
+        z0,
+        method="Nelder-Mead",
+        options={
+            "initial_simplex": simplex,
+            "xatol": options.xatol,
+            "fatol": options.fatol,
+            "maxiter": 10**9,
+            "maxfev": 10**9,
+        },
+        callback=_scipy_callback(objective),
+    )
+    return str(result.message)
+
+
+def run_cmaes(objective: Objective, z0: np.ndarray, options: CMAESOptions, seed: int) -> str:
+    """pycma ask/tell inside the box; IPOP restarts resume from the best point found."""
+    base = options.popsize or 4 + int(3 * np.log(len(z0)))
+    stops = {}
+    for restart in range(options.restarts + 1):
+        start = z0 if restart == 0 else objective.best_z
+        strategy = cma.CMAEvolutionStrategy(
+            start,
+            options.sigma0,
+            {
+                "bounds": [-1.0, 1.0],
+                "popsize": base * 2**restart,
+                # pycma takes seed 0 as "from the clock": shift so every seed is fixed.
+                "seed": seed + 1 + 1000 * restart,
+                "tolfun": options.tolfun,
+                "verbose": -9,
+            },
+        )
+        while not strategy.stop():
+            candidates = strategy.ask()
+            strategy.tell(candidates, objective.batch(candidates))
+            objective.iteration_done()
+        stops = dict(strategy.stop())
+    return "cma: " + ", ".join(f"{k}={v}" for k, v in stops.items())
+
+
+def run_random_search(objective: Objective, z0: np.ndarray, options: RandomSearchOptions, seed: int) -> str:
+    """Uniform samples of the box: the baseline every method should beat."""
+    rng = np.random.default_rng(seed)
+    while True:
+        objective.batch(rng.uniform(-1.0, 1.0, size=(options.batch, len(z0))))
+        objective.iteration_done()

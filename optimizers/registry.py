@@ -1,0 +1,132 @@
+"""One interface for every optimiser: ``minimize(problem, name, ...) -> OptimizeResult``."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import BaseModel, ValidationError
+
+from env import Problem
+from optimizers import methods as M
+from optimizers.objective import Objective, Progress, Stop
+from optimizers.pool import problem_pool
+
+__all__ = ["DEFAULT_BUDGET", "OPTIMIZERS", "OptimizeResult", "OptimizerSpec", "minimize", "validate_options"]
+
+DEFAULT_BUDGET = 3000
+
+
+@dataclass(frozen=True)
+class OptimizerSpec:
+    """A named method, its option schema and whether it honours bounds itself."""
+
+    name: str
+    description: str
+    options: type[BaseModel]
+    run: Callable[[Objective, np.ndarray, BaseModel, int], str]
+    box_penalty: bool
+
+
+_SPECS = (
+    ("bfgs", "scipy BFGS quasi-Newton (the study's method)", M.BFGSOptions, M.run_bfgs, True),
+    ("lbfgsb", "scipy L-BFGS-B with the box as bounds", M.LBFGSBOptions, M.run_lbfgsb, False),
+    ("cmaes", "pycma CMA-ES, IPOP restarts, worker processes", M.CMAESOptions, M.run_cmaes, False),
+    ("nelder-mead", "scipy Nelder-Mead simplex", M.NelderMeadOptions, M.run_nelder_mead, True),
+    ("random", "uniform random search (baseline)", M.RandomSearchOptions, M.run_random_search, False),
+)
+OPTIMIZERS: dict[str, OptimizerSpec] = {s[0]: OptimizerSpec(*s) for s in _SPECS}
+
+
+@dataclass(frozen=True)
+class OptimizeResult:
+    """The best design found and how the run went.
+
+    Attributes:
+        x: Best design vector, physical units.
+        z: The same point of the normalised box.
+        objective: Its cost on the cost grid (N samples).
+        evaluations: Objective evaluations spent.
+        iterations: Optimiser iterations (generations for CMA-ES).
+        wall_time_s: Wall-clock time of the run.
+        history: ``[evaluations, best objective]`` at every improvement.
+        status: ``"converged"``, ``"budget"`` or ``"cancelled"``.
+        message: The method's own word on how it ended.
+        failures: Candidates scored infeasible because their evaluation failed.
+    """
+
+    x: np.ndarray
+    z: np.ndarray
+    objective: float
+    evaluations: int
+    iterations: int
+    wall_time_s: float
+    history: list[list[float]]
+    status: str
+    message: str
+    failures: int
+
+
+def validate_options(name: str, options: Mapping | None) -> BaseModel:
+    """The validated options of optimiser ``name``; ValueError names a bad option."""
+    if name not in OPTIMIZERS:
+        raise ValueError(f"optimizer: unknown {name!r}; choose from {sorted(OPTIMIZERS)}")
+    try:
+        return OPTIMIZERS[name].options.model_validate(dict(options or {}))
+    except ValidationError as error:
+        first = error.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise ValueError(f"optimizer options: {name}.{where}: {first['msg']}") from None
+
+
+def minimize(
+    problem: Problem,
+    name: str,
+    *,
+    x0: np.ndarray | None = None,
+    budget: int = DEFAULT_BUDGET,
+    seed: int = 0,
+    options: Mapping | None = None,
+    callback: Callable[[Progress], bool | None] | None = None,
+) -> OptimizeResult:
+    """Minimise ``problem``'s cost with optimiser ``name``.
+
+    Args:
+        problem: The problem.
+        name: One of ``OPTIMIZERS``.
+        x0: Start design (physical units); default the initial trajectory.
+        budget: Most objective evaluations.
+        seed: Seed of every random choice the method makes.
+        options: The method's options (see its options model).
+        callback: Called with a ``Progress`` per iteration; return True to cancel.
+    """
+    spec = OPTIMIZERS.get(name)
+    settings = validate_options(name, options)
+    if budget < 1:
+        raise ValueError(f"budget: must be >= 1, got {budget}")
+    if seed < 0:
+        raise ValueError(f"seed: must be >= 0, got {seed}")
+    z0 = problem.layout.encode(problem.initial_x if x0 is None else x0)
+    workers = getattr(settings, "workers", 1)
+    with contextlib.ExitStack() as stack:
+        executor = stack.enter_context(problem_pool(problem, workers)) if workers > 1 else None
+        objective = Objective(problem, budget, callback, executor, spec.box_penalty)
+        try:
+            objective(z0)
+            message, status = spec.run(objective, z0, settings, seed), "converged"
+        except Stop as stop:
+            message, status = stop.reason, stop.reason
+    return OptimizeResult(
+        x=problem.layout.decode(objective.best_z),
+        z=objective.best_z,
+        objective=objective.best_objective,
+        evaluations=objective.evaluations,
+        iterations=objective.iterations,
+        wall_time_s=objective.wall_time,
+        history=objective.history,
+        status=status,
+        message=message,
+        failures=objective.failures,
+    )

@@ -15,9 +15,11 @@ __all__ = [
     "CRITERIA",
     "INFEASIBLE_COST",
     "LIMIT_PENALTY",
+    "LIMIT_PENALTY_LINEAR",
     "Scaling",
     "energy",
     "limit_excess",
+    "limit_penalty",
     "obstacle_criterion",
     "power_criterion",
     "validate_weights",
@@ -30,6 +32,9 @@ INFEASIBLE_COST = 1e15
 #: Penalty per squared unit of limit excess: rad^2 for joint limits, and squared
 #: relative excess (excess / limit) for velocity and torque limits.
 LIMIT_PENALTY = 1e6
+#: Penalty per unit of limit excess: the linear part makes the penalty exact (an
+#: optimum sits on the limit, not a hair beyond it as with a quadratic alone).
+LIMIT_PENALTY_LINEAR = 1e3
 
 
 def obstacle_criterion(clearances: np.ndarray, safety_distance: float) -> float:
@@ -91,6 +96,13 @@ def limit_excess(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np
     above = np.max(values - upper, axis=0)
     below = np.max(lower - values, axis=0)
     return np.maximum(np.maximum(above, below), 0.0)
+
+
+def limit_penalty(excesses) -> float:
+    """Penalty of limit excesses (each an array, >= 0): exact linear plus quadratic part."""
+    return float(
+        sum(LIMIT_PENALTY_LINEAR * np.sum(e) + LIMIT_PENALTY * np.sum(e**2) for e in excesses)
+    )
 
 
 def validate_weights(weights: Mapping[str, float]) -> dict[str, float]:

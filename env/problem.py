@@ -217,7 +217,7 @@ class Problem:
             "position": ee_error**2,
         }
         excess = self._limit_excess(spline, torque)
-        penalty = C.LIMIT_PENALTY * sum(float(np.sum(e**2)) for e in excess.values())
+        penalty = C.limit_penalty(excess.values())
         return criteria, penalty, motion, torque, distances, ee_error, excess
 
     def _limit_excess(self, spline: JointSpline, torque: np.ndarray) -> dict[str, np.ndarray]:
@@ -235,12 +235,19 @@ class Problem:
         return excess
 
     def evaluate(
-        self, x: np.ndarray, samples: int | None = None, oversampling: int | None = None
+        self,
+        x: np.ndarray,
+        samples: int | None = None,
+        oversampling: int | None = None,
+        *,
+        weights: Mapping[str, float] | None = None,
     ) -> Evaluation:
         """Cost and metrics of physical design vector ``x`` on ``samples`` instants.
 
         Obstacle distances use a grid ``oversampling`` times finer (default: the
-        scenario's ``collision_oversampling``).
+        scenario's ``collision_oversampling``).  ``weights`` replaces the problem's
+        weights for this evaluation (the scale references stay those of the
+        initial trajectory).
 
         Raises:
             ValueError: If ``x`` is not finite or not a valid design (the message
@@ -251,7 +258,8 @@ class Problem:
             samples or self.samples,
             oversampling or self.scenario.collision_oversampling,
         )
-        scaled = self.scaling.scaled(criteria)
+        scaling = self.scaling if weights is None else C.Scaling(C.validate_weights(weights), self.scaling.references)
+        scaled = scaling.scaled(criteria)
         objective = sum(scaled.values()) + penalty
         if not np.isfinite(objective):
             objective = C.INFEASIBLE_COST
@@ -259,9 +267,9 @@ class Problem:
         metrics.update(criteria=criteria, scaled=scaled, penalty=penalty, objective=objective)
         return Evaluation(objective, criteria, scaled, penalty, metrics, motion, torque, distances)
 
-    def evaluate_normalized(self, z: np.ndarray, samples: int | None = None) -> Evaluation:
+    def evaluate_normalized(self, z: np.ndarray, **kwargs) -> Evaluation:
         """``evaluate`` for a point of the normalised [-1, 1] box."""
-        return self.evaluate(self.layout.decode(z), samples)
+        return self.evaluate(self.layout.decode(z), **kwargs)
 
     def report(self, x: np.ndarray) -> Evaluation:
         """``evaluate`` on the dense grid (``dense_factor`` x samples): reported metrics."""

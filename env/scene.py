@@ -13,8 +13,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
+
+from env._quiet import quiet_native_output
+
+with quiet_native_output():  # pybullet prints its build time on import
+    import pybullet
+    from pybullet_utils.bullet_client import BulletClient
 
 from env.kinematics import dh_origins
 from env.robots import DHRobot, RobotSpec, URDFRobot, dh_to_urdf
@@ -61,7 +65,8 @@ class Scene:
     ) -> None:
         self.robot = robot
         self.obstacles = tuple(obstacles)
-        self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        with quiet_native_output():  # and argv[0] on connecting
+            self.client = BulletClient(connection_mode=pybullet.DIRECT)
         self.client.setGravity(*gravity)
         self.body = self._load_robot(robot)
         self._index_joints(robot)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import cma
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from scipy.optimize import minimize
+from scipy.optimize import approx_fprime, minimize
 
 from optimizers.objective import Objective
 
@@ -31,36 +31,52 @@ class _Options(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class BFGSOptions(_Options):
+class _WarmStart(_Options):
+    """Options of methods that can start with a stage free of the obstacle term.
+
+    A start that passes through obstacles makes a local search leave collision by
+    the steepest way out, which often commits it to a poor route.  The study, too,
+    plans in the unrestricted workspace first: the warm start minimises the cost
+    without the obstacle term for a share of the budget, then the full cost from
+    where that stage ended.
+    """
+
+    warm_start: bool = Field(True, description="first minimise without the obstacle term")
+    warm_share: float = Field(0.4, gt=0, lt=1, description="budget share of the warm start")
+
+
+class BFGSOptions(_WarmStart):
     """scipy BFGS on the normalised variables, forward-difference gradient.
 
-    The default step 1e-6 (in box units, 2e-6 of each variable's range) suits this
-    cost: its distances and dynamics are exact double-precision values (no contact
-    solver noise), so truncation error, not rounding, dominates and a small step is
-    safe; it is still large against the 1e-15 rounding of costs of order 1-1e3.
+    The default step 1e-6 (in box units, 5e-7 of each variable's range) suits this
+    cost: distances and dynamics are exact double-precision values with no contact
+    solver noise, so truncation, not rounding, limits the gradient and a small step
+    is safe; it stays far above the ~1e-15 relative rounding of the cost.
     """
 
     eps: float = Field(1e-6, gt=0, le=0.1, description="finite-difference step in box units")
     gtol: float = Field(1e-5, gt=0, description="gradient-norm stopping tolerance")
     restarts: int = Field(20, ge=0, le=1000, description="fresh starts from the best point while it improves")
+    initial_step: float = Field(0.05, gt=0, le=2, description="length of the first step in box units")
 
 
 class LBFGSBOptions(BFGSOptions):
     """scipy L-BFGS-B with the box as bounds."""
 
 
-class NelderMeadOptions(_Options):
+class NelderMeadOptions(_WarmStart):
     initial_step: float = Field(0.1, gt=0, le=1, description="simplex edge in box units")
     xatol: float = Field(1e-6, gt=0)
     fatol: float = Field(1e-8, gt=0)
 
 
-class CMAESOptions(_Options):
+class CMAESOptions(_WarmStart):
     popsize: int | None = Field(None, ge=2, le=512, description="default 4 + 3 ln D")
     sigma0: float = Field(0.2, gt=0, le=2, description="initial step size in box units")
     restarts: int = Field(0, ge=0, le=9, description="IPOP restarts, doubling popsize each")
     workers: int = Field(1, ge=1, le=64, description="processes evaluating each population")
     tolfun: float = Field(1e-9, gt=0)
+    warm_sigma: float = Field(0.25, gt=0, le=1, description="sigma0 factor after the warm start")
 
 
 class RandomSearchOptions(_Options):
@@ -75,50 +91,40 @@ def _scipy_callback(objective: Objective):
     return callback
 
 
-def _restarted(objective: Objective, z0: np.ndarray, run_once, restarts: int) -> str:
-    """Run a quasi-Newton method, restarting from the best point while it improves.
+def _quasi_newton(objective: Objective, z0: np.ndarray, options: BFGSOptions, bounded: bool) -> str:
+    """BFGS or L-BFGS-B, restarted from the best point while it improves.
 
-    The cost is only piecewise smooth (the closest sample to an obstacle changes
-    as the motion changes), so a line search can stall at a kink with a stale
-    Hessian; a fresh start there usually moves on.
+    The cost is only piecewise smooth (the sample and link closest to an obstacle
+    change as the motion changes), so a line search can stall at a kink with a
+    stale Hessian; a fresh start there usually moves on.  Each start scales the
+    initial inverse Hessian so that the first step is ``initial_step`` long in the
+    box, rather than scipy's unit-length steepest-descent step, which leaps across
+    the box whenever the start is in collision (the penetration term is steep).
     """
     message, start = "", z0
-    for _ in range(restarts + 1):
+    for _ in range(options.restarts + 1):
         before = objective.best_objective
-        message = run_once(start)
-        start = objective.best_z
+        gradient = approx_fprime(start, objective, options.eps)
+        scale = options.initial_step / max(float(np.linalg.norm(gradient)), 1e-12)
+        settings = {"eps": options.eps, "gtol": options.gtol, "maxiter": 10**6}
+        if bounded:
+            result = minimize(objective, start, method="L-BFGS-B", bounds=[(-1.0, 1.0)] * len(start),
+                              options={**settings, "maxfun": 10**9}, callback=_scipy_callback(objective))
+        else:
+            result = minimize(objective, start, method="BFGS", callback=_scipy_callback(objective),
+                              options={**settings, "hess_inv0": scale * np.eye(len(start))})
+        message, start = str(result.message), objective.best_z
         if objective.best_objective >= before - 1e-9 * max(1.0, abs(before)):
             break
     return message
 
 
 def run_bfgs(objective: Objective, z0: np.ndarray, options: BFGSOptions, seed: int) -> str:
-    def once(start: np.ndarray) -> str:
-        result = minimize(
-            objective,
-            start,
-            method="BFGS",
-            options={"eps": options.eps, "gtol": options.gtol, "maxiter": 10**6},
-            callback=_scipy_callback(objective),
-        )
-        return str(result.message)
-
-    return _restarted(objective, z0, once, options.restarts)
+    return _quasi_newton(objective, z0, options, bounded=False)
 
 
 def run_lbfgsb(objective: Objective, z0: np.ndarray, options: LBFGSBOptions, seed: int) -> str:
-    def once(start: np.ndarray) -> str:
-        result = minimize(
-            objective,
-            start,
-            method="L-BFGS-B",
-            bounds=[(-1.0, 1.0)] * len(start),
-            options={"eps": options.eps, "gtol": options.gtol, "maxiter": 10**6, "maxfun": 10**9},
-            callback=_scipy_callback(objective),
-        )
-        return str(result.message)
-
-    return _restarted(objective, z0, once, options.restarts)
+    return _quasi_newton(objective, z0, options, bounded=True)
 
 
 def run_nelder_mead(objective: Objective, z0: np.ndarray, options: NelderMeadOptions, seed: int) -> str:
@@ -143,12 +149,14 @@ def run_nelder_mead(objective: Objective, z0: np.ndarray, options: NelderMeadOpt
 def run_cmaes(objective: Objective, z0: np.ndarray, options: CMAESOptions, seed: int) -> str:
     """pycma ask/tell inside the box; IPOP restarts resume from the best point found."""
     base = options.popsize or 4 + int(3 * np.log(len(z0)))
+    # After a warm start the search is already near a good route: search closer.
+    sigma0 = options.sigma0 * (options.warm_sigma if objective.evaluations > 1 else 1.0)
     stops = {}
     for restart in range(options.restarts + 1):
         start = z0 if restart == 0 else objective.best_z
         strategy = cma.CMAEvolutionStrategy(
             start,
-            options.sigma0,
+            sigma0,
             {
                 "bounds": [-1.0, 1.0],
                 "popsize": base * 2**restart,

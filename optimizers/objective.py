@@ -43,10 +43,10 @@ class Stop(Exception):
         self.reason = reason
 
 
-def safe_cost(problem: Problem, z: np.ndarray) -> tuple[float, dict]:
+def safe_cost(problem: Problem, z: np.ndarray, weights: dict | None = None) -> tuple[float, dict]:
     """Objective and cost-grid metrics of box point ``z``; infeasible on any failure."""
     try:
-        evaluation = problem.evaluate_normalized(z)
+        evaluation = problem.evaluate_normalized(z, weights=weights)
         value = float(evaluation.objective)
         if np.isfinite(value):
             return value, evaluation.metrics
@@ -67,6 +67,7 @@ class Objective:
         executor: Optional pool whose workers evaluate batches (see ``pool``).
         box_penalty: Score points outside the box as their clipped point plus a
             quadratic penalty, for methods that do not know bounds.
+        weights: Replace the problem's weights (a method's preparatory stage).
     """
 
     def __init__(
@@ -76,6 +77,7 @@ class Objective:
         callback: Callable[[Progress], bool | None] | None = None,
         executor: Executor | None = None,
         box_penalty: bool = False,
+        weights: dict | None = None,
     ) -> None:
         self.problem = problem
         self.budget = int(budget)
@@ -89,6 +91,7 @@ class Objective:
         self.best_metrics: dict = {}
         self.history: list[list[float]] = []
         self.failures = 0
+        self.weights = weights
         self.started = time.perf_counter()
 
     def _record(self, z: np.ndarray, value: float, metrics: dict) -> None:
@@ -117,11 +120,12 @@ class Objective:
         points = points[:remaining]
         inside = [self._outside(z) for z in points]
         if self.executor is None or len(points) == 1:
-            results = [safe_cost(self.problem, z) for z, _ in inside]
+            results = [safe_cost(self.problem, z, self.weights) for z, _ in inside]
         else:
             from optimizers.pool import evaluate_in_worker
 
-            results = list(self.executor.map(evaluate_in_worker, [z for z, _ in inside]))
+            clipped = [z for z, _ in inside]
+            results = list(self.executor.map(evaluate_in_worker, clipped, [self.weights] * len(clipped)))
         scores = []
         for z, (value, metrics), (_, extra) in zip(points, results, inside, strict=True):
             self._record(np.clip(z, -1, 1), value, metrics)
@@ -138,6 +142,21 @@ class Objective:
         progress = Progress(self.iterations, self.evaluations, self.best_objective, self.best_metrics)
         if self.callback(progress):
             raise Stop("cancelled")
+
+    def stage(self, budget: int, weights: dict) -> Objective:
+        """A sub-objective on modified weights whose evaluations count against this one.
+
+        Its iterations report this objective's progress (and can cancel it).
+        """
+        budget = min(budget, self.budget - self.evaluations)
+        return Objective(
+            self.problem, budget, lambda _: self.iteration_done(), self.executor, self.box_penalty, weights
+        )
+
+    def absorb(self, stage: Objective) -> None:
+        """Count a finished stage's evaluations as this objective's own."""
+        self.evaluations += stage.evaluations
+        self.failures += stage.failures
 
     @property
     def wall_time(self) -> float:

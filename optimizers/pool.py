@@ -20,10 +20,10 @@ def _install(problem: Problem) -> None:
     _WORKER_PROBLEM = problem  # unpickling rebuilt it, with a scene of its own
 
 
-def evaluate_in_worker(z: np.ndarray) -> tuple[float, dict]:
+def evaluate_in_worker(z: np.ndarray, weights: dict | None = None) -> tuple[float, dict]:
     """``safe_cost`` on the worker's problem."""
     assert _WORKER_PROBLEM is not None, "evaluate_in_worker runs only in a problem_pool worker"
-    return safe_cost(_WORKER_PROBLEM, z)
+    return safe_cost(_WORKER_PROBLEM, z, weights)
 
 
 def problem_pool(problem: Problem, workers: int) -> ProcessPoolExecutor:

@@ -28,12 +28,13 @@ class OptimizerSpec:
     options: type[BaseModel]
     run: Callable[[Objective, np.ndarray, BaseModel, int], str]
     box_penalty: bool
+    default_budget: int = DEFAULT_BUDGET
 
 
 _SPECS = (
     ("bfgs", "scipy BFGS quasi-Newton (the study's method)", M.BFGSOptions, M.run_bfgs, True),
     ("lbfgsb", "scipy L-BFGS-B with the box as bounds", M.LBFGSBOptions, M.run_lbfgsb, False),
-    ("cmaes", "pycma CMA-ES, IPOP restarts, worker processes", M.CMAESOptions, M.run_cmaes, False),
+    ("cmaes", "pycma CMA-ES, IPOP restarts, worker processes", M.CMAESOptions, M.run_cmaes, False, 6000),
     ("nelder-mead", "scipy Nelder-Mead simplex", M.NelderMeadOptions, M.run_nelder_mead, True),
     ("random", "uniform random search (baseline)", M.RandomSearchOptions, M.run_random_search, False),
 )
@@ -81,12 +82,31 @@ def validate_options(name: str, options: Mapping | None) -> BaseModel:
         raise ValueError(f"optimizer options: {name}.{where}: {first['msg']}") from None
 
 
+def _warm_start(spec: OptimizerSpec, objective: Objective, z0: np.ndarray, settings, seed: int) -> np.ndarray:
+    """Run the obstacle-free stage where the method asks for it; returns the next start."""
+    weights = objective.problem.weights
+    if not getattr(settings, "warm_start", False) or weights["obstacle"] == 0:
+        return z0
+    if not objective.problem.scenario.obstacles:
+        return z0
+    stage = objective.stage(int(settings.warm_share * objective.budget), {**weights, "obstacle": 0.0})
+    stage(z0)
+    try:
+        spec.run(stage, z0, settings, seed)
+    except Stop as stop:
+        if stop.reason != "budget":
+            raise
+    objective.absorb(stage)
+    objective(stage.best_z)
+    return stage.best_z
+
+
 def minimize(
     problem: Problem,
     name: str,
     *,
     x0: np.ndarray | None = None,
-    budget: int = DEFAULT_BUDGET,
+    budget: int | None = None,
     seed: int = 0,
     options: Mapping | None = None,
     callback: Callable[[Progress], bool | None] | None = None,
@@ -97,13 +117,14 @@ def minimize(
         problem: The problem.
         name: One of ``OPTIMIZERS``.
         x0: Start design (physical units); default the initial trajectory.
-        budget: Most objective evaluations.
+        budget: Most objective evaluations (default: the method's ``default_budget``).
         seed: Seed of every random choice the method makes.
         options: The method's options (see its options model).
         callback: Called with a ``Progress`` per iteration; return True to cancel.
     """
-    spec = OPTIMIZERS.get(name)
     settings = validate_options(name, options)
+    spec = OPTIMIZERS[name]
+    budget = spec.default_budget if budget is None else int(budget)
     if budget < 1:
         raise ValueError(f"budget: must be >= 1, got {budget}")
     if seed < 0:
@@ -115,6 +136,7 @@ def minimize(
         objective = Objective(problem, budget, callback, executor, spec.box_penalty)
         try:
             objective(z0)
+            z0 = _warm_start(spec, objective, z0, settings, seed)
             message, status = spec.run(objective, z0, settings, seed), "converged"
         except Stop as stop:
             message, status = stop.reason, stop.reason

@@ -3,8 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
 
 __all__ = ["UsageError", "main"]
 
@@ -40,9 +46,131 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_pairs(text: str | None, what: str) -> dict[str, Any]:
+    """``a=1,b=2`` into a dict; numbers become numbers, true/false booleans."""
+    out: dict[str, Any] = {}
+    for item in filter(None, (text or "").split(",")):
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise UsageError(f"{what}: expected name=value pairs separated by commas, got {item!r}")
+        out[key.strip()] = yaml.safe_load(value.strip())
+    return out
+
+
+class _ProgressLine:
+    """A one-line progress display on a terminal; silent otherwise."""
+
+    def __init__(self, budget: int | None, stream=sys.stderr) -> None:
+        self.budget, self.stream = budget, stream
+        self.enabled = stream.isatty()
+
+    def __call__(self, progress) -> None:
+        if self.enabled:
+            total = f"/{self.budget}" if self.budget else ""
+            self.stream.write(
+                f"\r  iteration {progress.iteration:5d}  evaluations {progress.evaluations:6d}{total}"
+                f"  best {progress.best_objective:.6g}   "
+            )
+            self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.stream.write("\n")
+
+
+def _summary(result: dict) -> str:
+    m, m0 = result["metrics"], result["initial_metrics"]
+
+    def change(key: str) -> str:
+        return f"{(m[key] / m0[key] - 1):+.1%}" if m0[key] else ""
+
+    clearance = "n/a" if m["clearance_m"] is None else f"{m['clearance_m']:.4f} m"
+    clearance0 = "n/a" if m0["clearance_m"] is None else f"{m0['clearance_m']:.4f} m"
+    rows = [
+        ("objective f", f"{m0['objective']:.6g}", f"{m['objective']:.6g}", ""),
+        ("duration", f"{m0['duration_s']:.3f} s", f"{m['duration_s']:.3f} s", change("duration_s")),
+        ("energy", f"{m0['energy_J']:.2f} J", f"{m['energy_J']:.2f} J", change("energy_J")),
+        ("mean power", f"{m0['mean_power_W']:.2f} W", f"{m['mean_power_W']:.2f} W", change("mean_power_W")),
+        ("f3 = ∫Σ(u·q̇)²", f"{m0['power_sq_integral']:.2f}", f"{m['power_sq_integral']:.2f}",
+         change("power_sq_integral")),
+        ("clearance", clearance0, clearance, ""),
+        ("end-effector error", f"{m0['ee_error_m']:.2e} m", f"{m['ee_error_m']:.2e} m", ""),
+    ]
+    head = (
+        f"{result['scenario']} {result['variant'] or ''} · {result['optimizer']['name']} · seed {result['seed']}"
+        f" · {result['evaluations']} evaluations in {result['wall_time_s']:.2f} s · {result['status']}"
+    )
+    lines = [head, f"  {'':20s} {'initial':>14s} {'optimised':>14s} {'change':>8s}"]
+    lines += [f"  {a:20s} {b:>14s} {c:>14s} {d:>8s}" for a, b, c, d in rows]
+    lines.append(f"  collision: {'YES' if m['collision'] else 'no'} (initial: {'yes' if m0['collision'] else 'no'})")
+    return "\n".join(lines)
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
+    from optimizers.solve import SolveRequest, solve
+
+    try:
+        request = SolveRequest(
+            scenario=args.scenario,
+            variant=args.variant,
+            weights=_parse_pairs(args.weights, "--weights") or None,
+            via_points=args.via_points,
+            samples=args.samples,
+            optimizer={"name": args.optimizer, "options": _parse_pairs(args.options, "--options")},
+            seed=args.seed,
+            budget=args.budget,
+        )
+    except ValidationError as error:
+        first = error.errors()[0]
+        flag = "--" + str(first["loc"][0]).replace("_", "-") if first["loc"] else "arguments"
+        raise UsageError(f"{flag}: {first['msg'].removeprefix('Value error, ')}") from None
+    problem = request.problem()
+    progress = _ProgressLine(request.budget)
+    try:
+        result = solve(request, callback=progress, problem=problem)
+    finally:
+        progress.close()
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(result, indent=1))
+    if args.plot:
+        from env.figures import save_figure, trajectory_figure
+
+        x = np.asarray(result["design_vector"])
+        save_figure(trajectory_figure(problem, x, f"{result['scenario']} {result['variant'] or ''}"), args.plot)
+    problem.close()
+    print(_summary(result))
+    for label, path in (("result", args.out), ("figure", args.plot)):
+        if path:
+            print(f"  {label}: {path}")
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and exit status 2."""
+
+    def error(self, message: str) -> None:
+        self.exit(2, f"{self.prog}: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="viapoint", description=__doc__)
-    commands = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="viapoint", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    solve = commands.add_parser("solve", help="optimise one trajectory")
+    solve.add_argument("--scenario", required=True, help="shipped scenario name or a scenario file")
+    solve.add_argument("--variant", help="a variant of the scenario (e.g. test2)")
+    solve.add_argument("--optimizer", default="bfgs", help="bfgs, lbfgsb, cmaes, nelder-mead, random")
+    solve.add_argument("--options", help="optimizer options, e.g. popsize=16,sigma0=0.3")
+    solve.add_argument("--via-points", type=int, help="number of via points (default: the variant's, or 1)")
+    solve.add_argument("--samples", type=int, help="samples N for the cost (default: the scenario's)")
+    solve.add_argument("--weights", help="e.g. obstacle=1,time=1,power=0,position=1")
+    solve.add_argument("--seed", type=int, default=0)
+    solve.add_argument("--budget", type=int, help="most evaluations (default per optimizer)")
+    solve.add_argument("--out", help="write the result JSON here")
+    solve.add_argument("--plot", help="write the trajectory figure (PNG) here")
+    solve.set_defaults(handler=_cmd_solve)
     scenarios = commands.add_parser("scenarios", help="list the shipped scenarios")
     scenarios.add_argument("--initial", action="store_true", help="also print initial-trajectory metrics")
     scenarios.set_defaults(handler=_cmd_scenarios)

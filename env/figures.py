@@ -1,0 +1,117 @@
+"""Headless figures of trajectories: workspace poses, obstacles, paths and joint plots.
+
+Uses matplotlib's object API with the Agg canvas (no pyplot state, no display).
+"""
+
+from __future__ import annotations
+
+from itertools import product
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Rectangle
+
+from env.problem import Problem
+from env.robots import DHRobot
+
+__all__ = ["draw_workspace", "is_planar", "save_figure", "trajectory_figure", "workspace_axes"]
+
+POSES = 7
+
+
+def is_planar(problem: Problem) -> bool:
+    """True for DH arms whose every axis is z (all alpha = d = 0): they move in x-y."""
+    robot = problem.robot
+    return isinstance(robot, DHRobot) and all(alpha == 0 and d == 0 for _, alpha, d in robot.dh)
+
+
+def save_figure(figure: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    FigureCanvasAgg(figure)
+    figure.savefig(path, dpi=110)
+    return path
+
+
+def workspace_axes(figure: Figure, problem: Problem, position: int | tuple = 111):
+    spec = position if isinstance(position, tuple) else (position,)
+    if is_planar(problem):
+        ax = figure.add_subplot(*spec)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        return ax
+    ax = figure.add_subplot(*spec, projection="3d")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    return ax
+
+
+def _draw_obstacles(ax, problem: Problem, planar: bool) -> None:
+    for obstacle in problem.scenario.obstacles:
+        c = np.asarray(obstacle.position)
+        if obstacle.type == "point":
+            coords = c[:2] if planar else c
+            ax.scatter(*coords, color="crimson", marker="X", s=70, zorder=5)
+        elif obstacle.type == "sphere":
+            if planar:
+                ax.add_patch(Circle(c[:2], obstacle.radius, color="crimson", alpha=0.35))
+            else:
+                u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 16), np.linspace(0, np.pi, 9))
+                r = obstacle.radius
+                ax.plot_wireframe(c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v),
+                                  c[2] + r * np.cos(v), color="crimson", linewidth=0.5)
+        else:
+            h = np.asarray(obstacle.half_extents)
+            if planar:
+                ax.add_patch(Rectangle(c[:2] - h[:2], 2 * h[0], 2 * h[1], color="crimson", alpha=0.35))
+            else:
+                corners = np.array(list(product(*[(-1, 1)] * 3))) * h + c
+                for a, b in product(range(8), range(8)):
+                    if a < b and np.sum(np.abs(corners[a] - corners[b]) > 1e-12) == 1:
+                        ax.plot(*zip(corners[a], corners[b], strict=True), color="crimson", linewidth=1)
+
+
+def draw_workspace(ax, problem: Problem, x: np.ndarray, colour: str, label: str, poses: int = POSES) -> None:
+    """Ghost poses at ``poses`` instants and the end-effector path of design ``x``."""
+    planar = is_planar(problem)
+    motion = problem.spline(x).sample_uniform(200)
+    chain = problem.scene.chain_points(motion.q)
+    dims = 2 if planar else 3
+    path = chain[:, -1, :dims]
+    ax.plot(*path.T, color=colour, linewidth=1.8, label=label)
+    for k, index in enumerate(np.linspace(0, len(chain) - 1, poses).astype(int)):
+        shade = 0.25 + 0.75 * k / max(poses - 1, 1)
+        ax.plot(*chain[index, :, :dims].T, color=colour, alpha=shade, linewidth=2.5, marker="o", markersize=3)
+
+
+def trajectory_figure(problem: Problem, x: np.ndarray, title: str = "", compare_initial: bool = True) -> Figure:
+    """Workspace poses, obstacles and path (left) and joint positions over time (right)."""
+    figure = Figure(figsize=(12, 5.2))
+    planar = is_planar(problem)
+    ax = workspace_axes(figure, problem, (1, 2, 1))
+    if compare_initial:
+        draw_workspace(ax, problem, problem.initial_x, "0.6", "initial", poses=3)
+    draw_workspace(ax, problem, x, "tab:blue", "optimised")
+    _draw_obstacles(ax, problem, planar)
+    ax.scatter(*problem.goal[: 2 if planar else 3], color="green", marker="*", s=140, label="goal", zorder=6)
+    ax.legend(loc="best", fontsize=8)
+    joints = figure.add_subplot(1, 2, 2)
+    for label, design, style in (("initial", problem.initial_x, "--"), ("optimised", x, "-")):
+        if label == "initial" and not compare_initial:
+            continue
+        spline = problem.spline(design)
+        motion = spline.sample_uniform(300)
+        for j in range(problem.dof):
+            joints.plot(motion.t, motion.q[:, j], style, color=f"C{j}", label=f"q{j + 1} {label}")
+        joints.plot(spline.knot_times, spline.knot_positions, "o", color="k", markersize=3)
+    joints.set_xlabel("t (s)")
+    joints.set_ylabel("joint position (rad)")
+    joints.legend(fontsize=7, ncol=2)
+    joints.grid(alpha=0.3)
+    figure.suptitle(title or problem.scenario.name)
+    figure.tight_layout()
+    return figure

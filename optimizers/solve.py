@@ -1,0 +1,185 @@
+"""One optimisation job, from request to the result JSON of DESIGN §4.
+
+The CLI, the sweep runner and the job service all run jobs through ``solve``.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from collections.abc import Callable
+from importlib.metadata import PackageNotFoundError, version
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from env import CRITERIA, Evaluation, Problem, Scenario, load_scenario, parse_scenario
+from optimizers.objective import Progress
+from optimizers.registry import OPTIMIZERS, minimize, validate_options
+
+__all__ = ["OptimizerChoice", "SolveRequest", "result_document", "software_versions", "solve"]
+
+
+class OptimizerChoice(BaseModel):
+    """An optimiser by name with its options."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str = "bfgs"
+    options: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("name")
+    @classmethod
+    def _known(cls, value: str) -> str:
+        if value not in OPTIMIZERS:
+            raise ValueError(f"unknown optimizer {value!r}; choose from {sorted(OPTIMIZERS)}")
+        return value
+
+    def model_post_init(self, _context: Any) -> None:
+        validate_options(self.name, self.options)
+
+
+class SolveRequest(BaseModel):
+    """Everything that defines one job; equal requests give equal results."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    scenario: str | dict[str, Any] = Field(description="a shipped scenario's name or an inline definition")
+    variant: str | None = None
+    weights: dict[str, Annotated[float, Field(ge=0, allow_inf_nan=False)]] | None = None
+    via_points: int | None = Field(None, ge=0, le=20)
+    samples: int | None = Field(None, ge=3, le=2000)
+    optimizer: OptimizerChoice = Field(default_factory=OptimizerChoice)
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+    budget: int | None = Field(None, ge=1, le=1_000_000, description="evaluations; default per optimizer")
+
+    @field_validator("weights")
+    @classmethod
+    def _known_criteria(cls, value: dict[str, float] | None) -> dict[str, float] | None:
+        if value is not None:
+            unknown = sorted(set(value) - set(CRITERIA))
+            if unknown:
+                raise ValueError(f"unknown criterion {unknown[0]!r}; choose from {list(CRITERIA)}")
+        return value
+
+    def load_scenario(self) -> Scenario:
+        if isinstance(self.scenario, str):
+            return load_scenario(self.scenario)
+        return parse_scenario(self.scenario, "scenario")
+
+    def problem(self) -> Problem:
+        return Problem(
+            self.load_scenario(),
+            variant=self.variant,
+            weights=self.weights,
+            via_points=self.via_points,
+            samples=self.samples,
+        )
+
+
+def software_versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for name in ("viapoint", "pybullet", "numpy", "scipy", "cma", "gymnasium"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "unknown"
+    return out
+
+
+def _metrics_document(evaluation: Evaluation) -> dict:
+    return {k: v for k, v in evaluation.metrics.items() if k not in ("criteria", "scaled")} | {
+        "criteria": evaluation.criteria,
+        "scaled": evaluation.scaled,
+    }
+
+
+def result_document(
+    request: SolveRequest,
+    problem: Problem,
+    x: np.ndarray,
+    *,
+    evaluations: int,
+    wall_time_s: float,
+    history: list[list[float]],
+    status: str = "succeeded",
+    message: str = "",
+) -> dict:
+    """The result JSON (DESIGN §4) of design ``x``; metrics on the dense grid."""
+    final = problem.report(x)
+    initial = problem.report(problem.initial_x)
+    knot_times, knot_positions = problem.layout.knots(x, problem.start)
+    cost_grid = problem.evaluate(x)
+    motion = cost_grid.motion
+    return {
+        "scenario": problem.scenario.name,
+        "variant": request.variant,
+        "optimizer": {"name": request.optimizer.name, "options": dict(request.optimizer.options)},
+        "seed": request.seed,
+        "status": status,
+        "message": message,
+        "objective": final.objective,
+        "criteria": final.criteria,
+        "scaled": final.scaled,
+        "weights": problem.weights,
+        "via_points": problem.layout.via_points,
+        "metrics": _metrics_document(final),
+        "initial_metrics": _metrics_document(initial),
+        "trajectory": {
+            "knot_times": knot_times.tolist(),
+            "knot_positions": knot_positions.tolist(),
+            "boundary": "clamped",
+        },
+        "design_vector": np.asarray(x).tolist(),
+        "samples": {
+            "t": motion.t.tolist(),
+            "q": motion.q.tolist(),
+            "qd": motion.qd.tolist(),
+            "qdd": motion.qdd.tolist(),
+            "torque": cost_grid.torque.tolist(),
+        },
+        "evaluations": evaluations,
+        "wall_time_s": wall_time_s,
+        "history": history,
+        "versions": software_versions(),
+    }
+
+
+def solve(
+    request: SolveRequest,
+    callback: Callable[[Progress], bool | None] | None = None,
+    problem: Problem | None = None,
+) -> dict:
+    """Run one job and return its result JSON.
+
+    Args:
+        request: The job.
+        callback: Progress callback (return True to cancel).
+        problem: A problem already built for this request (saves the set-up).
+    """
+    started = time.perf_counter()
+    own = problem is None
+    problem = problem or request.problem()
+    try:
+        spec = OPTIMIZERS[request.optimizer.name]
+        outcome = minimize(
+            problem,
+            request.optimizer.name,
+            budget=request.budget or spec.default_budget,
+            seed=request.seed,
+            options=request.optimizer.options,
+            callback=callback,
+        )
+        status = "cancelled" if outcome.status == "cancelled" else "succeeded"
+        return result_document(
+            request,
+            problem,
+            outcome.x,
+            evaluations=outcome.evaluations,
+            wall_time_s=time.perf_counter() - started,
+            history=outcome.history,
+            status=status,
+            message=outcome.message,
+        )
+    finally:
+        if own:
+            problem.close()

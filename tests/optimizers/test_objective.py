@@ -1,0 +1,92 @@
+"""The objective every optimiser sees: failures are scored, never raised; budgets hold."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from env import INFEASIBLE_COST, Problem
+from optimizers import Objective, Stop, minimize, validate_options
+
+
+class FlakyProblem(Problem):
+    """A real problem with injected faults: every third evaluation raises or gives NaN."""
+
+    calls = 0
+
+    def evaluate_normalized(self, z, **kwargs):
+        type(self).calls += 1
+        if self.calls % 3 == 1:
+            raise RuntimeError("injected fault")
+        evaluation = super().evaluate_normalized(z, **kwargs)
+        if self.calls % 3 == 2:
+            return type(evaluation)(float("nan"), *[getattr(evaluation, f) for f in
+                                                    ("criteria", "scaled", "penalty", "metrics", "motion",
+                                                     "torque", "distances")])
+        return evaluation
+
+
+@pytest.fixture(scope="module")
+def flaky():
+    with FlakyProblem("paper-two-link", variant="test2") as problem:
+        yield problem
+
+
+def test_nan_candidates_are_infeasible_and_logged(two_link, caplog):
+    objective = Objective(two_link, budget=10)
+    z = np.zeros(two_link.layout.size)
+    z[0] = np.nan
+    with caplog.at_level(logging.WARNING, logger="viapoint.optimizers"):
+        assert objective(z) == INFEASIBLE_COST
+    assert objective.failures == 1
+    assert "scored infeasible" in caplog.text
+
+
+@pytest.mark.parametrize("name", ["bfgs", "cmaes", "nelder-mead", "random", "lbfgsb"])
+def test_faulty_evaluations_never_end_a_run(flaky, name):
+    result = minimize(flaky, name, budget=150, seed=1)
+    assert result.evaluations == 150
+    assert result.failures > 0
+    assert np.isfinite(result.objective) and result.objective < INFEASIBLE_COST
+
+
+def test_budget_is_a_hard_limit(two_link):
+    objective = Objective(two_link, budget=5)
+    with pytest.raises(Stop, match="budget"):
+        objective.batch(np.zeros((8, two_link.layout.size)))
+    assert objective.evaluations == 5
+
+
+def test_callback_can_cancel(two_link):
+    seen = []
+
+    def callback(progress):
+        seen.append(progress)
+        return progress.iteration >= 3
+
+    result = minimize(two_link, "cmaes", budget=5000, seed=0, callback=callback)
+    assert result.status == "cancelled"
+    assert [p.iteration for p in seen] == [1, 2, 3]
+    assert seen[-1].evaluations == result.evaluations
+    assert seen[-1].best_objective == pytest.approx(result.objective)
+    assert "duration_s" in seen[-1].best_metrics
+
+
+def test_history_is_monotone_and_ends_at_the_result(two_link):
+    result = minimize(two_link, "random", budget=200, seed=3)
+    costs = [c for _, c in result.history]
+    assert costs == sorted(costs, reverse=True)
+    assert costs[-1] == result.objective
+    assert result.history[0][0] == 1  # the initial trajectory is evaluated first
+
+
+@pytest.mark.parametrize(
+    ("name", "options", "message"),
+    [("cmaes", {"popsize": 1}, "cmaes.popsize"), ("bfgs", {"eps": -1}, "bfgs.eps"),
+     ("cmaes", {"colour": 1}, "cmaes.colour"), ("simulated-annealing", {}, "unknown")],
+)
+def test_bad_options_name_the_option(name, options, message):
+    with pytest.raises(ValueError, match=message):
+        validate_options(name, options)

@@ -14,17 +14,10 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
 from env.problem import Problem
-from env.robots import DHRobot
 
-__all__ = ["draw_workspace", "is_planar", "save_figure", "trajectory_figure", "workspace_axes"]
+__all__ = ["draw_workspace", "save_figure", "trajectory_figure", "workspace_axes"]
 
 POSES = 7
-
-
-def is_planar(problem: Problem) -> bool:
-    """True for DH arms whose every axis is z (all alpha = d = 0): they move in x-y."""
-    robot = problem.robot
-    return isinstance(robot, DHRobot) and all(alpha == 0 and d == 0 for _, alpha, d in robot.dh)
 
 
 def save_figure(figure: Figure, path: str | Path) -> Path:
@@ -37,7 +30,7 @@ def save_figure(figure: Figure, path: str | Path) -> Path:
 
 def workspace_axes(figure: Figure, problem: Problem, position: int | tuple = 111):
     spec = position if isinstance(position, tuple) else (position,)
-    if is_planar(problem):
+    if problem.planar:
         ax = figure.add_subplot(*spec)
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
@@ -51,12 +44,12 @@ def workspace_axes(figure: Figure, problem: Problem, position: int | tuple = 111
 
 
 def _draw_obstacles(ax, problem: Problem, planar: bool) -> None:
-    for obstacle in problem.scenario.obstacles:
+    for obstacle in problem.scene.obstacles:
         c = np.asarray(obstacle.position)
-        if obstacle.type == "point":
+        if obstacle.kind == "point":
             coords = c[:2] if planar else c
             ax.scatter(*coords, color="crimson", marker="X", s=70, zorder=5)
-        elif obstacle.type == "sphere":
+        elif obstacle.kind == "sphere":
             if planar:
                 ax.add_patch(Circle(c[:2], obstacle.radius, color="crimson", alpha=0.35))
             else:
@@ -77,7 +70,7 @@ def _draw_obstacles(ax, problem: Problem, planar: bool) -> None:
 
 def draw_workspace(ax, problem: Problem, x: np.ndarray, colour: str, label: str, poses: int = POSES) -> None:
     """Ghost poses at ``poses`` instants and the end-effector path of design ``x``."""
-    planar = is_planar(problem)
+    planar = problem.planar
     motion = problem.spline(x).sample_uniform(200)
     chain = problem.scene.chain_points(motion.q)
     dims = 2 if planar else 3
@@ -91,7 +84,7 @@ def draw_workspace(ax, problem: Problem, x: np.ndarray, colour: str, label: str,
 def trajectory_figure(problem: Problem, x: np.ndarray, title: str = "", compare_initial: bool = True) -> Figure:
     """Workspace poses, obstacles and path (left) and joint positions over time (right)."""
     figure = Figure(figsize=(12, 5.2))
-    planar = is_planar(problem)
+    planar = problem.planar
     ax = workspace_axes(figure, problem, (1, 2, 1))
     if compare_initial:
         draw_workspace(ax, problem, problem.initial_x, "0.6", "initial", poses=3)

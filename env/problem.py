@@ -113,6 +113,26 @@ class Problem:
         return self.scene.dof
 
     @property
+    def planar(self) -> bool:
+        """True for DH arms whose axes are all z (alpha = d = 0): they move in the x-y plane."""
+        return isinstance(self.robot, DHRobot) and all(alpha == 0 and d == 0 for _, alpha, d in self.robot.dh)
+
+    def retarget(self, goal: np.ndarray) -> None:
+        """Move the goal and plan the initial trajectory and scale references anew.
+
+        Raises:
+            ScenarioError: If the new goal has no IK solution inside the limits
+                (the problem is left unchanged).
+        """
+        previous = self.goal
+        self.goal = np.asarray(goal, dtype=float)
+        try:
+            self.scaling, self.initial_x = self._initial_trajectory()
+        except ScenarioError:
+            self.goal = previous
+            raise
+
+    @property
     def limits(self) -> np.ndarray:
         return self.scene.joint_limits
 

@@ -131,23 +131,19 @@ def dh_to_urdf(robot: DHRobot) -> str:
         axial, transverse = cylinder_inertia(mass, robot.inertia_radius, length)
         rpy = _axis_rpy(segment) if length > 0 else (0.0, 0.0, 0.0)
         centre = segment / 2.0
-        # Collision: a capsule along the segment (URDF capsules run along local z).
+        # Collision and visual: a capsule along the segment (URDF capsules run along local z).
         if length > 0:
             cap_rpy = (0.0, math.atan2(a, d), 0.0)
-            collision = (
-                f'<collision><origin xyz="{_fmt(centre)}" rpy="{_fmt(cap_rpy)}"/>'
-                f'<geometry><capsule radius="{robot.collision_radius!r}" length="{length!r}"/>'
-                "</geometry></collision>"
-            )
+            origin = f'<origin xyz="{_fmt(centre)}" rpy="{_fmt(cap_rpy)}"/>'
+            geometry = f'<geometry><capsule radius="{robot.collision_radius!r}" length="{length!r}"/></geometry>'
         else:
-            collision = (
-                f'<collision><geometry><sphere radius="{robot.collision_radius!r}"/>'
-                "</geometry></collision>"
-            )
+            origin, geometry = "", f'<geometry><sphere radius="{robot.collision_radius!r}"/></geometry>'
+        colour = '<material name="link"><color rgba="0.2 0.4 0.8 1"/></material>'
+        shapes = f"<collision>{origin}{geometry}</collision><visual>{origin}{geometry}{colour}</visual>"
         parts.append(
             f'  <link name="link{i}"><inertial><origin xyz="{_fmt(centre)}" rpy="{_fmt(rpy)}"/>'
             f'<mass value="{mass!r}"/><inertia ixx="{axial!r}" ixy="0" ixz="0" '
-            f'iyy="{transverse!r}" iyz="0" izz="{transverse!r}"/></inertial>{collision}</link>'
+            f'iyy="{transverse!r}" iyz="0" izz="{transverse!r}"/></inertial>{shapes}</link>'
         )
         parts.append(
             f'  <joint name="joint{i}" type="revolute"><parent link="{parent}"/>'

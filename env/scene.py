@@ -10,7 +10,7 @@ import contextlib
 import os
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -131,16 +131,31 @@ class Scene:
         return chain[::-1]
 
     def _add_obstacle(self, obstacle: Obstacle) -> int:
+        colour = [0.85, 0.1, 0.15, 1.0]
         if obstacle.kind == "box":
-            shape = self.client.createCollisionShape(
-                pybullet.GEOM_BOX, halfExtents=list(obstacle.half_extents)
-            )
+            extents = list(obstacle.half_extents)
+            shape = self.client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=extents)
+            visual = self.client.createVisualShape(pybullet.GEOM_BOX, halfExtents=extents, rgbaColor=colour)
         else:
             radius = obstacle.radius if obstacle.kind == "sphere" else _POINT_RADIUS
             shape = self.client.createCollisionShape(pybullet.GEOM_SPHERE, radius=radius)
+            # a point is drawn as a small ball so that it shows in a render
+            shown = max(radius, 0.03)
+            visual = self.client.createVisualShape(pybullet.GEOM_SPHERE, radius=shown, rgbaColor=colour)
         return self.client.createMultiBody(
-            baseMass=0.0, baseCollisionShapeIndex=shape, basePosition=list(obstacle.position)
+            baseMass=0.0,
+            baseCollisionShapeIndex=shape,
+            baseVisualShapeIndex=visual,
+            basePosition=list(obstacle.position),
         )
+
+    def move_obstacle(self, index: int, position: Sequence[float]) -> None:
+        """Put obstacle ``index`` at ``position`` (shape unchanged): no rebuild needed."""
+        position = tuple(float(v) for v in position)
+        self.obstacles = tuple(
+            replace(o, position=position) if k == index else o for k, o in enumerate(self.obstacles)
+        )
+        self.client.resetBasePositionAndOrientation(self._obstacle_bodies[index], position, (0, 0, 0, 1))
 
     # -- queries ----------------------------------------------------------------------
     @property

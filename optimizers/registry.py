@@ -87,7 +87,7 @@ def _warm_start(spec: OptimizerSpec, objective: Objective, z0: np.ndarray, setti
     weights = objective.problem.weights
     if not getattr(settings, "warm_start", False) or weights["obstacle"] == 0:
         return z0
-    if not objective.problem.scenario.obstacles:
+    if not objective.problem.scene.obstacles:
         return z0
     stage = objective.stage(int(settings.warm_share * objective.budget), {**weights, "obstacle": 0.0})
     stage(z0)

@@ -80,3 +80,11 @@ def test_solve_bad_arguments_exit_2_with_one_line(args, flag):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
     assert flag in lines[0]
+
+
+def test_optimizers_lists_every_method_with_its_options():
+    result = run_cli("optimizers")
+    assert result.returncode == 0
+    for name in ("bfgs", "lbfgsb", "cmaes", "nelder-mead", "random"):
+        assert name in result.stdout
+    assert "popsize=None" in result.stdout and "warm_start=True" in result.stdout

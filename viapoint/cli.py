@@ -155,6 +155,15 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message}\n")
 
 
+def _cmd_optimizers(args: argparse.Namespace) -> int:
+    from optimizers import OPTIMIZERS
+
+    for name, spec in OPTIMIZERS.items():
+        options = ", ".join(f"{k}={v.default}" for k, v in spec.options.model_fields.items())
+        print(f"{name:12s} {spec.description} (budget {spec.default_budget})\n  options: {options}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="viapoint", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -175,6 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
     scenarios.add_argument("--initial", action="store_true", help="also print initial-trajectory metrics")
     scenarios.set_defaults(handler=_cmd_scenarios)
     commands.add_parser("robots", help="list the robot catalogue").set_defaults(handler=_cmd_robots)
+    commands.add_parser("optimizers", help="list the optimisers").set_defaults(handler=_cmd_optimizers)
     return parser
 
 

@@ -1,0 +1,36 @@
+"""Gymnasium ids of the viapoint environments, registered on ``import env``."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+from gymnasium.vector import AutoresetMode
+
+__all__ = ["ENV_IDS", "make_vec", "register_envs"]
+
+ENTRY_POINT = "env.path_env:PathPlanningEnv"
+
+#: id -> default keyword arguments (any of them can be overridden in ``gym.make``).
+ENV_IDS: dict[str, dict] = {
+    "viapoint/PathPlanning-v0": {},
+    "viapoint/TwoLinkPlanar-v0": {"scenario": "paper-two-link", "variant": "test2"},
+    "viapoint/Elbow3R-v0": {"scenario": "paper-elbow", "variant": "test2"},
+    "viapoint/IiwaReach-v0": {"scenario": "iiwa-reach", "variant": "balanced"},
+}
+
+
+def register_envs() -> None:
+    """Register every id once (importing twice does not warn)."""
+    for env_id, kwargs in ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=ENTRY_POINT, kwargs=kwargs, disable_env_checker=False)
+
+
+def make_vec(env_id: str, num_envs: int, vectorization_mode: str = "sync", **kwargs) -> gym.vector.VectorEnv:
+    """``gym.make_vec`` with same-step autoreset: a one-step env wastes no steps on resets."""
+    return gym.make_vec(
+        env_id,
+        num_envs=num_envs,
+        vectorization_mode=vectorization_mode,
+        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP},
+        **kwargs,
+    )

@@ -1,0 +1,182 @@
+"""The gymnasium environment, by gymnasium's own checker and by its contract."""
+
+from __future__ import annotations
+
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import env
+from env import ENV_IDS, Problem, make_vec
+
+
+@pytest.fixture(scope="module")
+def two_link_env():
+    environment = gym.make("viapoint/TwoLinkPlanar-v0", render_mode="rgb_array")
+    yield environment
+    environment.close()
+
+
+@pytest.mark.parametrize("env_id", sorted(ENV_IDS))
+def test_gymnasium_env_checker_passes(env_id):
+    environment = gym.make(env_id, render_mode="rgb_array")
+    try:
+        check_env(environment.unwrapped, skip_render_check=False)
+    finally:
+        environment.close()
+
+
+def test_one_step_episode_and_types(two_link_env):
+    observation, info = two_link_env.reset(seed=0)
+    assert observation.dtype == np.float32 and observation in two_link_env.observation_space
+    assert info["initial_action"] in two_link_env.action_space
+    observation, reward, terminated, truncated, info = two_link_env.step(two_link_env.action_space.sample())
+    assert terminated is True and truncated is False
+    assert isinstance(reward, float)
+    assert set(info["criteria"]) == {"obstacle", "time", "power", "position"}
+    assert reward == pytest.approx(-info["metrics"]["objective"])
+
+
+def test_same_seed_and_action_give_identical_results(two_link_env):
+    action = np.linspace(-0.5, 0.5, two_link_env.action_space.shape[0]).astype(np.float32)
+    outcomes = []
+    for _ in range(2):
+        two_link_env.reset(seed=11)
+        outcomes.append(two_link_env.step(action))
+    assert outcomes[0][1] == outcomes[1][1]
+    assert outcomes[0][4] == outcomes[1][4]
+
+
+def test_initial_action_reproduces_the_problem_core():
+    environment = gym.make("viapoint/Elbow3R-v0")
+    try:
+        _, info = environment.reset(seed=0)
+        _, reward, *_, step_info = environment.step(info["initial_action"])
+        with Problem("paper-elbow", variant="test2") as problem:
+            direct = problem.evaluate(problem.initial_x)
+        assert reward == pytest.approx(-direct.objective, rel=1e-6)
+        assert step_info["metrics"]["energy_J"] == pytest.approx(direct.metrics["energy_J"], rel=1e-6)
+        assert step_info["metrics"]["clearance_m"] == pytest.approx(direct.metrics["clearance_m"], abs=1e-7)
+    finally:
+        environment.close()
+
+
+def test_randomised_obstacles_are_reproducible_by_seed():
+    environment = gym.make("viapoint/PathPlanning-v0", scenario="paper-elbow", obstacle_spread=0.2)
+    try:
+        first = environment.reset(seed=3)[0]
+        again = environment.reset(seed=3)[0]
+        other = environment.reset(seed=4)[0]
+        np.testing.assert_array_equal(first, again)
+        assert not np.array_equal(first, other)
+        nominal = np.array([1.65, 0.0, 1.5])
+        moved = first[3 + 3 + 1 : 3 + 3 + 4]  # first obstacle's centre
+        assert np.all(np.abs(moved - nominal) <= 0.2) and np.any(moved != nominal)
+    finally:
+        environment.close()
+
+
+def test_randomised_goal_replans_the_initial_trajectory():
+    environment = gym.make("viapoint/PathPlanning-v0", scenario="paper-two-link", goal_spread=0.3)
+    try:
+        observation, info = environment.reset(seed=5)
+        goal = observation[2:5]
+        assert abs(goal[2]) == 0.0  # a planar arm keeps its goal in the plane
+        problem = environment.unwrapped.problem
+        end = problem.end_effector(problem.layout.split(problem.layout.decode(info["initial_action"]))[3])
+        np.testing.assert_allclose(end, goal, atol=1e-5)
+    finally:
+        environment.close()
+
+
+def test_random_actions_never_give_non_finite_rewards(two_link_env):
+    two_link_env.reset(seed=0)
+    two_link_env.action_space.seed(0)
+    rewards = [two_link_env.step(two_link_env.action_space.sample())[1] for _ in range(1500)]
+    assert np.all(np.isfinite(rewards))
+
+
+def test_non_finite_action_scores_infeasible(two_link_env):
+    two_link_env.reset(seed=0)
+    action = np.full(two_link_env.action_space.shape, np.nan, dtype=np.float32)
+    _, reward, terminated, _, info = two_link_env.step(action)
+    assert reward == -env.INFEASIBLE_COST and terminated and "infeasible" in info
+
+
+def test_render_is_not_blank(two_link_env):
+    two_link_env.reset(seed=0)
+    two_link_env.step(two_link_env.unwrapped.initial_action())
+    frame = two_link_env.render()
+    assert frame.shape == (360, 480, 3) and frame.dtype == np.uint8
+    background = np.median(frame.reshape(-1, 3), axis=0)
+    differs = np.any(np.abs(frame.astype(int) - background) > 40, axis=2)
+    assert 0.01 < differs.mean() < 0.9  # robot pixels stand out from the background
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_vector_env_batch_equals_one_by_one(two_link_env, mode):
+    vector = make_vec("viapoint/TwoLinkPlanar-v0", 2, vectorization_mode=mode)
+    try:
+        vector.reset(seed=1)
+        rng = np.random.default_rng(0)
+        actions = rng.uniform(-1, 1, size=(2, two_link_env.action_space.shape[0])).astype(np.float32)
+        _, rewards, terminated, truncated, _ = vector.step(actions)
+        _, rewards_again, *_ = vector.step(actions)  # same-step autoreset: no wasted step
+    finally:
+        vector.close()
+    single = []
+    for action in actions:
+        two_link_env.reset(seed=1)
+        single.append(two_link_env.step(action)[1])
+    np.testing.assert_allclose(rewards, single, rtol=1e-12)
+    np.testing.assert_allclose(rewards_again, single, rtol=1e-12)
+    assert terminated.all() and not truncated.any()
+
+
+def test_env_pickles_and_closes_twice(two_link_env):
+    clone = pickle.loads(pickle.dumps(two_link_env.unwrapped))
+    action = two_link_env.unwrapped.initial_action()
+    two_link_env.reset(seed=0)
+    clone.reset(seed=0)
+    assert clone.step(action)[1] == two_link_env.step(action)[1]
+    clone.close()
+    clone.close()
+
+
+def test_metadata_is_shared_not_mutated():
+    a, b = gym.make("viapoint/TwoLinkPlanar-v0"), gym.make("viapoint/Elbow3R-v0")
+    try:
+        assert a.unwrapped.metadata is b.unwrapped.metadata
+        assert a.unwrapped.metadata["render_modes"] == ["rgb_array"]
+    finally:
+        a.close()
+        b.close()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "argument"),
+    [
+        ({"scenario": "nowhere"}, "scenario"),
+        ({"via_points": -1}, "via_points"),
+        ({"weights": {"comfort": 1.0}}, "weights"),
+        ({"weights": {"time": -1.0}}, "weights.time"),
+        ({"render_mode": "ansi"}, "render_mode"),
+        ({"obstacle_spread": -0.1}, "obstacle_spread"),
+    ],
+)
+def test_bad_kwargs_name_the_argument(kwargs, argument):
+    with pytest.raises(ValueError, match=argument):
+        gym.make("viapoint/PathPlanning-v0", **kwargs)
+
+
+def test_readme_example_runs():
+    import runpy
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[2] / "examples" / "env_cmaes.py"
+    namespace = runpy.run_path(str(example))
+    assert namespace["reward"] > -10.0  # from an initial cost of ~790: collision-free and on target
+    assert namespace["info"]["metrics"]["clearance_m"] > 0

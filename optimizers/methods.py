@@ -45,8 +45,8 @@ class _WarmStart(_Options):
     warm_share: float = Field(0.4, gt=0, lt=1, description="budget share of the warm start")
 
 
-class BFGSOptions(_WarmStart):
-    """scipy BFGS on the normalised variables, forward-difference gradient.
+class LBFGSBOptions(_WarmStart):
+    """Quasi-Newton options, forward-difference gradient on the normalised variables.
 
     The default step 1e-6 (in box units, 5e-7 of each variable's range) suits this
     cost: distances and dynamics are exact double-precision values with no contact
@@ -57,11 +57,12 @@ class BFGSOptions(_WarmStart):
     eps: float = Field(1e-6, gt=0, le=0.1, description="finite-difference step in box units")
     gtol: float = Field(1e-5, gt=0, description="gradient-norm stopping tolerance")
     restarts: int = Field(20, ge=0, le=1000, description="fresh starts from the best point while it improves")
+
+
+class BFGSOptions(LBFGSBOptions):
+    """BFGS adds the length of its first step (L-BFGS-B's line search sets its own)."""
+
     initial_step: float = Field(0.05, gt=0, le=2, description="length of the first step in box units")
-
-
-class LBFGSBOptions(BFGSOptions):
-    """scipy L-BFGS-B with the box as bounds."""
 
 
 class NelderMeadOptions(_WarmStart):
@@ -91,7 +92,7 @@ def _scipy_callback(objective: Objective):
     return callback
 
 
-def _quasi_newton(objective: Objective, z0: np.ndarray, options: BFGSOptions, bounded: bool) -> str:
+def _quasi_newton(objective: Objective, z0: np.ndarray, options: LBFGSBOptions, bounded: bool) -> str:
     """BFGS or L-BFGS-B, restarted from the best point while it improves.
 
     The cost is only piecewise smooth (the sample and link closest to an obstacle
@@ -104,13 +105,13 @@ def _quasi_newton(objective: Objective, z0: np.ndarray, options: BFGSOptions, bo
     message, start = "", z0
     for _ in range(options.restarts + 1):
         before = objective.best_objective
-        gradient = approx_fprime(start, objective, options.eps)
-        scale = options.initial_step / max(float(np.linalg.norm(gradient)), 1e-12)
         settings = {"eps": options.eps, "gtol": options.gtol, "maxiter": 10**6}
         if bounded:
             result = minimize(objective, start, method="L-BFGS-B", bounds=[(-1.0, 1.0)] * len(start),
                               options={**settings, "maxfun": 10**9}, callback=_scipy_callback(objective))
         else:
+            gradient = approx_fprime(start, objective, options.eps)
+            scale = options.initial_step / max(float(np.linalg.norm(gradient)), 1e-12)
             result = minimize(objective, start, method="BFGS", callback=_scipy_callback(objective),
                               options={**settings, "hess_inv0": scale * np.eye(len(start))})
         message, start = str(result.message), objective.best_z

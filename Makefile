@@ -14,7 +14,9 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 run: venv
-	$(BIN)/viapoint scenarios
+	MPLBACKEND=Agg $(BIN)/viapoint sweep experiments/paper.yaml --out results/paper
+	MPLBACKEND=Agg $(BIN)/viapoint sweep experiments/pareto.yaml --out results/pareto
+	@echo "reports: results/paper/report.md and results/pareto/report.md"
 
 test: venv lint
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q

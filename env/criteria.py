@@ -15,7 +15,6 @@ __all__ = [
     "CRITERIA",
     "INFEASIBLE_COST",
     "LIMIT_PENALTY",
-    "LIMIT_PENALTY_LINEAR",
     "Scaling",
     "energy",
     "limit_excess",
@@ -32,9 +31,6 @@ INFEASIBLE_COST = 1e15
 #: Penalty per squared unit of limit excess: rad^2 for joint limits, and squared
 #: relative excess (excess / limit) for velocity and torque limits.
 LIMIT_PENALTY = 1e6
-#: Penalty per unit of limit excess: the linear part makes the penalty exact (an
-#: optimum sits on the limit, not a hair beyond it as with a quadratic alone).
-LIMIT_PENALTY_LINEAR = 1e3
 
 
 def obstacle_criterion(clearances: np.ndarray, safety_distance: float) -> float:
@@ -99,10 +95,13 @@ def limit_excess(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np
 
 
 def limit_penalty(excesses) -> float:
-    """Penalty of limit excesses (each an array, >= 0): exact linear plus quadratic part."""
-    return float(
-        sum(LIMIT_PENALTY_LINEAR * np.sum(e) + LIMIT_PENALTY * np.sum(e**2) for e in excesses)
-    )
+    """Penalty of limit excesses (each an array, >= 0), quadratic so the cost stays smooth.
+
+    An exact (linear) term would pin optima on the limits but puts a kink there
+    that stalls BFGS; with 1e6 per rad^2 an optimum pressed against a limit
+    overshoots it by about 1e-6 rad (gradient / 2e6), far below encoder resolution.
+    """
+    return float(sum(LIMIT_PENALTY * np.sum(e**2) for e in excesses))
 
 
 def validate_weights(weights: Mapping[str, float]) -> dict[str, float]:

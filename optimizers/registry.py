@@ -21,7 +21,8 @@ DEFAULT_BUDGET = 3000
 
 @dataclass(frozen=True)
 class OptimizerSpec:
-    """A named method, its option schema and whether it honours bounds itself."""
+    """A named method, its option schema, whether it needs the box penalty (it does not
+    honour bounds itself), its default budget and whether its result depends on the seed."""
 
     name: str
     description: str
@@ -29,14 +30,15 @@ class OptimizerSpec:
     run: Callable[[Objective, np.ndarray, BaseModel, int], str]
     box_penalty: bool
     default_budget: int = DEFAULT_BUDGET
+    stochastic: bool = False
 
 
 _SPECS = (
     ("bfgs", "scipy BFGS quasi-Newton (the study's method)", M.BFGSOptions, M.run_bfgs, True),
     ("lbfgsb", "scipy L-BFGS-B with the box as bounds", M.LBFGSBOptions, M.run_lbfgsb, False),
-    ("cmaes", "pycma CMA-ES, IPOP restarts, worker processes", M.CMAESOptions, M.run_cmaes, False, 6000),
+    ("cmaes", "pycma CMA-ES, IPOP restarts, worker processes", M.CMAESOptions, M.run_cmaes, False, 6000, True),
     ("nelder-mead", "scipy Nelder-Mead simplex", M.NelderMeadOptions, M.run_nelder_mead, True),
-    ("random", "uniform random search (baseline)", M.RandomSearchOptions, M.run_random_search, False),
+    ("random", "uniform random search (baseline)", M.RandomSearchOptions, M.run_random_search, False, 3000, True),
 )
 OPTIMIZERS: dict[str, OptimizerSpec] = {s[0]: OptimizerSpec(*s) for s in _SPECS}
 

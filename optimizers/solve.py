@@ -45,6 +45,7 @@ class SolveRequest(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     scenario: str | dict[str, Any] = Field(description="a shipped scenario's name or an inline definition")
     variant: str | None = None
+    label: str | None = Field(None, max_length=200, description="name reported as the result's variant")
     weights: dict[str, Annotated[float, Field(ge=0, allow_inf_nan=False)]] | None = None
     via_points: int | None = Field(None, ge=0, le=20)
     samples: int | None = Field(None, ge=3, le=2000)
@@ -112,7 +113,7 @@ def result_document(
     motion = cost_grid.motion
     return {
         "scenario": problem.scenario.name,
-        "variant": request.variant,
+        "variant": request.label or request.variant,
         "optimizer": {"name": request.optimizer.name, "options": dict(request.optimizer.options)},
         "seed": request.seed,
         "status": status,
@@ -141,6 +142,7 @@ def result_document(
         "wall_time_s": wall_time_s,
         "history": history,
         "versions": software_versions(),
+        "request": request.model_dump(),
     }
 
 

@@ -148,6 +148,31 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from experiments.config import load_config
+    from experiments.report import write_report
+    from experiments.runner import run_sweep, write_tables
+
+    config = load_config(args.config)
+    out = Path(args.out or Path("results") / config.name)
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    if args.service:
+        from service.client import run_remote_sweep
+
+        results, failures = run_remote_sweep(args.service, config, out, api_key=args.api_key)
+    else:
+        results, failures = run_sweep(config, out, workers=args.workers)
+    csv_path, jsonl_path = write_tables(results, out)
+    command = "viapoint sweep " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["sweep"] else ""
+    report = write_report(config, results, out, command=command)
+    print(f"{len(results)} of {len(config.jobs())} jobs done; results: {csv_path}, {jsonl_path}")
+    print(f"report: {report}")
+    for job, error in failures:
+        print(f"failed: {job.key}: {error}", file=sys.stderr)
+    return 1 if failures else 0
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors and exit status 2."""
 
@@ -180,6 +205,13 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--out", help="write the result JSON here")
     solve.add_argument("--plot", help="write the trajectory figure (PNG) here")
     solve.set_defaults(handler=_cmd_solve)
+    sweep = commands.add_parser("sweep", help="run a sweep config and write its tables and report")
+    sweep.add_argument("config", help="a sweep config (YAML), e.g. experiments/paper.yaml")
+    sweep.add_argument("--out", help="output folder (default results/<config name>)")
+    sweep.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    sweep.add_argument("--service", help="submit to a running job service at this URL instead")
+    sweep.add_argument("--api-key", help="the service's API key (or VIAPOINT_API_KEY)")
+    sweep.set_defaults(handler=_cmd_sweep)
     scenarios = commands.add_parser("scenarios", help="list the shipped scenarios")
     scenarios.add_argument("--initial", action="store_true", help="also print initial-trajectory metrics")
     scenarios.set_defaults(handler=_cmd_scenarios)

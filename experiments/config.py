@@ -1,0 +1,165 @@
+"""Sweep configs: scenarios × variants × optimisers × seeds, validated field by field.
+
+A variant names one of a scenario's own variants, or gives weights and a via-point
+count.  A weight given as a list expands into one variant per value (the product
+over all listed weights), which is how a weight sweep — a Pareto front — is written.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from env import CRITERIA, ScenarioError, list_scenarios, load_scenario
+from optimizers import OPTIMIZERS
+from optimizers.solve import OptimizerChoice, SolveRequest
+
+__all__ = ["ConfigError", "Job", "SweepConfig", "SweepVariant", "load_config", "parse_config"]
+
+Weight = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+class ConfigError(ValueError):
+    """A sweep config that cannot run; the message names the field and the reason."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SweepVariant(_Strict):
+    name: str = Field(min_length=1)
+    weights: dict[str, Weight | list[Weight]] | None = None
+    via_points: int | None = Field(None, ge=0, le=20)
+
+    @field_validator("weights")
+    @classmethod
+    def _known_criteria(cls, value):
+        if value is None:
+            return value
+        unknown = sorted(set(value) - set(CRITERIA))
+        if unknown:
+            raise ValueError(f"unknown criterion {unknown[0]!r}; choose from {list(CRITERIA)}")
+        for name, entry in value.items():
+            if isinstance(entry, list) and not entry:
+                raise ValueError(f"{name}: an empty list of weights")
+        return value
+
+    def expand(self) -> list[tuple[str, dict[str, float] | None, int | None]]:
+        """(label, weights, via points) per concrete variant."""
+        if self.weights is None:
+            return [(self.name, None, self.via_points)]
+        listed = {k: v for k, v in self.weights.items() if isinstance(v, list)}
+        fixed = {k: v for k, v in self.weights.items() if not isinstance(v, list)}
+        if not listed:
+            return [(self.name, dict(fixed), self.via_points)]
+        out = []
+        for values in itertools.product(*listed.values()):
+            chosen = dict(zip(listed, values, strict=True))
+            label = self.name + "-" + "-".join(f"{k}{v:g}" for k, v in chosen.items())
+            out.append((label, {**fixed, **chosen}, self.via_points))
+        return out
+
+
+class SweepConfig(_Strict):
+    """A sweep: every scenario × variant × optimiser × seed is one job."""
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    scenarios: list[str] = Field(min_length=1, max_length=32)
+    variants: list[SweepVariant] = Field(min_length=1, max_length=64)
+    optimizers: list[OptimizerChoice] = Field(min_length=1, max_length=16)
+    seeds: int = Field(1, ge=1, le=100, description="seeds 0..seeds-1 (deterministic optimisers run once)")
+    samples: int | None = Field(None, ge=3, le=2000)
+    budget: int | None = Field(None, ge=1, le=1_000_000, description="evaluations per job (default per optimizer)")
+    compare_with: Literal["study"] | None = Field(None, description="'study' adds the study's reported figures")
+
+    @field_validator("scenarios")
+    @classmethod
+    def _known_scenarios(cls, value: list[str]) -> list[str]:
+        for name in value:
+            try:
+                load_scenario(name)
+            except ScenarioError:
+                raise ValueError(f"unknown scenario {name!r}; choose from {list_scenarios()}") from None
+        return value
+
+    @model_validator(mode="after")
+    def _variants_exist(self) -> SweepConfig:
+        for scenario in self.scenarios:
+            own = load_scenario(scenario).variants
+            for variant in self.variants:
+                if variant.weights is None and variant.name not in own:
+                    raise ValueError(
+                        f"variant {variant.name!r} gives no weights and is not a variant of {scenario!r}"
+                    )
+        if len(self.jobs()) > 2000:
+            raise ValueError(f"{len(self.jobs())} jobs: a sweep may have at most 2000")
+        return self
+
+    def jobs(self) -> list[Job]:
+        out = []
+        for scenario, variant, optimizer in itertools.product(self.scenarios, self.variants, self.optimizers):
+            seeds = range(self.seeds) if OPTIMIZERS[optimizer.name].stochastic else range(1)
+            for (label, weights, via_points), seed in itertools.product(variant.expand(), seeds):
+                own = weights is None
+                request = SolveRequest(
+                    scenario=scenario,
+                    variant=label if own else None,
+                    label=label,
+                    weights=weights,
+                    via_points=via_points,
+                    samples=self.samples,
+                    optimizer=optimizer,
+                    seed=seed,
+                    budget=self.budget,
+                )
+                out.append(Job(request))
+        return out
+
+
+class Job:
+    """One sweep job: its request and a key that names its result file."""
+
+    def __init__(self, request: SolveRequest) -> None:
+        self.request = request
+        digest = hashlib.sha256(json.dumps(request.model_dump(), sort_keys=True).encode()).hexdigest()[:10]
+        r = request
+        scenario = Path(r.scenario).stem
+        self.key = f"{scenario}__{r.label}__{r.optimizer.name}__s{r.seed}__{digest}".replace("/", "_")
+
+    def __repr__(self) -> str:
+        return f"Job({self.key})"
+
+
+def _describe(error: ValidationError, source: str) -> str:
+    first = error.errors()[0]
+    where = ".".join(str(p) for p in first["loc"]) or "(top level)"
+    return f"{source}: field '{where}': {first['msg'].removeprefix('Value error, ')}"
+
+
+def parse_config(data: Any, source: str = "config") -> SweepConfig:
+    """Validate a mapping as a sweep config; ConfigError names the first bad field."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: must be a mapping of fields, got {type(data).__name__}")
+    try:
+        return SweepConfig.model_validate(data)
+    except ValidationError as error:
+        raise ConfigError(_describe(error, source)) from None
+
+
+def load_config(path: str | Path) -> SweepConfig:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such config file")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise ConfigError(f"{path.name}: not valid YAML: {error}") from None
+    return parse_config(data, path.name)

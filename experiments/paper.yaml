@@ -1,0 +1,16 @@
+name: paper
+description: >
+  Reproduction of dos Santos, Saramago & Steffen, "Robot path planning: avoiding
+  obstacles": the planar two-link arm and the 3R elbow arm, variants test1 (obstacles,
+  time, position), test2 (+ mechanical power) and test3 (+ a second via point), solved
+  by BFGS (the study's method; deterministic, so one run) and CMA-ES (three seeds).
+scenarios: [paper-two-link, paper-elbow]
+variants:
+  - {name: test1}
+  - {name: test2}
+  - {name: test3}
+optimizers:
+  - {name: bfgs}
+  - {name: cmaes}
+seeds: 3
+compare_with: study

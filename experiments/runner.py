@@ -1,0 +1,178 @@
+"""Run a sweep on a local process pool, resumably, and write its tables.
+
+Each finished job's result JSON is written to ``DIR/jobs/<key>.json`` at once
+(atomically), so an interrupted sweep started again skips what is done.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import multiprocessing
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+
+from experiments.config import Job, SweepConfig
+from optimizers.solve import SolveRequest, solve
+
+__all__ = ["SCALAR_METRICS", "load_results", "result_path", "run_sweep", "write_tables"]
+
+SCALAR_METRICS = (
+    "duration_s", "energy_J", "mean_power_W", "power_sq_integral", "peak_power_W",
+    "clearance_m", "collision", "ee_error_m", "joint_limit_violation_rad",
+)
+
+
+def result_path(out_dir: Path, job: Job) -> Path:
+    return out_dir / "jobs" / f"{job.key}.json"
+
+
+def _write_json(path: Path, document: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_suffix(".tmp")
+    temporary.write_text(json.dumps(document))
+    os.replace(temporary, path)
+
+
+def _run_job(request: dict) -> dict:
+    return solve(SolveRequest.model_validate(request))
+
+
+class _Progress:
+    """Job count and running best on one terminal line; a line per job otherwise."""
+
+    def __init__(self, total: int, done: int, stream=sys.stderr) -> None:
+        self.total, self.done, self.stream = total, done, stream
+        self.best = float("inf")
+        self.tty = stream.isatty()
+
+    def update(self, job: Job, result: dict | None, seconds: float) -> None:
+        self.done += 1
+        status = "FAILED" if result is None else f"f={result['objective']:.4g}"
+        seconds = seconds if result is None else result["wall_time_s"]
+        if result is not None:
+            self.best = min(self.best, result["objective"])
+        r = job.request
+        line = (f"[{self.done:4d}/{self.total}] best f={self.best:.4g} · {Path(r.scenario).stem} {r.label} "
+                f"{r.optimizer.name} s{r.seed}: {status} ({seconds:.1f} s)")
+        self.stream.write(("\r" + line.ljust(110)) if self.tty else line + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+
+
+def run_sweep(
+    config: SweepConfig,
+    out_dir: str | Path,
+    workers: int | None = None,
+    on_result: Callable[[Job, dict], None] | None = None,
+) -> tuple[list[dict], list[tuple[Job, str]]]:
+    """Run every job of ``config`` not yet in ``out_dir``; returns (results, failures).
+
+    Results are in job order and include those found from an earlier run.
+    """
+    out_dir = Path(out_dir)
+    jobs = config.jobs()
+    pending = [job for job in jobs if not result_path(out_dir, job).is_file()]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(pending) or 1))
+    progress = _Progress(len(jobs), len(jobs) - len(pending))
+    failures: list[tuple[Job, str]] = []
+
+    def finish(job: Job, result: dict | None, error: str, seconds: float) -> None:
+        if result is None:
+            failures.append((job, error))
+        else:
+            _write_json(result_path(out_dir, job), result)
+            if on_result is not None:
+                on_result(job, result)
+        progress.update(job, result, seconds)
+
+    if workers == 1:
+        for job in pending:
+            started = time.perf_counter()
+            try:
+                finish(job, _run_job(job.request.model_dump()), "", time.perf_counter() - started)
+            except Exception as error:  # one bad job must not end the sweep
+                finish(job, None, f"{type(error).__name__}: {error}", time.perf_counter() - started)
+    else:
+        _run_pool(pending, workers, finish)
+    progress.close()
+    return load_results(out_dir, jobs), failures
+
+
+def _run_pool(pending: list[Job], workers: int, finish) -> None:
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        started = {}
+        futures = {}
+        for job in pending:
+            future = pool.submit(_run_job, job.request.model_dump())
+            futures[future] = job
+            started[future] = time.perf_counter()
+        remaining = set(futures)
+        while remaining:
+            done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
+            for future in done:
+                job, seconds = futures[future], time.perf_counter() - started[future]
+                try:
+                    finish(job, future.result(), "", seconds)
+                except Exception as error:
+                    finish(job, None, f"{type(error).__name__}: {error}", seconds)
+
+
+def load_results(out_dir: Path, jobs: Iterable[Job]) -> list[dict]:
+    results = []
+    for job in jobs:
+        path = result_path(out_dir, job)
+        if path.is_file():
+            results.append(json.loads(path.read_text()) | {"job": job.key})
+    return results
+
+
+def _row(result: dict) -> dict:
+    row = {
+        "job": result.get("job", ""),
+        "scenario": result["scenario"],
+        "variant": result["variant"],
+        "optimizer": result["optimizer"]["name"],
+        "seed": result["seed"],
+        "status": result["status"],
+        "objective": result["objective"],
+        "evaluations": result["evaluations"],
+        "wall_time_s": result["wall_time_s"],
+        "via_points": result.get("via_points"),
+    }
+    for prefix, metrics in (("", result["metrics"]), ("initial_", result["initial_metrics"])):
+        for name in SCALAR_METRICS:
+            row[prefix + name] = metrics[name]
+        if not prefix:
+            for group in ("criteria", "scaled"):
+                for criterion, value in metrics[group].items():
+                    row[f"{group}_{criterion}"] = value
+            row["peak_torque_Nm"] = json.dumps(metrics["peak_torque_Nm"])
+    for criterion, value in result.get("weights", {}).items():
+        row[f"weight_{criterion}"] = value
+    return row
+
+
+def write_tables(results: list[dict], out_dir: str | Path) -> tuple[Path, Path]:
+    """``results.csv`` (a row per job, metrics as columns) and ``results.jsonl``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = [_row(r) for r in results]
+    csv_path, jsonl_path = out_dir / "results.csv", out_dir / "results.jsonl"
+    fields = list(dict.fromkeys(k for row in rows for k in row))
+    with csv_path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    with jsonl_path.open("w") as handle:
+        for result in results:
+            handle.write(json.dumps(result) + "\n")
+    return csv_path, jsonl_path

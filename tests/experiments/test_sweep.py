@@ -1,0 +1,112 @@
+"""Sweeps end to end through the CLI: tables, report, figures, resume, bad configs."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+import yaml
+from matplotlib.image import imread
+
+from experiments.config import ConfigError, load_config, parse_config
+from tests.test_cli import run_cli
+
+TINY = {
+    "name": "tiny",
+    "description": "two jobs with a small budget",
+    "scenarios": ["paper-two-link"],
+    "variants": [{"name": "test2"}],
+    "optimizers": [{"name": "bfgs"}, {"name": "cmaes", "options": {"popsize": 6}}],
+    "seeds": 1,
+    "budget": 150,
+}
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("sweep")
+    config = folder / "tiny.yaml"
+    config.write_text(yaml.safe_dump(TINY))
+    out = folder / "out"
+    result = run_cli("sweep", str(config), "--out", str(out), "--workers", "2")
+    assert result.returncode == 0, result.stderr
+    return config, out, result
+
+
+def test_tiny_sweep_writes_tables_report_and_figures(tiny_run):
+    _, out, result = tiny_run
+    assert "report:" in result.stdout
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert {r["optimizer"] for r in rows} == {"bfgs", "cmaes"}
+    assert all(int(r["evaluations"]) == 150 for r in rows)
+    documents = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    assert len(documents) == 2 and all("initial_metrics" in d for d in documents)
+    report = (out / "report.md").read_text()
+    assert "| duration (s) |" in report
+    assert "study: time / power" not in report  # only with compare_with: study
+    figures = sorted((out / "figures").glob("*.png"))
+    assert figures
+    for figure in figures:
+        assert imread(figure)[..., :3].std() > 0.05, figure
+        assert figure.name in report
+
+
+def test_resume_recomputes_only_missing_jobs(tiny_run):
+    config, out, _ = tiny_run
+    jobs = sorted((out / "jobs").glob("*.json"))
+    kept, removed = jobs
+    kept_before = kept.read_text()
+    stamp = kept.stat().st_mtime_ns
+    removed.unlink()
+    result = run_cli("sweep", str(config), "--out", str(out), "--workers", "1")
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.count("[") == 1  # one job ran
+    assert removed.is_file()
+    assert kept.stat().st_mtime_ns == stamp and kept.read_text() == kept_before
+
+
+def _broken(**changes) -> dict:
+    data = json.loads(json.dumps(TINY))
+    data.update(changes)
+    return data
+
+
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [
+        ({"optimizers": [{"name": "annealing"}]}, "optimizers.0.name"),
+        ({"scenarios": ["atlantis"]}, "scenarios"),
+        ({"seeds": -2}, "seeds"),
+        ({"variants": [{"name": "v", "weights": {"comfort": 1}}]}, "variants.0.weights"),
+        ({"variants": [{"name": "test7"}]}, "test7"),
+        ({"budget": 0}, "budget"),
+        ({"colour": "red"}, "colour"),
+    ],
+)
+def test_invalid_configs_name_the_field(changes, field):
+    with pytest.raises(ConfigError, match=field):
+        parse_config(_broken(**changes))
+
+
+def test_invalid_config_through_the_cli_exits_2(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(_broken(seeds=-1)))
+    result = run_cli("sweep", str(path), "--out", str(tmp_path / "out"))
+    assert result.returncode == 2
+    assert "field 'seeds'" in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_shipped_configs_are_valid():
+    sizes = {}
+    for name in ("paper", "pareto", "iiwa"):
+        sizes[name] = len(load_config(f"experiments/{name}.yaml").jobs())
+    # BFGS is deterministic: one run per variant; CMA-ES runs every seed.
+    assert sizes["paper"] == 2 * 3 * (1 + 3)
+    assert sizes["pareto"] == 2 * 7
+
+
+def test_weight_lists_expand_into_variants():
+    config = parse_config(_broken(variants=[{"name": "w", "weights": {"time": 1, "power": [0.5, 2]}}]))
+    labels = [job.request.label for job in config.jobs() if job.request.optimizer.name == "bfgs"]
+    assert labels == ["w-power0.5", "w-power2"]

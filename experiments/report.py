@@ -268,18 +268,31 @@ def _evaluations_to_reach(result: dict, fraction: float = 0.01) -> int:
     return int(result["evaluations"])
 
 
-def _comparison(results: list[dict], optimizers: list[str]) -> list[str]:
+def comparison_rows(results: list[dict]) -> list[dict]:
+    """Per optimiser: jobs, success rate, median cost, evaluations (to 1 % and in all), wall time."""
+    rows = []
+    for o in _ordered(r["optimizer"]["name"] for r in results):
+        runs = [r for r in results if r["optimizer"]["name"] == o]
+        rows.append({
+            "optimizer": o,
+            "jobs": len(runs),
+            "success_rate": sum(map(success, runs)) / len(runs),
+            "median_objective": float(np.median([r["objective"] for r in runs])),
+            "median_evaluations_to_1pct": float(np.median([_evaluations_to_reach(r) for r in runs])),
+            "median_evaluations": float(np.median([r["evaluations"] for r in runs])),
+            "median_wall_time_s": float(np.median([r["wall_time_s"] for r in runs])),
+        })
+    return rows
+
+
+def _comparison(results: list[dict]) -> list[str]:
     lines = ["| optimizer | jobs | success | median cost | median evaluations to 1 % of final | "
              "median evaluations | median wall time (s) |", "|---|---|---|---|---|---|---|"]
-    for o in optimizers:
-        runs = [r for r in results if r["optimizer"]["name"] == o]
-        if not runs:
-            continue
-        rate = sum(map(success, runs)) / len(runs)
+    for row in comparison_rows(results):
         lines.append(
-            f"| {o} | {len(runs)} | {rate:.0%} | {np.median([r['objective'] for r in runs]):.4g} | "
-            f"{np.median([_evaluations_to_reach(r) for r in runs]):.0f} | "
-            f"{np.median([r['evaluations'] for r in runs]):.0f} | {np.median([r['wall_time_s'] for r in runs]):.2f} |"
+            f"| {row['optimizer']} | {row['jobs']} | {row['success_rate']:.0%} | {row['median_objective']:.4g} | "
+            f"{row['median_evaluations_to_1pct']:.0f} | {row['median_evaluations']:.0f} | "
+            f"{row['median_wall_time_s']:.2f} |"
         )
     return [*lines, ""]
 
@@ -331,7 +344,7 @@ def write_report(config: SweepConfig, results: list[dict], out_dir: str | Path, 
     if sweep:
         front = _pareto_figure(by_scenario, figures / "time-power-front.png")
         lines += ["## Time against power", "", f"![front]({front.relative_to(out_dir)})", ""]
-    lines += ["## Optimisers compared", "", *_comparison(results, optimizers)]
+    lines += ["## Optimisers compared", "", *_comparison(results)]
     path = out_dir / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

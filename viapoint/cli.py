@@ -173,6 +173,28 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 1 if failures else 0
 
 
+def _cmd_serve(args: argparse.Namespace) -> int:
+    import logging
+
+    import uvicorn
+
+    from service.app import create_app
+    from service.settings import Settings
+
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    if not 0 < args.port < 65536:
+        raise UsageError(f"--port: must be between 1 and 65535, got {args.port}")
+    settings = Settings.from_env(host=args.host, port=args.port, workers=args.workers, db_path=args.db,
+                                 dask_address=args.dask, api_key=args.api_key)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    engine = f"dask at {settings.dask_address}" if settings.dask_address else f"{settings.workers} local workers"
+    print(f"viapoint service on http://{settings.host}:{settings.port} (docs at /docs), store {settings.db_path}, "
+          f"{engine}", flush=True)
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors and exit status 2."""
 
@@ -212,6 +234,14 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--service", help="submit to a running job service at this URL instead")
     sweep.add_argument("--api-key", help="the service's API key (or VIAPOINT_API_KEY)")
     sweep.set_defaults(handler=_cmd_sweep)
+    serve = commands.add_parser("serve", help="run the HTTP job service")
+    serve.add_argument("--host", default="127.0.0.1")
+    serve.add_argument("--port", type=int, default=8000)
+    serve.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    serve.add_argument("--dask", help="address of a Dask scheduler to run jobs on")
+    serve.add_argument("--db", help="SQLite job store (default viapoint-jobs.db or VIAPOINT_DB)")
+    serve.add_argument("--api-key", help="require this key for mutating requests (or VIAPOINT_API_KEY)")
+    serve.set_defaults(handler=_cmd_serve)
     scenarios = commands.add_parser("scenarios", help="list the shipped scenarios")
     scenarios.add_argument("--initial", action="store_true", help="also print initial-trajectory metrics")
     scenarios.set_defaults(handler=_cmd_scenarios)

@@ -7,6 +7,8 @@ budget and seed 0; the properties the issue names are asserted on the dense grid
 from __future__ import annotations
 
 import itertools
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 
@@ -17,13 +19,16 @@ VARIANTS = ["test1", "test2", "test3"]
 OPTIMIZERS = ["bfgs", "cmaes"]
 
 
+def _solve(case: tuple[str, str, str]) -> dict:
+    scenario, variant, optimizer = case
+    return solve(SolveRequest(scenario=scenario, variant=variant, optimizer={"name": optimizer}, seed=0))
+
+
 @pytest.fixture(scope="module")
 def results() -> dict:
-    out = {}
-    for scenario, variant, optimizer in itertools.product(SCENARIOS, VARIANTS, OPTIMIZERS):
-        request = SolveRequest(scenario=scenario, variant=variant, optimizer={"name": optimizer}, seed=0)
-        out[scenario, variant, optimizer] = solve(request)
-    return out
+    cases = list(itertools.product(SCENARIOS, VARIANTS, OPTIMIZERS))
+    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return dict(zip(cases, pool.map(_solve, cases), strict=True))
 
 
 CASES = list(itertools.product(SCENARIOS, VARIANTS, OPTIMIZERS))

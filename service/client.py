@@ -1,0 +1,48 @@
+"""`viapoint sweep --service URL`: run a sweep as a batch on a job service."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+from experiments.config import Job, SweepConfig
+from experiments.runner import _write_json, load_results, result_path
+
+__all__ = ["run_remote_sweep"]
+
+
+def run_remote_sweep(url: str, config: SweepConfig, out_dir: str | Path, api_key: str | None = None,
+                     poll_s: float = 1.0) -> tuple[list[dict], list[tuple[Job, str]]]:
+    """Submit ``config`` as a batch, follow it, and write each result as the local runner does."""
+    out_dir = Path(out_dir)
+    jobs = config.jobs()
+    key = api_key or os.environ.get("VIAPOINT_API_KEY")
+    headers = {"X-API-Key": key} if key else {}
+    with httpx.Client(base_url=url.rstrip("/"), headers=headers, timeout=60.0) as client:
+        response = client.post("/batches", json=config.model_dump(mode="json"))
+        if response.status_code >= 400:
+            raise ValueError(f"--service: the service refused the batch ({response.status_code}): {response.text}")
+        batch_id = response.json()["id"]
+        while True:
+            batch = client.get(f"/batches/{batch_id}").raise_for_status().json()
+            counts = batch["counts"]
+            line = (f"batch {batch_id[:8]}: " + ", ".join(f"{k} {v}" for k, v in counts.items() if v)
+                    + f" of {len(batch['jobs'])}")
+            sys.stderr.write(("\r" + line.ljust(90)) if sys.stderr.isatty() else line + "\n")
+            if batch["status"] == "finished":
+                break
+            time.sleep(poll_s)
+        if sys.stderr.isatty():
+            sys.stderr.write("\n")
+        failures = []
+        for job, row in zip(jobs, batch["jobs"], strict=True):
+            if row["status"] == "succeeded":
+                document = client.get(f"/jobs/{row['id']}").raise_for_status().json()
+                _write_json(result_path(out_dir, job), document["result"])
+            else:
+                failures.append((job, f"{row['status']}: {row['error']}"))
+    return load_results(out_dir, jobs), failures

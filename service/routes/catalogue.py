@@ -1,0 +1,39 @@
+"""What the service offers: scenarios, robots, optimisers and its health."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from env import CATALOGUE, list_scenarios, load_scenario
+from optimizers import OPTIMIZERS
+from service.deps import ReadAccess, RunnerDep, StoreDep
+from viapoint import __version__
+
+router = APIRouter(tags=["catalogue"])
+
+
+@router.get("/scenarios", dependencies=[ReadAccess])
+def scenarios() -> list[dict]:
+    out = []
+    for name in list_scenarios():
+        s = load_scenario(name)
+        out.append({"name": name, "description": s.description.strip(),
+                    "robot": s.robot if isinstance(s.robot, str) else s.robot.name,
+                    "obstacles": len(s.obstacles), "variants": {k: v.model_dump() for k, v in s.variants.items()}})
+    return out
+
+
+@router.get("/robots", dependencies=[ReadAccess])
+def robots() -> list[dict]:
+    return [{"name": name, "kind": type(r).__name__, "description": r.description} for name, r in CATALOGUE.items()]
+
+
+@router.get("/optimizers", dependencies=[ReadAccess])
+def optimizers() -> list[dict]:
+    return [{"name": name, "description": s.description, "default_budget": s.default_budget,
+             "stochastic": s.stochastic, "options": s.options.model_json_schema()} for name, s in OPTIMIZERS.items()]
+
+
+@router.get("/health")
+def health(store: StoreDep, runner: RunnerDep) -> dict:
+    return {"status": "ok", "version": __version__, "jobs": store.counts(), "slots": runner.slots}

@@ -1,0 +1,172 @@
+"""Dispatches queued jobs to a ``concurrent.futures.Executor`` and records outcomes.
+
+The runner depends only on the Executor interface: a local ``ProcessPoolExecutor``
+by default, a Dask ``Client.get_executor()`` with ``--dask``.  A worker that dies
+(a killed process breaks the whole local pool) sends its job back to the queue,
+counting the death against that job only; the pool is then replaced.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import threading
+from collections.abc import Callable
+from concurrent.futures import CancelledError, Executor, Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+
+from service.settings import Settings
+from service.store import JobStore
+from service.worker import die_with_parent, run_job
+
+__all__ = ["JobRunner", "dask_executor", "local_executor"]
+
+log = logging.getLogger("viapoint.service")
+
+
+def local_executor(workers: int) -> tuple[Executor, int]:
+    context = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=die_with_parent), workers
+
+
+def dask_executor(address: str) -> tuple[Executor, int]:
+    from distributed import Client
+
+    client = Client(address, set_as_default=False)
+    slots = max(1, sum(client.nthreads().values()))
+    return client.get_executor(pure=False), slots
+
+
+def _worker_alive(job: dict | None) -> bool:
+    """Whether the process that ran ``job`` still lives (a zombie counts as dead).
+
+    A killed worker is a zombie until its pool reaps it, and the pool fails its
+    futures before it terminates the other workers: at that moment only the
+    process that died is dead, which is how its job is told from the innocent ones.
+    """
+    worker = (job or {}).get("worker") or {}
+    pid = worker.get("pid")
+    if pid is None:
+        return False  # it died before it reported: count it
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            state = handle.read().rsplit(")", 1)[1].split()[0]
+        return state not in ("Z", "X")
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc: ask the kernel
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+
+class JobRunner:
+    """Keeps the executor busy with queued jobs.
+
+    Args:
+        store: The job store.
+        settings: Limits (time limit, worker deaths).
+        make_executor: Builds ``(executor, slots)``; called again after a pool breaks.
+    """
+
+    def __init__(self, store: JobStore, settings: Settings,
+                 make_executor: Callable[[], tuple[Executor, int]]) -> None:
+        self.store, self.settings, self._make = store, settings, make_executor
+        self._executor, self._slots = make_executor()
+        self._inflight: dict[Future, tuple[str, int]] = {}
+        self._wake = threading.Condition()
+        self._stopping = False
+        self._broken = False
+        self._thread = threading.Thread(target=self._loop, name="viapoint-dispatch", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def notify(self) -> None:
+        with self._wake:
+            self._wake.notify_all()
+
+    def _loop(self) -> None:
+        while True:
+            with self._wake:
+                if self._stopping:
+                    return
+                if self._broken and not self._inflight:
+                    self._replace_executor()
+                free = 0 if self._broken else self._slots - len(self._inflight)
+            if free > 0:
+                for job in self.store.claim(free):
+                    self._submit(job)
+            with self._wake:
+                self._wake.wait(timeout=0.5)
+
+    def _replace_executor(self) -> None:
+        log.warning("replacing the broken worker pool")
+        self._executor.shutdown(wait=False, cancel_futures=True)
+        self._executor, self._slots = self._make()
+        self._broken = False
+
+    def _submit(self, job: dict) -> None:
+        attempt = job["attempts"]
+        try:
+            future = self._executor.submit(run_job, job["id"], attempt, job["request"], self.store.path,
+                                           self.settings.job_time_limit_s)
+        except (BrokenProcessPool, RuntimeError) as error:
+            log.warning("could not submit %s (%s); queued again", job["id"], error)
+            self.store.requeue(job["id"], attempt, worker_died=False)
+            with self._wake:
+                self._broken = True
+            return
+        with self._wake:
+            self._inflight[future] = (job["id"], attempt)
+        future.add_done_callback(self._done)
+
+    def _done(self, future: Future) -> None:
+        with self._wake:
+            job_id, attempt = self._inflight.pop(future)
+        try:
+            outcome = future.result()
+        except (BrokenProcessPool, CancelledError) as error:
+            self._lost_worker(job_id, attempt, error)
+        except Exception as error:
+            if type(error).__name__ == "KilledWorker":  # dask gave up after its own retries
+                self._lost_worker(job_id, attempt, error, died=True)
+            else:
+                self.store.finish(job_id, attempt, "failed", error=f"{type(error).__name__}: {error}")
+        else:
+            self.store.finish(job_id, attempt, outcome["status"], outcome["result"], outcome["error"])
+        self.notify()
+
+    def _lost_worker(self, job_id: str, attempt: int, error: BaseException, died: bool | None = None) -> None:
+        if self._stopping:
+            return  # shutting down: the job stays running and is queued again at the next start
+        if isinstance(error, BrokenProcessPool):
+            with self._wake:
+                self._broken = True
+        job = self.store.job(job_id)
+        died = (not _worker_alive(job)) if died is None else died
+        deaths = (job or {}).get("worker_deaths", 0) + int(died)
+        if deaths >= self.settings.max_worker_deaths:
+            self.store.finish(job_id, attempt, "failed",
+                              error=f"its worker process died {deaths} times (killed by a signal or out of memory)")
+        else:
+            log.warning("job %s lost its worker (%s); queued again", job_id, type(error).__name__)
+            self.store.requeue(job_id, attempt, worker_died=died)
+
+    def stop(self) -> None:
+        """Stop dispatching; running attempts are left to be queued again at the next start."""
+        with self._wake:
+            self._stopping = True
+            self._wake.notify_all()
+        self._thread.join(timeout=5)
+        self._executor.shutdown(wait=False, cancel_futures=True)
+        requeued = self.store.requeue_running()
+        if requeued:
+            log.info("%d running jobs queued again for the next start", requeued)
+
+    @property
+    def slots(self) -> int:
+        return self._slots

@@ -1,0 +1,59 @@
+"""What runs in a worker process (local pool or Dask worker): one job attempt."""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import socket
+import sys
+import time
+
+from optimizers.solve import SolveRequest, solve
+from service.store import connect, write_progress
+
+__all__ = ["die_with_parent", "run_job"]
+
+#: Seconds between progress writes (and cancellation checks).
+PROGRESS_INTERVAL = 0.25
+
+
+def die_with_parent() -> None:
+    """Pool initializer: a worker is killed when the service dies (Linux), so an
+    orphan never finishes a job that the restarted service has queued again."""
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+def run_job(job_id: str, attempt: int, request: dict, db_path: str, time_limit_s: float) -> dict:
+    """Solve one job; returns ``{"status", "result", "error"}`` for the service to store."""
+    connection = connect(db_path)
+    worker = {"pid": os.getpid(), "host": socket.gethostname()}
+    write_progress(connection, job_id, attempt, {"iteration": 0, "evaluations": 0, "best_objective": None},
+                   worker)
+    started = time.monotonic()
+    state = {"last": 0.0, "stop": None}
+
+    def callback(progress) -> bool:
+        now = time.monotonic()
+        if now - started > time_limit_s:
+            state["stop"] = f"time limit of {time_limit_s:g} s exceeded"
+            return True
+        if now - state["last"] >= PROGRESS_INTERVAL:
+            state["last"] = now
+            snapshot = {"iteration": progress.iteration, "evaluations": progress.evaluations,
+                        "best_objective": progress.best_objective}
+            if write_progress(connection, job_id, attempt, snapshot):
+                state["stop"] = "cancelled"
+                return True
+        return False
+
+    try:
+        result = solve(SolveRequest.model_validate(request), callback=callback)
+    finally:
+        connection.close()
+    if state["stop"] == "cancelled":
+        return {"status": "cancelled", "result": result, "error": "cancelled while running"}
+    if state["stop"] is not None:
+        return {"status": "failed", "result": result, "error": state["stop"]}
+    return {"status": "succeeded", "result": result, "error": None}

@@ -1,0 +1,141 @@
+"""Batches, restarts, dying workers and Dask, against real servers."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+
+import pytest
+
+from experiments.report import comparison_rows
+from tests.service.conftest import batch_finished, wait_for
+
+TWELVE = {
+    "name": "twelve",
+    "scenarios": ["paper-two-link", "paper-elbow"],
+    "variants": [{"name": "test1"}, {"name": "test2"}],
+    "optimizers": [{"name": "cmaes", "options": {"popsize": 6}}],
+    "seeds": 3,
+    "budget": 120,
+}
+
+
+def _results(client, batch: dict) -> list[dict]:
+    return [client.get(f"/jobs/{row['id']}").json()["result"] for row in batch["jobs"]]
+
+
+def test_batch_of_twelve_and_its_comparison_table(server_factory):
+    server = server_factory("--workers", "2")
+    with server.client() as client:
+        response = client.post("/batches", json=TWELVE)
+        assert response.status_code == 202 and response.json()["jobs"] == 12
+        batch = wait_for(lambda: batch_finished(client, response.json()["id"]))
+        assert batch["counts"]["succeeded"] == 12
+        results = _results(client, batch)
+        listed = client.get("/jobs", params={"batch": batch["id"], "limit": 200}).json()
+    assert listed["total"] == 12
+    assert batch["comparison"] == comparison_rows(results)
+    assert batch["comparison"][0]["jobs"] == 12
+    assert [r["objective"] for r in results] == [row["objective"] for row in batch["jobs"]]
+
+
+def test_bad_batches_are_rejected(server_factory):
+    server = server_factory("--workers", "1")
+    with server.client() as client:
+        for change, field in (({"seeds": 0}, "seeds"), ({"optimizers": [{"name": "x"}]}, "optimizers"),
+                              ({"scenarios": ["atlantis"]}, "scenarios")):
+            response = client.post("/batches", json=TWELVE | change)
+            assert response.status_code == 422 and field in str(response.json()["detail"])
+        too_many = TWELVE | {"seeds": 100, "variants": [{"name": "test1"}, {"name": "test2"}, {"name": "test3"}]}
+        assert client.post("/batches", json=too_many).status_code == 422
+        assert client.get("/jobs").json()["total"] == 0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+def test_restart_mid_batch_loses_nothing_and_runs_nothing_twice(server_factory, sig):
+    server = server_factory("--workers", "2")
+    config = TWELVE | {"seeds": 2, "budget": 1500, "optimizers": [{"name": "cmaes"}]}  # 8 jobs of ~1.5 s
+    with server.client() as client:
+        batch_id = client.post("/batches", json=config).json()["id"]
+        wait_for(lambda: (c := client.get(f"/batches/{batch_id}").json()["counts"])["succeeded"] >= 1
+                 and c["running"] >= 1, interval=0.05)
+    server.restart(sig)
+    with server.client() as client:
+        batch = wait_for(lambda: batch_finished(client, batch_id))
+        jobs = [client.get(f"/jobs/{row['id']}").json() for row in batch["jobs"]]
+    assert len(jobs) == 8
+    assert all(job["status"] == "succeeded" for job in jobs)
+    assert all(job["completions"] == 1 for job in jobs)  # none ran twice to completion
+    assert any(job["attempts"] >= 2 for job in jobs)  # the interrupted ones were queued again
+
+
+def test_a_killed_worker_retries_its_job_and_the_service_keeps_serving(server_factory):
+    server = server_factory("--workers", "1")
+    body = {"scenario": "paper-elbow", "variant": "test3", "optimizer": {"name": "cmaes"}, "budget": 500_000}
+    with server.client() as client:
+        job_id = client.post("/jobs", json=body).json()["id"]
+        worker = wait_for(lambda: client.get(f"/jobs/{job_id}").json()["worker"])
+        os.kill(worker["pid"], signal.SIGKILL)
+        retried = wait_for(lambda: (j := client.get(f"/jobs/{job_id}").json())["attempts"] >= 2
+                           and j["status"] == "running" and j["worker"] and j)
+        assert retried["worker_deaths"] == 1 and retried["worker"]["pid"] != worker["pid"]
+        assert client.get("/health").status_code == 200
+        client.post(f"/jobs/{job_id}/cancel")
+        small = client.post("/jobs", json={"scenario": "paper-two-link", "optimizer": {"name": "random"},
+                                           "budget": 20}).json()["id"]
+        done = wait_for(lambda: client.get(f"/jobs/{small}").json()["status"] == "succeeded", 120)
+        assert done
+
+
+def test_a_job_that_keeps_killing_its_worker_fails_with_the_reason(server_factory):
+    server = server_factory("--workers", "1")
+    body = {"scenario": "paper-elbow", "optimizer": {"name": "cmaes"}, "budget": 500_000}
+    with server.client() as client:
+        job_id = client.post("/jobs", json=body).json()["id"]
+        for attempt in range(1, 4):
+            worker = wait_for(lambda a=attempt: (j := client.get(f"/jobs/{job_id}").json())["attempts"] == a
+                              and j["worker"])
+            os.kill(worker["pid"], signal.SIGKILL)
+        job = wait_for(lambda: (j := client.get(f"/jobs/{job_id}").json())["status"] == "failed" and j)
+    assert "died 3 times" in job["error"]
+
+
+def test_dask_cluster_gives_the_same_results(server_factory, tmp_path):
+    config = TWELVE | {"scenarios": ["paper-elbow"], "seeds": 2}  # 4 jobs
+    local = server_factory("--workers", "2")
+    scheduler = subprocess.Popen(
+        [sys.executable, "-c", _CLUSTER], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+    )
+    try:
+        address = scheduler.stdout.readline().strip()
+        assert address.startswith("tcp://127.0.0.1:"), address
+        remote = server_factory("--dask", address)
+        outcomes = []
+        for server in (local, remote):
+            with server.client() as client:
+                batch_id = client.post("/batches", json=config).json()["id"]
+                batch = wait_for(lambda c=client, b=batch_id: batch_finished(c, b))
+                assert batch["counts"]["succeeded"] == 4
+                outcomes.append([r["design_vector"] for r in _results(client, batch)])
+        with remote.client() as client:
+            assert client.get("/health").json()["slots"] == 2
+    finally:
+        scheduler.terminate()
+        scheduler.wait(timeout=30)
+    assert outcomes[0] == outcomes[1]
+
+
+_CLUSTER = """
+import time
+from distributed import LocalCluster
+cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                       dashboard_address=None)
+print(cluster.scheduler_address, flush=True)
+try:
+    while True:
+        time.sleep(1)
+finally:
+    cluster.close()
+"""

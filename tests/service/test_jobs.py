@@ -1,0 +1,144 @@
+"""Jobs over HTTP against a real server: results, events, outputs, validation, access."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import pytest
+
+from optimizers.solve import SolveRequest, solve
+from tests.service.conftest import follow_events, wait_for
+
+
+@pytest.fixture
+def server(server_factory):
+    return server_factory("--workers", "2")
+
+
+@pytest.mark.parametrize("scenario", ["paper-two-link", "paper-elbow"])
+def test_job_result_equals_a_direct_solve(server, scenario):
+    body = {"scenario": scenario, "variant": "test2", "optimizer": {"name": "cmaes"}, "seed": 3, "budget": 300}
+    with server.client() as client:
+        response = client.post("/jobs", json=body)
+        assert response.status_code == 202
+        job_id = response.json()["id"]
+        events = follow_events(server, job_id)
+        states = [data["status"] for name, data in events if name == "state"]
+        assert states[-1] == "succeeded"
+        job = client.get(f"/jobs/{job_id}").json()
+        table = client.get(f"/jobs/{job_id}/trajectory.csv")
+        figure = client.get(f"/jobs/{job_id}/figure.png")
+    direct = solve(SolveRequest.model_validate(body))
+    assert job["status"] == "succeeded" and job["completions"] == 1
+    assert job["result"]["design_vector"] == direct["design_vector"]
+    assert job["result"]["objective"] == direct["objective"]
+    assert job["result"]["evaluations"] == 300
+    rows = list(csv.reader(io.StringIO(table.text)))
+    assert table.headers["content-type"].startswith("text/csv")
+    assert rows[0][:3] == ["t", "q1", "q2"] and len(rows) == 51
+    assert figure.headers["content-type"] == "image/png" and figure.content[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_progress_events_while_running(server):
+    body = {"scenario": "paper-elbow", "variant": "test3", "optimizer": {"name": "cmaes"}, "budget": 2500}
+    with server.client() as client:
+        job_id = client.post("/jobs", json=body).json()["id"]
+    events = follow_events(server, job_id)
+    progress = [data for name, data in events if name == "progress"]
+    assert [d["status"] for n, d in events if n == "state"][-1] == "succeeded"
+    assert len(progress) >= 2
+    evaluations = [p["evaluations"] for p in progress]
+    assert evaluations == sorted(evaluations) and evaluations[-1] > 0
+
+
+def test_cancel_a_running_job(server):
+    body = {"scenario": "paper-elbow", "variant": "test3", "optimizer": {"name": "cmaes"}, "budget": 500_000}
+    with server.client() as client:
+        job_id = client.post("/jobs", json=body).json()["id"]
+        wait_for(lambda: (client.get(f"/jobs/{job_id}").json()["progress"] or {}).get("evaluations", 0) > 0)
+        assert client.post(f"/jobs/{job_id}/cancel").status_code == 202
+        job = wait_for(lambda: (j := client.get(f"/jobs/{job_id}").json())["status"] == "cancelled" and j, 60)
+    assert job["error"] == "cancelled while running"
+    assert job["result"]["status"] == "cancelled"  # the best point so far is kept
+
+
+def test_time_limit(server_factory):
+    server = server_factory("--workers", "1", env={"VIAPOINT_JOB_TIME_LIMIT": "1.5"})
+    body = {"scenario": "paper-two-link", "optimizer": {"name": "cmaes"}, "budget": 500_000}
+    with server.client() as client:
+        job_id = client.post("/jobs", json=body).json()["id"]
+        job = wait_for(lambda: (j := client.get(f"/jobs/{job_id}").json())["status"] == "failed" and j, 60)
+    assert "time limit" in job["error"]
+
+
+def test_listing_filters_and_paginates(server):
+    with server.client() as client:
+        for seed in range(3):
+            client.post("/jobs", json={"scenario": "paper-two-link", "optimizer": {"name": "random"},
+                                       "seed": seed, "budget": 20})
+        client.post("/jobs", json={"scenario": "paper-elbow", "optimizer": {"name": "random"}, "budget": 20})
+        page = client.get("/jobs", params={"scenario": "paper-two-link", "limit": 2}).json()
+        rest = client.get("/jobs", params={"scenario": "paper-two-link", "limit": 2, "offset": 2}).json()
+        assert page["total"] == 3 and len(page["items"]) == 2 and len(rest["items"]) == 1
+        assert client.get("/jobs", params={"optimizer": "bfgs"}).json()["total"] == 0
+        assert client.get("/jobs", params={"status": "exploded"}).status_code == 422
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        ({"scenario": "atlantis"}, "scenario"),
+        ({"scenario": "../../etc/passwd"}, "scenario"),
+        ({"scenario": "paper-two-link", "variant": "test9"}, "variant"),
+        ({"scenario": "paper-two-link", "via_points": 50}, "via_points"),
+        ({"scenario": "paper-two-link", "samples": 2}, "samples"),
+        ({"scenario": "paper-two-link", "weights": {"comfort": 1}}, "weights"),
+        ({"scenario": "paper-two-link", "optimizer": {"name": "annealing"}}, "optimizer"),
+        ({"scenario": "paper-two-link", "optimizer": {"name": "cmaes", "options": {"popsize": 0}}}, "optimizer"),
+        ({"scenario": "paper-two-link", "seed": -1}, "seed"),
+        ({"scenario": {"name": "x"}}, "scenario"),
+        ({"scenario": "paper-two-link", "budget": 0}, "budget"),
+    ],
+)
+def test_bad_requests_get_422_naming_the_field(server, body, field):
+    with server.client() as client:
+        response = client.post("/jobs", json=body)
+        assert response.status_code == 422, response.text
+        assert field in str(response.json()["detail"])
+        assert client.get("/jobs").json()["total"] == 0  # nothing stored
+
+
+def test_unknown_ids_are_404_and_oversized_bodies_413(server):
+    with server.client() as client:
+        for path in ("/jobs/nope", "/jobs/nope/events", "/jobs/nope/trajectory.csv", "/batches/nope"):
+            assert client.get(path).status_code == 404, path
+        assert client.post("/jobs/nope/cancel").status_code == 404
+        huge = {"scenario": "paper-two-link", "label": "x" * 100, "weights": {"time": 1.0}}
+        response = client.post("/jobs", content=b" " * 2_000_000 + str(huge).encode(),
+                               headers={"content-type": "application/json"})
+        assert response.status_code == 413
+
+
+def test_idempotency_key_gives_one_job(server):
+    body = {"scenario": "paper-two-link", "optimizer": {"name": "random"}, "budget": 10}
+    with server.client() as client:
+        first = client.post("/jobs", json=body, headers={"Idempotency-Key": "abc-1"})
+        again = client.post("/jobs", json=body, headers={"Idempotency-Key": "abc-1"})
+        other = client.post("/jobs", json=body, headers={"Idempotency-Key": "abc-2"})
+        assert first.status_code == 202 and again.status_code == 200
+        assert first.json()["id"] == again.json()["id"] != other.json()["id"]
+        assert client.get("/jobs").json()["total"] == 2
+
+
+def test_api_key_guards_mutations(server_factory):
+    server = server_factory("--workers", "1", env={"VIAPOINT_API_KEY": "s3cret"})
+    body = {"scenario": "paper-two-link", "optimizer": {"name": "random"}, "budget": 10}
+    with server.client() as anonymous, server.client(**{"X-API-Key": "s3cret"}) as trusted:
+        assert anonymous.post("/jobs", json=body).status_code == 401
+        assert anonymous.post("/batches", json={}).status_code == 401
+        assert server.client(**{"X-API-Key": "wrong"}).post("/jobs", json=body).status_code == 401
+        job_id = trusted.post("/jobs", json=body).json()["id"]
+        assert anonymous.post(f"/jobs/{job_id}/cancel").status_code == 401
+        assert anonymous.get("/jobs").status_code == 200  # reads stay open unless protected
+        assert anonymous.get("/health").status_code == 200

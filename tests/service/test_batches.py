@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
 import sys
 
 import pytest
+import yaml
 
 from experiments.report import comparison_rows
 from tests.service.conftest import batch_finished, wait_for
+from tests.test_cli import run_cli
 
 TWELVE = {
     "name": "twelve",
@@ -139,3 +142,19 @@ try:
 finally:
     cluster.close()
 """
+
+
+def test_sweep_through_the_service_writes_the_same_outputs(server_factory, tmp_path):
+    server = server_factory("--workers", "2")
+    config = tmp_path / "remote.yaml"
+    config.write_text(yaml.safe_dump(TWELVE | {"scenarios": ["paper-two-link"], "seeds": 1}))
+    remote, local = tmp_path / "remote", tmp_path / "local"
+    assert run_cli("sweep", str(config), "--service", server.url, "--out", str(remote)).returncode == 0
+    assert run_cli("sweep", str(config), "--out", str(local), "--workers", "1").returncode == 0
+    for out in (remote, local):
+        assert (out / "report.md").is_file() and (out / "results.csv").is_file()
+    names = sorted(p.name for p in (remote / "jobs").glob("*.json"))
+    assert names == sorted(p.name for p in (local / "jobs").glob("*.json")) and len(names) == 2
+    for name in names:
+        a, b = (json.loads((out / "jobs" / name).read_text()) for out in (remote, local))
+        assert a["design_vector"] == b["design_vector"]

@@ -134,12 +134,16 @@ class Objective:
             raise Stop("budget")
         return scores
 
-    def iteration_done(self) -> None:
-        """Tell the callback; raises ``Stop("cancelled")`` if it asks to stop."""
+    def iteration_done(self, stage_evaluations: int = 0) -> None:
+        """Tell the callback; raises ``Stop("cancelled")`` if it asks to stop.
+
+        ``stage_evaluations`` are those a running stage has spent so far (see ``stage``).
+        """
         self.iterations += 1
         if self.callback is None:
             return
-        progress = Progress(self.iterations, self.evaluations, self.best_objective, self.best_metrics)
+        evaluations = self.evaluations + stage_evaluations
+        progress = Progress(self.iterations, evaluations, self.best_objective, self.best_metrics)
         if self.callback(progress):
             raise Stop("cancelled")
 
@@ -150,7 +154,8 @@ class Objective:
         """
         budget = min(budget, self.budget - self.evaluations)
         return Objective(
-            self.problem, budget, lambda _: self.iteration_done(), self.executor, self.box_penalty, weights
+            self.problem, budget, lambda p: self.iteration_done(p.evaluations), self.executor, self.box_penalty,
+            weights,
         )
 
     def absorb(self, stage: Objective) -> None:

@@ -92,13 +92,14 @@ def _warm_start(spec: OptimizerSpec, objective: Objective, z0: np.ndarray, setti
     if not objective.problem.scene.obstacles:
         return z0
     stage = objective.stage(int(settings.warm_share * objective.budget), {**weights, "obstacle": 0.0})
-    stage(z0)
     try:
+        stage(z0)
         spec.run(stage, z0, settings, seed)
     except Stop as stop:
         if stop.reason != "budget":
             raise
-    objective.absorb(stage)
+    finally:
+        objective.absorb(stage)
     objective(stage.best_z)
     return stage.best_z
 

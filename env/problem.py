@@ -227,7 +227,7 @@ class Problem:
         k = oversampling
         motion = SampledMotion(fine.t[::k], fine.q[::k], fine.qd[::k], fine.qdd[::k])
         torque = self.scene.inverse_dynamics(motion.q, motion.qd, motion.qdd)
-        distances = self.scene.distances(fine.q)
+        distances = self.scene.swept_distances(fine.q, k)
         ee_error = float(np.linalg.norm(self.end_effector(motion.q[-1]) - self.goal))
         clearances = C.refined_minimum(distances) if distances.size else np.zeros(0)
         criteria = {

@@ -122,6 +122,24 @@ class Scene:
         inertia = robot.actuator_inertia or (0.0,) * len(wanted)
         self.actuator_inertia = np.asarray(inertia, dtype=float)
         self.chain_links = self._chain_to(self.ee_link, infos)
+        self._sweep_radius = self._sweep_radii()
+
+    def _sweep_radii(self) -> np.ndarray:
+        """Per controlled joint, a bound on how far any robot point lies from its axis:
+        the chain's length beyond the joint plus the largest link's half diagonal."""
+        self.set_configuration(np.zeros(self.dof))
+        links = list(range(self.client.getNumJoints(self.body)))
+        origins = np.array([s[4] for s in self._frames(links)]).reshape(-1, 3)
+        extent = 0.0
+        for link in [-1, *links]:
+            low, high = self.client.getAABB(self.body, link)
+            extent = max(extent, 0.5 * float(np.linalg.norm(np.subtract(high, low))))
+        radii = []
+        for joint in self.joint_indices:
+            chain = origins[joint:]
+            radii.append(float(np.sum(np.linalg.norm(np.diff(chain, axis=0), axis=1))) + np.linalg.norm(
+                self.ee_offset) + 2.0 * extent)
+        return np.array(radii)
 
     @staticmethod
     def _chain_to(link: int, infos: list) -> list[int]:
@@ -229,6 +247,50 @@ class Scene:
             out[:, analytic] = self._capsule_sphere_distances(qs, analytic)
         if (~analytic).any():
             out[:, ~analytic] = self._bullet_distances(qs, np.flatnonzero(~analytic))
+        return out
+
+    def swept_distances(self, qs: np.ndarray, stride: int) -> np.ndarray:
+        """``distances(qs)``, skipping fine samples that cannot hold a minimum.
+
+        ``qs`` is a fine grid whose every ``stride``-th row is a coarse sample.  Any
+        point of the robot moves by at most ``sum_j |dq_j| R_j`` between two coarse
+        samples (``R_j`` bounds the distance of the robot from joint j's axis), so
+        no fine sample of an interval can be closer to an obstacle than
+        ``(d_i + d_{i+1} - motion) / 2``.  Intervals whose bound is above the
+        smallest distance found are not sampled (their rows are ``inf``); the
+        minimum over the grid and its two neighbours are exactly those of the full
+        grid.  Closed-form obstacles are always computed in full (they are cheap).
+        """
+        qs = np.atleast_2d(qs)
+        rows, count = qs.shape[0], len(self.obstacles)
+        out = np.full((rows, count), np.inf)
+        if self._analytic.any():
+            out[:, self._analytic] = self._capsule_sphere_distances(qs, self._analytic)
+        slow = np.flatnonzero(~self._analytic)
+        if slow.size == 0:
+            return out
+        if stride <= 1 or (rows - 1) % stride:
+            out[:, slow] = self._bullet_distances(qs, slow)
+            return out
+        coarse = np.arange(0, rows, stride)
+        out[np.ix_(coarse, slow)] = self._bullet_distances(qs[coarse], slow)
+        motion = np.abs(np.diff(qs[coarse], axis=0)) @ self._sweep_radius
+        done = np.zeros(len(coarse) - 1, dtype=bool)
+        for _ in range(len(coarse)):
+            d = out[np.ix_(coarse, slow)]
+            best = np.min(out[:, slow], axis=0)
+            bound = (d[:-1] + d[1:] - motion[:, None]) / 2.0
+            wanted = np.any(bound < best, axis=1)
+            lowest = np.argmin(out[:, slow], axis=0)
+            for row in lowest:  # the neighbours of each minimum must be real samples
+                interval = row // stride
+                wanted[max(interval - (row % stride == 0), 0) : min(interval + 1, len(done))] = True
+            todo = np.flatnonzero(wanted & ~done)
+            if todo.size == 0:
+                break
+            fine = np.concatenate([np.arange(i * stride + 1, (i + 1) * stride) for i in todo])
+            out[np.ix_(fine, slow)] = self._bullet_distances(qs[fine], slow)
+            done[todo] = True
         return out
 
     def _capsule_sphere_distances(self, qs: np.ndarray, which: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ start:
 goal: [0.45, 0.45, 0.55]
 reference_duration: 4.0
 samples: 50
+collision_oversampling: 2         # on the initial motion no point moves 2 cm between fine samples
 obstacles:
   - {type: sphere, position: [0.62, 0.0, 0.48], radius: 0.06}
   - {type: box, position: [0.36, 0.25, 0.78], half_extents: [0.05, 0.05, 0.1]}

@@ -37,24 +37,26 @@ def dh_frames(dh: Sequence[Sequence[float]], q: Sequence[float]) -> np.ndarray:
 
 
 def dh_origins(dh: Sequence[Sequence[float]], qs: np.ndarray) -> np.ndarray:
-    """Origins of DH frames 0..n for many configurations at once, shape ``(N, n + 1, 3)``."""
+    """Origins of DH frames 0..n for many configurations at once, shape ``(N, n + 1, 3)``.
+
+    Works on the frame's three axis columns (each ``(N, 3)``) rather than on 4x4
+    matrices: ``Rz(theta) Tz(d) Tx(a)`` moves the origin by ``a cos x + a sin y + d z``
+    and ``Rz(theta) Rx(alpha)`` turns the axes.
+    """
     qs = np.atleast_2d(np.asarray(qs, dtype=float))
     count = qs.shape[0]
-    rotation = np.broadcast_to(np.eye(3), (count, 3, 3))
+    x, y, z = (np.broadcast_to(axis, (count, 3)) for axis in np.eye(3))
     origin = np.zeros((count, 3))
     origins = [origin]
-    for (a, alpha, d), theta in zip(dh, qs.T, strict=True):
-        ct, st = np.cos(theta), np.sin(theta)
-        # Rz(theta) Tz(d) Tx(a): the next origin is o + R (a cos, a sin, d).
-        step = np.stack([a * ct, a * st, np.full(count, d)], axis=1)
-        origin = origin + np.einsum("nij,nj->ni", rotation, step)
-        ca, sa = np.cos(alpha), np.sin(alpha)
-        local = np.zeros((count, 3, 3))
-        local[:, 0, 0], local[:, 0, 1], local[:, 0, 2] = ct, -st * ca, st * sa
-        local[:, 1, 0], local[:, 1, 1], local[:, 1, 2] = st, ct * ca, -ct * sa
-        local[:, 2, 1], local[:, 2, 2] = sa, ca
-        rotation = rotation @ local
+    last = len(dh) - 1
+    for joint, ((a, alpha, d), theta) in enumerate(zip(dh, qs.T, strict=True)):
+        ct, st = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        turned_x, turned_y = ct * x + st * y, ct * y - st * x
+        origin = origin + a * turned_x + d * z
         origins.append(origin)
+        if joint < last:
+            ca, sa = np.cos(alpha), np.sin(alpha)
+            x, y, z = turned_x, ca * turned_y + sa * z, ca * z - sa * turned_y
     return np.stack(origins, axis=1)
 
 

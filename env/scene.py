@@ -11,6 +11,7 @@ import os
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 
@@ -67,6 +68,11 @@ class Scene:
         self.obstacles = tuple(obstacles)
         with quiet_native_output():  # and argv[0] on connecting
             self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        # The hot calls, bound once: BulletClient wraps every attribute access.
+        cid = self.client._client
+        self._inverse_dynamics = partial(pybullet.calculateInverseDynamics, physicsClientId=cid)
+        self._reset_joints = partial(pybullet.resetJointStatesMultiDof, physicsClientId=cid)
+        self._closest_points = partial(pybullet.getClosestPoints, physicsClientId=cid)
         self.client.setGravity(*gravity)
         self.body = self._load_robot(robot)
         self._index_joints(robot)
@@ -181,9 +187,7 @@ class Scene:
         return len(self.joint_indices)
 
     def set_configuration(self, q: Sequence[float]) -> None:
-        self.client.resetJointStatesMultiDof(
-            self.body, self.joint_indices, [[float(v)] for v in q]
-        )
+        self._reset_joints(self.body, self.joint_indices, [[v] for v in np.asarray(q, dtype=float).tolist()])
 
     def _frames(self, links: Sequence[int]) -> list:
         return self.client.getLinkStates(self.body, list(links), computeForwardKinematics=True)
@@ -219,11 +223,9 @@ class Scene:
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Joint torques (N m) for each row of ``q, qd, qdd``, actuator inertia included."""
         fq, fqd, fqdd = (self._full_dof(np.atleast_2d(v)) for v in (q, qd, qdd))
+        body, solve = self.body, self._inverse_dynamics
         torques = np.array(
-            [
-                self.client.calculateInverseDynamics(self.body, a.tolist(), b.tolist(), c.tolist())
-                for a, b, c in zip(fq, fqd, fqdd, strict=True)
-            ]
+            [solve(body, a, b, c) for a, b, c in zip(fq.tolist(), fqd.tolist(), fqdd.tolist(), strict=True)]
         )
         return torques[:, self._dof_slot] + self.actuator_inertia * np.atleast_2d(qdd)
 
@@ -299,10 +301,10 @@ class Scene:
         centres = np.array([o.position for o, w in zip(self.obstacles, which, strict=True) if w])
         radii = np.array([o.radius for o, w in zip(self.obstacles, which, strict=True) if w])
         offset = centres[None, None] - start  # (N, n, K, 3)
-        length_sq = np.sum(segment**2, axis=-1)
+        length_sq = np.sum(segment * segment, axis=-1)
         along = np.sum(offset * segment, axis=-1) / np.where(length_sq > 0, length_sq, 1.0)
-        nearest = np.clip(along, 0.0, 1.0)[..., None] * segment
-        gap = np.linalg.norm(offset - nearest, axis=-1).min(axis=1)  # (N, K)
+        away = offset - np.clip(along, 0.0, 1.0)[..., None] * segment
+        gap = np.sqrt(np.sum(away * away, axis=-1).min(axis=1))  # (N, K)
         return gap - self.robot.collision_radius - radii
 
     def _bullet_distances(self, qs: np.ndarray, indices: np.ndarray) -> np.ndarray:
@@ -311,7 +313,7 @@ class Scene:
         for row, q in enumerate(qs):
             self.set_configuration(q)
             for column, body in enumerate(bodies):
-                points = self.client.getClosestPoints(self.body, body, MAX_DISTANCE)
+                points = self._closest_points(self.body, body, MAX_DISTANCE)
                 if points:
                     out[row, column] = min(p[8] for p in points)
         return out + self._distance_offset[indices]

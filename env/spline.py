@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 __all__ = ["JointSpline", "SampledMotion"]
 
@@ -22,6 +21,10 @@ class SampledMotion:
 
 class JointSpline:
     """Per-joint cubic spline through knots with zero velocity at both ends.
+
+    The knot velocities solve the usual tridiagonal C2 system (clamped ends);
+    each segment is then the cubic Hermite piece between its knots, kept as
+    coefficients ``c0 s^3 + c1 s^2 + c2 s + c3`` in the local time ``s``.
 
     Args:
         knot_times: Strictly increasing times, shape ``(K,)``, ``K >= 2``.
@@ -40,13 +43,16 @@ class JointSpline:
             raise ValueError("knot_positions must have one row per knot time")
         if not (np.all(np.isfinite(times)) and np.all(np.isfinite(positions))):
             raise ValueError("knots must be finite")
-        if np.any(np.diff(times) <= 0):
+        h = np.diff(times)
+        if np.any(h <= 0):
             raise ValueError("knot_times must be strictly increasing")
         self.knot_times = times
         self.knot_positions = positions
-        self._spline = CubicSpline(times, positions, bc_type="clamped", axis=0)
-        self._velocity = self._spline.derivative(1)
-        self._acceleration = self._spline.derivative(2)
+        velocities = _clamped_velocities(h, positions)
+        slope = np.diff(positions, axis=0) / h[:, None]
+        v0, v1 = velocities[:-1], velocities[1:]
+        hh = h[:, None]
+        self._c = np.stack([(v0 + v1 - 2 * slope) / hh**2, (3 * slope - 2 * v0 - v1) / hh, v0, positions[:-1]])
 
     @property
     def duration(self) -> float:
@@ -55,7 +61,13 @@ class JointSpline:
     def sample(self, t: np.ndarray) -> SampledMotion:
         """Positions, velocities and accelerations at instants ``t``."""
         t = np.asarray(t, dtype=float)
-        return SampledMotion(t, self._spline(t), self._velocity(t), self._acceleration(t))
+        segment = np.clip(np.searchsorted(self.knot_times, t, side="right") - 1, 0, len(self.knot_times) - 2)
+        s = (t - self.knot_times[segment])[:, None]
+        c0, c1, c2, c3 = (c[segment] for c in self._c)
+        q = ((c0 * s + c1) * s + c2) * s + c3
+        qd = (3 * c0 * s + 2 * c1) * s + c2
+        qdd = 6 * c0 * s + 2 * c1
+        return SampledMotion(t, q, qd, qdd)
 
     def position_range(self) -> tuple[np.ndarray, np.ndarray]:
         """Exact smallest and largest value of each joint over the whole motion.
@@ -63,7 +75,7 @@ class JointSpline:
         Each segment is a cubic; its extremes lie at the knots or where its
         derivative (a quadratic) vanishes inside the segment.
         """
-        c = self._spline.c  # (4, segments, joints): c0 s^3 + c1 s^2 + c2 s + c3
+        c = self._c  # (4, segments, joints)
         h = np.diff(self.knot_times)[:, None]
         a, b, d = 3.0 * c[0], 2.0 * c[1], c[2]
         disc = b * b - 4.0 * a * d
@@ -79,7 +91,7 @@ class JointSpline:
 
     def peak_speed(self) -> np.ndarray:
         """Exact largest |velocity| of each joint (velocity is quadratic per segment)."""
-        c = self._spline.c
+        c = self._c
         h = np.diff(self.knot_times)[:, None]
         with np.errstate(divide="ignore", invalid="ignore"):
             vertex = np.where(c[0] != 0, -c[1] / (3.0 * c[0]), 0.0)
@@ -91,3 +103,26 @@ class JointSpline:
     def sample_uniform(self, count: int) -> SampledMotion:
         """``count`` equally spaced instants over the whole duration, both ends included."""
         return self.sample(np.linspace(self.knot_times[0], self.knot_times[-1], count))
+
+
+def _clamped_velocities(h: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """Knot velocities of the C2 cubic spline with zero end velocities.
+
+    Continuity of acceleration at interior knot i gives
+    ``h_i v_{i-1} + 2 (h_{i-1} + h_i) v_i + h_{i-1} v_{i+1} = 3 (h_i s_{i-1} + h_{i-1} s_i)``
+    with segment slopes ``s``; the ends are ``v_0 = v_K = 0``.
+    """
+    count = positions.shape[0]
+    velocities = np.zeros_like(positions)
+    if count <= 2:
+        return velocities
+    slope = np.diff(positions, axis=0) / h[:, None]
+    inner = count - 2
+    matrix = np.zeros((inner, inner))
+    index = np.arange(inner)
+    matrix[index, index] = 2.0 * (h[:-1] + h[1:])
+    matrix[index[1:], index[:-1]] = h[2:]
+    matrix[index[:-1], index[1:]] = h[:-2]
+    rhs = 3.0 * (h[1:, None] * slope[:-1] + h[:-1, None] * slope[1:])
+    velocities[1:-1] = np.linalg.solve(matrix, rhs)
+    return velocities

@@ -77,3 +77,19 @@ def test_two_knots_give_the_rest_to_rest_cubic():
 def test_bad_knots_are_rejected(times, values, message):
     with pytest.raises(ValueError, match=message):
         JointSpline(np.array(times, dtype=float), np.array(values, dtype=float))
+
+
+@settings(max_examples=60, deadline=None)
+@given(knots())
+def test_matches_scipy_clamped_cubic_spline(data):
+    """Our tridiagonal solve against scipy's independent implementation."""
+    from scipy.interpolate import CubicSpline
+
+    times, values = data
+    ours = JointSpline(times, values).sample(np.linspace(times[0], times[-1], 97))
+    theirs = CubicSpline(times, values, bc_type="clamped", axis=0)
+    t = ours.t
+    scale = 1.0 + np.abs(theirs(t, 2)).max()
+    np.testing.assert_allclose(ours.q, theirs(t), atol=1e-9 * scale)
+    np.testing.assert_allclose(ours.qd, theirs(t, 1), atol=1e-9 * scale)
+    np.testing.assert_allclose(ours.qdd, theirs(t, 2), atol=1e-8 * scale)

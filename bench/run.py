@@ -1,0 +1,260 @@
+"""`make bench`: viapoint's performance figures, measured side by side in one run.
+
+Writes ``bench/results.json`` (with the machine) and ``bench/scaling.png`` and prints
+a table.  Every figure is a median over repeats with its min and max; ratios are
+taken between figures measured in this run.  Nothing here is a test.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from env import Problem
+from optimizers import minimize
+from optimizers.solve import software_versions
+
+OUT = Path(__file__).resolve().parent
+STUDY_CPU_S = {"paper-two-link": {"test1": 81, "test2": 83, "test3": 129},
+               "paper-elbow": {"test1": 251, "test2": 259, "test3": 403}}
+
+
+def timed(function, repeats: int) -> dict:
+    times = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - started)
+    return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times), "repeats": repeats}
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), **software_versions()}
+
+
+def raw_calls(problem: Problem, x: np.ndarray, samples: int):
+    """The PyBullet calls one evaluation needs, and nothing else, for the same samples."""
+    spline = problem.spline(x)
+    k = problem.scenario.collision_oversampling
+    fine = spline.sample_uniform((samples - 1) * k + 1)
+    motion = spline.sample_uniform(samples)
+    scene, client = problem.scene, problem.scene.client
+    args = [(a.tolist(), b.tolist(), c.tolist()) for a, b, c in
+            zip(scene._full_dof(motion.q), scene._full_dof(motion.qd), scene._full_dof(motion.qdd), strict=True)]
+    bullet = [scene._obstacle_bodies[i] for i in np.flatnonzero(~scene._analytic)]
+    targets = [[[float(v)] for v in q] for q in fine.q]
+
+    def calls():
+        for a, b, c in args:
+            client.calculateInverseDynamics(scene.body, a, b, c)
+        if bullet:
+            for target in targets:
+                client.resetJointStatesMultiDof(scene.body, scene.joint_indices, target)
+                for body in bullet:
+                    client.getClosestPoints(scene.body, body, 10.0)
+
+    def naive():  # every distance through PyBullet, as a plain implementation would do
+        calls()
+        if not bullet:
+            for target in targets:
+                client.resetJointStatesMultiDof(scene.body, scene.joint_indices, target)
+                for body in scene._obstacle_bodies:
+                    client.getClosestPoints(scene.body, body, 10.0)
+
+    return calls, naive
+
+
+def evaluation_cost(repeats: int) -> list[dict]:
+    rows = []
+    for scenario in ("paper-two-link", "paper-elbow", "iiwa-reach"):
+        for samples in (50, 200):
+            with Problem(scenario, samples=samples) as problem:
+                x = problem.initial_x
+                calls, naive = raw_calls(problem, x, samples)
+                evaluation = timed(lambda p=problem, x=x: p.evaluate(x), repeats)
+                raw = timed(calls, repeats)
+                plain = timed(naive, repeats)
+            rows.append({"scenario": scenario, "samples": samples, "evaluation": evaluation, "raw_calls": raw,
+                         "all_distances_through_pybullet": plain,
+                         "overhead": evaluation["median_s"] / raw["median_s"],
+                         "speedup_over_plain_pybullet": plain["median_s"] / evaluation["median_s"]})
+    return rows
+
+
+def time_to_solution(repeats: int) -> list[dict]:
+    rows = []
+    for scenario in ("paper-two-link", "paper-elbow"):
+        for variant in ("test1", "test2", "test3"):
+            for optimizer in ("bfgs", "cmaes"):
+                with Problem(scenario, variant=variant) as problem:
+                    outcomes = []
+
+                    def run(p=problem, o=optimizer):
+                        outcomes.append(minimize(p, o, seed=0))
+
+                    wall = timed(run, repeats)
+                    result = outcomes[-1]
+                    report = problem.report(result.x).metrics
+                rows.append({"scenario": scenario, "variant": variant, "optimizer": optimizer, "wall": wall,
+                             "evaluations": result.evaluations, "objective": report["objective"],
+                             "collision_free": not report["collision"],
+                             "study_cpu_s": STUDY_CPU_S[scenario][variant]})
+    return rows
+
+
+def scaling(repeats: int) -> dict:
+    by_samples = []
+    with Problem("paper-elbow") as problem:
+        for samples in (25, 50, 100, 200, 400):
+            t = timed(lambda s=samples: problem.evaluate(problem.initial_x, samples=s), repeats)
+            by_samples.append({"samples": samples, **t})
+    by_dof = []
+    for scenario, dof in (("paper-two-link", 2), ("paper-elbow", 3), ("iiwa-reach", 7)):
+        with Problem(scenario) as problem:
+            by_dof.append({"scenario": scenario, "dof": dof,
+                           **timed(lambda p=problem: p.evaluate(p.initial_x), repeats)})
+    n = np.log([r["samples"] for r in by_samples])
+    slope = float(np.polyfit(n, np.log([r["median_s"] for r in by_samples]), 1)[0])
+    with Problem("paper-elbow", variant="test3") as problem:
+        serial = timed(lambda: minimize(problem, "cmaes", budget=1200, seed=0, options={"popsize": 24}), 1)
+        parallel = timed(lambda: minimize(problem, "cmaes", budget=1200, seed=0,
+                                          options={"popsize": 24, "workers": 2}), 1)
+    return {"by_samples": by_samples, "log_log_slope_samples": slope, "by_dof": by_dof,
+            "cmaes_population": {"workers_1": serial, "workers_2": parallel,
+                                 "speedup": serial["median_s"] / parallel["median_s"],
+                                 "note": "elbow test3, popsize 24, 1200 evaluations, pool start-up included"}}
+
+
+def scaling_figure(result: dict, path: Path) -> None:
+    from matplotlib.figure import Figure
+
+    from env.figures import save_figure
+
+    figure = Figure(figsize=(10, 4))
+    ax = figure.add_subplot(1, 2, 1)
+    rows = result["by_samples"]
+    ax.loglog([r["samples"] for r in rows], [1e3 * r["median_s"] for r in rows], "o-")
+    ax.set_xlabel("samples N")
+    ax.set_ylabel("one evaluation (ms)")
+    ax.set_title(f"paper-elbow: slope {result['log_log_slope_samples']:.2f} (log-log)")
+    ax.grid(alpha=0.3, which="both")
+    ax = figure.add_subplot(1, 2, 2)
+    rows = result["by_dof"]
+    ax.bar([f"{r['dof']} DoF\n{r['scenario']}" for r in rows], [1e3 * r["median_s"] for r in rows])
+    ax.set_ylabel("one evaluation, N = 50 (ms)")
+    ax.set_title("by degrees of freedom")
+    figure.tight_layout()
+    save_figure(figure, path)
+
+
+def service(requests_per_client: int = 40) -> list[dict]:
+    """Submissions per second and latency against a real server on loopback."""
+    import tempfile
+
+    import httpx
+
+    from tests.service.conftest import free_port
+
+    port = free_port()
+    folder = tempfile.mkdtemp()
+    process = subprocess.Popen([sys.executable, "-m", "viapoint.cli", "serve", "--port", str(port),
+                                "--db", f"{folder}/bench.db", "--workers", "1"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(200):
+            try:
+                httpx.get(url + "/health", timeout=1)
+                break
+            except httpx.HTTPError:
+                time.sleep(0.1)
+        body = {"scenario": "paper-two-link", "optimizer": {"name": "random"}, "budget": 5}
+        rows = []
+        for clients in (1, 8, 20):
+            latencies: list[float] = []
+            lock = threading.Lock()
+
+            def client_loop():
+                with httpx.Client(base_url=url, timeout=60) as client:
+                    for _ in range(requests_per_client):
+                        started = time.perf_counter()
+                        response = client.post("/jobs", json=body)
+                        elapsed = time.perf_counter() - started
+                        assert response.status_code == 202
+                        with lock:
+                            latencies.append(elapsed)
+
+            threads = [threading.Thread(target=client_loop) for _ in range(clients)]
+            started = time.perf_counter()
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+            wall = time.perf_counter() - started
+            rows.append({"clients": clients, "submissions": len(latencies),
+                         "per_second": len(latencies) / wall,
+                         "p50_ms": 1e3 * float(np.percentile(latencies, 50)),
+                         "p99_ms": 1e3 * float(np.percentile(latencies, 99))})
+        return rows
+    finally:
+        process.terminate()
+        process.wait(timeout=30)
+
+
+def main() -> int:
+    quick = "--quick" in sys.argv
+    repeats = 5 if quick else 21
+    started = time.perf_counter()
+    results = {"machine": machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+    results["evaluation_cost"] = evaluation_cost(repeats)
+    results["time_to_solution"] = time_to_solution(1 if quick else 3)
+    results["scaling"] = scaling(repeats)
+    results["service"] = service(10 if quick else 40)
+    results["bench_wall_s"] = time.perf_counter() - started
+    (OUT / "results.json").write_text(json.dumps(results, indent=1))
+    scaling_figure(results["scaling"], OUT / "scaling.png")
+    print(table(results))
+    print(f"\nwritten: {OUT / 'results.json'}, {OUT / 'scaling.png'} ({results['bench_wall_s']:.0f} s)")
+    return 0
+
+
+def table(results: dict) -> str:
+    m = results["machine"]
+    lines = [f"machine: {m['cpu']}, {m['cores']} cores, python {m['python']}, pybullet {m['pybullet']}", "",
+             "evaluation (median ms)       N    eval   raw PyBullet  overhead  all-PyBullet  speed-up"]
+    for r in results["evaluation_cost"]:
+        lines.append(f"  {r['scenario']:16s} {r['samples']:6d} {1e3 * r['evaluation']['median_s']:7.2f} "
+                     f"{1e3 * r['raw_calls']['median_s']:11.2f} {r['overhead']:9.2f} "
+                     f"{1e3 * r['all_distances_through_pybullet']['median_s']:12.2f} "
+                     f"{r['speedup_over_plain_pybullet']:9.2f}")
+    lines += ["", "time to solution             optimizer  wall (s)  evaluations  cost   collision-free  study CPU (s)"]
+    for r in results["time_to_solution"]:
+        lines.append(f"  {r['scenario']:16s} {r['variant']} {r['optimizer']:9s} {r['wall']['median_s']:8.2f} "
+                     f"{r['evaluations']:11d} {r['objective']:7.3f} {str(r['collision_free']):>14s} "
+                     f"{r['study_cpu_s']:11d}")
+    s = results["scaling"]
+    lines += ["", f"evaluation time ~ N^{s['log_log_slope_samples']:.2f} (paper-elbow, N = 25..400); by DoF: "
+              + ", ".join(f"{r['dof']}: {1e3 * r['median_s']:.2f} ms" for r in s["by_dof"]),
+              f"CMA-ES population on 2 workers vs 1: {s['cmaes_population']['speedup']:.2f}x", "",
+              "service (loopback)  clients  submissions/s  p50 (ms)  p99 (ms)"]
+    for r in results["service"]:
+        lines.append(f"  {r['clients']:24d} {r['per_second']:14.1f} {r['p50_ms']:9.1f} {r['p99_ms']:9.1f}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

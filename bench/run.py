@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import socket
 import statistics
 import subprocess
 import sys
@@ -129,14 +130,31 @@ def scaling(repeats: int) -> dict:
                            **timed(lambda p=problem: p.evaluate(p.initial_x), repeats)})
     n = np.log([r["samples"] for r in by_samples])
     slope = float(np.polyfit(n, np.log([r["median_s"] for r in by_samples]), 1)[0])
-    with Problem("paper-elbow", variant="test3") as problem:
-        serial = timed(lambda: minimize(problem, "cmaes", budget=1200, seed=0, options={"popsize": 24}), 1)
-        parallel = timed(lambda: minimize(problem, "cmaes", budget=1200, seed=0,
-                                          options={"popsize": 24, "workers": 2}), 1)
+    population = {scenario: population_speedup(scenario, generations)
+                  for scenario, generations in (("paper-elbow", 60), ("iiwa-reach", 8))}
     return {"by_samples": by_samples, "log_log_slope_samples": slope, "by_dof": by_dof,
-            "cmaes_population": {"workers_1": serial, "workers_2": parallel,
-                                 "speedup": serial["median_s"] / parallel["median_s"],
-                                 "note": "elbow test3, popsize 24, 1200 evaluations, pool start-up included"}}
+            "cmaes_population": population}
+
+
+def population_speedup(scenario: str, generations: int, popsize: int = 24) -> dict:
+    """CMA-ES-sized populations evaluated serially and on 2 warm worker processes."""
+    from optimizers.objective import Objective
+    from optimizers.pool import problem_pool
+
+    with Problem(scenario) as problem:
+        rng = np.random.default_rng(0)
+        populations = [rng.uniform(-1, 1, (popsize, problem.layout.size)) for _ in range(generations)]
+
+        def run(objective):
+            for population in populations:
+                objective.batch(population)
+
+        serial = timed(lambda: run(Objective(problem, 10**9)), 3)
+        with problem_pool(problem, 2) as pool:
+            Objective(problem, 10**9, executor=pool).batch(populations[0])  # start the workers
+            parallel = timed(lambda: run(Objective(problem, 10**9, executor=pool)), 3)
+    return {"workers_1": serial, "workers_2": parallel, "speedup": serial["median_s"] / parallel["median_s"],
+            "generations": generations, "popsize": popsize}
 
 
 def scaling_figure(result: dict, path: Path) -> None:
@@ -167,9 +185,9 @@ def service(requests_per_client: int = 40) -> list[dict]:
 
     import httpx
 
-    from tests.service.conftest import free_port
-
-    port = free_port()
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
     folder = tempfile.mkdtemp()
     process = subprocess.Popen([sys.executable, "-m", "viapoint.cli", "serve", "--port", str(port),
                                 "--db", f"{folder}/bench.db", "--workers", "1"],
@@ -249,7 +267,8 @@ def table(results: dict) -> str:
     s = results["scaling"]
     lines += ["", f"evaluation time ~ N^{s['log_log_slope_samples']:.2f} (paper-elbow, N = 25..400); by DoF: "
               + ", ".join(f"{r['dof']}: {1e3 * r['median_s']:.2f} ms" for r in s["by_dof"]),
-              f"CMA-ES population on 2 workers vs 1: {s['cmaes_population']['speedup']:.2f}x", "",
+              "CMA-ES population (24) on 2 workers vs 1: " + ", ".join(
+                  f"{k} {v['speedup']:.2f}x" for k, v in s["cmaes_population"].items()), "",
               "service (loopback)  clients  submissions/s  p50 (ms)  p99 (ms)"]
     for r in results["service"]:
         lines.append(f"  {r['clients']:24d} {r['per_second']:14.1f} {r['p50_ms']:9.1f} {r['p99_ms']:9.1f}")

@@ -125,7 +125,11 @@ class Objective:
             from optimizers.pool import evaluate_in_worker
 
             clipped = [z for z, _ in inside]
-            results = list(self.executor.map(evaluate_in_worker, clipped, [self.weights] * len(clipped)))
+            # One chunk per worker: a round trip costs about as much as an evaluation.
+            workers = getattr(self.executor, "_max_workers", 1)
+            chunk = -(-len(clipped) // workers)
+            results = list(self.executor.map(evaluate_in_worker, clipped, [self.weights] * len(clipped),
+                                             chunksize=chunk))
         scores = []
         for z, (value, metrics), (_, extra) in zip(points, results, inside, strict=True):
             self._record(np.clip(z, -1, 1), value, metrics)

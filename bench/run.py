@@ -7,6 +7,7 @@ taken between figures measured in this run.  Nothing here is a test.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
@@ -40,10 +41,8 @@ def timed(function, repeats: int) -> dict:
 
 def machine() -> dict:
     cpu = "unknown"
-    try:
-        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
+    with contextlib.suppress(OSError, StopIteration), open("/proc/cpuinfo") as info:
+        cpu = next(line.split(":", 1)[1].strip() for line in info if line.startswith("model name"))
     return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), **software_versions()}
 
 
@@ -102,10 +101,10 @@ def time_to_solution(repeats: int) -> list[dict]:
         for variant in ("test1", "test2", "test3"):
             for optimizer in ("bfgs", "cmaes"):
                 with Problem(scenario, variant=variant) as problem:
-                    outcomes = []
+                    outcomes: list = []
 
-                    def run(p=problem, o=optimizer):
-                        outcomes.append(minimize(p, o, seed=0))
+                    def run(p=problem, o=optimizer, out=outcomes):
+                        out.append(minimize(p, o, seed=0))
 
                     wall = timed(run, repeats)
                     result = outcomes[-1]
@@ -206,7 +205,7 @@ def service(requests_per_client: int = 40) -> list[dict]:
             latencies: list[float] = []
             lock = threading.Lock()
 
-            def client_loop():
+            def client_loop(lock=lock, latencies=latencies):
                 with httpx.Client(base_url=url, timeout=60) as client:
                     for _ in range(requests_per_client):
                         started = time.perf_counter()
@@ -233,16 +232,58 @@ def service(requests_per_client: int = 40) -> list[dict]:
         process.wait(timeout=30)
 
 
+def env_steps(steps: int = 2000) -> list[dict]:
+    """Steps per second of the gymnasium env: one env, and sync/async vector envs of 2."""
+    import gymnasium as gym
+
+    import env as viapoint_env
+
+    rows = []
+    single = gym.make("viapoint/TwoLinkPlanar-v0")
+    single.reset(seed=0)
+    single.action_space.seed(0)
+    actions = np.array([single.action_space.sample() for _ in range(steps)])
+    started = time.perf_counter()
+    for action in actions:
+        single.step(action)
+    rows.append({"mode": "single", "envs": 1, "steps_per_s": steps / (time.perf_counter() - started)})
+    single.close()
+    for mode in ("sync", "async"):
+        vector = viapoint_env.make_vec("viapoint/TwoLinkPlanar-v0", 2, vectorization_mode=mode)
+        vector.reset(seed=0)
+        batches = actions.reshape(steps // 2, 2, -1)
+        vector.step(batches[0])
+        started = time.perf_counter()
+        for batch in batches:
+            vector.step(batch)
+        rows.append({"mode": mode, "envs": 2, "steps_per_s": steps / (time.perf_counter() - started)})
+        vector.close()
+    return rows
+
+
+SECTIONS = ("evaluation_cost", "time_to_solution", "scaling", "env_steps", "service")
+
+
 def main() -> int:
     quick = "--quick" in sys.argv
+    only = [a.split("=", 1)[1] for a in sys.argv if a.startswith("--only=")]
+    wanted = only or list(SECTIONS)
     repeats = 5 if quick else 21
     started = time.perf_counter()
     results = {"machine": machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
-    results["evaluation_cost"] = evaluation_cost(repeats)
-    results["time_to_solution"] = time_to_solution(1 if quick else 3)
-    results["scaling"] = scaling(repeats)
-    results["service"] = service(10 if quick else 40)
+    runs = {
+        "evaluation_cost": lambda: evaluation_cost(repeats),
+        "time_to_solution": lambda: time_to_solution(1 if quick else 3),
+        "scaling": lambda: scaling(repeats),
+        "env_steps": lambda: env_steps(500 if quick else 2000),
+        "service": lambda: service(10 if quick else 40),
+    }
+    for name in wanted:
+        results[name] = runs[name]()
     results["bench_wall_s"] = time.perf_counter() - started
+    if only:
+        print(json.dumps(results, indent=1))
+        return 0
     (OUT / "results.json").write_text(json.dumps(results, indent=1))
     scaling_figure(results["scaling"], OUT / "scaling.png")
     print(table(results))
@@ -262,9 +303,11 @@ def table(results: dict) -> str:
     lines += ["", "time to solution             optimizer  wall (s)  evaluations  cost   collision-free  study CPU (s)"]
     for r in results["time_to_solution"]:
         lines.append(f"  {r['scenario']:16s} {r['variant']} {r['optimizer']:9s} {r['wall']['median_s']:8.2f} "
-                     f"{r['evaluations']:11d} {r['objective']:7.3f} {str(r['collision_free']):>14s} "
+                     f"{r['evaluations']:11d} {r['objective']:7.3f} {r['collision_free']!s:>14s} "
                      f"{r['study_cpu_s']:11d}")
     s = results["scaling"]
+    lines += ["", "gymnasium env (TwoLinkPlanar-v0)  " + ", ".join(
+        f"{r['mode']} x{r['envs']}: {r['steps_per_s']:.0f} steps/s" for r in results["env_steps"])]
     lines += ["", f"evaluation time ~ N^{s['log_log_slope_samples']:.2f} (paper-elbow, N = 25..400); by DoF: "
               + ", ".join(f"{r['dof']}: {1e3 * r['median_s']:.2f} ms" for r in s["by_dof"]),
               "CMA-ES population (24) on 2 workers vs 1: " + ", ".join(

@@ -12,11 +12,12 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from env.criteria import CRITERIA
 from env.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot
 from env.scene import Obstacle
+from env.validation import validate_mapping
 
 __all__ = [
     "SCENARIO_DIR",
@@ -191,22 +192,9 @@ class Scenario(_Strict):
         return 0.5 * self.reference_duration, 2.0 * self.reference_duration
 
 
-def _describe(error: ValidationError, source: str) -> str:
-    lines = []
-    for item in error.errors():
-        where = ".".join(str(p) for p in item["loc"]) or "(top level)"
-        lines.append(f"{source}: field '{where}': {item['msg']}")
-    return "\n".join(lines)
-
-
 def parse_scenario(data: Any, source: str = "scenario") -> Scenario:
     """Validate a mapping as a scenario; raises ScenarioError naming each bad field."""
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{source}: must be a mapping of fields, got {type(data).__name__}")
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as error:
-        raise ScenarioError(_describe(error, source)) from None
+    return validate_mapping(Scenario, data, source, ScenarioError)
 
 
 def list_scenarios() -> list[str]:

@@ -14,9 +14,10 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from env import CRITERIA, ScenarioError, list_scenarios, load_scenario
+from env.validation import validate_mapping
 from optimizers import OPTIMIZERS
 from optimizers.solve import OptimizerChoice, SolveRequest
 
@@ -138,20 +139,9 @@ class Job:
         return f"Job({self.key})"
 
 
-def _describe(error: ValidationError, source: str) -> str:
-    first = error.errors()[0]
-    where = ".".join(str(p) for p in first["loc"]) or "(top level)"
-    return f"{source}: field '{where}': {first['msg'].removeprefix('Value error, ')}"
-
-
 def parse_config(data: Any, source: str = "config") -> SweepConfig:
-    """Validate a mapping as a sweep config; ConfigError names the first bad field."""
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: must be a mapping of fields, got {type(data).__name__}")
-    try:
-        return SweepConfig.model_validate(data)
-    except ValidationError as error:
-        raise ConfigError(_describe(error, source)) from None
+    """Validate a mapping as a sweep config; ConfigError names the bad fields (first line first)."""
+    return validate_mapping(SweepConfig, data, source, ConfigError)
 
 
 def load_config(path: str | Path) -> SweepConfig:

@@ -1,0 +1,30 @@
+"""Validation of user mappings with messages that name the field and the reason."""
+
+from __future__ import annotations
+
+from typing import Any, TypeVar
+
+from pydantic import BaseModel, ValidationError
+
+__all__ = ["describe", "validate_mapping"]
+
+Model = TypeVar("Model", bound=BaseModel)
+
+
+def describe(error: ValidationError, source: str) -> str:
+    """``source: field 'a.b': reason`` for each error, one per line."""
+    lines = []
+    for item in error.errors():
+        where = ".".join(str(p) for p in item["loc"]) or "(top level)"
+        lines.append(f"{source}: field '{where}': {item['msg'].removeprefix('Value error, ')}")
+    return "\n".join(lines)
+
+
+def validate_mapping(model: type[Model], data: Any, source: str, error: type[Exception]) -> Model:
+    """``model`` from ``data``; raises ``error`` naming every bad field."""
+    if not isinstance(data, dict):
+        raise error(f"{source}: must be a mapping of fields, got {type(data).__name__}")
+    try:
+        return model.model_validate(data)
+    except ValidationError as problem:
+        raise error(describe(problem, source)) from None

@@ -28,9 +28,37 @@ STUDY_CHANGES = {
 }
 #: CPU times the study reports (s, Pentium 4 2.4 GHz, Matlab).
 STUDY_CPU_S = {
-    "paper-two-link": {"test1": 81, "test2": 83, "test3": 129},
-    "paper-elbow": {"test1": 251, "test2": 259, "test3": 403},
+    "paper-two-link": {"initial": 1, "test1": 81, "test2": 83, "test3": 129},
+    "paper-elbow": {"initial": 25, "test1": 251, "test2": 259, "test3": 403},
 }
+
+_WHY = """## Where ours agree with the study, where they differ, and why
+
+- **Power.** When the power criterion is switched on (test2, test3) both optimisers
+  lower f3 below the initial trajectory's, as the study does; with it off (test1) the
+  motion costs more power, as in the study. The directions agree; the sizes cannot be
+  compared directly, since the study's absolute power figures do not follow from the
+  definitions it states (DESIGN §3).
+- **Time.** The study's durations grow in every test; ours shrink wherever the time
+  criterion is not held back by the power one. Our time term is (T / T_ref)² with
+  weight 1, and once the obstacles are cleared nothing else resists it in test1, so
+  the duration goes to its lower bound 0.5 T_ref. In the study the obstacle index
+  seems to have dominated (its avoidance routes are slower); we cannot tell its
+  scaling from the text. With power on, our optimum is a compromise: for these arms a
+  faster motion past the obstacles also holds the links against gravity for less
+  time, so shorter motions need not cost more f3.
+- **Obstacles.** Our elbow obstacles are an interpretation (the study gives none),
+  placed on the initial trajectory, and our links are capsules of 0.05 m radius: the
+  initial trajectories collide, as the study reports for the two-link arm. Every
+  optimised trajectory above is collision-free on the dense grid and within 1 mm of
+  the goal, as the study reports for its own.
+- **Two via points.** They can represent every one-via-point spline, so test3 is
+  never worse than test2 at its optimum; BFGS shows it, CMA-ES at 6000 evaluations
+  in 12 dimensions does not always converge that far.
+- **CPU time.** The study reports 81–403 s in Matlab on a 2.4 GHz Pentium 4; one
+  evaluation here is well under a millisecond, so each job takes seconds. A
+  different machine and language: context, not a speed-up claim.
+"""
 
 _ROWS = (
     ("duration (s)", "duration_s", "{:.2f}"),
@@ -94,7 +122,7 @@ def _study_table(scenario: str, optimizer: str, variants: list[str], groups: dic
     lines.append("| wall time (s) | – | " + " | ".join(
         _median_spread([r["wall_time_s"] for r in runs[v]], "{:.1f}") for v in present) + " |")
     if study and scenario in STUDY_CPU_S:
-        lines.append("| study CPU time (s) | 1 | " + " | ".join(
+        lines.append(f"| study CPU time (s) | {STUDY_CPU_S[scenario]['initial']} | " + " | ".join(
             str(STUDY_CPU_S[scenario].get(v, "–")) for v in present) + " |")
     lines.append("| success (collision-free, < 1 mm) | " + ("no" if initial["collision"] else "yes") + " | "
                  + " | ".join(f"{sum(map(success, runs[v]))}/{len(runs[v])}" for v in present) + " |")
@@ -345,6 +373,8 @@ def write_report(config: SweepConfig, results: list[dict], out_dir: str | Path, 
         front = _pareto_figure(by_scenario, figures / "time-power-front.png")
         lines += ["## Time against power", "", f"![front]({front.relative_to(out_dir)})", ""]
     lines += ["## Optimisers compared", "", *_comparison(results)]
+    if config.compare_with == "study":
+        lines += [_WHY]
     path = out_dir / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

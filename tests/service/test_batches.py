@@ -68,6 +68,9 @@ def test_restart_mid_batch_loses_nothing_and_runs_nothing_twice(server_factory, 
     with server.client() as client:
         batch = wait_for(lambda: batch_finished(client, batch_id))
         jobs = [client.get(f"/jobs/{row['id']}").json() for row in batch["jobs"]]
+    print(f"restart after {signal.Signals(sig).name}: {len(jobs)} jobs, "
+          f"{sum(j['status'] == 'succeeded' for j in jobs)} succeeded, completions "
+          f"{[j['completions'] for j in jobs]}, attempts {[j['attempts'] for j in jobs]}")
     assert len(jobs) == 8
     assert all(job["status"] == "succeeded" for job in jobs)
     assert all(job["completions"] == 1 for job in jobs)  # none ran twice to completion

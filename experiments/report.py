@@ -174,25 +174,30 @@ def _problem(result: dict):
     return SolveRequest.model_validate(result["request"]).problem()
 
 
-def _poses_figure(scenario: str, variants: list[str], optimizers: list[str], groups: dict, path: Path) -> Path:
-    figure = Figure(figsize=(4.2 * len(variants), 4.0 * len(optimizers)))
+def _representatives(scenario: str, variants: list[str], optimizers: list[str], groups: dict):
+    """(row, column, variant, optimizer, median-cost result, its rebuilt problem) per present cell."""
     for row, o in enumerate(optimizers):
         for col, v in enumerate(variants):
             runs = groups.get((scenario, v, o))
-            if not runs:
-                continue
-            result = _representative(runs)
-            with _problem(result) as problem:
-                ax = workspace_axes(figure, problem, (len(optimizers), len(variants), row * len(variants) + col + 1))
-                draw_workspace(ax, problem, problem.initial_x, "0.6", "initial", poses=3)
-                draw_workspace(ax, problem, np.asarray(result["design_vector"]), "tab:blue", "optimised")
-                dims = 2 if problem.planar else 3
-                for obstacle in problem.scene.obstacles:
-                    ax.scatter(*np.asarray(obstacle.position)[:dims], color="crimson", marker="X", s=60)
-                ax.scatter(*problem.goal[:dims], color="green", marker="*", s=110)
-            m = result["metrics"]
-            ax.set_title(f"{v} · {o}\nT={m['duration_s']:.2f} s  f3={m['power_sq_integral']:.1f}  "
-                         f"clearance={m['clearance_m']:.2f} m", fontsize=9)
+            if runs:
+                result = _representative(runs)
+                with _problem(result) as problem:
+                    yield row, col, v, o, result, problem
+
+
+def _poses_figure(scenario: str, variants: list[str], optimizers: list[str], groups: dict, path: Path) -> Path:
+    figure = Figure(figsize=(4.2 * len(variants), 4.0 * len(optimizers)))
+    for row, col, v, o, result, problem in _representatives(scenario, variants, optimizers, groups):
+        ax = workspace_axes(figure, problem, (len(optimizers), len(variants), row * len(variants) + col + 1))
+        draw_workspace(ax, problem, problem.initial_x, "0.6", "initial", poses=3)
+        draw_workspace(ax, problem, np.asarray(result["design_vector"]), "tab:blue", "optimised")
+        dims = 2 if problem.planar else 3
+        for obstacle in problem.scene.obstacles:
+            ax.scatter(*np.asarray(obstacle.position)[:dims], color="crimson", marker="X", s=60)
+        ax.scatter(*problem.goal[:dims], color="green", marker="*", s=110)
+        m = result["metrics"]
+        ax.set_title(f"{v} · {o}\nT={m['duration_s']:.2f} s  f3={m['power_sq_integral']:.1f}  "
+                     f"clearance={m['clearance_m']:.2f} m", fontsize=9)
     figure.suptitle(f"{scenario}: poses at seven instants (grey: initial trajectory)")
     figure.tight_layout()
     return save_figure(figure, path)
@@ -201,28 +206,24 @@ def _poses_figure(scenario: str, variants: list[str], optimizers: list[str], gro
 def _joints_figure(scenario: str, variants: list[str], optimizers: list[str], groups: dict, path: Path) -> Path:
     figure = Figure(figsize=(4.5 * len(variants), 3.8))
     styles = ["-", ":", "-.", (0, (5, 1))]
-    for col, v in enumerate(variants):
-        ax = figure.add_subplot(1, len(variants), col + 1)
-        for k, o in enumerate(optimizers):
-            runs = groups.get((scenario, v, o))
-            if not runs:
-                continue
-            result = _representative(runs)
-            with _problem(result) as problem:
-                if k == 0:
-                    motion = problem.spline(problem.initial_x).sample_uniform(200)
-                    for j in range(problem.dof):
-                        ax.plot(motion.t, motion.q[:, j], "--", color=f"C{j}", alpha=0.6,
-                                label=f"q{j + 1} initial")
-                motion = problem.spline(np.asarray(result["design_vector"])).sample_uniform(200)
-                for j in range(problem.dof):
-                    ax.plot(motion.t, motion.q[:, j], linestyle=styles[k % len(styles)], color=f"C{j}",
-                            label=f"q{j + 1} {o}")
-        ax.set_title(v)
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("rad")
-        ax.grid(alpha=0.3)
-        if col == 0:
+    axes: dict = {}
+    for row, col, v, o, result, problem in _representatives(scenario, variants, optimizers, groups):
+        ax = axes.get(col)
+        if ax is None:
+            ax = axes[col] = figure.add_subplot(1, len(variants), col + 1)
+            motion = problem.spline(problem.initial_x).sample_uniform(200)
+            for j in range(problem.dof):
+                ax.plot(motion.t, motion.q[:, j], "--", color=f"C{j}", alpha=0.6, label=f"q{j + 1} initial")
+            ax.set_title(v)
+            ax.set_xlabel("t (s)")
+            ax.set_ylabel("rad")
+            ax.grid(alpha=0.3)
+        motion = problem.spline(np.asarray(result["design_vector"])).sample_uniform(200)
+        for j in range(problem.dof):
+            ax.plot(motion.t, motion.q[:, j], linestyle=styles[row % len(styles)], color=f"C{j}",
+                    label=f"q{j + 1} {o}")
+    for col, ax in axes.items():
+        if col == min(axes):
             ax.legend(fontsize=7)
     figure.suptitle(f"{scenario}: joint positions, initial (dashed) against optimised")
     figure.tight_layout()

@@ -15,7 +15,7 @@ from env import ScenarioError, list_scenarios
 from env.scenario import URDFRobotModel
 from optimizers.solve import SolveRequest
 from service.deps import ReadAccess, RunnerDep, StoreDep, WriteAccess, unprocessable
-from service.store import STATES, TERMINAL
+from service.store import TERMINAL
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -151,4 +151,4 @@ def figure_png(job_id: str, store: StoreDep) -> Response:
     return Response(buffer.getvalue(), media_type="image/png")
 
 
-__all__ = ["STATES", "check_request", "router"]
+__all__ = ["check_request", "router"]

@@ -4,6 +4,8 @@ description: >
   obstacles": the planar two-link arm and the 3R elbow arm, variants test1 (obstacles,
   time, position), test2 (+ mechanical power) and test3 (+ a second via point), solved
   by BFGS (the study's method; deterministic, so one run) and CMA-ES (three seeds).
+  The time-power trade-off front is drawn by the companion sweep experiments/pareto.yaml,
+  which `make run` runs next (results/pareto/report.md).
 scenarios: [paper-two-link, paper-elbow]
 variants:
   - {name: test1}

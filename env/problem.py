@@ -284,7 +284,8 @@ class Problem:
         if not np.isfinite(objective):
             objective = C.INFEASIBLE_COST
         metrics = self._metrics(motion, torque, distances, ee_error, excess)
-        metrics.update(criteria=criteria, scaled=scaled, penalty=penalty, objective=objective)
+        metrics.update(power_sq_integral=criteria["power"], criteria=criteria, scaled=scaled, penalty=penalty,
+                       objective=objective)
         return Evaluation(objective, criteria, scaled, penalty, metrics, motion, torque, distances)
 
     def evaluate_normalized(self, z: np.ndarray, **kwargs) -> Evaluation:
@@ -304,7 +305,6 @@ class Problem:
             "duration_s": duration,
             "energy_J": work,
             "mean_power_W": work / duration,
-            "power_sq_integral": C.power_criterion(motion.t, torque, motion.qd),
             "peak_power_W": float(power.max()),
             "peak_torque_Nm": np.abs(torque).max(axis=0).tolist(),
             "peak_velocity_rad_s": np.abs(motion.qd).max(axis=0).tolist(),

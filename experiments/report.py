@@ -230,6 +230,15 @@ def _joints_figure(scenario: str, variants: list[str], optimizers: list[str], gr
     return save_figure(figure, path)
 
 
+def _log_axes(ax, xlabel: str, ylabel: str, title: str) -> None:
+    ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+
+
 def _convergence_figure(scenario: str, variants: list[str], optimizers: list[str], groups: dict,
                         path: Path) -> Path:
     figure = Figure(figsize=(4.5 * len(variants), 3.6))
@@ -240,12 +249,7 @@ def _convergence_figure(scenario: str, variants: list[str], optimizers: list[str
                 history = np.asarray(result["history"] + [[result["evaluations"], result["history"][-1][1]]])
                 ax.step(history[:, 0], history[:, 1], where="post", color=f"C{k}", alpha=0.8,
                         label=o if n == 0 else None)
-        ax.set_yscale("log")
-        ax.set_xlabel("evaluations")
-        ax.set_ylabel("best cost f")
-        ax.set_title(v)
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
+        _log_axes(ax, "evaluations", "best cost f", v)
     figure.suptitle(f"{scenario}: convergence (every seed)")
     figure.tight_layout()
     return save_figure(figure, path)
@@ -277,12 +281,7 @@ def _pareto_figure(scenario_results: dict[str, list[dict]], path: Path) -> Path:
         initial = results[0]["initial_metrics"]
         ax.scatter([initial["duration_s"]], [initial["power_sq_integral"]], marker="s", color="crimson",
                    label="initial (collides)" if initial["collision"] else "initial")
-        ax.set_yscale("log")
-        ax.set_xlabel("duration T (s)")
-        ax.set_ylabel("f3 = ∫Σ(u·q̇)² (W²s)")
-        ax.set_title(scenario)
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
+        _log_axes(ax, "duration T (s)", "f3 = ∫Σ(u·q̇)² (W²s)", scenario)
     figure.suptitle("Time against power: collision-free, on-target solutions of the weight sweep")
     figure.tight_layout()
     return save_figure(figure, path)

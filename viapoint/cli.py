@@ -155,8 +155,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     config = load_config(args.config)
     out = Path(args.out or Path("results") / config.name)
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     if args.service:
         from service.client import run_remote_sweep
 
@@ -181,8 +179,6 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     from service.app import create_app
     from service.settings import Settings
 
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     if not 0 < args.port < 65536:
         raise UsageError(f"--port: must be between 1 and 65535, got {args.port}")
     settings = Settings.from_env(host=args.host, port=args.port, workers=args.workers, db_path=args.db,
@@ -193,6 +189,17 @@ def _cmd_serve(args: argparse.Namespace) -> int:
           f"{engine}", flush=True)
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
     return 0
+
+
+def _positive_int(text: str) -> int:
+    """argparse type for counts such as --workers: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
 
 
 class _Parser(argparse.ArgumentParser):
@@ -230,14 +237,14 @@ def build_parser() -> argparse.ArgumentParser:
     sweep = commands.add_parser("sweep", help="run a sweep config and write its tables and report")
     sweep.add_argument("config", help="a sweep config (YAML), e.g. experiments/paper.yaml")
     sweep.add_argument("--out", help="output folder (default results/<config name>)")
-    sweep.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    sweep.add_argument("--workers", type=_positive_int, help="local worker processes (default: all cores)")
     sweep.add_argument("--service", help="submit to a running job service at this URL instead")
     sweep.add_argument("--api-key", help="the service's API key (or VIAPOINT_API_KEY)")
     sweep.set_defaults(handler=_cmd_sweep)
     serve = commands.add_parser("serve", help="run the HTTP job service")
     serve.add_argument("--host", default="127.0.0.1")
     serve.add_argument("--port", type=int, default=8000)
-    serve.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    serve.add_argument("--workers", type=_positive_int, help="local worker processes (default: all cores)")
     serve.add_argument("--dask", help="address of a Dask scheduler to run jobs on")
     serve.add_argument("--db", help="SQLite job store (default viapoint-jobs.db or VIAPOINT_DB)")
     serve.add_argument("--api-key", help="require this key for mutating requests (or VIAPOINT_API_KEY)")

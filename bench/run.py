@@ -20,10 +20,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from env import Problem
-from optimizers import minimize
-from optimizers.solve import software_versions
+from viapoint.env import Problem
+from viapoint.optimizers import minimize
+from viapoint.optimizers.solve import software_versions
 
 OUT = Path(__file__).resolve().parent
 STUDY_CPU_S = {"paper-two-link": {"test1": 81, "test2": 83, "test3": 129},
@@ -137,8 +136,8 @@ def scaling(repeats: int) -> dict:
 
 def population_speedup(scenario: str, generations: int, popsize: int = 24) -> dict:
     """CMA-ES-sized populations evaluated serially and on 2 warm worker processes."""
-    from optimizers.objective import Objective
-    from optimizers.pool import problem_pool
+    from viapoint.optimizers.objective import Objective
+    from viapoint.optimizers.pool import problem_pool
 
     with Problem(scenario) as problem:
         rng = np.random.default_rng(0)
@@ -158,8 +157,7 @@ def population_speedup(scenario: str, generations: int, popsize: int = 24) -> di
 
 def scaling_figure(result: dict, path: Path) -> None:
     from matplotlib.figure import Figure
-
-    from env.figures import save_figure
+    from viapoint.env.figures import save_figure
 
     figure = Figure(figsize=(10, 4))
     ax = figure.add_subplot(1, 2, 1)
@@ -235,8 +233,7 @@ def service(requests_per_client: int = 40) -> list[dict]:
 def env_steps(steps: int = 2000) -> list[dict]:
     """Steps per second of the gymnasium env: one env, and sync/async vector envs of 2."""
     import gymnasium as gym
-
-    import env as viapoint_env
+    import viapoint.env as viapoint_env
 
     rows = []
     single = gym.make("viapoint/TwoLinkPlanar-v0")

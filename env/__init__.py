@@ -1,13 +1,13 @@
 """The viapoint problem: robots, scene, spline, criteria, scenarios and the environment."""
 
-from env.criteria import CRITERIA, INFEASIBLE_COST
-from env.layout import DesignLayout
-from env.problem import DEFAULT_WEIGHTS, Evaluation, Problem
-from env.registration import ENV_IDS, make_vec, register_envs
-from env.robots import CATALOGUE, DHRobot, URDFRobot, get_robot
-from env.scenario import Scenario, ScenarioError, list_scenarios, load_scenario, parse_scenario
-from env.scene import Obstacle, Scene
-from env.spline import JointSpline, SampledMotion
+from viapoint.env.criteria import CRITERIA, INFEASIBLE_COST
+from viapoint.env.layout import DesignLayout
+from viapoint.env.problem import DEFAULT_WEIGHTS, Evaluation, Problem
+from viapoint.env.registration import ENV_IDS, make_vec, register_envs
+from viapoint.env.robots import CATALOGUE, DHRobot, URDFRobot, get_robot
+from viapoint.env.scenario import Scenario, ScenarioError, list_scenarios, load_scenario, parse_scenario
+from viapoint.env.scene import Obstacle, Scene
+from viapoint.env.spline import JointSpline, SampledMotion
 
 register_envs()
 

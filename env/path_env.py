@@ -13,10 +13,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
-
-from env.criteria import INFEASIBLE_COST
-from env.problem import Problem
-from env.scenario import ScenarioError, load_scenario
+from viapoint.env.criteria import INFEASIBLE_COST
+from viapoint.env.problem import Problem
+from viapoint.env.scenario import ScenarioError, load_scenario
 
 __all__ = ["MAX_OBSTACLES", "OBSTACLE_FEATURES", "PathPlanningEnv"]
 
@@ -124,7 +123,7 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
-            from env.render import SceneRenderer
+            from viapoint.env.render import SceneRenderer
 
             self._renderer = SceneRenderer(self.problem.scene, top_view=self.problem.planar)
         z = self._last_action if self._last_action is not None else self.initial_action()

@@ -12,14 +12,13 @@ from dataclasses import dataclass
 from itertools import product
 
 import numpy as np
-
-from env import criteria as C
-from env.kinematics import dh_end_effector, ik_solutions
-from env.layout import DesignLayout
-from env.robots import DHRobot
-from env.scenario import Scenario, ScenarioError, load_scenario
-from env.scene import Scene
-from env.spline import JointSpline, SampledMotion
+from viapoint.env import criteria as C
+from viapoint.env.kinematics import dh_end_effector, ik_solutions
+from viapoint.env.layout import DesignLayout
+from viapoint.env.robots import DHRobot
+from viapoint.env.scenario import Scenario, ScenarioError, load_scenario
+from viapoint.env.scene import Scene
+from viapoint.env.spline import JointSpline, SampledMotion
 
 __all__ = ["DEFAULT_WEIGHTS", "Evaluation", "Problem"]
 

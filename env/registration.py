@@ -7,7 +7,7 @@ from gymnasium.vector import AutoresetMode
 
 __all__ = ["ENV_IDS", "make_vec", "register_envs"]
 
-ENTRY_POINT = "env.path_env:PathPlanningEnv"
+ENTRY_POINT = "viapoint.env.path_env:PathPlanningEnv"
 
 #: id -> default keyword arguments (any of them can be overridden in ``gym.make``).
 ENV_IDS: dict[str, dict] = {

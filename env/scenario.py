@@ -13,11 +13,10 @@ from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
-
-from env.criteria import CRITERIA
-from env.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot
-from env.scene import Obstacle
-from env.validation import validate_mapping
+from viapoint.env.criteria import CRITERIA
+from viapoint.env.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot
+from viapoint.env.scene import Obstacle
+from viapoint.env.validation import validate_mapping
 
 __all__ = [
     "SCENARIO_DIR",

@@ -14,15 +14,14 @@ from dataclasses import dataclass, replace
 from functools import partial
 
 import numpy as np
-
-from env._quiet import quiet_native_output
+from viapoint.env._quiet import quiet_native_output
 
 with quiet_native_output():  # pybullet prints its build time on import
     import pybullet
     from pybullet_utils.bullet_client import BulletClient
 
-from env.kinematics import dh_origins
-from env.robots import DHRobot, RobotSpec, URDFRobot, dh_to_urdf
+from viapoint.env.kinematics import dh_origins
+from viapoint.env.robots import DHRobot, RobotSpec, URDFRobot, dh_to_urdf
 
 __all__ = ["MAX_DISTANCE", "Obstacle", "Scene"]
 

@@ -3,7 +3,7 @@
 import cma
 import gymnasium as gym
 
-import env  # noqa: F401  (registers the viapoint/* ids)
+import viapoint  # noqa: F401  (registers the viapoint/* ids)
 
 planner = gym.make("viapoint/TwoLinkPlanar-v0")
 _, info = planner.reset(seed=0)

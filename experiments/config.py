@@ -15,11 +15,10 @@ from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
-
-from env import CRITERIA, ScenarioError, list_scenarios, load_scenario
-from env.validation import validate_mapping
-from optimizers import OPTIMIZERS
-from optimizers.solve import OptimizerChoice, SolveRequest
+from viapoint.env import CRITERIA, ScenarioError, list_scenarios, load_scenario
+from viapoint.env.validation import validate_mapping
+from viapoint.optimizers import OPTIMIZERS
+from viapoint.optimizers.solve import OptimizerChoice, SolveRequest
 
 __all__ = ["ConfigError", "Job", "SweepConfig", "SweepVariant", "load_config", "parse_config"]
 

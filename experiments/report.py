@@ -14,10 +14,9 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
-
-from env.figures import draw_workspace, save_figure, workspace_axes
-from experiments.config import SweepConfig
-from optimizers.solve import SolveRequest, software_versions
+from viapoint.env.figures import draw_workspace, save_figure, workspace_axes
+from viapoint.experiments.config import SweepConfig
+from viapoint.optimizers.solve import SolveRequest, software_versions
 
 __all__ = ["STUDY_CHANGES", "STUDY_CPU_S", "success", "write_report"]
 

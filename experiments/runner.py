@@ -16,8 +16,8 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
-from experiments.config import Job, SweepConfig
-from optimizers.solve import SolveRequest, solve
+from viapoint.experiments.config import Job, SweepConfig
+from viapoint.optimizers.solve import SolveRequest, solve
 
 __all__ = ["SCALAR_METRICS", "load_results", "result_path", "run_sweep", "write_tables"]
 

@@ -1,7 +1,7 @@
 """Optimisers behind one interface: BFGS, L-BFGS-B, CMA-ES, Nelder-Mead, random search."""
 
-from optimizers.objective import Objective, Progress, Stop, safe_cost
-from optimizers.registry import DEFAULT_BUDGET, OPTIMIZERS, OptimizeResult, minimize, validate_options
+from viapoint.optimizers.objective import Objective, Progress, Stop, safe_cost
+from viapoint.optimizers.registry import DEFAULT_BUDGET, OPTIMIZERS, OptimizeResult, minimize, validate_options
 
 __all__ = [
     "DEFAULT_BUDGET",

@@ -10,8 +10,7 @@ import cma
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.optimize import approx_fprime, minimize
-
-from optimizers.objective import Objective
+from viapoint.optimizers.objective import Objective
 
 __all__ = [
     "BFGSOptions",

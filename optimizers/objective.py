@@ -14,8 +14,7 @@ from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from env import INFEASIBLE_COST, Problem
+from viapoint.env import INFEASIBLE_COST, Problem
 
 __all__ = ["Objective", "Progress", "Stop", "safe_cost"]
 
@@ -122,7 +121,7 @@ class Objective:
         if self.executor is None or len(points) == 1:
             results = [safe_cost(self.problem, z, self.weights) for z, _ in inside]
         else:
-            from optimizers.pool import evaluate_in_worker
+            from viapoint.optimizers.pool import evaluate_in_worker
 
             clipped = [z for z, _ in inside]
             # One chunk per worker: a round trip costs about as much as an evaluation.

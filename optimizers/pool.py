@@ -6,9 +6,8 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
-
-from env import Problem
-from optimizers.objective import safe_cost
+from viapoint.env import Problem
+from viapoint.optimizers.objective import safe_cost
 
 __all__ = ["evaluate_in_worker", "problem_pool"]
 

@@ -8,11 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydantic import BaseModel, ValidationError
-
-from env import Problem
-from optimizers import methods as M
-from optimizers.objective import Objective, Progress, Stop
-from optimizers.pool import problem_pool
+from viapoint.env import Problem
+from viapoint.optimizers import methods as M
+from viapoint.optimizers.objective import Objective, Progress, Stop
+from viapoint.optimizers.pool import problem_pool
 
 __all__ = ["DEFAULT_BUDGET", "OPTIMIZERS", "OptimizeResult", "OptimizerSpec", "minimize", "validate_options"]
 

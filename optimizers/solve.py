@@ -13,10 +13,9 @@ from typing import Annotated, Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
-
-from env import CRITERIA, Evaluation, Problem, Scenario, load_scenario, parse_scenario
-from optimizers.objective import Progress
-from optimizers.registry import OPTIMIZERS, minimize, validate_options
+from viapoint.env import CRITERIA, Evaluation, Problem, Scenario, load_scenario, parse_scenario
+from viapoint.optimizers.objective import Progress
+from viapoint.optimizers.registry import OPTIMIZERS, minimize, validate_options
 
 __all__ = ["OptimizerChoice", "SolveRequest", "result_document", "software_versions", "solve"]
 

@@ -7,11 +7,11 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
+from viapoint.service.routes import batches, catalogue, jobs
+from viapoint.service.runner import JobRunner, dask_executor, local_executor
+from viapoint.service.settings import Settings
+from viapoint.service.store import JobStore
 
-from service.routes import batches, catalogue, jobs
-from service.runner import JobRunner, dask_executor, local_executor
-from service.settings import Settings
-from service.store import JobStore
 from viapoint import __version__
 
 __all__ = ["create_app"]

@@ -8,9 +8,8 @@ import time
 from pathlib import Path
 
 import httpx
-
-from experiments.config import Job, SweepConfig
-from experiments.runner import _write_json, load_results, result_path
+from viapoint.experiments.config import Job, SweepConfig
+from viapoint.experiments.runner import _write_json, load_results, result_path
 
 __all__ = ["run_remote_sweep"]
 

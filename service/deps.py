@@ -6,10 +6,9 @@ import secrets
 from typing import Annotated
 
 from fastapi import Depends, Header, HTTPException, Request
-
-from service.runner import JobRunner
-from service.settings import Settings
-from service.store import JobStore
+from viapoint.service.runner import JobRunner
+from viapoint.service.settings import Settings
+from viapoint.service.store import JobStore
 
 __all__ = ["ReadAccess", "RunnerDep", "SettingsDep", "StoreDep", "WriteAccess", "unprocessable"]
 

@@ -16,9 +16,9 @@ from collections.abc import Callable
 from concurrent.futures import CancelledError, Executor, Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
-from service.settings import Settings
-from service.store import JobStore
-from service.worker import die_with_parent, run_job
+from viapoint.service.settings import Settings
+from viapoint.service.store import JobStore
+from viapoint.service.worker import die_with_parent, run_job
 
 __all__ = ["JobRunner", "dask_executor", "local_executor"]
 

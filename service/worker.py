@@ -9,8 +9,8 @@ import socket
 import sys
 import time
 
-from optimizers.solve import SolveRequest, solve
-from service.store import connect, write_progress
+from viapoint.optimizers.solve import SolveRequest, solve
+from viapoint.service.store import connect, write_progress
 
 __all__ = ["die_with_parent", "run_job"]
 

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import pytest
-
-from env import Problem
+from viapoint.env import Problem
 
 
 @pytest.fixture(scope="session")

@@ -20,7 +20,7 @@ class UsageError(Exception):
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from env import Problem, list_scenarios, load_scenario
+    from viapoint.env import Problem, list_scenarios, load_scenario
 
     for name in list_scenarios():
         scenario = load_scenario(name)
@@ -39,7 +39,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
-    from env import CATALOGUE
+    from viapoint.env import CATALOGUE
 
     for name, robot in CATALOGUE.items():
         print(f"{name:16s} {robot.description}")
@@ -109,7 +109,7 @@ def _summary(result: dict) -> str:
 def _cmd_solve(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
-    from optimizers.solve import SolveRequest, solve
+    from viapoint.optimizers.solve import SolveRequest, solve
 
     try:
         request = SolveRequest(
@@ -136,7 +136,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(result, indent=1))
     if args.plot:
-        from env.figures import save_figure, trajectory_figure
+        from viapoint.env.figures import save_figure, trajectory_figure
 
         x = np.asarray(result["design_vector"])
         save_figure(trajectory_figure(problem, x, f"{result['scenario']} {result['variant'] or ''}"), args.plot)
@@ -149,14 +149,14 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from experiments.config import load_config
-    from experiments.report import write_report
-    from experiments.runner import run_sweep, write_tables
+    from viapoint.experiments.config import load_config
+    from viapoint.experiments.report import write_report
+    from viapoint.experiments.runner import run_sweep, write_tables
 
     config = load_config(args.config)
     out = Path(args.out or Path("results") / config.name)
     if args.service:
-        from service.client import run_remote_sweep
+        from viapoint.service.client import run_remote_sweep
 
         results, failures = run_remote_sweep(args.service, config, out, api_key=args.api_key)
     else:
@@ -176,8 +176,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     import uvicorn
 
-    from service.app import create_app
-    from service.settings import Settings
+    from viapoint.service.app import create_app
+    from viapoint.service.settings import Settings
 
     if not 0 < args.port < 65536:
         raise UsageError(f"--port: must be between 1 and 65535, got {args.port}")
@@ -210,7 +210,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _cmd_optimizers(args: argparse.Namespace) -> int:
-    from optimizers import OPTIMIZERS
+    from viapoint.optimizers import OPTIMIZERS
 
     for name, spec in OPTIMIZERS.items():
         options = ", ".join(f"{k}={v.default}" for k, v in spec.options.model_fields.items())

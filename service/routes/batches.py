@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Request
-
-from experiments.config import SweepConfig
-from experiments.report import comparison_rows
-from service.deps import ReadAccess, RunnerDep, SettingsDep, StoreDep, WriteAccess, unprocessable
-from service.routes.jobs import check_request
-from service.store import STATES
+from viapoint.experiments.config import SweepConfig
+from viapoint.experiments.report import comparison_rows
+from viapoint.service.deps import ReadAccess, RunnerDep, SettingsDep, StoreDep, WriteAccess, unprocessable
+from viapoint.service.routes.jobs import check_request
+from viapoint.service.store import STATES
 
 router = APIRouter(prefix="/batches", tags=["batches"])
 

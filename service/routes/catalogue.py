@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from fastapi import APIRouter
+from viapoint.env import CATALOGUE, list_scenarios, load_scenario
+from viapoint.optimizers import OPTIMIZERS
+from viapoint.service.deps import ReadAccess, RunnerDep, StoreDep
 
-from env import CATALOGUE, list_scenarios, load_scenario
-from optimizers import OPTIMIZERS
-from service.deps import ReadAccess, RunnerDep, StoreDep
 from viapoint import __version__
 
 router = APIRouter(tags=["catalogue"])

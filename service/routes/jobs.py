@@ -10,12 +10,11 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
 from fastapi.responses import JSONResponse, StreamingResponse
-
-from env import ScenarioError, list_scenarios
-from env.scenario import URDFRobotModel
-from optimizers.solve import SolveRequest
-from service.deps import ReadAccess, RunnerDep, StoreDep, WriteAccess, unprocessable
-from service.store import TERMINAL
+from viapoint.env import ScenarioError, list_scenarios
+from viapoint.env.scenario import URDFRobotModel
+from viapoint.optimizers.solve import SolveRequest
+from viapoint.service.deps import ReadAccess, RunnerDep, StoreDep, WriteAccess, unprocessable
+from viapoint.service.store import TERMINAL
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -135,8 +134,7 @@ def trajectory_csv(job_id: str, store: StoreDep) -> Response:
             responses={200: {"content": {"image/png": {}}}})
 def figure_png(job_id: str, store: StoreDep) -> Response:
     import numpy as np
-
-    from env.figures import trajectory_figure
+    from viapoint.env.figures import trajectory_figure
 
     job = _result(store, job_id)
     request = SolveRequest.model_validate(job["request"])

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from env.criteria import (
+from viapoint.env.criteria import (
     Scaling,
     energy,
     limit_excess,

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from env import JointSpline, Scene, get_robot
-from env.kinematics import dh_frames
+from viapoint.env import JointSpline, Scene, get_robot
+from viapoint.env.kinematics import dh_frames
 
 G = 9.81
 

@@ -6,10 +6,9 @@ import itertools
 
 import numpy as np
 import pytest
-
-from env import Obstacle, Scene, get_robot
-from env.kinematics import dh_frames, dh_transform
-from env.robots import cylinder_inertia
+from viapoint.env import Obstacle, Scene, get_robot
+from viapoint.env.kinematics import dh_frames, dh_transform
+from viapoint.env.robots import cylinder_inertia
 
 DH_ROBOTS = ["two-link-planar", "elbow-3r"]
 

@@ -7,10 +7,9 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
+import viapoint.env as env
 from gymnasium.utils.env_checker import check_env
-
-import env
-from env import ENV_IDS, Problem, make_vec
+from viapoint.env import ENV_IDS, Problem, make_vec
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
-
-from env import INFEASIBLE_COST, Problem, ScenarioError
-from env.kinematics import dh_end_effector
+from viapoint.env import INFEASIBLE_COST, Problem, ScenarioError
+from viapoint.env.kinematics import dh_end_effector
 
 
 def test_two_link_start_is_the_published_branch(two_link):
@@ -108,7 +107,7 @@ def test_nan_design_vector_is_a_clear_error(two_link):
 
 def test_pruned_collision_sweep_keeps_the_minimum_and_its_neighbours(iiwa):
     """Skipping intervals that cannot hold a minimum changes neither f1 nor the clearance."""
-    from env.criteria import refined_minimum
+    from viapoint.env.criteria import refined_minimum
 
     rng = np.random.default_rng(4)
     for z in [iiwa.layout.encode(iiwa.initial_x), *rng.uniform(-1, 1, size=(6, iiwa.layout.size))]:

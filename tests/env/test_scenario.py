@@ -6,9 +6,8 @@ import copy
 
 import pytest
 import yaml
-
-from env import ScenarioError, list_scenarios, load_scenario, parse_scenario
-from env.scenario import SCENARIO_DIR
+from viapoint.env import ScenarioError, list_scenarios, load_scenario, parse_scenario
+from viapoint.env.scenario import SCENARIO_DIR
 
 
 def _paper() -> dict:

@@ -7,8 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
-
-from env import JointSpline
+from viapoint.env import JointSpline
 
 
 @st.composite

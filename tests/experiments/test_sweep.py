@@ -8,8 +8,8 @@ import json
 import pytest
 import yaml
 from matplotlib.image import imread
+from viapoint.experiments.config import ConfigError, load_config, parse_config
 
-from experiments.config import ConfigError, load_config, parse_config
 from tests.test_cli import run_cli
 
 TINY = {

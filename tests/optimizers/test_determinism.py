@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-
-from optimizers import minimize
+from viapoint.optimizers import minimize
 
 
 def test_same_seed_same_result(elbow):

@@ -6,9 +6,8 @@ import logging
 
 import numpy as np
 import pytest
-
-from env import INFEASIBLE_COST, Problem
-from optimizers import Objective, Stop, minimize, validate_options
+from viapoint.env import INFEASIBLE_COST, Problem
+from viapoint.optimizers import Objective, Stop, minimize, validate_options
 
 
 class FlakyProblem(Problem):

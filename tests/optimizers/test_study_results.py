@@ -11,8 +11,7 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 
 import pytest
-
-from optimizers.solve import SolveRequest, solve
+from viapoint.optimizers.solve import SolveRequest, solve
 
 SCENARIOS = ["paper-two-link", "paper-elbow"]
 VARIANTS = ["test1", "test2", "test3"]

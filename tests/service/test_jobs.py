@@ -6,8 +6,8 @@ import csv
 import io
 
 import pytest
+from viapoint.optimizers.solve import SolveRequest, solve
 
-from optimizers.solve import SolveRequest, solve
 from tests.service.conftest import follow_events, wait_for
 
 

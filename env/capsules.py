@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from viapoint.env.model import rpy_matrix
 
 __all__ = ["HULL_PAD", "Capsule", "enclosing_capsule", "link_capsules", "mesh_vertices"]
@@ -112,7 +111,8 @@ def link_capsules(urdf: str, base: Path) -> list[Capsule]:
             placed = points @ rpy_matrix(rpy).T + xyz
             if kind in ("capsule", "enclosing"):
                 exact_shape = kind == "capsule"
-                out.append(Capsule(name, placed[0], placed[1], radius + (0.0 if exact_shape else HULL_PAD), exact_shape))
+                pad = 0.0 if exact_shape else HULL_PAD
+                out.append(Capsule(name, placed[0], placed[1], radius + pad, exact_shape))
             else:
                 cloud.append(placed)
                 exact = False

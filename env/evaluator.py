@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from viapoint.env import kernels
 from viapoint.env.capsules import Capsule, link_capsules
 from viapoint.env.model import RigidBodyModel

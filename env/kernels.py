@@ -470,3 +470,96 @@ def link_points(qs, parent, slot, rot, trans, axis, point_link, point_offset):
                 out[r, k, i] = p[link, i] + R[link, i, 0] * point_offset[k, 0] + R[link, i, 1] * point_offset[
                     k, 1] + R[link, i, 2] * point_offset[k, 2]
     return out
+
+
+@njit(cache=True)
+def _refined_minimum(column):
+    """Vertex of the parabola through the smallest sample and its neighbours (never above it)."""
+    rows = column.shape[0]
+    index = 0
+    for row in range(1, rows):
+        if column[row] < column[index]:
+            index = row
+    lowest = column[index]
+    if 0 < index < rows - 1:
+        left, right = column[index - 1], column[index + 1]
+        curvature = left - 2.0 * lowest + right
+        if curvature > 0.0 and math.isfinite(curvature):
+            return min(lowest - (right - left) ** 2 / (8.0 * curvature), lowest)
+    return lowest
+
+
+@njit(cache=True)
+def summarize(t, torque, qd, distances, coefficients, knot_times, knot_positions):
+    """Per-candidate reductions of an evaluated batch, in one pass.
+
+    Returns:
+        clearances (B, K): refined minimum distance per obstacle (the d_k of f1);
+        clearance (B,): plain minimum over samples and obstacles (nan without obstacles);
+        power_sq (B,): trapezoid integral of sum_i (u_i qd_i)^2 (f3);
+        energy (B,): trapezoid integral of sum_i |u_i qd_i|;
+        peak_power (B,): largest sum_i |u_i qd_i|;
+        peak_torque, peak_velocity (B, n): largest |u_i| and |qd_i| on the samples;
+        lowest, highest (B, n): exact joint range over the spline;
+        top_speed (B, n): exact largest |qd_i| over the spline.
+    """
+    batch, samples, n = torque.shape
+    obstacles = distances.shape[2]
+    segments = coefficients.shape[1]
+    clearances = np.empty((batch, obstacles))
+    clearance = np.full(batch, np.nan)
+    power_sq, energy, peak_power = np.zeros(batch), np.zeros(batch), np.zeros(batch)
+    peak_torque, peak_velocity = np.zeros((batch, n)), np.zeros((batch, n))
+    lowest, highest, top_speed = np.empty((batch, n)), np.empty((batch, n)), np.zeros((batch, n))
+    for b in range(batch):
+        for k in range(obstacles):
+            clearances[b, k] = _refined_minimum(distances[b, :, k])
+            smallest = np.min(distances[b, :, k])
+            if k == 0 or smallest < clearance[b]:
+                clearance[b] = smallest
+        previous_sq, previous_abs = 0.0, 0.0
+        for s in range(samples):
+            total_sq, total_abs = 0.0, 0.0
+            for i in range(n):
+                power = torque[b, s, i] * qd[b, s, i]
+                total_sq += power * power
+                total_abs += abs(power)
+                peak_torque[b, i] = max(peak_torque[b, i], abs(torque[b, s, i]))
+                peak_velocity[b, i] = max(peak_velocity[b, i], abs(qd[b, s, i]))
+            peak_power[b] = max(peak_power[b], total_abs)
+            if s:
+                dt = t[b, s] - t[b, s - 1]
+                power_sq[b] += 0.5 * dt * (total_sq + previous_sq)
+                energy[b] += 0.5 * dt * (total_abs + previous_abs)
+            previous_sq, previous_abs = total_sq, total_abs
+        for i in range(n):
+            lowest[b, i], highest[b, i] = knot_positions[b, 0, i], knot_positions[b, 0, i]
+            for j in range(segments):
+                c0, c1, c2, c3 = coefficients[b, j, 0, i], coefficients[b, j, 1, i], coefficients[b, j, 2, i], \
+                    coefficients[b, j, 3, i]
+                h = knot_times[b, j + 1] - knot_times[b, j]
+                end = knot_positions[b, j + 1, i]
+                lowest[b, i], highest[b, i] = min(lowest[b, i], end), max(highest[b, i], end)
+                # extremes of the cubic where its derivative 3 c0 s^2 + 2 c1 s + c2 vanishes inside
+                a, bq = 3.0 * c0, 2.0 * c1
+                if abs(a) > 1e-300:
+                    disc = bq * bq - 4.0 * a * c2
+                    if disc >= 0.0:
+                        root = math.sqrt(disc)
+                        for s in ((-bq - root) / (2.0 * a), (-bq + root) / (2.0 * a)):
+                            if 0.0 < s < h:
+                                value = ((c0 * s + c1) * s + c2) * s + c3
+                                lowest[b, i], highest[b, i] = min(lowest[b, i], value), max(highest[b, i], value)
+                elif bq != 0.0:
+                    s = -c2 / bq
+                    if 0.0 < s < h:
+                        value = (c1 * s + c2) * s + c3
+                        lowest[b, i], highest[b, i] = min(lowest[b, i], value), max(highest[b, i], value)
+                # the velocity is quadratic: its largest |value| is at an end or at its vertex
+                speed = max(abs(c2), abs((3.0 * c0 * h + 2.0 * c1) * h + c2))
+                if c0 != 0.0:
+                    s = -c1 / (3.0 * c0)
+                    if 0.0 < s < h:
+                        speed = max(speed, abs((3.0 * c0 * s + 2.0 * c1) * s + c2))
+                top_speed[b, i] = max(top_speed[b, i], speed)
+    return clearances, clearance, power_sq, energy, peak_power, peak_torque, peak_velocity, lowest, highest, top_speed

@@ -71,25 +71,49 @@ class DesignLayout:
         g, m = self.min_gap, self.via_points
         return previous + g, 1.0 - (m + 1 - j) * g
 
-    def decode(self, z: np.ndarray) -> np.ndarray:
-        """Physical design vector of a point ``z`` of the normalised box."""
+    def decode(self, z: np.ndarray, clip: bool = True) -> np.ndarray:
+        """Physical design vector(s) of point(s) ``z`` of the normalised box, shape (D,) or (B, D).
+
+        ``clip=False`` extends the map linearly beyond the box (finite differences
+        at its faces use it); points just outside still decode to increasing times.
+        """
         z = np.asarray(z, dtype=float)
         self._check_finite(z, "normalised design vector")
-        if z.shape != (self.size,):
+        if z.shape[-1:] != (self.size,) or z.ndim > 2:
             raise ValueError(f"normalised design vector: expected {self.size} values, got {z.shape}")
-        s = (np.clip(z, -1.0, 1.0) + 1.0) / 2.0
+        rows = np.atleast_2d(z)
+        s = ((np.clip(rows, -1.0, 1.0) if clip else rows) + 1.0) / 2.0
         m, n = self.via_points, self.dof
         lo_t, hi_t = self.duration_range
-        duration = lo_t + s[m + m * n] * (hi_t - lo_t)
-        fractions, previous = [], 0.0
+        duration = lo_t + s[:, m + m * n] * (hi_t - lo_t)
+        fractions, previous = np.empty((rows.shape[0], m)), np.zeros(rows.shape[0])
         for j in range(1, m + 1):
             lo, hi = self._time_room(j, previous)
-            previous = lo + s[j - 1] * (hi - lo)
-            fractions.append(previous)
-        joints = self.limits[:, 0] + np.vstack(
-            [s[m : m + m * n].reshape(m, n), s[m + m * n + 1 :]]
-        ) * (self.limits[:, 1] - self.limits[:, 0])
-        return self.join(np.array(fractions) * duration, joints[:m], duration, joints[m])
+            previous = lo + s[:, j - 1] * (hi - lo)
+            fractions[:, j - 1] = previous
+        span = self.limits[:, 1] - self.limits[:, 0]
+        vias = self.limits[:, 0] + s[:, m : m + m * n].reshape(rows.shape[0], m, n) * span
+        final = self.limits[:, 0] + s[:, m + m * n + 1 :] * span
+        x = np.hstack([fractions * duration[:, None], vias.reshape(rows.shape[0], m * n), duration[:, None], final])
+        return x if z.ndim == 2 else x[0]
+
+    def knots_batch(self, X: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Knot times (B, m + 2) and positions (B, m + 2, n) of design vectors X (B, D)."""
+        m, n = self.via_points, self.dof
+        rows = X.shape[0]
+        times = np.hstack([np.zeros((rows, 1)), X[:, :m], X[:, m + m * n : m + m * n + 1]])
+        positions = np.concatenate(
+            [np.broadcast_to(start, (rows, 1, n)), X[:, m : m + m * n].reshape(rows, m, n),
+             X[:, m + m * n + 1 :].reshape(rows, 1, n)], axis=1,
+        )
+        return times, positions
+
+    def scales(self) -> np.ndarray:
+        """A typical size of each physical variable (its range): finite-difference steps scale with it."""
+        m = self.via_points
+        lo_t, hi_t = self.duration_range
+        span = self.limits[:, 1] - self.limits[:, 0]
+        return np.concatenate([np.full(m, hi_t), np.tile(span, m), [hi_t - lo_t], span])
 
     def encode(self, x: np.ndarray) -> np.ndarray:
         """Point of the normalised box for a valid physical design vector ``x``."""

@@ -8,23 +8,27 @@ scaled terms, penalties and the metrics of DESIGN §2.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import product
 
 import numpy as np
 from viapoint.env import criteria as C
-from viapoint.env.kinematics import dh_end_effector, ik_solutions
+from viapoint.env import kernels
+from viapoint.env.evaluator import RawBatch, TrajectoryEvaluator
+from viapoint.env.kinematics import ik_solutions
 from viapoint.env.layout import DesignLayout
 from viapoint.env.robots import DHRobot
 from viapoint.env.scenario import Scenario, ScenarioError, load_scenario
 from viapoint.env.scene import Scene
 from viapoint.env.spline import JointSpline, SampledMotion
 
-__all__ = ["DEFAULT_WEIGHTS", "Evaluation", "Problem"]
+__all__ = ["DEFAULT_WEIGHTS", "BatchEvaluation", "Evaluation", "Problem"]
 
 DEFAULT_WEIGHTS = {name: 1.0 for name in C.CRITERIA}
 #: Most IK solutions of the goal kept as candidate final configurations.
 _MAX_CANDIDATES = 8
+#: Central-difference step, relative to each variable's range (box units: half of it).
+FD_STEP = 1e-6
 
 
 @dataclass(frozen=True)
@@ -39,6 +43,51 @@ class Evaluation:
     motion: SampledMotion
     torque: np.ndarray
     distances: np.ndarray
+
+
+@dataclass(frozen=True)
+class BatchEvaluation:
+    """B evaluations at once: arrays with one row per candidate.
+
+    Attributes:
+        objective: (B,) cost; ``INFEASIBLE_COST`` where a candidate is not a valid design.
+        criteria, scaled: Per criterion name, (B,).
+        penalty: (B,) limit penalty.
+        metrics: Per metric name, (B,) or (B, n) arrays (see ``Problem``).
+        valid: (B,) whether each row was a valid design vector.
+        raw: The kernel's output (cost-grid motion and torques, fine-grid distances).
+    """
+
+    objective: np.ndarray
+    criteria: dict[str, np.ndarray]
+    scaled: dict[str, np.ndarray]
+    penalty: np.ndarray
+    metrics: dict[str, np.ndarray]
+    valid: np.ndarray
+    raw: RawBatch
+
+    def __len__(self) -> int:
+        return int(self.objective.shape[0])
+
+    def item(self, i: int) -> Evaluation:
+        """Candidate ``i`` as an ``Evaluation`` with plain Python metrics."""
+        criteria = {k: float(v[i]) for k, v in self.criteria.items()}
+        scaled = {k: float(v[i]) for k, v in self.scaled.items()}
+        metrics = {}
+        for name, values in self.metrics.items():
+            value = values[i]
+            if np.ndim(value):
+                metrics[name] = value.tolist()
+            else:
+                metrics[name] = bool(value) if values.dtype == bool else float(value)
+        if not self.raw.distances.shape[-1]:  # no obstacles: no clearance
+            metrics["clearance_m"] = None
+        objective, penalty = float(self.objective[i]), float(self.penalty[i])
+        metrics.update(power_sq_integral=criteria["power"], criteria=criteria, scaled=scaled, penalty=penalty,
+                       objective=objective)
+        raw = self.raw
+        motion = SampledMotion(raw.t[i], raw.q[i], raw.qd[i], raw.qdd[i])
+        return Evaluation(objective, criteria, scaled, penalty, metrics, motion, raw.torque[i], raw.distances[i])
 
 
 class Problem:
@@ -76,6 +125,10 @@ class Problem:
         self.dense_samples = self.samples * self.scenario.dense_factor
         self.robot = self.scenario.robot_spec()
         self.scene = Scene(self.robot, self.scenario.obstacle_list(), self.scenario.gravity)
+        self.evaluator = TrajectoryEvaluator(
+            self.robot, self.scene.joint_names, self.scene.ee_link_name, self.scene.ee_offset,
+            self.scene.obstacles, self.scenario.gravity, self.scene.actuator_inertia,
+        )
         self.layout = DesignLayout(
             m, self.scene.joint_limits, self.scenario.duration_range(), self.scenario.min_gap_fraction
         )
@@ -136,10 +189,8 @@ class Problem:
         return self.scene.joint_limits
 
     def end_effector(self, q: np.ndarray) -> np.ndarray:
-        """End-effector position: the exact DH product for DH robots, PyBullet otherwise."""
-        if isinstance(self.robot, DHRobot):
-            return dh_end_effector(self.robot.dh, q)
-        return self.scene.end_effector(q)
+        """End-effector position at configuration ``q`` (double precision forward kinematics)."""
+        return self.evaluator.end_effector(np.asarray(q, dtype=float))[0]
 
     def _ik(self, target: np.ndarray, extra_seeds: list[np.ndarray]) -> list[np.ndarray]:
         lo, hi = self.limits[:, 0], self.limits[:, 1]
@@ -149,15 +200,7 @@ class Problem:
         else:
             rng = np.random.default_rng(0)
             seeds = list(rng.uniform(lo, hi, size=(24, self.dof)))
-        precise = isinstance(self.robot, DHRobot)
-        return ik_solutions(
-            self.end_effector,
-            target,
-            self.limits,
-            np.array(extra_seeds + seeds),
-            tol=1e-9 if precise else 1e-6,
-            diff_step=None if precise else 1e-6,
-        )
+        return ik_solutions(self.end_effector, target, self.limits, np.array(extra_seeds + seeds))
 
     def _start_configuration(self) -> np.ndarray:
         start = self.scenario.start
@@ -200,13 +243,13 @@ class Problem:
         finals = self._ik(self.goal, [self.start])[:_MAX_CANDIDATES]
         if not finals:
             raise ScenarioError("goal: no inverse-kinematics solution inside the joint limits")
-        designs = [self._initial_design(q) for q in finals]
-        powers = [self._raw(x, self.samples, 1)[0]["power"] for x in designs]
+        designs = np.array([self._initial_design(q) for q in finals])
+        powers = self._measure(self._run(designs, self.samples, 1))[0]["power"]
         best = int(np.argmin(powers))
         references = {
             "obstacle": 1.0 / self.scenario.clearance_ref**2,
             "time": self.scenario.reference_duration**2,
-            "power": powers[best] or 1.0,
+            "power": float(powers[best]) or 1.0,
             "position": self.scenario.position_tolerance**2,
         }
         return C.Scaling(self.weights, references), designs[best]
@@ -217,41 +260,124 @@ class Problem:
         self.layout.validate(x)
         return JointSpline(*self.layout.knots(x, self.start))
 
-    def _raw(self, x: np.ndarray, samples: int, oversampling: int):
-        spline = self.spline(x)
-        # Distances are checked on a grid `oversampling` times finer than the cost
-        # grid (which it contains), so that a fast link cannot slip past an obstacle
-        # between two cost samples; dynamics need only the cost grid.
-        fine = spline.sample_uniform((samples - 1) * oversampling + 1)
-        k = oversampling
-        motion = SampledMotion(fine.t[::k], fine.q[::k], fine.qd[::k], fine.qdd[::k])
-        torque = self.scene.inverse_dynamics(motion.q, motion.qd, motion.qdd)
-        distances = self.scene.swept_distances(fine.q, k)
-        ee_error = float(np.linalg.norm(self.end_effector(motion.q[-1]) - self.goal))
-        clearances = C.refined_minimum(distances) if distances.size else np.zeros(0)
+    def obstacle_centres(self) -> np.ndarray:
+        """Where the obstacles are now, (K, 3)."""
+        return np.array([o.position for o in self.scene.obstacles], dtype=float).reshape(-1, 3)
+
+    def _valid_rows(self, X: np.ndarray) -> np.ndarray:
+        """Rows that are trajectories at all: finite, with knot times increasing and T > 0."""
+        finite = np.all(np.isfinite(X), axis=1)
+        times, _ = self.layout.knots_batch(np.where(finite[:, None], X, 0.0), self.start)
+        return finite & np.all(np.diff(times, axis=1) > 0, axis=1)
+
+    def _run(self, X: np.ndarray, samples: int, oversampling: int, centres: np.ndarray | None = None) -> tuple:
+        """The kernel on the valid rows of X (invalid rows run the initial design instead)."""
+        valid = self._valid_rows(X)
+        if not valid.all():
+            X = np.where(valid[:, None], X, getattr(self, "initial_x", X[valid][0] if valid.any() else X[0]))
+        times, positions = self.layout.knots_batch(X, self.start)
+        centres = np.broadcast_to(self.obstacle_centres() if centres is None else centres,
+                                  (X.shape[0], len(self.scene.obstacles), 3))
+        raw = self.evaluator.run(times, positions, samples, oversampling, centres)
+        return raw, times, positions, valid
+
+    def _measure(self, run: tuple, goals: np.ndarray | None = None, distances: np.ndarray | None = None):
+        """Criteria, limit excesses and metric arrays of a kernel run."""
+        raw, times, positions, _ = run
+        distances = raw.distances if distances is None else distances
+        (clearances, clearance, power_sq, work, peak_power, peak_torque, peak_velocity, lowest, highest,
+         top_speed) = kernels.summarize(raw.t, raw.torque, raw.qd, np.ascontiguousarray(distances),
+                                        raw.coefficients, times, np.ascontiguousarray(positions))
+        ee_error = np.linalg.norm(raw.end_effector - (self.goal if goals is None else goals), axis=-1)
+        duration = times[:, -1]
         criteria = {
             "obstacle": C.obstacle_criterion(clearances, self.scenario.safety_distance),
-            "time": spline.duration**2,
-            "power": C.power_criterion(motion.t, torque, motion.qd),
+            "time": duration**2,
+            "power": power_sq,
             "position": ee_error**2,
         }
-        excess = self._limit_excess(spline, torque)
-        penalty = C.limit_penalty(excess.values())
-        return criteria, penalty, motion, torque, distances, ee_error, excess
-
-    def _limit_excess(self, spline: JointSpline, torque: np.ndarray) -> dict[str, np.ndarray]:
-        """Excess beyond each limit: exact over the spline for joint values and speeds
-        (so no optimiser can slip an overshoot between samples), sampled for torques."""
-        lowest, highest = spline.position_range()
         lo, hi = self.limits[:, 0], self.limits[:, 1]
         excess = {"joint": np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)}
         if self.scenario.velocity_limits is not None:
             limit = np.asarray(self.scenario.velocity_limits)
-            excess["velocity"] = np.maximum(spline.peak_speed() - limit, 0.0) / limit
+            excess["velocity"] = np.maximum(top_speed - limit, 0.0) / limit
         if self.scenario.torque_limits is not None:
             limit = np.asarray(self.scenario.torque_limits)
-            excess["torque"] = C.limit_excess(torque, -limit, limit) / limit
-        return excess
+            excess["torque"] = np.maximum(peak_torque - limit, 0.0) / limit
+        metrics = {
+            "duration_s": duration,
+            "energy_J": work,
+            "mean_power_W": work / duration,
+            "peak_power_W": peak_power,
+            "peak_torque_Nm": peak_torque,
+            "peak_velocity_rad_s": peak_velocity,
+            "clearance_m": clearance,
+            "collision": clearance < 0,
+            "ee_error_m": ee_error,
+            "joint_limit_violation_rad": excess["joint"].max(axis=1),
+        }
+        for name in ("velocity", "torque"):
+            if name in excess:
+                metrics[f"{name}_limit_violation"] = excess[name].max(axis=1)
+        return criteria, excess, metrics
+
+    def coefficients(self, weights: Mapping[str, float] | None = None, references=None) -> np.ndarray:
+        """Scale coefficients c_i = a_i / f_i^0 in criterion order, (4,) or (B, 4) for per-row references."""
+        weights = self.weights if weights is None else C.validate_weights(weights)
+        a = np.array([weights[k] for k in C.CRITERIA])
+        if references is None:
+            references = self.scaling.references
+        f0 = np.array([references[k] for k in C.CRITERIA]) if isinstance(references, Mapping) else references
+        return a / f0
+
+    def evaluate_batch(
+        self,
+        X: np.ndarray,
+        samples: int | None = None,
+        oversampling: int | None = None,
+        *,
+        weights: Mapping[str, float] | None = None,
+        goals: np.ndarray | None = None,
+        centres: np.ndarray | None = None,
+        references: np.ndarray | None = None,
+        exact_distances: bool = False,
+    ) -> BatchEvaluation:
+        """Cost, criteria and cost-grid metrics of B physical design vectors X (B, D) in one call.
+
+        Rows that are not trajectories (not finite, knot times not increasing)
+        score ``INFEASIBLE_COST`` (see ``valid``); rows outside the box are
+        evaluated as they are (their limit excess is penalised).  ``goals`` (B, 3),
+        ``centres`` (B, K, 3) and ``references`` (B, 4) give each row its own task;
+        ``weights`` replaces the problem's weights.  ``exact_distances`` takes the
+        distances from PyBullet's closest-point queries where the hot path's
+        capsules only enclose the collision geometry (mesh robots).
+        """
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        if X.shape[1] != self.layout.size:
+            raise ValueError(f"design vectors: expected {self.layout.size} values per row, got {X.shape[1]}")
+        run = self._run(X, samples or self.samples, oversampling or self.scenario.collision_oversampling, centres)
+        distances = None
+        if exact_distances and not self.evaluator.exact and self.scene.obstacles:
+            distances = np.stack([self.scene.distances(q) for q in run[0].q])
+        criteria, excess, metrics = self._measure(run, goals, distances)
+        coefficients = np.broadcast_to(self.coefficients(weights, references), (X.shape[0], len(C.CRITERIA)))
+        scaled = {
+            k: np.where(coefficients[:, i] != 0.0, coefficients[:, i] * criteria[k], 0.0)
+            for i, k in enumerate(C.CRITERIA)
+        }
+        penalty = C.limit_penalty(excess.values())
+        objective = sum(scaled.values()) + penalty
+        objective = np.where(np.isfinite(objective) & run[3], objective, C.INFEASIBLE_COST)
+        raw = run[0] if distances is None else replace(run[0], distances=distances)
+        return BatchEvaluation(objective, criteria, scaled, penalty, metrics, run[3], raw)
+
+    def evaluate_batch_normalized(self, Z: np.ndarray, *, clip: bool = True, **kwargs) -> BatchEvaluation:
+        """``evaluate_batch`` for points of the normalised [-1, 1] box (rows that are not finite score infeasible)."""
+        Z = np.atleast_2d(np.asarray(Z, dtype=float))
+        finite = np.all(np.isfinite(Z), axis=1)
+        X = self.layout.decode(np.where(finite[:, None], Z, 0.0), clip=clip)
+        X[~finite] = np.nan
+        return self.evaluate_batch(X, **kwargs)
 
     def evaluate(
         self,
@@ -272,50 +398,41 @@ class Problem:
             ValueError: If ``x`` is not finite or not a valid design (the message
                 names the variable).
         """
-        criteria, penalty, motion, torque, distances, ee_error, excess = self._raw(
-            np.asarray(x, dtype=float),
-            samples or self.samples,
-            oversampling or self.scenario.collision_oversampling,
-        )
-        scaling = self.scaling if weights is None else C.Scaling(C.validate_weights(weights), self.scaling.references)
-        scaled = scaling.scaled(criteria)
-        objective = sum(scaled.values()) + penalty
-        if not np.isfinite(objective):
-            objective = C.INFEASIBLE_COST
-        metrics = self._metrics(motion, torque, distances, ee_error, excess)
-        metrics.update(power_sq_integral=criteria["power"], criteria=criteria, scaled=scaled, penalty=penalty,
-                       objective=objective)
-        return Evaluation(objective, criteria, scaled, penalty, metrics, motion, torque, distances)
+        x = np.asarray(x, dtype=float)
+        self.layout.validate(x)
+        return self.evaluate_batch(x[None], samples, oversampling, weights=weights).item(0)
 
     def evaluate_normalized(self, z: np.ndarray, **kwargs) -> Evaluation:
         """``evaluate`` for a point of the normalised [-1, 1] box."""
         return self.evaluate(self.layout.decode(z), **kwargs)
 
     def report(self, x: np.ndarray) -> Evaluation:
-        """``evaluate`` on the dense grid (``dense_factor`` x samples): reported metrics."""
-        return self.evaluate(x, self.dense_samples, oversampling=1)
+        """``evaluate`` on the dense grid (``dense_factor`` x samples) with PyBullet's exact distances:
+        the metrics a result reports."""
+        x = np.asarray(x, dtype=float)
+        self.layout.validate(x)
+        return self.evaluate_batch(x[None], self.dense_samples, 1, exact_distances=True).item(0)
 
-    def _metrics(self, motion, torque, distances, ee_error, excess) -> dict:
-        power = np.sum(np.abs(C.joint_power(torque, motion.qd)), axis=1)
-        duration = float(motion.t[-1] - motion.t[0])
-        work = C.energy(motion.t, torque, motion.qd)
-        clearance = float(distances.min()) if distances.size else None
-        metrics = {
-            "duration_s": duration,
-            "energy_J": work,
-            "mean_power_W": work / duration,
-            "peak_power_W": float(power.max()),
-            "peak_torque_Nm": np.abs(torque).max(axis=0).tolist(),
-            "peak_velocity_rad_s": np.abs(motion.qd).max(axis=0).tolist(),
-            "clearance_m": clearance,
-            "collision": bool(clearance is not None and clearance < 0),
-            "ee_error_m": ee_error,
-            "joint_limit_violation_rad": float(excess["joint"].max()),
-        }
-        for name in ("velocity", "torque"):
-            if name in excess:
-                metrics[f"{name}_limit_violation"] = float(excess[name].max())
-        return metrics
+    # -- gradients --------------------------------------------------------------------
+    def gradient(self, x: np.ndarray, *, weights: Mapping[str, float] | None = None) -> tuple[float, np.ndarray]:
+        """Objective and gradient at physical design ``x``: central differences, one batched call.
+
+        Each variable's step is ``FD_STEP`` times its range (``layout.scales``).
+        """
+        x = np.asarray(x, dtype=float)
+        steps = FD_STEP * self.layout.scales()
+        values = self.evaluate_batch(_central_points(x, steps), weights=weights).objective
+        return float(values[0]), _central_gradient(values, steps)
+
+    def gradient_normalized(self, z: np.ndarray, **kwargs) -> tuple[float, np.ndarray]:
+        """Objective and gradient with respect to the normalised variables, at box point ``z``.
+
+        Steps may leave the box by ``FD_STEP``: the encoding is extended linearly there.
+        """
+        z = np.asarray(z, dtype=float)
+        steps = np.full(z.size, FD_STEP)
+        values = self.evaluate_batch_normalized(_central_points(z, steps), clip=False, **kwargs).objective
+        return float(values[0]), _central_gradient(values, steps)
 
     def close(self) -> None:
         """Release the PyBullet client."""
@@ -334,3 +451,14 @@ class Problem:
 
 def _rebuild(scenario, variant, weights, via_points, samples) -> Problem:
     return Problem(scenario, variant=variant, weights=weights, via_points=via_points, samples=samples)
+
+
+def _central_points(x: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """x, then x + h_i e_i and x - h_i e_i for every variable: (2 D + 1, D)."""
+    shifts = np.diag(steps)
+    return np.vstack([x, x + shifts, x - shifts])
+
+
+def _central_gradient(values: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    size = steps.size
+    return (values[1 : size + 1] - values[size + 1 :]) / (2.0 * steps)

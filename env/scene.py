@@ -1,7 +1,8 @@
 """One PyBullet world (DIRECT client) holding a robot and its obstacles.
 
-The scene is built once and then queried in batches over whole trajectories:
-forward kinematics, inverse dynamics and signed robot–obstacle distances.
+The scene is built once.  It is the source of truth the hot path (``kernels``) is
+tested against: forward kinematics, inverse dynamics and signed robot–obstacle
+distances, and it gives the exact mesh distances of a mesh robot's final report.
 """
 
 from __future__ import annotations
@@ -20,8 +21,7 @@ with quiet_native_output():  # pybullet prints its build time on import
     import pybullet
     from pybullet_utils.bullet_client import BulletClient
 
-from viapoint.env.kinematics import dh_origins
-from viapoint.env.robots import DHRobot, RobotSpec, URDFRobot, dh_to_urdf
+from viapoint.env.robots import RobotSpec, URDFRobot, dh_to_urdf
 
 __all__ = ["MAX_DISTANCE", "Obstacle", "Scene"]
 
@@ -79,11 +79,6 @@ class Scene:
         self._distance_offset = np.array(
             [_POINT_RADIUS if o.kind == "point" else 0.0 for o in self.obstacles]
         )
-        # DH links are capsules on the frame-origin segments: their distance to a
-        # sphere is closed-form, so numpy takes all samples at once.
-        self._analytic = np.array(
-            [isinstance(robot, DHRobot) and o.kind != "box" for o in self.obstacles], dtype=bool
-        )
 
     # -- construction -----------------------------------------------------------------
     def _load_robot(self, robot: RobotSpec) -> int:
@@ -119,6 +114,8 @@ class Scene:
             self.ee_link = len(infos) - 1
             a, _, d = robot.dh[-1]
             self.ee_offset = np.array([a, 0.0, d])
+        self.joint_names = wanted
+        self.ee_link_name = infos[self.ee_link][12].decode()
         self.joint_indices = [movable[names.index(n)][0] for n in wanted]
         #: Position of each controlled joint in PyBullet's DoF vector.
         self._dof_slot = np.array([names.index(n) for n in wanted])
@@ -127,24 +124,6 @@ class Scene:
         inertia = robot.actuator_inertia or (0.0,) * len(wanted)
         self.actuator_inertia = np.asarray(inertia, dtype=float)
         self.chain_links = self._chain_to(self.ee_link, infos)
-        self._sweep_radius = self._sweep_radii()
-
-    def _sweep_radii(self) -> np.ndarray:
-        """Per controlled joint, a bound on how far any robot point lies from its axis:
-        the chain's length beyond the joint plus the largest link's half diagonal."""
-        self.set_configuration(np.zeros(self.dof))
-        links = list(range(self.client.getNumJoints(self.body)))
-        origins = np.array([s[4] for s in self._frames(links)]).reshape(-1, 3)
-        extent = 0.0
-        for link in [-1, *links]:
-            low, high = self.client.getAABB(self.body, link)
-            extent = max(extent, 0.5 * float(np.linalg.norm(np.subtract(high, low))))
-        radii = []
-        for joint in self.joint_indices:
-            chain = origins[joint:]
-            radii.append(float(np.sum(np.linalg.norm(np.diff(chain, axis=0), axis=1))) + np.linalg.norm(
-                self.ee_offset) + 2.0 * extent)
-        return np.array(radii)
 
     @staticmethod
     def _chain_to(link: int, infos: list) -> list[int]:
@@ -234,77 +213,14 @@ class Scene:
         matrix = np.asarray(self.client.calculateMassMatrix(self.body, full.tolist()))
         return matrix[np.ix_(self._dof_slot, self._dof_slot)]
 
-    def distances(self, qs: np.ndarray, method: str = "auto") -> np.ndarray:
-        """Signed distance (m) from the robot to each obstacle, shape ``(N, K)``.
+    def distances(self, qs: np.ndarray) -> np.ndarray:
+        """Signed distance (m) from the robot to each obstacle by PyBullet's closest points, (N, K).
 
-        Negative values are penetration depths.  ``method="bullet"`` forces
-        PyBullet's closest-point queries for every obstacle; ``"auto"`` uses the
-        closed form for DH capsules against points and spheres.
+        Negative values are penetration depths.  This is the reference the hot
+        path's capsules are held against, and what a mesh robot's report uses.
         """
         qs = np.atleast_2d(qs)
-        analytic = self._analytic if method == "auto" else np.zeros_like(self._analytic)
-        out = np.empty((qs.shape[0], len(self.obstacles)))
-        if analytic.any():
-            out[:, analytic] = self._capsule_sphere_distances(qs, analytic)
-        if (~analytic).any():
-            out[:, ~analytic] = self._bullet_distances(qs, np.flatnonzero(~analytic))
-        return out
-
-    def swept_distances(self, qs: np.ndarray, stride: int) -> np.ndarray:
-        """``distances(qs)``, skipping fine samples that cannot hold a minimum.
-
-        ``qs`` is a fine grid whose every ``stride``-th row is a coarse sample.  Any
-        point of the robot moves by at most ``sum_j |dq_j| R_j`` between two coarse
-        samples (``R_j`` bounds the distance of the robot from joint j's axis), so
-        no fine sample of an interval can be closer to an obstacle than
-        ``(d_i + d_{i+1} - motion) / 2``.  Intervals whose bound is above the
-        smallest distance found are not sampled (their rows are ``inf``); the
-        minimum over the grid and its two neighbours are exactly those of the full
-        grid.  Closed-form obstacles are always computed in full (they are cheap).
-        """
-        qs = np.atleast_2d(qs)
-        rows, count = qs.shape[0], len(self.obstacles)
-        out = np.full((rows, count), np.inf)
-        if self._analytic.any():
-            out[:, self._analytic] = self._capsule_sphere_distances(qs, self._analytic)
-        slow = np.flatnonzero(~self._analytic)
-        if slow.size == 0:
-            return out
-        if stride <= 1 or (rows - 1) % stride:
-            out[:, slow] = self._bullet_distances(qs, slow)
-            return out
-        coarse = np.arange(0, rows, stride)
-        out[np.ix_(coarse, slow)] = self._bullet_distances(qs[coarse], slow)
-        motion = np.abs(np.diff(qs[coarse], axis=0)) @ self._sweep_radius
-        done = np.zeros(len(coarse) - 1, dtype=bool)
-        for _ in range(len(coarse)):
-            d = out[np.ix_(coarse, slow)]
-            best = np.min(out[:, slow], axis=0)
-            bound = (d[:-1] + d[1:] - motion[:, None]) / 2.0
-            wanted = np.any(bound < best, axis=1)
-            lowest = np.argmin(out[:, slow], axis=0)
-            for row in lowest:  # the neighbours of each minimum must be real samples
-                interval = row // stride
-                wanted[max(interval - (row % stride == 0), 0) : min(interval + 1, len(done))] = True
-            todo = np.flatnonzero(wanted & ~done)
-            if todo.size == 0:
-                break
-            fine = np.concatenate([np.arange(i * stride + 1, (i + 1) * stride) for i in todo])
-            out[np.ix_(fine, slow)] = self._bullet_distances(qs[fine], slow)
-            done[todo] = True
-        return out
-
-    def _capsule_sphere_distances(self, qs: np.ndarray, which: np.ndarray) -> np.ndarray:
-        origins = dh_origins(self.robot.dh, qs)  # (N, n + 1, 3)
-        start, segment = origins[:, :-1, None, :], np.diff(origins, axis=1)[:, :, None, :]
-        centres = np.array([o.position for o, w in zip(self.obstacles, which, strict=True) if w])
-        radii = np.array([o.radius for o, w in zip(self.obstacles, which, strict=True) if w])
-        offset = centres[None, None] - start  # (N, n, K, 3)
-        length_sq = np.sum(segment * segment, axis=-1)
-        along = np.sum(offset * segment, axis=-1) / np.where(length_sq > 0, length_sq, 1.0)
-        away = offset - np.clip(along, 0.0, 1.0)[..., None] * segment
-        gap = np.sqrt(np.sum(away * away, axis=-1).min(axis=1))  # (N, K)
-        return gap - self.robot.collision_radius - radii
+        return self._bullet_distances(qs, np.arange(len(self.obstacles)))
 
     def _bullet_distances(self, qs: np.ndarray, indices: np.ndarray) -> np.ndarray:
         out = np.full((qs.shape[0], indices.size), MAX_DISTANCE)

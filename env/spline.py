@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["JointSpline", "SampledMotion"]
+__all__ = ["JointSpline", "SampledMotion", "peak_speed", "position_range"]
 
 
 @dataclass(frozen=True)
@@ -70,35 +70,15 @@ class JointSpline:
         return SampledMotion(t, q, qd, qdd)
 
     def position_range(self) -> tuple[np.ndarray, np.ndarray]:
-        """Exact smallest and largest value of each joint over the whole motion.
-
-        Each segment is a cubic; its extremes lie at the knots or where its
-        derivative (a quadratic) vanishes inside the segment.
-        """
-        c = self._c  # (4, segments, joints)
-        h = np.diff(self.knot_times)[:, None]
-        a, b, d = 3.0 * c[0], 2.0 * c[1], c[2]
-        disc = b * b - 4.0 * a * d
-        root = np.sqrt(np.maximum(disc, 0.0))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            quadratic = np.stack([(-b - root) / (2 * a), (-b + root) / (2 * a)])
-            linear = np.where(b != 0, -d / b, np.nan)
-        candidates = np.where(np.abs(a) > 1e-300, quadratic, linear[None])
-        candidates = np.where((disc >= 0) & (candidates > 0) & (candidates < h), candidates, 0.0)
-        values = ((c[0] * candidates + c[1]) * candidates + c[2]) * candidates + c[3]
-        values = np.concatenate([values.reshape(-1, c.shape[2]), self.knot_positions])
-        return values.min(axis=0), values.max(axis=0)
+        """Exact smallest and largest value of each joint over the whole motion."""
+        lowest, highest = position_range(
+            self._c[None].swapaxes(1, 2), np.diff(self.knot_times)[None], self.knot_positions[None]
+        )
+        return lowest[0], highest[0]
 
     def peak_speed(self) -> np.ndarray:
-        """Exact largest |velocity| of each joint (velocity is quadratic per segment)."""
-        c = self._c
-        h = np.diff(self.knot_times)[:, None]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            vertex = np.where(c[0] != 0, -c[1] / (3.0 * c[0]), 0.0)
-        vertex = np.clip(vertex, 0.0, h)
-        ends = np.stack([np.zeros_like(vertex), np.broadcast_to(h, vertex.shape), vertex])
-        speeds = np.abs((3.0 * c[0] * ends + 2.0 * c[1]) * ends + c[2])
-        return speeds.reshape(-1, c.shape[2]).max(axis=0)
+        """Exact largest |velocity| of each joint."""
+        return peak_speed(self._c[None].swapaxes(1, 2), np.diff(self.knot_times)[None])[0]
 
     def sample_uniform(self, count: int) -> SampledMotion:
         """``count`` equally spaced instants over the whole duration, both ends included."""
@@ -126,3 +106,45 @@ def _clamped_velocities(h: np.ndarray, positions: np.ndarray) -> np.ndarray:
     rhs = 3.0 * (h[1:, None] * slope[:-1] + h[:-1, None] * slope[1:])
     velocities[1:-1] = np.linalg.solve(matrix, rhs)
     return velocities
+
+
+def position_range(coefficients: np.ndarray, h: np.ndarray, knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact smallest and largest value of each joint over each candidate's motion.
+
+    Each segment is a cubic; its extremes lie at the knots or where its derivative
+    (a quadratic) vanishes inside the segment.
+
+    Args:
+        coefficients: (B, segments, 4, n), highest power first, in local time.
+        h: (B, segments) segment durations.
+        knots: (B, K, n) knot positions.
+
+    Returns:
+        (lowest, highest), each (B, n).
+    """
+    c0, c1, c2, c3 = (coefficients[:, :, k] for k in range(4))
+    span = h[:, :, None]
+    a, b, d = 3.0 * c0, 2.0 * c1, c2
+    disc = b * b - 4.0 * a * d
+    root = np.sqrt(np.maximum(disc, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        quadratic = np.stack([(-b - root) / (2 * a), (-b + root) / (2 * a)])
+        linear = np.where(b != 0, -d / b, np.nan)
+    candidates = np.where(np.abs(a) > 1e-300, quadratic, linear[None])
+    candidates = np.where((disc >= 0) & (candidates > 0) & (candidates < span), candidates, 0.0)
+    values = ((c0 * candidates + c1) * candidates + c2) * candidates + c3  # (2, B, segments, n)
+    lowest = np.minimum(values.min(axis=(0, 2)), knots.min(axis=1))
+    highest = np.maximum(values.max(axis=(0, 2)), knots.max(axis=1))
+    return lowest, highest
+
+
+def peak_speed(coefficients: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Exact largest |velocity| of each joint, (B, n) (velocity is quadratic per segment)."""
+    c0, c1, c2 = (coefficients[:, :, k] for k in range(3))
+    span = np.broadcast_to(h[:, :, None], c0.shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = np.where(c0 != 0, -c1 / (3.0 * c0), 0.0)
+    vertex = np.clip(vertex, 0.0, span)
+    ends = np.stack([np.zeros_like(vertex), span, vertex])
+    speeds = np.abs((3.0 * c0 * ends + 2.0 * c1) * ends + c2)
+    return speeds.max(axis=(0, 2))

@@ -32,14 +32,12 @@ def test_dh_transform_matches_elementary_product():
     np.testing.assert_allclose(dh_transform(theta, a, alpha, d), rz @ tz @ tx @ rx, atol=1e-15)
 
 
-@pytest.mark.parametrize("method", ["bullet", "auto"])
 @pytest.mark.parametrize("name", DH_ROBOTS)
-def test_link_geometry_in_pybullet_is_the_dh_chain(name, method):
+def test_link_geometry_in_pybullet_is_the_dh_chain(name):
     """Distances from probe points to the URDF capsules equal those to the DH segments.
 
     Bullet's collision world is double precision, so this checks the frame origins
-    that PyBullet places to 1e-9 for random configurations and probe points; the
-    closed-form path ("auto" for DH capsules and spheres) must agree with it.
+    that PyBullet places to 1e-9 for random configurations and probe points.
     """
     robot = get_robot(name)
     rng = np.random.default_rng(7)
@@ -53,7 +51,7 @@ def test_link_geometry_in_pybullet_is_the_dh_chain(name, method):
                 - robot.collision_radius
                 for p in probes
             ]
-            np.testing.assert_allclose(scene.distances(q, method)[0], expected, atol=1e-9)
+            np.testing.assert_allclose(scene.distances(q)[0], expected, atol=1e-9)
     finally:
         scene.close()
 

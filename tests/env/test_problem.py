@@ -103,16 +103,3 @@ def test_nan_design_vector_is_a_clear_error(two_link):
     x[2] = np.nan
     with pytest.raises(ValueError, match="must be finite"):
         two_link.evaluate(x)
-
-
-def test_pruned_collision_sweep_keeps_the_minimum_and_its_neighbours(iiwa):
-    """Skipping intervals that cannot hold a minimum changes neither f1 nor the clearance."""
-    from viapoint.env.criteria import refined_minimum
-
-    rng = np.random.default_rng(4)
-    for z in [iiwa.layout.encode(iiwa.initial_x), *rng.uniform(-1, 1, size=(6, iiwa.layout.size))]:
-        fine = iiwa.spline(iiwa.layout.decode(z)).sample_uniform(49 * 4 + 1)
-        pruned, full = iiwa.scene.swept_distances(fine.q, 4), iiwa.scene.distances(fine.q)
-        np.testing.assert_array_equal(pruned.min(axis=0), full.min(axis=0))
-        np.testing.assert_allclose(refined_minimum(pruned), refined_minimum(full), rtol=0, atol=1e-12)
-        assert np.all((pruned == full) | np.isinf(pruned))  # every computed row is exact

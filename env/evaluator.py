@@ -128,6 +128,13 @@ class TrajectoryEvaluator:
             np.asarray(links, dtype=np.int64), np.ascontiguousarray(offsets, dtype=float).reshape(-1, 3),
         )
 
+    def project_on_goal(self, qs: np.ndarray, goals: np.ndarray, limits: np.ndarray, iterations: int = 30) -> np.ndarray:
+        """Configurations (B, n) moved onto the goal's IK set (see ``kernels.project_on_goal``)."""
+        qs = np.ascontiguousarray(np.atleast_2d(qs), dtype=float)
+        goals = np.ascontiguousarray(np.broadcast_to(goals, (qs.shape[0], 3)), dtype=float)
+        return kernels.project_on_goal(qs, goals, np.ascontiguousarray(limits, dtype=float), *self._tree, self.ee,
+                                       self.ee_offset, iterations)
+
     def end_effector(self, qs: np.ndarray) -> np.ndarray:
         """End-effector positions (S, 3) (a single configuration gives (1, 3))."""
         return self.points(qs, [self.ee], self.ee_offset)[:, 0]

@@ -563,3 +563,74 @@ def summarize(t, torque, qd, distances, coefficients, knot_times, knot_positions
                         speed = max(speed, abs((3.0 * c0 * s + 2.0 * c1) * s + c2))
                 top_speed[b, i] = max(top_speed[b, i], speed)
     return clearances, clearance, power_sq, energy, peak_power, peak_torque, peak_velocity, lowest, highest, top_speed
+
+
+@njit(cache=True)
+def project_on_goal(configurations, goals, limits, parent, slot, rot, trans, axis, ee_link, ee_offset, iterations):
+    """Each row moved onto the goal's inverse-kinematics set by damped Gauss–Newton steps.
+
+    From a configuration w, steps ``J^T (J J^T + mu I)^-1 (goal - p)`` (held inside
+    the joint limits) lead to the nearest point of the set in the sense of
+    minimum-norm corrections: for a redundant arm a smooth map of w, for a
+    non-redundant one the IK solution of w's basin.  Rows that cannot reach the
+    goal end where the steps stall (the position term then prices the miss).
+    """
+    rows, n = configurations.shape
+    links = parent.shape[0]
+    out = configurations.copy()
+    R = np.empty((links, 3, 3))
+    p = np.empty((links, 3))
+    scratch_a, scratch_b = np.empty((3, 3)), np.empty((3, 3))
+    jac = np.empty((3, n))
+    normal = np.empty((3, 3))
+    ee, error, solution, z = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for r in range(rows):
+        q = out[r]
+        goal = goals[r]
+        for _ in range(iterations):
+            _frames(q, parent, slot, rot, trans, axis, R, p, scratch_a, scratch_b)
+            for i in range(3):
+                ee[i] = p[ee_link, i] + R[ee_link, i, 0] * ee_offset[0] + R[ee_link, i, 1] * ee_offset[1] + R[
+                    ee_link, i, 2] * ee_offset[2]
+                error[i] = goal[i] - ee[i]
+            if error[0] ** 2 + error[1] ** 2 + error[2] ** 2 < 1e-26:
+                break
+            for link in range(links):
+                j = slot[link]
+                if j < 0:
+                    continue
+                for i in range(3):
+                    z[i] = R[link, i, 0] * axis[link, 0] + R[link, i, 1] * axis[link, 1] + R[link, i, 2] * axis[link, 2]
+                dx, dy, dz = ee[0] - p[link, 0], ee[1] - p[link, 1], ee[2] - p[link, 2]
+                jac[0, j] = z[1] * dz - z[2] * dy
+                jac[1, j] = z[2] * dx - z[0] * dz
+                jac[2, j] = z[0] * dy - z[1] * dx
+            scale = 0.0
+            for a in range(3):
+                for b in range(3):
+                    total = 0.0
+                    for j in range(n):
+                        total += jac[a, j] * jac[b, j]
+                    normal[a, b] = total
+                scale = max(scale, normal[a, a])
+            for a in range(3):
+                normal[a, a] += 1e-12 * scale + 1e-300
+            # solve the 3 x 3 system normal @ solution = error (Cramer's rule)
+            det = (normal[0, 0] * (normal[1, 1] * normal[2, 2] - normal[1, 2] * normal[2, 1])
+                   - normal[0, 1] * (normal[1, 0] * normal[2, 2] - normal[1, 2] * normal[2, 0])
+                   + normal[0, 2] * (normal[1, 0] * normal[2, 1] - normal[1, 1] * normal[2, 0]))
+            if det == 0.0:
+                break
+            for c in range(3):
+                for i in range(3):
+                    scratch_b[i, 0] = normal[i, 0] if c != 0 else error[i]
+                    scratch_b[i, 1] = normal[i, 1] if c != 1 else error[i]
+                    scratch_b[i, 2] = normal[i, 2] if c != 2 else error[i]
+                solution[c] = (scratch_b[0, 0] * (scratch_b[1, 1] * scratch_b[2, 2] - scratch_b[1, 2] * scratch_b[2, 1])
+                               - scratch_b[0, 1] * (scratch_b[1, 0] * scratch_b[2, 2] - scratch_b[1, 2] * scratch_b[2, 0])
+                               + scratch_b[0, 2] * (scratch_b[1, 0] * scratch_b[2, 1] - scratch_b[1, 1] * scratch_b[2, 0])
+                               ) / det
+            for j in range(n):
+                step = jac[0, j] * solution[0] + jac[1, j] * solution[1] + jac[2, j] * solution[2]
+                q[j] = min(max(q[j] + step, limits[j, 0]), limits[j, 1])
+    return out

@@ -27,6 +27,8 @@ __all__ = ["DEFAULT_WEIGHTS", "BatchEvaluation", "Evaluation", "Problem"]
 DEFAULT_WEIGHTS = {name: 1.0 for name in C.CRITERIA}
 #: Most IK solutions of the goal kept as candidate final configurations.
 _MAX_CANDIDATES = 8
+#: How the final configuration enters (see ``Problem``).
+FINAL_MODES = ("free", "on-goal")
 #: Central-difference step, relative to each variable's range (box units: half of it).
 FD_STEP = 1e-6
 
@@ -56,6 +58,7 @@ class BatchEvaluation:
         metrics: Per metric name, (B,) or (B, n) arrays (see ``Problem``).
         valid: (B,) whether each row was a valid design vector.
         raw: The kernel's output (cost-grid motion and torques, fine-grid distances).
+        x: (B, D) the design vectors as evaluated (see ``Problem.design``).
     """
 
     objective: np.ndarray
@@ -65,6 +68,7 @@ class BatchEvaluation:
     metrics: dict[str, np.ndarray]
     valid: np.ndarray
     raw: RawBatch
+    x: np.ndarray
 
     def __len__(self) -> int:
         return int(self.objective.shape[0])
@@ -99,6 +103,12 @@ class Problem:
         weights: Criterion weights; they override the variant's, key by key.
         via_points: Number of via points (overrides the variant's; default 1).
         samples: Samples N for the cost (default: the scenario's).
+        final: ``"on-goal"`` (default: the design's final configuration is first
+            moved onto the goal's inverse-kinematics set by damped Gauss–Newton
+            steps, so the position term is met by construction wherever the goal
+            is reachable and only the null-space motion is left to optimise: the
+            cost is far better conditioned) or ``"free"`` (used as it is; the
+            position term alone pulls it to the goal).
 
     Raises:
         ScenarioError: If the variant is unknown or the start/goal cannot be reached.
@@ -113,7 +123,11 @@ class Problem:
         weights: Mapping[str, float] | None = None,
         via_points: int | None = None,
         samples: int | None = None,
+        final: str = "on-goal",
     ) -> None:
+        if final not in FINAL_MODES:
+            raise ValueError(f"final: must be one of {list(FINAL_MODES)}, got {final!r}")
+        self.final = final
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         self.variant = variant
         self.weights, m = self._resolve_variant(variant, weights, via_points)
@@ -121,7 +135,7 @@ class Problem:
         if not 3 <= self.samples <= 5000:
             raise ValueError(f"samples: must be between 3 and 5000, got {samples}")
         # What rebuilds this problem elsewhere (worker processes, pickled envs).
-        self._arguments = (self.scenario, variant, dict(weights or {}), via_points, samples)
+        self._arguments = (self.scenario, variant, dict(weights or {}), via_points, samples, final)
         self.dense_samples = self.samples * self.scenario.dense_factor
         self.robot = self.scenario.robot_spec()
         self.scene = Scene(self.robot, self.scenario.obstacle_list(), self.scenario.gravity)
@@ -270,8 +284,24 @@ class Problem:
         times, _ = self.layout.knots_batch(np.where(finite[:, None], X, 0.0), self.start)
         return finite & np.all(np.diff(times, axis=1) > 0, axis=1)
 
-    def _run(self, X: np.ndarray, samples: int, oversampling: int, centres: np.ndarray | None = None) -> tuple:
+    def design(self, X: np.ndarray, goals: np.ndarray | None = None) -> np.ndarray:
+        """The design vector(s) as evaluated: with ``final="on-goal"`` the final configuration
+        moved onto the goal's IK set, otherwise X itself."""
+        if self.final == "free":
+            return X
+        X = np.array(X, dtype=float)
+        rows = np.atleast_2d(X)
+        finite = np.all(np.isfinite(rows), axis=-1)
+        goal = self.goal if goals is None else goals
+        rows[finite, -self.dof :] = self.evaluator.project_on_goal(
+            rows[finite, -self.dof :], np.broadcast_to(goal, (len(rows), 3))[finite], self.limits
+        )
+        return rows.reshape(X.shape)
+
+    def _run(self, X: np.ndarray, samples: int, oversampling: int, centres: np.ndarray | None = None,
+             goals: np.ndarray | None = None) -> tuple:
         """The kernel on the valid rows of X (invalid rows run the initial design instead)."""
+        X = self.design(X, goals)
         valid = self._valid_rows(X)
         if not valid.all():
             X = np.where(valid[:, None], X, getattr(self, "initial_x", X[valid][0] if valid.any() else X[0]))
@@ -279,11 +309,11 @@ class Problem:
         centres = np.broadcast_to(self.obstacle_centres() if centres is None else centres,
                                   (X.shape[0], len(self.scene.obstacles), 3))
         raw = self.evaluator.run(times, positions, samples, oversampling, centres)
-        return raw, times, positions, valid
+        return raw, times, positions, valid, X
 
     def _measure(self, run: tuple, goals: np.ndarray | None = None, distances: np.ndarray | None = None):
         """Criteria, limit excesses and metric arrays of a kernel run."""
-        raw, times, positions, _ = run
+        raw, times, positions, *_ = run
         distances = raw.distances if distances is None else distances
         (clearances, clearance, power_sq, work, peak_power, peak_torque, peak_velocity, lowest, highest,
          top_speed) = kernels.summarize(raw.t, raw.torque, raw.qd, np.ascontiguousarray(distances),
@@ -355,7 +385,8 @@ class Problem:
         X = np.atleast_2d(np.asarray(X, dtype=float))
         if X.shape[1] != self.layout.size:
             raise ValueError(f"design vectors: expected {self.layout.size} values per row, got {X.shape[1]}")
-        run = self._run(X, samples or self.samples, oversampling or self.scenario.collision_oversampling, centres)
+        run = self._run(X, samples or self.samples, oversampling or self.scenario.collision_oversampling, centres,
+                        goals)
         distances = None
         if exact_distances and not self.evaluator.exact and self.scene.obstacles:
             distances = np.stack([self.scene.distances(q) for q in run[0].q])
@@ -369,7 +400,7 @@ class Problem:
         objective = sum(scaled.values()) + penalty
         objective = np.where(np.isfinite(objective) & run[3], objective, C.INFEASIBLE_COST)
         raw = run[0] if distances is None else replace(run[0], distances=distances)
-        return BatchEvaluation(objective, criteria, scaled, penalty, metrics, run[3], raw)
+        return BatchEvaluation(objective, criteria, scaled, penalty, metrics, run[3], raw, run[4])
 
     def evaluate_batch_normalized(self, Z: np.ndarray, *, clip: bool = True, **kwargs) -> BatchEvaluation:
         """``evaluate_batch`` for points of the normalised [-1, 1] box (rows that are not finite score infeasible)."""
@@ -449,8 +480,8 @@ class Problem:
         self.close()
 
 
-def _rebuild(scenario, variant, weights, via_points, samples) -> Problem:
-    return Problem(scenario, variant=variant, weights=weights, via_points=via_points, samples=samples)
+def _rebuild(scenario, variant, weights, via_points, samples, final) -> Problem:
+    return Problem(scenario, variant=variant, weights=weights, via_points=via_points, samples=samples, final=final)
 
 
 def _central_points(x: np.ndarray, steps: np.ndarray) -> np.ndarray:

@@ -1,6 +1,6 @@
 """Optimisers behind one interface: BFGS, L-BFGS-B, CMA-ES, Nelder-Mead, random search."""
 
-from viapoint.optimizers.objective import Objective, Progress, Stop, safe_cost
+from viapoint.optimizers.objective import Objective, Progress, Stop, safe_costs
 from viapoint.optimizers.registry import DEFAULT_BUDGET, OPTIMIZERS, OptimizeResult, minimize, validate_options
 
 __all__ = [
@@ -11,6 +11,6 @@ __all__ = [
     "Progress",
     "Stop",
     "minimize",
-    "safe_cost",
+    "safe_costs",
     "validate_options",
 ]

@@ -9,7 +9,7 @@ from __future__ import annotations
 import cma
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from scipy.optimize import approx_fprime, minimize
+from scipy.optimize import minimize
 from viapoint.optimizers.objective import Objective
 
 __all__ = [
@@ -45,15 +45,18 @@ class _WarmStart(_Options):
 
 
 class LBFGSBOptions(_WarmStart):
-    """Quasi-Newton options, forward-difference gradient on the normalised variables.
+    """Quasi-Newton options; the gradient is a central difference on the normalised
+    variables, all 2 D + 1 points in one batched evaluation.
 
-    The default step 1e-6 (in box units, 5e-7 of each variable's range) suits this
-    cost: distances and dynamics are exact double-precision values with no contact
-    solver noise, so truncation, not rounding, limits the gradient and a small step
-    is safe; it stays far above the ~1e-15 relative rounding of the cost.
+    Central differences are exact for the quadratic position and limit terms
+    (a forward difference adds ``c J^2 eps`` there, which with the position
+    term's (1 mm)^-2 scale swamps the true gradient).  The default step 1e-6 (in
+    box units, 5e-7 of each variable's range) suits this cost: distances and
+    dynamics are exact double-precision values with no contact solver noise, so
+    truncation, not rounding, limits the gradient.
     """
 
-    eps: float = Field(1e-6, gt=0, le=0.1, description="finite-difference step in box units")
+    eps: float = Field(1e-6, gt=0, le=0.1, description="central-difference step in box units")
     gtol: float = Field(1e-5, gt=0, description="gradient-norm stopping tolerance")
     restarts: int = Field(20, ge=0, le=1000, description="fresh starts from the best point while it improves")
 
@@ -71,17 +74,24 @@ class NelderMeadOptions(_WarmStart):
 
 
 class CMAESOptions(_WarmStart):
-    popsize: int | None = Field(None, ge=2, le=512, description="default 4 + 3 ln D")
+    popsize: int | None = Field(None, ge=2, le=512, description="default 2 (4 + 3 ln D), twice pycma's")
     sigma0: float = Field(0.2, gt=0, le=2, description="initial step size in box units")
     restarts: int = Field(0, ge=0, le=9, description="IPOP restarts, doubling popsize each")
-    workers: int = Field(1, ge=1, le=64, description="processes evaluating each population")
+    workers: int | None = Field(None, ge=1, le=64, description="processes evaluating each population "
+                                "(default: chosen from the measured cost of a population)")
     tolfun: float = Field(1e-9, gt=0)
     warm_sigma: float = Field(0.25, gt=0, le=1, description="sigma0 factor after the warm start")
 
 
 class RandomSearchOptions(_Options):
     batch: int = Field(32, ge=1, le=4096, description="candidates drawn per iteration")
-    workers: int = Field(1, ge=1, le=64)
+    workers: int | None = Field(None, ge=1, le=64, description="processes (default: chosen from the measured cost)")
+
+
+#: A quasi-Newton restart is worth another only if it lowered the cost by this share.
+RESTART_GAIN = 1e-3
+#: BFGS starts a variable this far inside a face of the box (where sin has no slope).
+FACE_MARGIN = 1e-3
 
 
 def _scipy_callback(objective: Objective):
@@ -92,31 +102,59 @@ def _scipy_callback(objective: Objective):
 
 
 def _quasi_newton(objective: Objective, z0: np.ndarray, options: LBFGSBOptions, bounded: bool) -> str:
-    """BFGS or L-BFGS-B, restarted from the best point while it improves.
+    """BFGS or L-BFGS-B on the batched central-difference gradient, restarted from the
+    best point while that improves.
 
     The cost is only piecewise smooth (the sample and link closest to an obstacle
     change as the motion changes), so a line search can stall at a kink with a
-    stale Hessian; a fresh start there usually moves on.  Each start scales the
-    initial inverse Hessian so that the first step is ``initial_step`` long in the
-    box, rather than scipy's unit-length steepest-descent step, which leaps across
-    the box whenever the start is in collision (the penetration term is steep).
+    stale Hessian; a fresh start there usually moves on.  Each BFGS start scales
+    the initial inverse Hessian so that the first step is ``initial_step`` long in
+    the box, rather than scipy's unit-length steepest-descent step, which leaps
+    across the box whenever the start is in collision (the penetration term is steep).
     """
+
+    def fun(z: np.ndarray) -> tuple[float, np.ndarray]:
+        return objective.value_and_gradient(z, options.eps)
+
+    def fun_angles(u: np.ndarray) -> tuple[float, np.ndarray]:
+        value, gradient = objective.value_and_gradient(np.sin(u), options.eps)
+        return value, gradient * np.cos(u)
+
     message, start = "", z0
     for _ in range(options.restarts + 1):
         before = objective.best_objective
-        settings = {"eps": options.eps, "gtol": options.gtol, "maxiter": 10**6}
+        settings = {"gtol": options.gtol, "maxiter": 10**6}
         if bounded:
-            result = minimize(objective, start, method="L-BFGS-B", bounds=[(-1.0, 1.0)] * len(start),
+            result = minimize(fun, start, jac=True, method="L-BFGS-B", bounds=[(-1.0, 1.0)] * len(start),
                               options={**settings, "maxfun": 10**9}, callback=_scipy_callback(objective))
         else:
-            gradient = approx_fprime(start, objective, options.eps)
-            scale = options.initial_step / max(float(np.linalg.norm(gradient)), 1e-12)
-            result = minimize(objective, start, method="BFGS", callback=_scipy_callback(objective),
-                              options={**settings, "hess_inv0": scale * np.eye(len(start))})
+            # BFGS knows no bounds: it runs on angles u with z = sin(u), so every step
+            # stays in the box and a variable can rest on a face with zero slope there.
+            u = np.arcsin(np.clip(start, -1.0 + FACE_MARGIN, 1.0 - FACE_MARGIN))
+            _, gradient, curvature = objective.derivatives(np.sin(u), options.eps)
+            slope = gradient * np.cos(u)
+            bend = curvature * np.cos(u) ** 2 - gradient * np.sin(u)
+            result = minimize(fun_angles, u, jac=True, method="BFGS", callback=_scipy_callback(objective),
+                              options={**settings, "hess_inv0": _initial_inverse_hessian(slope, bend,
+                                                                                        options.initial_step)})
         message, start = str(result.message), objective.best_z
-        if objective.best_objective >= before - 1e-9 * max(1.0, abs(before)):
+        if objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):
             break
     return message
+
+
+def _initial_inverse_hessian(gradient: np.ndarray, curvature: np.ndarray, step: float) -> np.ndarray:
+    """A diagonal first guess of the inverse Hessian: the measured curvature of each
+    variable where it is positive, bounded so that the first step is at most ``step`` long.
+
+    The position term is scaled by (1 mm)^-2, so the final configuration's
+    variables are curved 1e6 times more than the others; a scalar first guess
+    makes BFGS spend its early iterations learning just that.
+    """
+    cap = step / max(float(np.linalg.norm(gradient)), 1e-12)
+    with np.errstate(divide="ignore"):
+        inverse = np.where(curvature > 0, 1.0 / curvature, cap)
+    return np.diag(np.minimum(inverse, cap))
 
 
 def run_bfgs(objective: Objective, z0: np.ndarray, options: BFGSOptions, seed: int) -> str:
@@ -146,19 +184,30 @@ def run_nelder_mead(objective: Objective, z0: np.ndarray, options: NelderMeadOpt
     return str(result.message)
 
 
+def default_popsize(dimension: int) -> int:
+    """CMA-ES population: twice pycma's 4 + 3 ln D."""
+    return 2 * (4 + int(3 * np.log(dimension)))
+
+
 def run_cmaes(objective: Objective, z0: np.ndarray, options: CMAESOptions, seed: int) -> str:
-    """pycma ask/tell inside the box; IPOP restarts resume from the best point found."""
-    base = options.popsize or 4 + int(3 * np.log(len(z0)))
+    """pycma ask/tell, each population one batched evaluation; IPOP restarts resume from the best point.
+
+    The search runs on angles u with z = sin(u), unbounded: the sine folds every
+    sample back into the box smoothly (a reflection without a kink), and pycma's
+    own bound handling, which costs more than an evaluation here, is not needed.
+    """
+    # Twice pycma's default population: a batch of 20 costs little more than one of
+    # 10, and the larger population is the more robust on this cost (measured).
+    base = options.popsize or default_popsize(len(z0))
     # After a warm start the search is already near a good route: search closer.
     sigma0 = options.sigma0 * (options.warm_sigma if objective.evaluations > 1 else 1.0)
     stops = {}
     for restart in range(options.restarts + 1):
         start = z0 if restart == 0 else objective.best_z
         strategy = cma.CMAEvolutionStrategy(
-            start,
+            np.arcsin(np.clip(start, -1.0, 1.0)),
             sigma0,
             {
-                "bounds": [-1.0, 1.0],
                 "popsize": base * 2**restart,
                 # pycma takes seed 0 as "from the clock": shift so every seed is fixed.
                 "seed": seed + 1 + 1000 * restart,
@@ -168,7 +217,7 @@ def run_cmaes(objective: Objective, z0: np.ndarray, options: CMAESOptions, seed:
         )
         while not strategy.stop():
             candidates = strategy.ask()
-            strategy.tell(candidates, objective.batch(candidates))
+            strategy.tell(candidates, objective.batch(np.sin(candidates)))
             objective.iteration_done()
         stops = dict(strategy.stop())
     return "cma: " + ", ".join(f"{k}={v}" for k, v in stops.items())

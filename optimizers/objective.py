@@ -16,12 +16,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from viapoint.env import INFEASIBLE_COST, Problem
 
-__all__ = ["Objective", "Progress", "Stop", "safe_cost"]
+__all__ = ["Objective", "Progress", "Stop", "safe_costs"]
 
 log = logging.getLogger("viapoint.optimizers")
 
 #: Cost per squared unit that an unconstrained method steps outside the box.
 BOX_PENALTY = 1e3
+#: Central-difference step in box units (the cost is exact double precision:
+#: no solver noise, so truncation, not rounding, limits it).
+GRADIENT_STEP = 1e-6
 
 
 @dataclass(frozen=True)
@@ -42,17 +45,34 @@ class Stop(Exception):
         self.reason = reason
 
 
-def safe_cost(problem: Problem, z: np.ndarray, weights: dict | None = None) -> tuple[float, dict]:
-    """Objective and cost-grid metrics of box point ``z``; infeasible on any failure."""
+#: How far beyond the box the design map is extended (linearly) for methods that step
+#: outside it: far enough for any finite-difference step, close enough that every
+#: extended point is still a trajectory (knot gaps stay above half the minimum).
+BOX_EXTENSION = 0.01
+
+
+def safe_costs(problem: Problem, Z: np.ndarray, weights: dict | None = None) -> tuple[np.ndarray, list]:
+    """Objectives of box points Z (B, D) in one batch, with ``(batch, row)`` per candidate
+    (``batch.item(row).metrics`` are its metrics; ``None`` where its evaluation failed).
+
+    A candidate that is not finite, or whose evaluation fails, scores
+    ``INFEASIBLE_COST`` and is logged; a failing batch is retried one by one, so
+    one broken candidate never costs the others their scores.
+    """
+    Z = np.atleast_2d(Z)
     try:
-        evaluation = problem.evaluate_normalized(z, weights=weights)
-        value = float(evaluation.objective)
-        if np.isfinite(value):
-            return value, evaluation.metrics
-        log.warning("non-finite objective %r at z=%s; scored infeasible", value, np.array2string(z))
+        batch = problem.evaluate_batch_normalized(Z, clip=False, weights=weights)
     except Exception as error:  # a broken candidate must never end the run
-        log.warning("evaluation failed at z=%s (%s); scored infeasible", np.array2string(z), error)
-    return INFEASIBLE_COST, {}
+        if len(Z) > 1:
+            parts = [safe_costs(problem, z[None], weights) for z in Z]
+            return np.concatenate([p[0] for p in parts]), [p[1][0] for p in parts]
+        log.warning("evaluation failed at z=%s (%s); scored infeasible", np.array2string(Z[0]), error)
+        return np.array([INFEASIBLE_COST]), [(None, 0)]
+    bad = ~batch.valid | ~np.isfinite(batch.objective)
+    for row in np.flatnonzero(bad):
+        log.warning("candidate z=%s is not a trajectory or its cost is not finite; scored infeasible",
+                    np.array2string(Z[row]))
+    return np.where(bad, INFEASIBLE_COST, batch.objective), [(batch, row) for row in range(len(Z))]
 
 
 class Objective:
@@ -63,9 +83,10 @@ class Objective:
         budget: Most evaluations; the one past it raises ``Stop("budget")``.
         callback: Called with a ``Progress`` after each iteration; returning True
             cancels the run (``Stop("cancelled")``).
-        executor: Optional pool whose workers evaluate batches (see ``pool``).
-        box_penalty: Score points outside the box as their clipped point plus a
-            quadratic penalty, for methods that do not know bounds.
+        executor: Optional pool whose workers evaluate chunks of a batch (see ``pool``).
+        box_penalty: Add a quadratic penalty for points outside the box, for
+            methods that do not know bounds (the design map is extended linearly
+            by ``BOX_EXTENSION`` beyond it, then held).
         weights: Replace the problem's weights (a method's preparatory stage).
     """
 
@@ -84,6 +105,7 @@ class Objective:
         self.executor = executor
         self.box_penalty = box_penalty
         self.evaluations = 0
+        self.gradients = 0
         self.iterations = 0
         self.best_z: np.ndarray | None = None
         self.best_objective = np.inf
@@ -93,50 +115,74 @@ class Objective:
         self.weights = weights
         self.started = time.perf_counter()
 
-    def _record(self, z: np.ndarray, value: float, metrics: dict) -> None:
-        self.evaluations += 1
-        if value >= INFEASIBLE_COST:
-            self.failures += 1
-        if value < self.best_objective:
-            self.best_objective, self.best_z, self.best_metrics = value, np.array(z), metrics
-            self.history.append([self.evaluations, value])
+    def _evaluate(self, Z: np.ndarray) -> np.ndarray:
+        """Scores of Z (inside the extended box), recording every in-box point."""
+        limit = 1.0 + BOX_EXTENSION
+        held = np.clip(Z, -limit, limit)
+        if self.executor is None or len(Z) == 1:
+            values, batches = safe_costs(self.problem, held, self.weights)
+        else:
+            from viapoint.optimizers.pool import evaluate_in_worker
 
-    def _outside(self, z: np.ndarray) -> tuple[np.ndarray, float]:
-        clipped = np.clip(z, -1.0, 1.0)
-        excess = float(np.sum((z - clipped) ** 2)) if self.box_penalty else 0.0
-        return clipped, BOX_PENALTY * excess
+            workers = getattr(self.executor, "_max_workers", 1)
+            chunks = np.array_split(held, min(workers, len(held)))
+            parts = list(self.executor.map(evaluate_in_worker, chunks, [self.weights] * len(chunks)))
+            values = np.concatenate([p[0] for p in parts])
+            batches = [(metrics, 0) for p in parts for metrics in p[1]]
+        inside = np.all(np.abs(Z) <= 1.0, axis=1)
+        for row in range(len(Z)):
+            self.evaluations += 1
+            value = float(values[row])
+            if value >= INFEASIBLE_COST:
+                self.failures += 1
+            if inside[row] and value < self.best_objective:
+                source, index = batches[row]
+                if source is None or isinstance(source, dict):
+                    metrics = source or {}
+                else:
+                    metrics = source.item(index).metrics
+                self.best_objective, self.best_z, self.best_metrics = value, np.array(Z[row]), metrics
+                self.history.append([self.evaluations, value])
+        if self.box_penalty:
+            values = values + BOX_PENALTY * np.sum((Z - np.clip(Z, -1.0, 1.0)) ** 2, axis=1)
+        return values
+
+    def problem_cost(self, z: Sequence[float]) -> float:
+        """The score of a point already evaluated, without counting it again (the start's)."""
+        values, _ = safe_costs(self.problem, np.asarray(z, dtype=float)[None], self.weights)
+        return float(values[0])
 
     def __call__(self, z: Sequence[float]) -> float:
         return self.batch([z])[0]
 
     def batch(self, candidates: Sequence[Sequence[float]]) -> list[float]:
-        """Scores of several candidates (in parallel when an executor is set)."""
+        """Scores of several candidates, in one batched evaluation (or spread over the pool)."""
         remaining = self.budget - self.evaluations
         if remaining <= 0:
             raise Stop("budget")
-        points = [np.asarray(c, dtype=float) for c in candidates]
-        spent = len(points) > remaining
-        points = points[:remaining]
-        inside = [self._outside(z) for z in points]
-        if self.executor is None or len(points) == 1:
-            results = [safe_cost(self.problem, z, self.weights) for z, _ in inside]
-        else:
-            from viapoint.optimizers.pool import evaluate_in_worker
-
-            clipped = [z for z, _ in inside]
-            # One chunk per worker: a round trip costs about as much as an evaluation.
-            workers = getattr(self.executor, "_max_workers", 1)
-            chunk = -(-len(clipped) // workers)
-            results = list(self.executor.map(evaluate_in_worker, clipped, [self.weights] * len(clipped),
-                                             chunksize=chunk))
-        scores = []
-        for z, (value, metrics), (_, extra) in zip(points, results, inside, strict=True):
-            self._record(np.clip(z, -1, 1), value, metrics)
-            scores.append(value + extra)
+        Z = np.atleast_2d(np.asarray(candidates, dtype=float))
+        spent = len(Z) > remaining
+        scores = self._evaluate(Z[:remaining]).tolist()
         if spent:
             raise Stop("budget")
         return scores
 
+    def value_and_gradient(self, z: Sequence[float], step: float = GRADIENT_STEP) -> tuple[float, np.ndarray]:
+        """Score and its central-difference gradient at ``z``: 2 D + 1 evaluations in one batch."""
+        value, gradient, _ = self.derivatives(z, step)
+        return value, gradient
+
+    def derivatives(self, z: Sequence[float], step: float = GRADIENT_STEP) -> tuple[float, np.ndarray, np.ndarray]:
+        """Score, gradient and the diagonal of the Hessian at ``z`` (central differences, one batch)."""
+        z = np.asarray(z, dtype=float)
+        size = z.size
+        if self.budget - self.evaluations < 2 * size + 1:
+            raise Stop("budget")
+        shifts = step * np.eye(size)
+        values = self._evaluate(np.vstack([z, z + shifts, z - shifts]))
+        self.gradients += 1
+        ahead, behind = values[1 : size + 1], values[size + 1 :]
+        return float(values[0]), (ahead - behind) / (2.0 * step), (ahead - 2.0 * values[0] + behind) / step**2
     def iteration_done(self, stage_evaluations: int = 0) -> None:
         """Tell the callback; raises ``Stop("cancelled")`` if it asks to stop.
 
@@ -164,6 +210,7 @@ class Objective:
     def absorb(self, stage: Objective) -> None:
         """Count a finished stage's evaluations as this objective's own."""
         self.evaluations += stage.evaluations
+        self.gradients += stage.gradients
         self.failures += stage.failures
 
     @property

@@ -7,7 +7,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 from viapoint.env import Problem
-from viapoint.optimizers.objective import safe_cost
+from viapoint.optimizers.objective import safe_costs
 
 __all__ = ["evaluate_in_worker", "problem_pool"]
 
@@ -19,10 +19,11 @@ def _install(problem: Problem) -> None:
     _WORKER_PROBLEM = problem  # unpickling rebuilt it, with a scene of its own
 
 
-def evaluate_in_worker(z: np.ndarray, weights: dict | None = None) -> tuple[float, dict]:
-    """``safe_cost`` on the worker's problem."""
+def evaluate_in_worker(Z: np.ndarray, weights: dict | None = None) -> tuple[np.ndarray, list[dict]]:
+    """Scores of a chunk of box points on the worker's problem, and each one's metrics."""
     assert _WORKER_PROBLEM is not None, "evaluate_in_worker runs only in a problem_pool worker"
-    return safe_cost(_WORKER_PROBLEM, z, weights)
+    values, batches = safe_costs(_WORKER_PROBLEM, Z, weights)
+    return values, [batch.item(row).metrics if batch is not None else {} for batch, row in batches]
 
 
 def problem_pool(problem: Problem, workers: int) -> ProcessPoolExecutor:

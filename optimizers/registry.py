@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import os
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -10,12 +12,15 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 from viapoint.env import Problem
 from viapoint.optimizers import methods as M
-from viapoint.optimizers.objective import Objective, Progress, Stop
+from viapoint.optimizers.objective import Objective, Progress, Stop, safe_costs
 from viapoint.optimizers.pool import problem_pool
 
 __all__ = ["DEFAULT_BUDGET", "OPTIMIZERS", "OptimizeResult", "OptimizerSpec", "minimize", "validate_options"]
 
 DEFAULT_BUDGET = 3000
+#: Gradient methods count every point of a central difference (2 D + 1 a gradient),
+#: so they get a larger budget; they end by their own tests well before it.
+GRADIENT_BUDGET = 10000
 
 
 @dataclass(frozen=True)
@@ -33,8 +38,8 @@ class OptimizerSpec:
 
 
 _SPECS = (
-    ("bfgs", "scipy BFGS quasi-Newton (the study's method)", M.BFGSOptions, M.run_bfgs, True),
-    ("lbfgsb", "scipy L-BFGS-B with the box as bounds", M.LBFGSBOptions, M.run_lbfgsb, False),
+    ("bfgs", "scipy BFGS quasi-Newton (the study's method)", M.BFGSOptions, M.run_bfgs, False, GRADIENT_BUDGET),
+    ("lbfgsb", "scipy L-BFGS-B with the box as bounds", M.LBFGSBOptions, M.run_lbfgsb, False, GRADIENT_BUDGET),
     ("cmaes", "pycma CMA-ES, IPOP restarts, worker processes", M.CMAESOptions, M.run_cmaes, False, 6000, True),
     ("nelder-mead", "scipy Nelder-Mead simplex", M.NelderMeadOptions, M.run_nelder_mead, True),
     ("random", "uniform random search (baseline)", M.RandomSearchOptions, M.run_random_search, False, 3000, True),
@@ -99,8 +104,33 @@ def _warm_start(spec: OptimizerSpec, objective: Objective, z0: np.ndarray, setti
             raise
     finally:
         objective.absorb(stage)
-    objective(stage.best_z)
-    return stage.best_z
+    # The obstacle-free plan is a start only if the full cost likes it better: a plan
+    # driven through an obstacle can sit in a basin of collision that no local step leaves.
+    warm_cost = objective(stage.best_z)
+    return stage.best_z if warm_cost < objective.problem_cost(z0) else z0
+
+
+#: A population method gets a process pool when its run is expected to take longer
+#: than this on one core (a pool costs a few seconds to start: every worker builds
+#: its own scene).
+AUTO_POOL_SECONDS = 20.0
+
+
+def _workers(problem: Problem, settings: BaseModel, z0: np.ndarray, budget: int) -> int:
+    """The processes a population method should use: as asked, or chosen from the
+    measured cost of one population-sized batch."""
+    if "workers" not in type(settings).model_fields:
+        return 1
+    if settings.workers is not None:
+        return settings.workers
+    cores = os.cpu_count() or 1
+    if cores < 2:
+        return 1
+    size = getattr(settings, "batch", None) or getattr(settings, "popsize", None) or M.default_popsize(z0.size)
+    started = time.perf_counter()
+    safe_costs(problem, np.tile(z0, (size, 1)))
+    expected = (time.perf_counter() - started) * budget / size
+    return min(cores, size) if expected > AUTO_POOL_SECONDS else 1
 
 
 def minimize(
@@ -132,7 +162,7 @@ def minimize(
     if seed < 0:
         raise ValueError(f"seed: must be >= 0, got {seed}")
     z0 = problem.layout.encode(problem.initial_x if x0 is None else x0)
-    workers = getattr(settings, "workers", 1)
+    workers = _workers(problem, settings, z0, budget)
     with contextlib.ExitStack() as stack:
         executor = stack.enter_context(problem_pool(problem, workers)) if workers > 1 else None
         objective = Objective(problem, budget, callback, executor, spec.box_penalty)
@@ -143,7 +173,7 @@ def minimize(
         except Stop as stop:
             message, status = stop.reason, stop.reason
     return OptimizeResult(
-        x=problem.layout.decode(objective.best_z),
+        x=problem.design(problem.layout.decode(objective.best_z)),
         z=objective.best_z,
         objective=objective.best_objective,
         evaluations=objective.evaluations,

@@ -11,20 +11,19 @@ from viapoint.optimizers import Objective, Stop, minimize, validate_options
 
 
 class FlakyProblem(Problem):
-    """A real problem with injected faults: every third evaluation raises or gives NaN."""
+    """A real problem with injected faults: of every three batch calls one raises and
+    one gives NaN for its first candidate."""
 
     calls = 0
 
-    def evaluate_normalized(self, z, **kwargs):
+    def evaluate_batch(self, X, *args, **kwargs):
         type(self).calls += 1
         if self.calls % 3 == 1:
             raise RuntimeError("injected fault")
-        evaluation = super().evaluate_normalized(z, **kwargs)
+        batch = super().evaluate_batch(X, *args, **kwargs)
         if self.calls % 3 == 2:
-            return type(evaluation)(float("nan"), *[getattr(evaluation, f) for f in
-                                                    ("criteria", "scaled", "penalty", "metrics", "motion",
-                                                     "torque", "distances")])
-        return evaluation
+            batch.objective[0] = np.nan
+        return batch
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +45,8 @@ def test_nan_candidates_are_infeasible_and_logged(two_link, caplog):
 @pytest.mark.parametrize("name", ["bfgs", "cmaes", "nelder-mead", "random", "lbfgsb"])
 def test_faulty_evaluations_never_end_a_run(flaky, name):
     result = minimize(flaky, name, budget=150, seed=1)
-    assert result.evaluations == 150
+    # a gradient needs 2 D + 1 evaluations: a method stops when fewer are left
+    assert 150 - (2 * flaky.layout.size + 1) < result.evaluations <= 150
     assert result.failures > 0
     assert np.isfinite(result.objective) and result.objective < INFEASIBLE_COST
 

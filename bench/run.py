@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from viapoint.env import Problem
 from viapoint.optimizers import minimize
 from viapoint.optimizers.solve import software_versions
@@ -157,6 +158,7 @@ def population_speedup(scenario: str, generations: int, popsize: int = 24) -> di
 
 def scaling_figure(result: dict, path: Path) -> None:
     from matplotlib.figure import Figure
+
     from viapoint.env.figures import save_figure
 
     figure = Figure(figsize=(10, 4))
@@ -233,6 +235,7 @@ def service(requests_per_client: int = 40) -> list[dict]:
 def env_steps(steps: int = 2000) -> list[dict]:
     """Steps per second of the gymnasium env: one env, and sync/async vector envs of 2."""
     import gymnasium as gym
+
     import viapoint.env as viapoint_env
 
     rows = []

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from viapoint.env.model import rpy_matrix
 
 __all__ = ["HULL_PAD", "Capsule", "enclosing_capsule", "link_capsules", "mesh_vertices"]

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from viapoint.env import kernels
 from viapoint.env.capsules import Capsule, link_capsules
 from viapoint.env.model import RigidBodyModel
@@ -128,7 +129,8 @@ class TrajectoryEvaluator:
             np.asarray(links, dtype=np.int64), np.ascontiguousarray(offsets, dtype=float).reshape(-1, 3),
         )
 
-    def project_on_goal(self, qs: np.ndarray, goals: np.ndarray, limits: np.ndarray, iterations: int = 30) -> np.ndarray:
+    def project_on_goal(self, qs: np.ndarray, goals: np.ndarray, limits: np.ndarray,
+                        iterations: int = 30) -> np.ndarray:
         """Configurations (B, n) moved onto the goal's IK set (see ``kernels.project_on_goal``)."""
         qs = np.ascontiguousarray(np.atleast_2d(qs), dtype=float)
         goals = np.ascontiguousarray(np.broadcast_to(goals, (qs.shape[0], 3)), dtype=float)

@@ -12,6 +12,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
+
 from viapoint.env.problem import Problem
 
 __all__ = ["draw_workspace", "save_figure", "trajectory_figure", "workspace_axes"]

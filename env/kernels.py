@@ -110,7 +110,14 @@ def _frames(q, parent, slot, rot, trans, axis, R, p, scratch_a, scratch_b):
                         total += R[up, i, m] * rot[link, m, j]
                     scratch_a[i, j] = total
                 p[link, i] = acc
-        if slot[link] >= 0:
+        if slot[link] >= 0 and axis[link, 0] == 0.0 and axis[link, 1] == 0.0 and axis[link, 2] == 1.0:
+            # the common case, a turn about the joint frame's z: R = R_joint Rz(theta)
+            c, s = math.cos(q[slot[link]]), math.sin(q[slot[link]])
+            for i in range(3):
+                R[link, i, 0] = c * scratch_a[i, 0] + s * scratch_a[i, 1]
+                R[link, i, 1] = c * scratch_a[i, 1] - s * scratch_a[i, 0]
+                R[link, i, 2] = scratch_a[i, 2]
+        elif slot[link] >= 0:
             _rodrigues(axis[link], q[slot[link]], scratch_b)
             for i in range(3):
                 for j in range(3):
@@ -566,6 +573,12 @@ def summarize(t, torque, qd, distances, coefficients, knot_times, knot_positions
 
 
 @njit(cache=True)
+def _det3(m):
+    return (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]) - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
+            + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
+
+
+@njit(cache=True)
 def project_on_goal(configurations, goals, limits, parent, slot, rot, trans, axis, ee_link, ee_offset, iterations):
     """Each row moved onto the goal's inverse-kinematics set by damped Gauss–Newton steps.
 
@@ -616,20 +629,14 @@ def project_on_goal(configurations, goals, limits, parent, slot, rot, trans, axi
             for a in range(3):
                 normal[a, a] += 1e-12 * scale + 1e-300
             # solve the 3 x 3 system normal @ solution = error (Cramer's rule)
-            det = (normal[0, 0] * (normal[1, 1] * normal[2, 2] - normal[1, 2] * normal[2, 1])
-                   - normal[0, 1] * (normal[1, 0] * normal[2, 2] - normal[1, 2] * normal[2, 0])
-                   + normal[0, 2] * (normal[1, 0] * normal[2, 1] - normal[1, 1] * normal[2, 0]))
+            det = _det3(normal)
             if det == 0.0:
                 break
             for c in range(3):
                 for i in range(3):
-                    scratch_b[i, 0] = normal[i, 0] if c != 0 else error[i]
-                    scratch_b[i, 1] = normal[i, 1] if c != 1 else error[i]
-                    scratch_b[i, 2] = normal[i, 2] if c != 2 else error[i]
-                solution[c] = (scratch_b[0, 0] * (scratch_b[1, 1] * scratch_b[2, 2] - scratch_b[1, 2] * scratch_b[2, 1])
-                               - scratch_b[0, 1] * (scratch_b[1, 0] * scratch_b[2, 2] - scratch_b[1, 2] * scratch_b[2, 0])
-                               + scratch_b[0, 2] * (scratch_b[1, 0] * scratch_b[2, 1] - scratch_b[1, 1] * scratch_b[2, 0])
-                               ) / det
+                    for k in range(3):
+                        scratch_b[i, k] = error[i] if k == c else normal[i, k]
+                solution[c] = _det3(scratch_b) / det
             for j in range(n):
                 step = jac[0, j] * solution[0] + jac[1, j] * solution[1] + jac[2, j] * solution[2]
                 q[j] = min(max(q[j] + step, limits[j, 0]), limits[j, 1])

@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 from itertools import product
 
 import numpy as np
+
 from viapoint.env import criteria as C
 from viapoint.env import kernels
 from viapoint.env.evaluator import RawBatch, TrajectoryEvaluator
@@ -22,7 +23,7 @@ from viapoint.env.scenario import Scenario, ScenarioError, load_scenario
 from viapoint.env.scene import Scene
 from viapoint.env.spline import JointSpline, SampledMotion
 
-__all__ = ["DEFAULT_WEIGHTS", "BatchEvaluation", "Evaluation", "Problem"]
+__all__ = ["DEFAULT_WEIGHTS", "BatchEvaluation", "Evaluation", "Problem", "column_row"]
 
 DEFAULT_WEIGHTS = {name: 1.0 for name in C.CRITERIA}
 #: Most IK solutions of the goal kept as candidate final configurations.
@@ -73,25 +74,51 @@ class BatchEvaluation:
     def __len__(self) -> int:
         return int(self.objective.shape[0])
 
+    def columns(self) -> dict:
+        """The metrics of every candidate as columns: name -> (B,) array (float or bool), an
+        object array of per-joint lists, or a nested dict of columns (criteria, scaled).
+
+        ``item(i).metrics`` is row i of these; the vector environment's infos are these.
+        """
+        out: dict = {}
+        for name, values in self.metrics.items():
+            if values.ndim > 1:
+                column = np.empty(len(self), dtype=object)
+                column[:] = values.tolist()
+                out[name] = column
+            else:
+                out[name] = values.astype(bool if values.dtype == bool else float)
+        if not self.raw.distances.shape[-1]:  # no obstacles: no clearance
+            out["clearance_m"] = np.full(len(self), None, dtype=object)
+        out.update(
+            power_sq_integral=self.criteria["power"].astype(float),
+            criteria={k: v.astype(float) for k, v in self.criteria.items()},
+            scaled={k: v.astype(float) for k, v in self.scaled.items()},
+            penalty=self.penalty.astype(float),
+            objective=self.objective.astype(float),
+        )
+        return out
+
     def item(self, i: int) -> Evaluation:
         """Candidate ``i`` as an ``Evaluation`` with plain Python metrics."""
-        criteria = {k: float(v[i]) for k, v in self.criteria.items()}
-        scaled = {k: float(v[i]) for k, v in self.scaled.items()}
-        metrics = {}
-        for name, values in self.metrics.items():
-            value = values[i]
-            if np.ndim(value):
-                metrics[name] = value.tolist()
-            else:
-                metrics[name] = bool(value) if values.dtype == bool else float(value)
-        if not self.raw.distances.shape[-1]:  # no obstacles: no clearance
-            metrics["clearance_m"] = None
-        objective, penalty = float(self.objective[i]), float(self.penalty[i])
-        metrics.update(power_sq_integral=criteria["power"], criteria=criteria, scaled=scaled, penalty=penalty,
-                       objective=objective)
+        metrics = column_row(self.columns(), i)
+        criteria, scaled = metrics["criteria"], metrics["scaled"]
+        objective, penalty = metrics["objective"], metrics["penalty"]
         raw = self.raw
         motion = SampledMotion(raw.t[i], raw.q[i], raw.qd[i], raw.qdd[i])
         return Evaluation(objective, criteria, scaled, penalty, metrics, motion, raw.torque[i], raw.distances[i])
+
+
+def column_row(columns: dict, i: int) -> dict:
+    """Row i of ``BatchEvaluation.columns()`` as plain Python values."""
+    out = {}
+    for name, column in columns.items():
+        if isinstance(column, dict):
+            out[name] = column_row(column, i)
+        else:
+            value = column[i]
+            out[name] = value.item() if isinstance(value, np.generic) else value
+    return out
 
 
 class Problem:
@@ -149,7 +176,7 @@ class Problem:
         self._check_limit_lengths()
         self.goal = np.asarray(self.scenario.goal, dtype=float)
         self.start = self._start_configuration()
-        self.scaling, self.initial_x = self._initial_trajectory()
+        self.scaling, self.initial_x = self.plan(self.goal)
 
     # -- set-up -----------------------------------------------------------------------
     def _resolve_variant(self, variant, weights, via_points) -> tuple[dict[str, float], int]:
@@ -190,13 +217,9 @@ class Problem:
             ScenarioError: If the new goal has no IK solution inside the limits
                 (the problem is left unchanged).
         """
-        previous = self.goal
-        self.goal = np.asarray(goal, dtype=float)
-        try:
-            self.scaling, self.initial_x = self._initial_trajectory()
-        except ScenarioError:
-            self.goal = previous
-            raise
+        goal = np.asarray(goal, dtype=float)
+        self.scaling, self.initial_x = self.plan(goal)
+        self.goal = goal
 
     @property
     def limits(self) -> np.ndarray:
@@ -245,8 +268,8 @@ class Problem:
         vias = spline.sample(times).q.reshape(m, self.dof)
         return self.layout.join(times, vias, reference, final)
 
-    def _initial_trajectory(self) -> tuple[C.Scaling, np.ndarray]:
-        """Scale references and the initial design, as the study plans them.
+    def plan(self, goal: np.ndarray) -> tuple[C.Scaling, np.ndarray]:
+        """Scale references and the initial design for ``goal``, as the study plans them.
 
         The study plans its initial trajectory in the unrestricted (obstacle-free)
         workspace: the clamped cubic from the start to an IK solution of the goal
@@ -254,11 +277,11 @@ class Problem:
         so the cheapest obstacle-free one is the one of lowest power criterion f3.
         It does not depend on the weights, so every variant shares it.
         """
-        finals = self._ik(self.goal, [self.start])[:_MAX_CANDIDATES]
+        finals = self._ik(goal, [self.start])[:_MAX_CANDIDATES]
         if not finals:
             raise ScenarioError("goal: no inverse-kinematics solution inside the joint limits")
         designs = np.array([self._initial_design(q) for q in finals])
-        powers = self._measure(self._run(designs, self.samples, 1))[0]["power"]
+        powers = self._measure(self._run(designs, self.samples, 1, goals=goal), goal)[0]["power"]
         best = int(np.argmin(powers))
         references = {
             "obstacle": 1.0 / self.scenario.clearance_ref**2,

@@ -8,6 +8,7 @@ the first time a frame is drawn; distance queries never look at them.
 from __future__ import annotations
 
 import numpy as np
+
 from viapoint.env.scene import Scene, pybullet
 
 __all__ = ["SceneRenderer"]

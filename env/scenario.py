@@ -13,6 +13,7 @@ from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
 from viapoint.env.criteria import CRITERIA
 from viapoint.env.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot
 from viapoint.env.scene import Obstacle

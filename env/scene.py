@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 from functools import partial
 
 import numpy as np
+
 from viapoint.env._quiet import quiet_native_output
 
 with quiet_native_output():  # pybullet prints its build time on import

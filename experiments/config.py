@@ -15,6 +15,7 @@ from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
 from viapoint.env import CRITERIA, ScenarioError, list_scenarios, load_scenario
 from viapoint.env.validation import validate_mapping
 from viapoint.optimizers import OPTIMIZERS

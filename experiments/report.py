@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+
 from viapoint.env.figures import draw_workspace, save_figure, workspace_axes
 from viapoint.experiments.config import SweepConfig
 from viapoint.optimizers.solve import SolveRequest, software_versions

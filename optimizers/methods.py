@@ -10,6 +10,7 @@ import cma
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.optimize import minimize
+
 from viapoint.optimizers.objective import Objective
 
 __all__ = [

@@ -14,6 +14,7 @@ from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from viapoint.env import INFEASIBLE_COST, Problem
 
 __all__ = ["Objective", "Progress", "Stop", "safe_costs"]
@@ -73,6 +74,13 @@ def safe_costs(problem: Problem, Z: np.ndarray, weights: dict | None = None) -> 
         log.warning("candidate z=%s is not a trajectory or its cost is not finite; scored infeasible",
                     np.array2string(Z[row]))
     return np.where(bad, INFEASIBLE_COST, batch.objective), [(batch, row) for row in range(len(Z))]
+
+
+def _metrics(source, index: int) -> dict:
+    """Cost-grid metrics of a candidate: from its batch, as a worker sent them, or none if it failed."""
+    if source is None or isinstance(source, dict):
+        return source or {}
+    return source.item(index).metrics
 
 
 class Objective:
@@ -136,12 +144,7 @@ class Objective:
             if value >= INFEASIBLE_COST:
                 self.failures += 1
             if inside[row] and value < self.best_objective:
-                source, index = batches[row]
-                if source is None or isinstance(source, dict):
-                    metrics = source or {}
-                else:
-                    metrics = source.item(index).metrics
-                self.best_objective, self.best_z, self.best_metrics = value, np.array(Z[row]), metrics
+                self.best_objective, self.best_z, self.best_metrics = value, np.array(Z[row]), _metrics(*batches[row])
                 self.history.append([self.evaluations, value])
         if self.box_penalty:
             values = values + BOX_PENALTY * np.sum((Z - np.clip(Z, -1.0, 1.0)) ** 2, axis=1)

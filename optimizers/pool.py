@@ -6,6 +6,7 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+
 from viapoint.env import Problem
 from viapoint.optimizers.objective import safe_costs
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydantic import BaseModel, ValidationError
+
 from viapoint.env import Problem
 from viapoint.optimizers import methods as M
 from viapoint.optimizers.objective import Objective, Progress, Stop, safe_costs

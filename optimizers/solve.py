@@ -13,6 +13,7 @@ from typing import Annotated, Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
+
 from viapoint.env import CRITERIA, Evaluation, Problem, Scenario, load_scenario, parse_scenario
 from viapoint.optimizers.objective import Progress
 from viapoint.optimizers.registry import OPTIMIZERS, minimize, validate_options

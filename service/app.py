@@ -7,12 +7,12 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
+
+from viapoint import __version__
 from viapoint.service.routes import batches, catalogue, jobs
 from viapoint.service.runner import JobRunner, dask_executor, local_executor
 from viapoint.service.settings import Settings
 from viapoint.service.store import JobStore
-
-from viapoint import __version__
 
 __all__ = ["create_app"]
 

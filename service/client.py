@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import httpx
+
 from viapoint.experiments.config import Job, SweepConfig
 from viapoint.experiments.runner import _write_json, load_results, result_path
 

@@ -6,6 +6,7 @@ import secrets
 from typing import Annotated
 
 from fastapi import Depends, Header, HTTPException, Request
+
 from viapoint.service.runner import JobRunner
 from viapoint.service.settings import Settings
 from viapoint.service.store import JobStore

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Request
+
 from viapoint.experiments.config import SweepConfig
 from viapoint.experiments.report import comparison_rows
 from viapoint.service.deps import ReadAccess, RunnerDep, SettingsDep, StoreDep, WriteAccess, unprocessable

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from fastapi import APIRouter
+
+from viapoint import __version__
 from viapoint.env import CATALOGUE, list_scenarios, load_scenario
 from viapoint.optimizers import OPTIMIZERS
 from viapoint.service.deps import ReadAccess, RunnerDep, StoreDep
-
-from viapoint import __version__
 
 router = APIRouter(tags=["catalogue"])
 

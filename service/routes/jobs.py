@@ -10,6 +10,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
 from fastapi.responses import JSONResponse, StreamingResponse
+
 from viapoint.env import ScenarioError, list_scenarios
 from viapoint.env.scenario import URDFRobotModel
 from viapoint.optimizers.solve import SolveRequest
@@ -134,6 +135,7 @@ def trajectory_csv(job_id: str, store: StoreDep) -> Response:
             responses={200: {"content": {"image/png": {}}}})
 def figure_png(job_id: str, store: StoreDep) -> Response:
     import numpy as np
+
     from viapoint.env.figures import trajectory_figure
 
     job = _result(store, job_id)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from viapoint.env import JointSpline, Scene, get_robot
 from viapoint.env.kinematics import dh_frames
 

@@ -6,6 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
+
 from viapoint.env import Obstacle, Scene, get_robot
 from viapoint.env.kinematics import dh_frames, dh_transform
 from viapoint.env.robots import cylinder_inertia

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+
 from viapoint.env import DesignLayout, JointSpline
 
 LIMITS = np.array([[-1.7, 1.7], [-2.967, 2.967], [-3.0, 3.0]])

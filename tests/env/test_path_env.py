@@ -7,8 +7,9 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
-import viapoint.env as env
 from gymnasium.utils.env_checker import check_env
+
+import viapoint.env as env
 from viapoint.env import ENV_IDS, Problem, make_vec
 
 

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+
 from viapoint.env import INFEASIBLE_COST, Problem, ScenarioError
 from viapoint.env.kinematics import dh_end_effector
 

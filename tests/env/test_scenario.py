@@ -6,6 +6,7 @@ import copy
 
 import pytest
 import yaml
+
 from viapoint.env import ScenarioError, list_scenarios, load_scenario, parse_scenario
 from viapoint.env.scenario import SCENARIO_DIR
 

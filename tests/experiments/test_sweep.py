@@ -8,9 +8,9 @@ import json
 import pytest
 import yaml
 from matplotlib.image import imread
-from viapoint.experiments.config import ConfigError, load_config, parse_config
 
 from tests.test_cli import run_cli
+from viapoint.experiments.config import ConfigError, load_config, parse_config
 
 TINY = {
     "name": "tiny",

@@ -6,6 +6,7 @@ import logging
 
 import numpy as np
 import pytest
+
 from viapoint.env import INFEASIBLE_COST, Problem
 from viapoint.optimizers import Objective, Stop, minimize, validate_options
 

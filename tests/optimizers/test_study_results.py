@@ -11,6 +11,7 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 
 import pytest
+
 from viapoint.optimizers.solve import SolveRequest, solve
 
 SCENARIOS = ["paper-two-link", "paper-elbow"]

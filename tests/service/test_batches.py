@@ -10,10 +10,10 @@ import sys
 
 import pytest
 import yaml
-from viapoint.experiments.report import comparison_rows
 
 from tests.service.conftest import batch_finished, wait_for
 from tests.test_cli import run_cli
+from viapoint.experiments.report import comparison_rows
 
 TWELVE = {
     "name": "twelve",

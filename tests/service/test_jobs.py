@@ -6,9 +6,9 @@ import csv
 import io
 
 import pytest
-from viapoint.optimizers.solve import SolveRequest, solve
 
 from tests.service.conftest import follow_events, wait_for
+from viapoint.optimizers.solve import SolveRequest, solve
 
 
 @pytest.fixture

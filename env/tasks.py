@@ -1,0 +1,221 @@
+"""What the single and the vector environment share: arguments, tasks, observations, scores.
+
+A *task* is one episode's world: the goal, where the obstacles are, and the
+initial trajectory and scale references planned for that goal.  Tasks are drawn
+from a generator (the episode's seed), so an env and a vector env of any size
+see the same tasks for the same seeds.
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from viapoint.env.criteria import INFEASIBLE_COST
+from viapoint.env.problem import Problem
+from viapoint.env.scenario import ScenarioError
+
+__all__ = [
+    "MAX_OBSTACLES",
+    "OBSTACLE_FEATURES",
+    "RENDER_MODES",
+    "Task",
+    "TaskSampler",
+    "as_actions",
+    "check_arguments",
+    "score",
+]
+
+#: Observation slots for obstacles (scenarios may not have more).
+MAX_OBSTACLES = 8
+#: Bound of every observation entry (m or rad); scenarios must lie inside it.
+OBSERVATION_BOUND = 100.0
+#: Per obstacle: kind (0 none, 1 point or sphere, 2 box), centre x y z, size x y z
+#: (a sphere's radius in each of the three, a box's half extents).
+OBSTACLE_FEATURES = 7
+RENDER_MODES = ("rgb_array",)
+#: Goals drawn before a reset falls back to the nominal goal (counted in ``info``).
+GOAL_DRAWS = 20
+#: ``reset(options=...)`` keys.
+RESET_OPTIONS = ("goal", "obstacles")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One episode's goal and obstacle centres, with what is planned for that goal."""
+
+    goal: np.ndarray
+    centres: np.ndarray
+    references: np.ndarray  # (4,) scale references in criterion order
+    initial_x: np.ndarray
+    observation: np.ndarray
+    initial_action: np.ndarray
+    goal_redraws: int = 0
+    goal_fallback: bool = False
+
+
+def _integer(name: str, value: Any, low: int, high: int | None = None) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name}: must be an integer, got {value!r}")
+    if value < low or (high is not None and value > high):
+        raise ValueError(f"{name}: must be between {low} and {high}, got {value}" if high is not None
+                         else f"{name}: must be >= {low}, got {value}")
+    return int(value)
+
+
+def _distance(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name}: must be a number (m), got {value!r}")
+    if not np.isfinite(value) or value < 0:
+        raise ValueError(f"{name}: must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+def check_arguments(kwargs: dict) -> dict:
+    """The env's keyword arguments validated; ValueError names the argument and the reason."""
+    out = dict(kwargs)
+    if not isinstance(kwargs["scenario"], str):
+        raise ValueError(f"scenario: must be a scenario name or file path, got {kwargs['scenario']!r}")
+    if kwargs["variant"] is not None and not isinstance(kwargs["variant"], str):
+        raise ValueError(f"variant: must be a variant name, got {kwargs['variant']!r}")
+    out["via_points"] = _integer("via_points", kwargs["via_points"], 0, 20)
+    out["samples"] = _integer("samples", kwargs["samples"], 3, 5000)
+    weights = kwargs["weights"]
+    if weights is not None and not isinstance(weights, Mapping):
+        raise ValueError(f"weights: must be a mapping of criterion to weight, got {weights!r}")
+    for key, value in (weights or {}).items():
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ValueError(f"weights.{key}: must be a number, got {value!r}")
+    for name in ("obstacle_spread", "goal_spread"):
+        out[name] = _distance(name, kwargs[name])
+    mode = kwargs["render_mode"]
+    if mode is not None and mode not in RENDER_MODES:
+        raise ValueError(f"render_mode: must be None or one of {list(RENDER_MODES)}, got {mode!r}")
+    return out
+
+
+class TaskSampler:
+    """Draws tasks around a problem's nominal goal and obstacles.
+
+    Args:
+        problem: The problem (its scenario gives the nominal goal and obstacles).
+        obstacle_spread: Each obstacle moves by a uniform offset in [-s, s] per axis.
+        goal_spread: Likewise the goal (z kept for planar arms); a goal without an
+            IK solution is drawn again, up to ``GOAL_DRAWS`` times, then the nominal
+            goal is used (``Task.goal_fallback``).
+    """
+
+    def __init__(self, problem: Problem, obstacle_spread: float, goal_spread: float) -> None:
+        self.problem = problem
+        self.obstacle_spread, self.goal_spread = obstacle_spread, goal_spread
+        self.nominal = self._task(problem.goal.copy(), problem.obstacle_centres(), _references(problem.scaling),
+                                  problem.initial_x.copy())
+
+    def _task(self, goal, centres, references, initial_x, redraws: int = 0, fallback: bool = False) -> Task:
+        observation = self._observation(goal, centres)
+        action = self.problem.layout.encode(initial_x).astype(np.float32)
+        return Task(goal, centres, references, initial_x, observation, action, redraws, fallback)
+
+    def _offset(self, rng: np.random.Generator, spread: float) -> np.ndarray:
+        offset = rng.uniform(-spread, spread, 3)
+        if self.problem.planar:
+            offset[2] = 0.0
+        return offset
+
+    def draw(self, rng: np.random.Generator, options: Mapping | None = None) -> Task:
+        """The next task from ``rng``; ``options`` may fix ``goal`` and ``obstacles`` (centres)."""
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"reset options: unknown key {unknown[0]!r}; choose from {list(RESET_OPTIONS)}")
+        nominal = self.nominal
+        centres = nominal.centres.copy()
+        if self.obstacle_spread > 0:
+            centres = np.array([c + self._offset(rng, self.obstacle_spread) for c in nominal.centres]).reshape(-1, 3)
+        if "obstacles" in options:
+            centres = _vectors("reset options: obstacles", options["obstacles"], len(nominal.centres))
+        if "goal" in options:
+            goal = _vectors("reset options: goal", [options["goal"]], 1)[0]
+            try:
+                return self._planned(goal, centres, 0, False)
+            except ScenarioError:
+                raise ValueError("reset options: goal: no IK solution inside the joint limits") from None
+        if self.goal_spread == 0:
+            if self.obstacle_spread == 0 and "obstacles" not in options:
+                return nominal
+            return self._task(nominal.goal, centres, nominal.references, nominal.initial_x)
+        for redraws in range(GOAL_DRAWS):
+            try:
+                return self._planned(nominal.goal + self._offset(rng, self.goal_spread), centres, redraws, False)
+            except ScenarioError:
+                continue
+        return self._task(nominal.goal, centres, nominal.references, nominal.initial_x, GOAL_DRAWS, True)
+
+    def _planned(self, goal: np.ndarray, centres: np.ndarray, redraws: int, fallback: bool) -> Task:
+        scaling, initial_x = self.problem.plan(goal)
+        return self._task(goal, centres, _references(scaling), initial_x, redraws, fallback)
+
+    def _observation(self, goal: np.ndarray, centres: np.ndarray) -> np.ndarray:
+        """``[q0 (n), goal (3), MAX_OBSTACLES x (kind, x, y, z, sx, sy, sz)]`` as float32."""
+        features = np.zeros((MAX_OBSTACLES, OBSTACLE_FEATURES))
+        for row, obstacle, centre in zip(features, self.problem.scene.obstacles, centres, strict=False):
+            box = obstacle.kind == "box"
+            size = obstacle.half_extents if box else (obstacle.radius,) * 3
+            row[:] = [2.0 if box else 1.0, *centre, *size]
+        return np.concatenate([self.problem.start, goal, features.ravel()]).astype(np.float32)
+
+    def reset_info(self, task: Task) -> dict[str, Any]:
+        """A reset's ``info``: the initial action, and the goal draws when goals are drawn."""
+        info: dict[str, Any] = {"initial_action": task.initial_action.copy()}
+        if self.goal_spread > 0:
+            info.update(goal_redraws=task.goal_redraws, goal_fallback=task.goal_fallback)
+        return info
+
+
+def _vectors(what: str, values: Any, count: int) -> np.ndarray:
+    try:
+        array = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what}: must be numbers (m)") from None
+    if array.shape != (count, 3):
+        raise ValueError(f"{what}: expected {count} point(s) of 3 coordinates, got shape {array.shape}")
+    if not np.all(np.isfinite(array)) or np.any(np.abs(array) > OBSERVATION_BOUND / 2):
+        raise ValueError(f"{what}: coordinates must be finite and within ±{OBSERVATION_BOUND / 2:g} m")
+    return array
+
+
+def _references(scaling) -> np.ndarray:
+    from viapoint.env.criteria import CRITERIA
+
+    return np.array([scaling.references[k] for k in CRITERIA])
+
+
+def as_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``actions`` as float64 of exactly ``shape``; ValueError names the expected shape."""
+    try:
+        array = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action: expected an array of shape {shape}, got {type(actions).__name__}") from None
+    if array.shape != shape:
+        raise ValueError(f"action: expected shape {shape}, got {array.shape}")
+    return array
+
+
+def score(problem: Problem, actions: np.ndarray, tasks: list[Task]) -> tuple[np.ndarray, dict, np.ndarray]:
+    """Rewards (B,), metric columns (see ``BatchEvaluation.columns``) and which rows were finite,
+    for valid actions (B, D), each scored on its own task in one batched evaluation."""
+    finite = np.all(np.isfinite(actions), axis=1)
+    batch = problem.evaluate_batch_normalized(
+        np.clip(np.where(finite[:, None], actions, 0.0), -1.0, 1.0),
+        goals=np.array([t.goal for t in tasks]),
+        centres=np.array([t.centres for t in tasks]).reshape(len(tasks), -1, 3),
+        references=np.array([t.references for t in tasks]),
+    )
+    rewards = np.where(finite, -batch.objective, -INFEASIBLE_COST)
+    return rewards, batch.columns(), finite

@@ -1,0 +1,230 @@
+"""The compiled hot path held against PyBullet and against independent formulas."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from viapoint.env import CATALOGUE, DHRobot, Obstacle, Problem, Scene
+from viapoint.env.evaluator import TrajectoryEvaluator
+from viapoint.env.kinematics import dh_frames
+
+ROBOTS = sorted(CATALOGUE)
+MESH_ROBOTS = [name for name in ROBOTS if not isinstance(CATALOGUE[name], DHRobot)]
+
+
+def _evaluator(scene: Scene, gravity=(0.0, 0.0, -9.81)) -> TrajectoryEvaluator:
+    return TrajectoryEvaluator(scene.robot, scene.joint_names, scene.ee_link_name, scene.ee_offset,
+                               scene.obstacles, gravity, scene.actuator_inertia)
+
+
+def _random_splines(scene: Scene, rng: np.random.Generator, count: int, knots: int = 4):
+    lo, hi = scene.joint_limits.T
+    times = np.sort(rng.uniform(0.2, 3.0, (count, knots)), axis=1)
+    times[:, 0] = 0.0
+    return times, rng.uniform(lo, hi, (count, knots, scene.dof))
+
+
+def _centres(scene: Scene, count: int) -> np.ndarray:
+    return np.broadcast_to(np.array([o.position for o in scene.obstacles]).reshape(-1, 3),
+                           (count, len(scene.obstacles), 3))
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_torques_are_pybullets_inverse_dynamics(name):
+    """Kernel (and numpy model) torques on spline samples equal calculateInverseDynamics to 1e-9."""
+    gravity = (0.4, -9.81, 1.2)  # not along an axis, so every term of the gravity load shows
+    scene = Scene(CATALOGUE[name], (), gravity)
+    try:
+        evaluator = _evaluator(scene, gravity)
+        times, positions = _random_splines(scene, np.random.default_rng(3), 5)
+        raw = evaluator.run(times, positions, 30, 1, _centres(scene, 5))
+        for b in range(5):
+            reference = scene.inverse_dynamics(raw.q[b], raw.qd[b], raw.qdd[b])
+            scale = np.abs(reference).max()
+            np.testing.assert_allclose(raw.torque[b], reference, rtol=0, atol=1e-9 * scale)
+            numpy_model = evaluator.model.inverse_dynamics(raw.q[b], raw.qd[b], raw.qdd[b], np.array(gravity))
+            np.testing.assert_allclose(numpy_model, reference, rtol=0, atol=1e-9 * scale)
+    finally:
+        scene.close()
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_link_frames_are_pybullets(name):
+    """Link origins agree with PyBullet's link states (single precision there)."""
+    scene = Scene(CATALOGUE[name])
+    try:
+        evaluator = _evaluator(scene)
+        links = evaluator.model.links
+        rng = np.random.default_rng(5)
+        lo, hi = scene.joint_limits.T
+        names = {scene.client.getJointInfo(scene.body, j)[12].decode(): j for j in range(
+            scene.client.getNumJoints(scene.body))}
+        for q in rng.uniform(lo, hi, (8, scene.dof)):
+            ours = evaluator.points(q, range(len(links)), np.zeros((len(links), 3)))[0]
+            scene.set_configuration(q)
+            for k, link in enumerate(links):
+                state = scene.client.getLinkState(scene.body, names[link.name], computeForwardKinematics=True)
+                np.testing.assert_allclose(ours[k], state[4], atol=1e-6)
+            if isinstance(scene.robot, DHRobot):  # and the DH product exactly
+                np.testing.assert_allclose(evaluator.end_effector(q)[0], dh_frames(scene.robot.dh, q)[-1, :3, 3],
+                                           atol=1e-12)
+    finally:
+        scene.close()
+
+
+@pytest.mark.parametrize("name", ["two-link-planar", "elbow-3r"])
+def test_dh_sphere_distances_are_pybullets(name):
+    rng = np.random.default_rng(8)
+    obstacles = [Obstacle("point", tuple(rng.uniform(-1.5, 1.5, 3))) for _ in range(3)]
+    obstacles += [Obstacle("sphere", tuple(rng.uniform(-1.5, 1.5, 3)), radius=0.2)]
+    scene = Scene(CATALOGUE[name], obstacles)
+    try:
+        evaluator = _evaluator(scene)
+        times, positions = _random_splines(scene, rng, 4)
+        raw = evaluator.run(times, positions, 40, 1, _centres(scene, 4))
+        for b in range(4):
+            np.testing.assert_allclose(raw.distances[b], scene.distances(raw.q[b]), atol=1e-6)
+    finally:
+        scene.close()
+
+
+def _brute_box_distance(ends: np.ndarray, radius: float, centre, half) -> float:
+    """Signed distance of a capsule to a box by sampling its axis densely (independent of the kernel)."""
+    s = np.linspace(0.0, 1.0, 200001)[:, None]
+    points = ends[0] + s * (ends[1] - ends[0])
+    q = np.abs(points - centre) - half
+    signed = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+    return float(signed.min()) - radius
+
+
+def test_box_distances_are_exact_and_agree_with_pybullet():
+    """Capsule-to-box distances equal dense sampling of the axis (1e-6 m) and PyBullet's GJK
+    (which is accurate to about 1e-3 m for capsules and boxes)."""
+    box = Obstacle("box", (0.3, -0.4, 0.5), half_extents=(0.1, 0.15, 0.2))
+    robot = CATALOGUE["elbow-3r"]
+    scene = Scene(robot, [box])
+    try:
+        evaluator = _evaluator(scene)
+        rng = np.random.default_rng(12)
+        times, positions = _random_splines(scene, rng, 3)
+        raw = evaluator.run(times, positions, 30, 1, _centres(scene, 3))
+        for q, ours in zip(raw.q.reshape(-1, 3)[::7], raw.distances.reshape(-1)[::7], strict=True):
+            origins = dh_frames(robot.dh, q)[:, :3, 3]
+            brute = min(_brute_box_distance(origins[i : i + 2], robot.collision_radius, box.position,
+                                            box.half_extents) for i in range(3))
+            assert ours == pytest.approx(brute, abs=1e-6)
+            bullet = scene.distances(q)[0, 0]
+            if bullet > 0:  # penetration depths differ by definition; gaps must agree
+                assert ours == pytest.approx(bullet, abs=1.5e-3)
+    finally:
+        scene.close()
+
+
+@pytest.mark.parametrize("name", MESH_ROBOTS)
+def test_mesh_robot_capsules_are_conservative(name):
+    """For mesh links the capsules enclose the collision hull: their distance is never larger."""
+    obstacles = [Obstacle("sphere", (0.5, 0.3, 0.6), radius=0.1), Obstacle("point", (0.6, 0.2, 0.3)),
+                 Obstacle("box", (0.3, -0.4, 0.5), half_extents=(0.1, 0.15, 0.2))]
+    scene = Scene(CATALOGUE[name], obstacles)
+    try:
+        evaluator = _evaluator(scene)
+        assert not evaluator.exact
+        rng = np.random.default_rng(2)
+        lo, hi = scene.joint_limits.T
+        qs = rng.uniform(lo, hi, (400, scene.dof))
+        raw = evaluator.run(np.tile([0.0, 1.0], (400, 1)), np.stack([qs, qs], axis=1), 2, 1, _centres(scene, 400))
+        capsule, mesh = raw.distances[:, 0], scene.distances(qs)
+        apart = mesh > 0  # penetration depths are defined differently (EPA against the capsule's axis)
+        assert np.all(capsule[apart] <= mesh[apart])
+        assert np.all(capsule[~apart] < 0)  # every collision of the mesh is one of the capsules
+        gaps = (mesh - capsule)[apart]
+        assert 0 < np.median(gaps) < 0.06  # conservative, not uselessly so
+    finally:
+        scene.close()
+
+
+@pytest.mark.parametrize("scenario", ["paper-elbow", "iiwa-reach"])
+def test_pruned_fine_grid_equals_the_full_one(scenario):
+    """Skipping fine samples that cannot hold a closer approach changes neither the minimum
+    nor its neighbours: f1 and the clearance equal those of the full fine grid."""
+    from viapoint.env.criteria import refined_minimum
+
+    with Problem(scenario) as problem:
+        rng = np.random.default_rng(4)
+        Z = np.vstack([problem.layout.encode(problem.initial_x), rng.uniform(-1, 1, (6, problem.layout.size))])
+        X = problem.layout.decode(Z)
+        times, positions = problem.layout.knots_batch(X, problem.start)
+        centres = _centres(problem.scene, len(X))
+        k = problem.scenario.collision_oversampling
+        pruned = problem.evaluator.run(times, positions, 50, k, centres).distances
+        full = problem.evaluator.run(times, positions, 49 * k + 1, 1, centres).distances
+        assert np.isinf(pruned).any()  # something was skipped
+        computed = np.isfinite(pruned)
+        np.testing.assert_array_equal(pruned[computed], full[computed])
+        np.testing.assert_array_equal(pruned.min(axis=1), full.min(axis=1))
+        np.testing.assert_array_equal(refined_minimum(pruned), refined_minimum(full))
+
+
+def test_batch_equals_one_by_one(elbow):
+    rng = np.random.default_rng(6)
+    Z = rng.uniform(-1, 1, (9, elbow.layout.size))
+    batch = elbow.evaluate_batch_normalized(Z)
+    for i, z in enumerate(Z):
+        single = elbow.evaluate_normalized(z)
+        assert batch.objective[i] == pytest.approx(single.objective, rel=1e-13)
+        assert batch.item(i).metrics["energy_J"] == pytest.approx(single.metrics["energy_J"], rel=1e-13)
+
+
+def test_invalid_rows_score_infeasible_without_spoiling_the_batch(two_link):
+    from viapoint.env import INFEASIBLE_COST
+
+    Z = np.zeros((3, two_link.layout.size))
+    Z[1, 0] = np.nan
+    batch = two_link.evaluate_batch_normalized(Z)
+    assert batch.objective[1] == INFEASIBLE_COST and not batch.valid[1]
+    assert batch.objective[0] == batch.objective[2] < INFEASIBLE_COST
+
+
+def _richardson_gradient(f, z: np.ndarray, h: float = 1e-4) -> np.ndarray:
+    """Central differences at h and h/2, extrapolated (error O(h^4)): an independent reference."""
+    out = np.empty_like(z)
+    for i in range(z.size):
+        e = np.zeros_like(z)
+        e[i] = 1.0
+
+        def central(step, e=e):
+            return (f(z + step * e) - f(z - step * e)) / (2 * step)
+
+        out[i] = (4 * central(h / 2) - central(h)) / 3
+    return out
+
+
+@pytest.mark.parametrize("scenario", ["paper-two-link", "paper-elbow"])
+def test_gradient_matches_an_extrapolated_difference(scenario):
+    """At the study's initial trajectory (in collision) and at collision-free points."""
+    with Problem(scenario, variant="test3") as problem:
+        z0 = problem.layout.encode(problem.initial_x)
+        rng = np.random.default_rng(1)
+        points = [z0] + [np.clip(z0 + 0.05 * rng.normal(size=z0.size), -0.95, 0.95) for _ in range(3)]
+        for z in points:
+            value, gradient = problem.gradient_normalized(z)
+            assert value == pytest.approx(problem.evaluate_normalized(z).objective, rel=1e-13)
+            reference = _richardson_gradient(lambda v: problem.evaluate_batch_normalized(v[None]).objective[0], z)
+            np.testing.assert_allclose(gradient, reference, rtol=0, atol=1e-5 * np.abs(reference).max())
+        x = problem.initial_x
+        value, gradient = problem.gradient(x)
+        scales = problem.layout.scales()
+        reference = _richardson_gradient(lambda u: problem.evaluate_batch(x + u * scales).objective[0],
+                                         np.zeros_like(x), h=5e-5) / scales
+        np.testing.assert_allclose(gradient, reference, rtol=0, atol=1e-5 * np.abs(reference).max())
+
+
+def test_goal_projection_lands_on_the_goal_and_keeps_what_is_there(iiwa):
+    rng = np.random.default_rng(2)
+    start = iiwa.initial_x[-iiwa.dof :] + 0.1 * rng.normal(size=(5, iiwa.dof))
+    projected = iiwa.evaluator.project_on_goal(start, iiwa.goal, iiwa.limits)
+    np.testing.assert_allclose(iiwa.evaluator.end_effector(projected), np.tile(iiwa.goal, (5, 1)), atol=1e-12)
+    again = iiwa.evaluator.project_on_goal(projected, iiwa.goal, iiwa.limits)
+    np.testing.assert_array_equal(again, projected)  # already on the set: unchanged
+    assert np.all(np.linalg.norm(projected - start, axis=1) < 0.5)  # a nearby point of the set

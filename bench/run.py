@@ -47,7 +47,8 @@ def machine() -> dict:
 
 
 def raw_calls(problem: Problem, x: np.ndarray, samples: int):
-    """The PyBullet calls one evaluation needs, and nothing else, for the same samples."""
+    """The PyBullet calls an evaluation through PyBullet needs, and nothing else, for the same
+    samples: inverse dynamics on the cost grid, closest points on the collision grid."""
     spline = problem.spline(x)
     k = problem.scenario.collision_oversampling
     fine = spline.sample_uniform((samples - 1) * k + 1)
@@ -55,64 +56,93 @@ def raw_calls(problem: Problem, x: np.ndarray, samples: int):
     scene, client = problem.scene, problem.scene.client
     args = [(a.tolist(), b.tolist(), c.tolist()) for a, b, c in
             zip(scene._full_dof(motion.q), scene._full_dof(motion.qd), scene._full_dof(motion.qdd), strict=True)]
-    bullet = [scene._obstacle_bodies[i] for i in np.flatnonzero(~scene._analytic)]
     targets = [[[float(v)] for v in q] for q in fine.q]
 
     def calls():
         for a, b, c in args:
             client.calculateInverseDynamics(scene.body, a, b, c)
-        if bullet:
-            for target in targets:
-                client.resetJointStatesMultiDof(scene.body, scene.joint_indices, target)
-                for body in bullet:
-                    client.getClosestPoints(scene.body, body, 10.0)
+        for target in targets:
+            client.resetJointStatesMultiDof(scene.body, scene.joint_indices, target)
+            for body in scene._obstacle_bodies:
+                client.getClosestPoints(scene.body, body, 10.0)
 
-    def naive():  # every distance through PyBullet, as a plain implementation would do
-        calls()
-        if not bullet:
-            for target in targets:
-                client.resetJointStatesMultiDof(scene.body, scene.joint_indices, target)
-                for body in scene._obstacle_bodies:
-                    client.getClosestPoints(scene.body, body, 10.0)
+    return calls
 
-    return calls, naive
+
+SCENARIOS = ("paper-two-link", "paper-elbow", "iiwa-reach")
 
 
 def evaluation_cost(repeats: int) -> list[dict]:
+    """One evaluation (N = 50, 200) against the raw PyBullet calls the same samples would need."""
     rows = []
-    for scenario in ("paper-two-link", "paper-elbow", "iiwa-reach"):
+    for scenario in SCENARIOS:
         for samples in (50, 200):
             with Problem(scenario, samples=samples) as problem:
                 x = problem.initial_x
-                calls, naive = raw_calls(problem, x, samples)
                 evaluation = timed(lambda p=problem, x=x: p.evaluate(x), repeats)
-                raw = timed(calls, repeats)
-                plain = timed(naive, repeats)
-            rows.append({"scenario": scenario, "samples": samples, "evaluation": evaluation, "raw_calls": raw,
-                         "all_distances_through_pybullet": plain,
-                         "overhead": evaluation["median_s"] / raw["median_s"],
-                         "speedup_over_plain_pybullet": plain["median_s"] / evaluation["median_s"]})
+                raw = timed(raw_calls(problem, x, samples), repeats)
+            rows.append({"scenario": scenario, "samples": samples, "evaluation": evaluation, "raw_pybullet": raw,
+                         "speedup_over_pybullet": raw["median_s"] / evaluation["median_s"]})
+    return rows
+
+
+def batch_throughput(repeats: int) -> list[dict]:
+    """Candidates per second of evaluate_batch at B = 1, 16, 64, 256 (one core), beside the
+    raw PyBullet calls per candidate; and a gradient's cost in evaluations."""
+    rows = []
+    rng = np.random.default_rng(0)
+    for scenario in SCENARIOS:
+        with Problem(scenario) as problem:
+            z0 = problem.layout.encode(problem.initial_x)
+            raw = timed(raw_calls(problem, problem.initial_x, problem.samples), repeats)["median_s"]
+            row = {"scenario": scenario, "pybullet_candidates_per_s": 1.0 / raw, "by_batch": []}
+            for size in (1, 16, 64, 256):
+                Z = np.clip(z0 + 0.1 * rng.normal(size=(size, z0.size)), -1, 1)
+                t = timed(lambda p=problem, Z=Z: p.evaluate_batch_normalized(Z), repeats)
+                row["by_batch"].append({"batch": size, "candidates_per_s": size / t["median_s"], **t})
+            single = timed(lambda p=problem, z=z0: p.evaluate_normalized(z), repeats)["median_s"]
+            gradient = timed(lambda p=problem, z=z0: p.gradient_normalized(z), repeats)["median_s"]
+            row.update(dimension=int(z0.size), evaluation_s=single, gradient_s=gradient,
+                       gradient_in_evaluations=gradient / single, gradient_points=2 * int(z0.size) + 1)
+            rows.append(row)
     return rows
 
 
 def time_to_solution(repeats: int) -> list[dict]:
+    """Each study variant, per optimiser, with the final configuration on the goal (default) and free."""
     rows = []
     for scenario in ("paper-two-link", "paper-elbow"):
         for variant in ("test1", "test2", "test3"):
-            for optimizer in ("bfgs", "cmaes"):
-                with Problem(scenario, variant=variant) as problem:
-                    outcomes: list = []
+            for final in ("on-goal", "free"):
+                with Problem(scenario, variant=variant, final=final) as problem:
+                    for optimizer in ("bfgs", "lbfgsb", "cmaes"):
+                        outcomes: list = []
 
-                    def run(p=problem, o=optimizer, out=outcomes):
-                        out.append(minimize(p, o, seed=0))
+                        def run(p=problem, o=optimizer, out=outcomes):
+                            out.append(minimize(p, o, seed=0))
 
-                    wall = timed(run, repeats)
-                    result = outcomes[-1]
-                    report = problem.report(result.x).metrics
-                rows.append({"scenario": scenario, "variant": variant, "optimizer": optimizer, "wall": wall,
-                             "evaluations": result.evaluations, "objective": report["objective"],
-                             "collision_free": not report["collision"],
-                             "study_cpu_s": STUDY_CPU_S[scenario][variant]})
+                        wall = timed(run, repeats)
+                        result = outcomes[-1]
+                        report = problem.report(result.x).metrics
+                        rows.append({"scenario": scenario, "variant": variant, "final": final,
+                                     "optimizer": optimizer, "wall": wall, "evaluations": result.evaluations,
+                                     "status": result.status, "objective": result.objective,
+                                     "dense_objective": report["objective"], "collision_free": not report["collision"],
+                                     "study_cpu_s": STUDY_CPU_S[scenario][variant]})
+    return rows
+
+
+def no_stall() -> list[dict]:
+    """Time + power + position (obstacle weight 0), m = 1 and 2: every optimiser against the best of them."""
+    rows = []
+    for scenario in ("paper-two-link", "paper-elbow"):
+        for m in (1, 2):
+            for final in ("on-goal", "free"):
+                with Problem(scenario, variant="test2", weights={"obstacle": 0}, via_points=m, final=final) as p:
+                    found = {o: minimize(p, o, seed=0).objective for o in ("bfgs", "lbfgsb", "cmaes")}
+                best = min(found.values())
+                rows.append({"scenario": scenario, "via_points": m, "final": final, "objective": found,
+                             "above_best": {o: v / best - 1 for o, v in found.items()}})
     return rows
 
 
@@ -233,10 +263,10 @@ def service(requests_per_client: int = 40) -> list[dict]:
 
 
 def env_steps(steps: int = 2000) -> list[dict]:
-    """Steps per second of the gymnasium env: one env, and sync/async vector envs of 2."""
+    """Steps per second of the gymnasium env: one env, SyncVectorEnv and the native vector env."""
     import gymnasium as gym
 
-    import viapoint.env as viapoint_env
+    from viapoint.env import make_vec
 
     rows = []
     single = gym.make("viapoint/TwoLinkPlanar-v0")
@@ -248,20 +278,21 @@ def env_steps(steps: int = 2000) -> list[dict]:
         single.step(action)
     rows.append({"mode": "single", "envs": 1, "steps_per_s": steps / (time.perf_counter() - started)})
     single.close()
-    for mode in ("sync", "async"):
-        vector = viapoint_env.make_vec("viapoint/TwoLinkPlanar-v0", 2, vectorization_mode=mode)
+    for mode, envs in (("sync", 2), ("async", 2), ("sync", 64), ("vector_entry_point", 2), ("vector_entry_point", 64)):
+        vector = make_vec("viapoint/TwoLinkPlanar-v0", envs, vectorization_mode=mode)
         vector.reset(seed=0)
-        batches = actions.reshape(steps // 2, 2, -1)
+        batches = actions[: steps - steps % envs].reshape(-1, envs, actions.shape[1])
         vector.step(batches[0])
         started = time.perf_counter()
         for batch in batches:
             vector.step(batch)
-        rows.append({"mode": mode, "envs": 2, "steps_per_s": steps / (time.perf_counter() - started)})
+        rows.append({"mode": "native" if mode == "vector_entry_point" else mode, "envs": envs,
+                     "steps_per_s": batches.size / actions.shape[1] / (time.perf_counter() - started)})
         vector.close()
     return rows
 
 
-SECTIONS = ("evaluation_cost", "time_to_solution", "scaling", "env_steps", "service")
+SECTIONS = ("evaluation_cost", "batch_throughput", "time_to_solution", "no_stall", "scaling", "env_steps", "service")
 
 
 def main() -> int:
@@ -273,7 +304,9 @@ def main() -> int:
     results = {"machine": machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
     runs = {
         "evaluation_cost": lambda: evaluation_cost(repeats),
+        "batch_throughput": lambda: batch_throughput(repeats),
         "time_to_solution": lambda: time_to_solution(1 if quick else 3),
+        "no_stall": no_stall,
         "scaling": lambda: scaling(repeats),
         "env_steps": lambda: env_steps(500 if quick else 2000),
         "service": lambda: service(10 if quick else 40),
@@ -294,17 +327,25 @@ def main() -> int:
 def table(results: dict) -> str:
     m = results["machine"]
     lines = [f"machine: {m['cpu']}, {m['cores']} cores, python {m['python']}, pybullet {m['pybullet']}", "",
-             "evaluation (median ms)       N    eval   raw PyBullet  overhead  all-PyBullet  speed-up"]
+             "one evaluation (median ms)    N    evaluation  raw PyBullet calls  speed-up"]
     for r in results["evaluation_cost"]:
-        lines.append(f"  {r['scenario']:16s} {r['samples']:6d} {1e3 * r['evaluation']['median_s']:7.2f} "
-                     f"{1e3 * r['raw_calls']['median_s']:11.2f} {r['overhead']:9.2f} "
-                     f"{1e3 * r['all_distances_through_pybullet']['median_s']:12.2f} "
-                     f"{r['speedup_over_plain_pybullet']:9.2f}")
-    lines += ["", "time to solution             optimizer  wall (s)  evaluations  cost   collision-free  study CPU (s)"]
+        lines.append(f"  {r['scenario']:16s} {r['samples']:6d} {1e3 * r['evaluation']['median_s']:10.3f} "
+                     f"{1e3 * r['raw_pybullet']['median_s']:19.3f} {r['speedup_over_pybullet']:9.1f}")
+    lines += ["", "evaluate_batch (candidates/s)  PyBullet  B=1     B=16    B=64    B=256   gradient (evals, D)"]
+    for r in results["batch_throughput"]:
+        rates = "".join(f"{b['candidates_per_s']:8.0f}" for b in r["by_batch"])
+        lines.append(f"  {r['scenario']:16s} {r['pybullet_candidates_per_s']:12.0f} {rates}   "
+                     f"{r['gradient_in_evaluations']:.2f} ({r['dimension']})")
+    lines += ["", "time to solution            final    optimizer  wall (s)  evals  status     cost     dense   "
+              "study CPU (s)"]
     for r in results["time_to_solution"]:
-        lines.append(f"  {r['scenario']:16s} {r['variant']} {r['optimizer']:9s} {r['wall']['median_s']:8.2f} "
-                     f"{r['evaluations']:11d} {r['objective']:7.3f} {r['collision_free']!s:>14s} "
-                     f"{r['study_cpu_s']:11d}")
+        lines.append(f"  {r['scenario']:15s} {r['variant']} {r['final']:8s} {r['optimizer']:9s} "
+                     f"{r['wall']['median_s']:8.3f} {r['evaluations']:6d}  {r['status']:9s} {r['objective']:7.4f} "
+                     f"{r['dense_objective']:7.4f} {r['study_cpu_s']:8d}")
+    lines += ["", "no stall (obstacle weight 0): % above the best of bfgs / lbfgsb / cmaes"]
+    for r in results["no_stall"]:
+        lines.append(f"  {r['scenario']:15s} m={r['via_points']} {r['final']:8s} " + "  ".join(
+            f"{o} {100 * v:+.1f}%" for o, v in r["above_best"].items()))
     s = results["scaling"]
     lines += ["", "gymnasium env (TwoLinkPlanar-v0)  " + ", ".join(
         f"{r['mode']} x{r['envs']}: {r['steps_per_s']:.0f} steps/s" for r in results["env_steps"])]

@@ -48,10 +48,8 @@ def build_problem(kwargs: dict) -> tuple[Problem, TaskSampler]:
 
 
 def info_row(columns: dict, i: int) -> dict:
-    """Row i of metric columns, as the single env's ``info``."""
-    metrics = column_row(columns, i)
-    return {"criteria": metrics["criteria"], "scaled": metrics["scaled"], "penalty": metrics["penalty"],
-            "metrics": metrics}
+    """Row i of ``score``'s info columns: the single env's ``info``."""
+    return column_row(columns, i)
 
 
 class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):

@@ -22,6 +22,7 @@ from viapoint.env.robots import DHRobot
 from viapoint.env.scenario import Scenario, ScenarioError, load_scenario
 from viapoint.env.scene import Scene
 from viapoint.env.spline import JointSpline, SampledMotion
+from viapoint.env.verdict import Verdict, judge
 
 __all__ = ["DEFAULT_WEIGHTS", "BatchEvaluation", "Evaluation", "Problem", "column_row"]
 
@@ -158,12 +159,14 @@ class Problem:
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         self.variant = variant
         self.weights, m = self._resolve_variant(variant, weights, via_points)
-        self.samples = int(samples or self.scenario.samples)
+        self.samples = int(self.scenario.samples if samples is None else samples)
         if not 3 <= self.samples <= 5000:
             raise ValueError(f"samples: must be between 3 and 5000, got {samples}")
         # What rebuilds this problem elsewhere (worker processes, pickled envs).
         self._arguments = (self.scenario, variant, dict(weights or {}), via_points, samples, final)
-        self.dense_samples = self.samples * self.scenario.dense_factor
+        # The dense grid holds the scenario's cost grid, and a coarser cost grid never
+        # coarsens it: reported metrics do not depend on the optimiser's sampling.
+        self.dense_samples = (max(self.samples, self.scenario.samples) - 1) * self.scenario.dense_factor + 1
         self.robot = self.scenario.robot_spec()
         self.scene = Scene(self.robot, self.scenario.obstacle_list(), self.scenario.gravity)
         self.evaluator = TrajectoryEvaluator(
@@ -322,9 +325,10 @@ class Problem:
         return rows.reshape(X.shape)
 
     def _run(self, X: np.ndarray, samples: int, oversampling: int, centres: np.ndarray | None = None,
-             goals: np.ndarray | None = None) -> tuple:
-        """The kernel on the valid rows of X (invalid rows run the initial design instead)."""
-        X = self.design(X, goals)
+             goals: np.ndarray | None = None, designed: bool = False) -> tuple:
+        """The kernel on the valid rows of X (invalid rows run the initial design instead);
+        ``designed`` says X already went through ``design``."""
+        X = X if designed else self.design(X, goals)
         valid = self._valid_rows(X)
         if not valid.all():
             X = np.where(valid[:, None], X, getattr(self, "initial_x", X[valid][0] if valid.any() else X[0]))
@@ -461,11 +465,44 @@ class Problem:
         return self.evaluate(self.layout.decode(z), **kwargs)
 
     def report(self, x: np.ndarray) -> Evaluation:
-        """``evaluate`` on the dense grid (``dense_factor`` x samples) with PyBullet's exact distances:
-        the metrics a result reports."""
+        """``evaluate`` on the dense grid (``dense_factor`` times finer than the cost grid, which it
+        contains) with PyBullet's exact distances: the metrics a result reports."""
         x = np.asarray(x, dtype=float)
         self.layout.validate(x)
         return self.evaluate_batch(x[None], self.dense_samples, 1, exact_distances=True).item(0)
+
+    def judge(self, dense: Evaluation, cost_grid: Evaluation | None = None) -> Verdict:
+        """The verdict (see ``verdict``) of a report, told by the cost grid's view where given."""
+        return judge(dense.metrics, self.scenario.position_tolerance,
+                     None if cost_grid is None else cost_grid.metrics, self.samples)
+
+    def verdicts(self, X: np.ndarray, *, goals: np.ndarray | None = None, centres: np.ndarray | None = None,
+                 cost_clearance: np.ndarray | None = None, designed: bool = False) -> list[Verdict]:
+        """Verdicts of B designs at once, for the environment's ``info`` (``designed``: X is
+        ``BatchEvaluation.x``, already through ``design``).
+
+        The dense grid's clearance comes from the compiled sweep (exact for DH
+        robots; for mesh robots the capsules, which can only err towards
+        "collision"); joint and velocity limits are exact; torques are sampled on
+        the dense grid only where the scenario has torque limits.
+        """
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        span, coarse = self.dense_samples - 1, self.samples - 1
+        if self.scenario.torque_limits is None and span % coarse == 0:
+            # the dense grid as the pruned fine grid of the cost grid: the same minimum, far fewer samples
+            run = self._run(X, self.samples, span // coarse, centres, goals, designed)
+        else:
+            run = self._run(X, self.dense_samples, 1, centres, goals, designed)
+        metrics = self._measure(run, goals)[2]
+        out = []
+        for i in range(X.shape[0]):
+            dense = {k: v[i] for k, v in metrics.items() if np.ndim(v) == 1}
+            if not len(self.scene.obstacles):
+                dense["clearance_m"] = None
+            seen = None if cost_clearance is None or not len(self.scene.obstacles) else {
+                "clearance_m": cost_clearance[i]}
+            out.append(judge(dense, self.scenario.position_tolerance, seen, self.samples))
+        return out
 
     # -- gradients --------------------------------------------------------------------
     def gradient(self, x: np.ndarray, *, weights: Mapping[str, float] | None = None) -> tuple[float, np.ndarray]:

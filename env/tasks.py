@@ -208,14 +208,24 @@ def as_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def score(problem: Problem, actions: np.ndarray, tasks: list[Task]) -> tuple[np.ndarray, dict, np.ndarray]:
-    """Rewards (B,), metric columns (see ``BatchEvaluation.columns``) and which rows were finite,
-    for valid actions (B, D), each scored on its own task in one batched evaluation."""
+    """Rewards (B,), info columns and which rows were finite, for valid actions (B, D), each
+    scored on its own task in one batched evaluation.
+
+    The columns are ``BatchEvaluation.columns()`` (the cost-grid metrics) under
+    ``metrics``, with ``criteria``, ``scaled`` and ``penalty`` beside them and the
+    dense-grid verdict as ``feasible`` (bool) and ``violations`` (lists of names).
+    """
     finite = np.all(np.isfinite(actions), axis=1)
-    batch = problem.evaluate_batch_normalized(
-        np.clip(np.where(finite[:, None], actions, 0.0), -1.0, 1.0),
-        goals=np.array([t.goal for t in tasks]),
-        centres=np.array([t.centres for t in tasks]).reshape(len(tasks), -1, 3),
-        references=np.array([t.references for t in tasks]),
-    )
-    rewards = np.where(finite, -batch.objective, -INFEASIBLE_COST)
-    return rewards, batch.columns(), finite
+    goals = np.array([t.goal for t in tasks])
+    centres = np.array([t.centres for t in tasks]).reshape(len(tasks), -1, 3)
+    batch = problem.evaluate_batch_normalized(np.clip(np.where(finite[:, None], actions, 0.0), -1.0, 1.0),
+                                              goals=goals, centres=centres,
+                                              references=np.array([t.references for t in tasks]))
+    metrics = batch.columns()
+    verdicts = problem.verdicts(batch.x, goals=goals, centres=centres, cost_clearance=batch.metrics["clearance_m"],
+                                designed=True)
+    violations = np.empty(len(tasks), dtype=object)
+    violations[:] = [v.violations for v in verdicts]
+    columns = {"criteria": metrics["criteria"], "scaled": metrics["scaled"], "penalty": metrics["penalty"],
+               "metrics": metrics, "feasible": np.array([v.feasible for v in verdicts]), "violations": violations}
+    return np.where(finite, -batch.objective, -INFEASIBLE_COST), columns, finite

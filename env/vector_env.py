@@ -109,12 +109,7 @@ def _final_info(columns: dict, finite: np.ndarray) -> dict:
     """Metric columns in ``_add_info``'s layout (each key with its ``_key`` mask)."""
     if not finite.all():  # rows with a non-finite action carry only the "infeasible" note
         return _infeasible_rows(columns, finite)
-    mask = np.ones(len(finite), dtype=bool)
-    out = {"criteria": _masked(columns["criteria"], mask), "_criteria": mask.copy(),
-           "scaled": _masked(columns["scaled"], mask), "_scaled": mask.copy(),
-           "penalty": columns["penalty"], "_penalty": mask.copy(),
-           "metrics": _masked(columns, mask), "_metrics": mask.copy()}
-    return out
+    return _masked(columns, np.ones(len(finite), dtype=bool))
 
 
 def _masked(columns: dict, mask: np.ndarray) -> dict:

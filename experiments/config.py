@@ -79,6 +79,7 @@ class SweepConfig(_Strict):
     seeds: int = Field(1, ge=1, le=100, description="seeds 0..seeds-1 (deterministic optimisers run once)")
     samples: int | None = Field(None, ge=3, le=2000)
     budget: int | None = Field(None, ge=1, le=1_000_000, description="evaluations per job (default per optimizer)")
+    final: Literal["on-goal", "free"] = Field("on-goal", description="how the final configuration enters")
     compare_with: Literal["study"] | None = Field(None, description="'study' adds the study's reported figures")
 
     @field_validator("scenarios")
@@ -117,6 +118,7 @@ class SweepConfig(_Strict):
                     weights=weights,
                     via_points=via_points,
                     samples=self.samples,
+                    final=self.final,
                     optimizer=optimizer,
                     seed=seed,
                     budget=self.budget,

@@ -71,9 +71,8 @@ _ROWS = (
 
 
 def success(result: dict) -> bool:
-    """Collision-free on the dense grid and within 1 mm of the goal."""
-    m = result["metrics"]
-    return result["status"] == "succeeded" and not m["collision"] and m["ee_error_m"] < 1e-3
+    """A run that finished with a feasible plan: the result's verdict (docs/problem.md), nothing else."""
+    return result["status"] == "succeeded" and result["feasible"]
 
 
 def _median_spread(values: list[float], fmt: str) -> str:
@@ -124,7 +123,7 @@ def _study_table(scenario: str, optimizer: str, variants: list[str], groups: dic
     if study and scenario in STUDY_CPU_S:
         lines.append(f"| study CPU time (s) | {STUDY_CPU_S[scenario]['initial']} | " + " | ".join(
             str(STUDY_CPU_S[scenario].get(v, "–")) for v in present) + " |")
-    lines.append("| success (collision-free, < 1 mm) | " + ("no" if initial["collision"] else "yes") + " | "
+    lines.append("| feasible (the verdict) | " + ("no" if initial["collision"] else "yes") + " | "
                  + " | ".join(f"{sum(map(success, runs[v]))}/{len(runs[v])}" for v in present) + " |")
     return [*lines, ""]
 
@@ -314,7 +313,7 @@ def comparison_rows(results: list[dict]) -> list[dict]:
 
 
 def _comparison(results: list[dict]) -> list[str]:
-    lines = ["| optimizer | jobs | success | median cost | median evaluations to 1 % of final | "
+    lines = ["| optimizer | jobs | feasible | median cost | median evaluations to 1 % of final | "
              "median evaluations | median wall time (s) |", "|---|---|---|---|---|---|---|"]
     for row in comparison_rows(results):
         lines.append(

@@ -9,7 +9,7 @@ import platform
 import time
 from collections.abc import Callable
 from importlib.metadata import PackageNotFoundError, version
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -49,6 +49,8 @@ class SolveRequest(BaseModel):
     weights: dict[str, Annotated[float, Field(ge=0, allow_inf_nan=False)]] | None = None
     via_points: int | None = Field(None, ge=0, le=20)
     samples: int | None = Field(None, ge=3, le=2000)
+    final: Literal["on-goal", "free"] = Field("on-goal", description="final configuration moved onto the goal's "
+                                              "IK set before evaluation (on-goal), or used as it is (free)")
     optimizer: OptimizerChoice = Field(default_factory=OptimizerChoice)
     seed: int = Field(0, ge=0, le=2**31 - 1)
     budget: int | None = Field(None, ge=1, le=1_000_000, description="evaluations; default per optimizer")
@@ -74,6 +76,7 @@ class SolveRequest(BaseModel):
             weights=self.weights,
             via_points=self.via_points,
             samples=self.samples,
+            final=self.final,
         )
 
 
@@ -88,10 +91,11 @@ def software_versions() -> dict[str, str]:
 
 
 def _metrics_document(evaluation: Evaluation) -> dict:
-    return {k: v for k, v in evaluation.metrics.items() if k not in ("criteria", "scaled")} | {
-        "criteria": evaluation.criteria,
-        "scaled": evaluation.scaled,
-    }
+    """Dense-grid metrics; their cost is labelled ``dense_objective`` (the result's ``objective``
+    is the cost grid's, the one the optimiser minimised)."""
+    metrics = {k: v for k, v in evaluation.metrics.items() if k not in ("criteria", "scaled", "objective")}
+    return metrics | {"dense_objective": evaluation.objective, "criteria": evaluation.criteria,
+                      "scaled": evaluation.scaled}
 
 
 def result_document(
@@ -105,11 +109,15 @@ def result_document(
     status: str = "succeeded",
     message: str = "",
 ) -> dict:
-    """The result JSON (DESIGN §4) of design ``x``; metrics on the dense grid."""
-    final = problem.report(x)
-    initial = problem.report(problem.initial_x)
+    """The result JSON (docs/results.md) of design ``x``.
+
+    ``objective``, ``criteria`` and ``scaled`` are on the cost grid (what the
+    optimiser minimised); ``metrics`` and the verdict are on the dense grid.
+    """
+    final, initial = problem.report(x), problem.report(problem.initial_x)
     knot_times, knot_positions = problem.layout.knots(x, problem.start)
-    cost_grid = problem.evaluate(x)
+    cost_grid, initial_cost_grid = problem.evaluate(x), problem.evaluate(problem.initial_x)
+    verdict = problem.judge(final, cost_grid)
     motion = cost_grid.motion
     return {
         "scenario": problem.scenario.name,
@@ -118,11 +126,18 @@ def result_document(
         "seed": request.seed,
         "status": status,
         "message": message,
-        "objective": final.objective,
-        "criteria": final.criteria,
-        "scaled": final.scaled,
+        "feasible": verdict.feasible,
+        "violations": verdict.violations,
+        "verdict": {"summary": verdict.summary(), "reasons": verdict.reasons},
+        "objective": cost_grid.objective,
+        "initial_objective": initial_cost_grid.objective,
+        "samples_n": problem.samples,
+        "dense_samples_n": problem.dense_samples,
+        "criteria": cost_grid.criteria,
+        "scaled": cost_grid.scaled,
         "weights": problem.weights,
         "via_points": problem.layout.via_points,
+        "final": problem.final,
         "metrics": _metrics_document(final),
         "initial_metrics": _metrics_document(initial),
         "trajectory": {

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -78,39 +80,61 @@ class _ProgressLine:
             self.stream.write("\n")
 
 
-def _summary(result: dict) -> str:
+def _summary(result: dict, setup_s: float) -> str:
     m, m0 = result["metrics"], result["initial_metrics"]
 
     def change(key: str) -> str:
         return f"{(m[key] / m0[key] - 1):+.1%}" if m0[key] else ""
 
-    clearance = "n/a" if m["clearance_m"] is None else f"{m['clearance_m']:.4f} m"
-    clearance0 = "n/a" if m0["clearance_m"] is None else f"{m0['clearance_m']:.4f} m"
+    def clearance(metrics: dict) -> str:
+        return "n/a" if metrics["clearance_m"] is None else f"{metrics['clearance_m']:.4f} m"
+
     rows = [
-        ("objective f", f"{m0['objective']:.6g}", f"{m['objective']:.6g}", ""),
+        (f"objective f (N = {result['samples_n']})", f"{result['initial_objective']:.6g}",
+         f"{result['objective']:.6g}", ""),
+        (f"  on the dense grid ({result['dense_samples_n']})", f"{m0['dense_objective']:.6g}",
+         f"{m['dense_objective']:.6g}", ""),
         ("duration", f"{m0['duration_s']:.3f} s", f"{m['duration_s']:.3f} s", change("duration_s")),
         ("energy", f"{m0['energy_J']:.2f} J", f"{m['energy_J']:.2f} J", change("energy_J")),
         ("mean power", f"{m0['mean_power_W']:.2f} W", f"{m['mean_power_W']:.2f} W", change("mean_power_W")),
         ("f3 = ∫Σ(u·q̇)²", f"{m0['power_sq_integral']:.2f}", f"{m['power_sq_integral']:.2f}",
          change("power_sq_integral")),
-        ("clearance", clearance0, clearance, ""),
+        ("clearance", clearance(m0), clearance(m), ""),
         ("end-effector error", f"{m0['ee_error_m']:.2e} m", f"{m['ee_error_m']:.2e} m", ""),
     ]
-    head = (
-        f"{result['scenario']} {result['variant'] or ''} · {result['optimizer']['name']} · seed {result['seed']}"
-        f" · {result['evaluations']} evaluations in {result['wall_time_s']:.2f} s · {result['status']}"
-    )
-    lines = [head, f"  {'':20s} {'initial':>14s} {'optimised':>14s} {'change':>8s}"]
-    lines += [f"  {a:20s} {b:>14s} {c:>14s} {d:>8s}" for a, b, c, d in rows]
-    lines.append(f"  collision: {'YES' if m['collision'] else 'no'} (initial: {'yes' if m0['collision'] else 'no'})")
+    label = " ".join(filter(None, [result["scenario"], result["variant"]]))
+    head = (f"{label} · {result['optimizer']['name']} · seed {result['seed']} · {result['evaluations']} evaluations;"
+            f" optimisation took {result['wall_time_s']:.2f} s (set-up {setup_s:.2f} s) · {result['status']}")
+    lines = [head, f"  {'':26s} {'initial':>14s} {'optimised':>14s} {'change':>8s}"]
+    lines += [f"  {a:26s} {b:>14s} {c:>14s} {d:>8s}" for a, b, c, d in rows]
+    lines.append(f"  verdict: {result['verdict']['summary']}")
     return "\n".join(lines)
 
 
+def _writable_file(flag: str, path: str | None, suffix: str | None = None) -> Path | None:
+    """Check an output path before any work: its folder exists and, if given, the suffix."""
+    if path is None:
+        return None
+    target = Path(path)
+    if suffix and target.suffix.lower() != suffix:
+        raise UsageError(f"{flag}: must end in {suffix}, got {path!r}")
+    if not target.parent.is_dir():
+        raise UsageError(f"{flag}: folder {str(target.parent)!r} does not exist")
+    if target.is_dir():
+        raise UsageError(f"{flag}: {path!r} is a folder")
+    return target
+
+
 def _cmd_solve(args: argparse.Namespace) -> int:
+    import time
+
     from pydantic import ValidationError
 
     from viapoint.optimizers.solve import SolveRequest, solve
 
+    started = time.perf_counter()
+    out = _writable_file("--out", args.out)
+    plot = _writable_file("--plot", args.plot, ".png")
     try:
         request = SolveRequest(
             scenario=args.scenario,
@@ -118,6 +142,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             weights=_parse_pairs(args.weights, "--weights") or None,
             via_points=args.via_points,
             samples=args.samples,
+            final=args.final,
             optimizer={"name": args.optimizer, "options": _parse_pairs(args.options, "--options")},
             seed=args.seed,
             budget=args.budget,
@@ -127,22 +152,23 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         flag = "--" + str(first["loc"][0]).replace("_", "-") if first["loc"] else "arguments"
         raise UsageError(f"{flag}: {first['msg'].removeprefix('Value error, ')}") from None
     problem = request.problem()
+    setup = time.perf_counter() - started
     progress = _ProgressLine(request.budget)
     try:
         result = solve(request, callback=progress, problem=problem)
     finally:
         progress.close()
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(result, indent=1))
-    if args.plot:
+    if out:
+        out.write_text(json.dumps(result, indent=1))
+    if plot:
         from viapoint.env.figures import save_figure, trajectory_figure
 
         x = np.asarray(result["design_vector"])
-        save_figure(trajectory_figure(problem, x, f"{result['scenario']} {result['variant'] or ''}"), args.plot)
+        save_figure(trajectory_figure(problem, x, " ".join(filter(None, [result["scenario"], result["variant"]]))),
+                    plot)
     problem.close()
-    print(_summary(result))
-    for label, path in (("result", args.out), ("figure", args.plot)):
+    print(_summary(result, setup))
+    for label, path in (("result", out), ("figure", plot)):
         if path:
             print(f"  {label}: {path}")
     return 0
@@ -229,6 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--via-points", type=int, help="number of via points (default: the variant's, or 1)")
     solve.add_argument("--samples", type=int, help="samples N for the cost (default: the scenario's)")
     solve.add_argument("--weights", help="e.g. obstacle=1,time=1,power=0,position=1")
+    solve.add_argument("--final", choices=["on-goal", "free"], default="on-goal",
+                       help="final configuration moved onto the goal's IK set (default) or used as it is")
     solve.add_argument("--seed", type=int, default=0)
     solve.add_argument("--budget", type=int, help="most evaluations (default per optimizer)")
     solve.add_argument("--out", help="write the result JSON here")
@@ -267,6 +295,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = str(error).splitlines()[0] if str(error) else type(error).__name__
         print(f"viapoint {args.command}: {message}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader (``| head``) is gone: say nothing more, and let no flush at exit complain
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -34,9 +34,11 @@ def test_solve_writes_the_result_json_and_a_figure(tmp_path):
     result = run_cli("solve", "--scenario", "paper-two-link", "--variant", "test2", "--optimizer", "cmaes",
                      "--budget", "600", "--seed", "4", "--out", str(out), "--plot", str(plot))
     assert result.returncode == 0, result.stderr
-    assert "f3 = ∫Σ(u·q̇)²" in result.stdout and "collision:" in result.stdout
+    assert "f3 = ∫Σ(u·q̇)²" in result.stdout and "verdict: " in result.stdout
+    assert "optimisation took" in result.stdout.splitlines()[0]
     document = json.loads(out.read_text())
-    for key in ("scenario", "variant", "optimizer", "seed", "status", "objective", "criteria", "scaled",
+    for key in ("scenario", "variant", "optimizer", "seed", "status", "feasible", "violations", "objective",
+                "initial_objective", "criteria", "scaled",
                 "metrics", "initial_metrics", "trajectory", "samples", "evaluations", "wall_time_s",
                 "history", "versions"):
         assert key in document, key
@@ -47,7 +49,7 @@ def test_solve_writes_the_result_json_and_a_figure(tmp_path):
     assert len(document["samples"]["torque"]) == 50
     for name in ("duration_s", "energy_J", "mean_power_W", "power_sq_integral", "peak_power_W",
                  "peak_torque_Nm", "peak_velocity_rad_s", "clearance_m", "collision", "ee_error_m",
-                 "joint_limit_violation_rad", "criteria", "scaled", "objective"):
+                 "joint_limit_violation_rad", "criteria", "scaled", "dense_objective"):
         assert name in document["metrics"], name
     image = plt_image(plot)
     assert image.std() > 0.05  # not a blank canvas
@@ -88,3 +90,49 @@ def test_optimizers_lists_every_method_with_its_options():
     for name in ("bfgs", "lbfgsb", "cmaes", "nelder-mead", "random"):
         assert name in result.stdout
     assert "popsize=None" in result.stdout and "warm_start=True" in result.stdout
+
+
+def test_an_infeasible_plan_says_so_and_still_exits_0(tmp_path):
+    """No via point: the straight joint motion cannot pass the obstacle. Finished is not feasible."""
+    out = tmp_path / "r.json"
+    result = run_cli("solve", "--scenario", "paper-two-link", "--variant", "test2", "--via-points", "0",
+                     "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert "verdict: infeasible: collision (clearance -0.0" in result.stdout
+    document = json.loads(out.read_text())
+    assert document["status"] == "succeeded" and document["feasible"] is False
+    assert document["violations"] == ["collision"]
+
+
+def test_the_printed_objective_is_the_one_minimised_and_never_worse_than_the_start(tmp_path):
+    out = tmp_path / "r.json"
+    result = run_cli("solve", "--scenario", "paper-two-link", "--variant", "test2", "--samples", "5",
+                     "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    document = json.loads(out.read_text())
+    assert document["objective"] <= document["initial_objective"]
+    row = next(line for line in result.stdout.splitlines() if line.strip().startswith("objective f (N = 5)"))
+    assert f"{document['initial_objective']:.6g}" in row and f"{document['objective']:.6g}" in row
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--plot", "figure.txt"], "--plot: must end in .png"),
+        (["--out", "/nonexistent/folder/r.json"], "--out: folder '/nonexistent/folder' does not exist"),
+    ],
+)
+def test_output_paths_are_checked_before_any_work(args, message):
+    result = run_cli("solve", "--scenario", "paper-two-link", "--optimizer", "cmaes", *args, timeout=60)
+    assert result.returncode == 2 and message in result.stderr
+    assert "evaluations" not in result.stdout  # refused before the optimisation ran
+
+
+def test_a_closed_pipe_ends_quietly():
+    """Like `viapoint solve ... | head -1` where head is gone before the summary comes."""
+    process = subprocess.Popen([sys.executable, "-m", "viapoint.cli", "solve", "--scenario", "paper-two-link",
+                                "--variant", "test2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    process.stdout.close()  # the reader is gone before anything is written
+    stderr = process.stderr.read().decode()
+    assert process.wait(timeout=120) == 0
+    assert "Traceback" not in stderr and "BrokenPipe" not in stderr, stderr

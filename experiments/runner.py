@@ -8,15 +8,15 @@ from __future__ import annotations
 
 import csv
 import json
-import multiprocessing
 import os
 import sys
 import time
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
 from viapoint.experiments.config import Job, SweepConfig
+from viapoint.optimizers.pool import spawned_pool
 from viapoint.optimizers.solve import SolveRequest, solve
 
 __all__ = ["SCALAR_METRICS", "load_results", "result_path", "run_sweep", "write_tables"]
@@ -107,8 +107,7 @@ def run_sweep(
 
 
 def _run_pool(pending: list[Job], workers: int, finish) -> None:
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    with spawned_pool(workers) as pool:
         started = {}
         futures = {}
         for job in pending:

@@ -1,8 +1,11 @@
-"""Worker processes that each hold their own copy of a problem (own PyBullet client)."""
+"""Worker processes: tied to their parent, each holding its own copy of a problem (own PyBullet client)."""
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
+import signal
+import sys
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -10,9 +13,28 @@ import numpy as np
 from viapoint.env import Problem
 from viapoint.optimizers.objective import safe_costs
 
-__all__ = ["evaluate_in_worker", "problem_pool"]
+__all__ = ["die_with_parent", "evaluate_in_worker", "problem_pool", "spawned_pool"]
 
 _WORKER_PROBLEM: Problem | None = None
+
+
+def die_with_parent() -> None:
+    """Pool initializer: the worker is killed when its parent dies (Linux PR_SET_PDEATHSIG), so
+    no pool outlives the job, sweep or service that started it, however that one ends."""
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
+
+
+def spawned_pool(workers: int, initializer=None, initargs: tuple = ()) -> ProcessPoolExecutor:
+    """A pool of spawned (not forked: safe from a threaded process) workers that die with their parent."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_start_worker, initargs=(initializer, initargs))
+
+
+def _start_worker(initializer, initargs: tuple) -> None:
+    die_with_parent()
+    if initializer is not None:
+        initializer(*initargs)
 
 
 def _install(problem: Problem) -> None:
@@ -33,9 +55,4 @@ def problem_pool(problem: Problem, workers: int) -> ProcessPoolExecutor:
     Workers are spawned, not forked, so that a pool is safe to start from a
     threaded process (the job service) and never shares a PyBullet client.
     """
-    return ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=multiprocessing.get_context("spawn"),
-        initializer=_install,
-        initargs=(problem,),
-    )
+    return spawned_pool(workers, _install, (problem,))

@@ -9,16 +9,16 @@ counting the death against that job only; the pool is then replaced.
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import os
 import threading
 from collections.abc import Callable
-from concurrent.futures import CancelledError, Executor, Future, ProcessPoolExecutor
+from concurrent.futures import CancelledError, Executor, Future
 from concurrent.futures.process import BrokenProcessPool
 
+from viapoint.optimizers.pool import spawned_pool
 from viapoint.service.settings import Settings
 from viapoint.service.store import JobStore
-from viapoint.service.worker import die_with_parent, run_job
+from viapoint.service.worker import run_job
 
 __all__ = ["JobRunner", "dask_executor", "local_executor"]
 
@@ -26,8 +26,7 @@ log = logging.getLogger("viapoint.service")
 
 
 def local_executor(workers: int) -> tuple[Executor, int]:
-    context = multiprocessing.get_context("spawn")
-    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=die_with_parent), workers
+    return spawned_pool(workers), workers
 
 
 def dask_executor(address: str) -> tuple[Executor, int]:

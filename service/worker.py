@@ -2,27 +2,17 @@
 
 from __future__ import annotations
 
-import ctypes
 import os
-import signal
 import socket
-import sys
 import time
 
 from viapoint.optimizers.solve import SolveRequest, solve
 from viapoint.service.store import connect, write_progress
 
-__all__ = ["die_with_parent", "run_job"]
+__all__ = ["run_job"]
 
 #: Seconds between progress writes (and cancellation checks).
 PROGRESS_INTERVAL = 0.25
-
-
-def die_with_parent() -> None:
-    """Pool initializer: a worker is killed when the service dies (Linux), so an
-    orphan never finishes a job that the restarted service has queued again."""
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
 def run_job(job_id: str, attempt: int, request: dict, db_path: str, time_limit_s: float) -> dict:

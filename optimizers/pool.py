@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import ctypes
 import multiprocessing
+import os
 import signal
 import sys
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -28,13 +31,26 @@ def die_with_parent() -> None:
 def spawned_pool(workers: int, initializer=None, initargs: tuple = ()) -> ProcessPoolExecutor:
     """A pool of spawned (not forked: safe from a threaded process) workers that die with their parent."""
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_start_worker, initargs=(initializer, initargs))
+                               initializer=_start_worker, initargs=(os.getpid(), initializer, initargs))
 
 
-def _start_worker(initializer, initargs: tuple) -> None:
+def _start_worker(parent: int, initializer, initargs: tuple) -> None:
     die_with_parent()
+    # A worker still starting when its parent died was handed to another parent before it
+    # could ask for the signal: it leaves now (checked after asking, so nothing slips between).
+    if os.getppid() != parent:
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), name="viapoint-parent-watch", daemon=True).start()
     if initializer is not None:
         initializer(*initargs)
+
+
+def _watch_parent(parent: int) -> None:
+    """The death signal is tied to the thread that started the worker, and not every platform has
+    it: a worker also leaves as soon as it has been handed to another parent."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
 
 
 def _install(problem: Problem) -> None:

@@ -44,12 +44,14 @@ def _orphans() -> list[tuple[int, str]]:
             continue
         try:
             fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            command = (entry / "cmdline").read_bytes().split(b"\0")[0].decode()
+            arguments = (entry / "cmdline").read_bytes().split(b"\0")
+            command = arguments[0].decode()
         except OSError:
             continue
         started = boot + int(fields[19]) / ticks
-        if fields[1] == "1" and command == sys.executable and started >= _STARTED - 1:
-            found.append((int(entry.name), command))
+        alive = fields[0] not in ("Z", "X")  # PID 1 here does not reap: the dead stay as zombies
+        if alive and fields[1] == "1" and command == sys.executable and started >= _STARTED - 1:
+            found.append((int(entry.name), b" ".join(arguments).decode(errors="replace")[:200]))
     return found
 
 

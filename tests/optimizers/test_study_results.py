@@ -62,7 +62,7 @@ def test_two_via_points_are_no_worse_than_one_with_bfgs(results, scenario):
 
 def test_results_improve_on_the_initial_trajectory(results):
     for result in results.values():
-        assert result["objective"] < result["initial_metrics"]["objective"]
+        assert result["objective"] < result["initial_objective"] and result["feasible"]
 
 
 def test_same_seed_same_solution(results):

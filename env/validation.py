@@ -20,11 +20,12 @@ def describe(error: ValidationError, source: str) -> str:
     return "\n".join(lines)
 
 
-def validate_mapping(model: type[Model], data: Any, source: str, error: type[Exception]) -> Model:
+def validate_mapping(model: type[Model], data: Any, source: str, error: type[Exception],
+                     context: dict | None = None) -> Model:
     """``model`` from ``data``; raises ``error`` naming every bad field."""
     if not isinstance(data, dict):
         raise error(f"{source}: must be a mapping of fields, got {type(data).__name__}")
     try:
-        return model.model_validate(data)
+        return model.model_validate(data, context=context)
     except ValidationError as problem:
         raise error(describe(problem, source)) from None

@@ -10,11 +10,12 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from viapoint.env import CRITERIA, ScenarioError, list_scenarios, load_scenario
 from viapoint.env.validation import validate_mapping
@@ -52,6 +53,14 @@ class SweepVariant(_Strict):
                 raise ValueError(f"{name}: an empty list of weights")
         return value
 
+    def count(self) -> int:
+        """How many concrete variants ``expand`` gives, without expanding."""
+        sizes = [len(v) for v in (self.weights or {}).values() if isinstance(v, list)]
+        return math.prod(sizes) if sizes else 1
+
+    def longest_list(self) -> int:
+        return max([len(v) for v in (self.weights or {}).values() if isinstance(v, list)], default=1)
+
     def expand(self) -> list[tuple[str, dict[str, float] | None, int | None]]:
         """(label, weights, via points) per concrete variant."""
         if self.weights is None:
@@ -84,8 +93,12 @@ class SweepConfig(_Strict):
 
     @field_validator("scenarios")
     @classmethod
-    def _known_scenarios(cls, value: list[str]) -> list[str]:
+    def _known_scenarios(cls, value: list[str], info: ValidationInfo) -> list[str]:
+        shipped_only = bool((info.context or {}).get("shipped_only"))
         for name in value:
+            if shipped_only and name not in list_scenarios():
+                # a service reads no files: only the scenarios it ships
+                raise ValueError(f"unknown scenario {name!r}; choose from {list_scenarios()}")
             try:
                 load_scenario(name)
             except ScenarioError:
@@ -101,9 +114,14 @@ class SweepConfig(_Strict):
                     raise ValueError(
                         f"variant {variant.name!r} gives no weights and is not a variant of {scenario!r}"
                     )
-        if len(self.jobs()) > 2000:
-            raise ValueError(f"{len(self.jobs())} jobs: a sweep may have at most 2000")
+        if self.job_count() > 2000:
+            raise ValueError(f"{self.job_count()} jobs: a sweep may have at most 2000")
         return self
+
+    def job_count(self) -> int:
+        """How many jobs ``jobs`` makes, counted without making them."""
+        seeds = sum(self.seeds if OPTIMIZERS[o.name].stochastic else 1 for o in self.optimizers)
+        return len(self.scenarios) * sum(v.count() for v in self.variants) * seeds
 
     def jobs(self) -> list[Job]:
         out = []
@@ -141,9 +159,12 @@ class Job:
         return f"Job({self.key})"
 
 
-def parse_config(data: Any, source: str = "config") -> SweepConfig:
-    """Validate a mapping as a sweep config; ConfigError names the bad fields (first line first)."""
-    return validate_mapping(SweepConfig, data, source, ConfigError)
+def parse_config(data: Any, source: str = "config", *, shipped_only: bool = False) -> SweepConfig:
+    """Validate a mapping as a sweep config; ConfigError names the bad fields (first line first).
+
+    ``shipped_only`` refuses scenario paths (a service reads no files).
+    """
+    return validate_mapping(SweepConfig, data, source, ConfigError, context={"shipped_only": shipped_only})
 
 
 def load_config(path: str | Path) -> SweepConfig:

@@ -47,13 +47,13 @@ class SolveRequest(BaseModel):
     variant: str | None = None
     label: str | None = Field(None, max_length=200, description="name reported as the result's variant")
     weights: dict[str, Annotated[float, Field(ge=0, allow_inf_nan=False)]] | None = None
-    via_points: int | None = Field(None, ge=0, le=20)
-    samples: int | None = Field(None, ge=3, le=2000)
+    via_points: int | None = Field(None, ge=0, le=20, strict=True)
+    samples: int | None = Field(None, ge=3, le=2000, strict=True)
     final: Literal["on-goal", "free"] = Field("on-goal", description="final configuration moved onto the goal's "
                                               "IK set before evaluation (on-goal), or used as it is (free)")
     optimizer: OptimizerChoice = Field(default_factory=OptimizerChoice)
-    seed: int = Field(0, ge=0, le=2**31 - 1)
-    budget: int | None = Field(None, ge=1, le=1_000_000, description="evaluations; default per optimizer")
+    seed: int = Field(0, ge=0, le=2**31 - 1, strict=True)
+    budget: int | None = Field(None, ge=1, le=1_000_000, strict=True, description="evaluations; default per optimizer")
 
     @field_validator("weights")
     @classmethod

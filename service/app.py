@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import json
 import logging
+import math
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from viapoint import __version__
+from viapoint.service.guard import Guard
 from viapoint.service.routes import batches, catalogue, jobs
 from viapoint.service.runner import JobRunner, dask_executor, local_executor
 from viapoint.service.settings import Settings
@@ -25,7 +32,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        store = JobStore(settings.db_path)
+        store = JobStore(settings.db_path, settings.idempotency_ttl_s)
         requeued = store.requeue_running()
         if requeued:
             log.warning("%d jobs were running when the service stopped: queued again", requeued)
@@ -44,13 +51,69 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="viapoint", version=__version__, lifespan=lifespan,
                   description="Robot trajectory optimisation jobs: submit, follow, fetch results and figures.")
 
-    @app.middleware("http")
-    async def limit_body(request: Request, call_next):
-        length = request.headers.get("content-length")
-        if length is not None and (not length.isdigit() or int(length) > settings.max_body_bytes):
-            return JSONResponse({"detail": f"body larger than {settings.max_body_bytes} bytes"}, status_code=413)
-        return await call_next(request)
-
+    app.add_middleware(Guard, api_key=settings.api_key, max_body=settings.max_body_bytes)
+    if settings.cors_origins:
+        app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins), allow_methods=["*"],
+                           allow_headers=["*"])
+    app.add_exception_handler(RequestValidationError, _validation_error)
+    app.add_exception_handler(StarletteHTTPException, _http_error)
     for module in (jobs, batches, catalogue):
         app.include_router(module.router)
+    app.openapi = lambda: _openapi(app)
     return app
+
+
+def _openapi(app: FastAPI) -> dict:
+    """FastAPI's schema, plus the sweep config that ``POST /batches`` reads itself (off the event loop)."""
+    if app.openapi_schema is None:
+        from fastapi.openapi.utils import get_openapi
+
+        from viapoint.experiments.config import SweepConfig
+
+        schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+        config = SweepConfig.model_json_schema(ref_template="#/components/schemas/{model}")
+        components = schema.setdefault("components", {}).setdefault("schemas", {})
+        components.update(config.pop("$defs", {}))
+        components["SweepConfig"] = config
+        app.openapi_schema = schema
+    return app.openapi_schema
+
+
+def _json_safe(value):
+    """An error's echo of the input, made JSON: non-finite numbers become strings, objects their repr."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if value is None or isinstance(value, str | int | float | bool):
+        return value
+    return repr(value)
+
+
+async def _validation_error(request: Request, error: RequestValidationError) -> JSONResponse:
+    detail = [{"loc": list(e.get("loc", ())), "msg": str(e.get("msg", "")), "type": str(e.get("type", "")),
+               **({"input": _json_safe(e["input"])} if "input" in e and e.get("type") != "missing" else {})}
+              for e in error.errors()]
+    return JSONResponse({"detail": _truncated(detail)}, status_code=422)
+
+
+def _truncated(detail: list) -> list:
+    """At most 20 errors, and no echo longer than 200 characters: a 422 never mirrors a huge body."""
+    out = []
+    for item in detail[:20]:
+        if len(json.dumps(item.get("input"))) > 200:
+            item = {k: v for k, v in item.items() if k != "input"}
+        out.append(item)
+    return out
+
+
+async def _http_error(request: Request, error: StarletteHTTPException) -> JSONResponse:
+    headers = dict(error.headers or {})
+    if error.status_code == 405:  # every method of the path, not only the first route's
+        methods = [m for m in ("GET", "POST", "PUT", "PATCH", "DELETE")
+                   if any(route.matches({**request.scope, "method": m})[0] == Match.FULL
+                          for route in request.app.router.routes)]
+        headers["Allow"] = ", ".join(methods)
+    return JSONResponse({"detail": error.detail}, status_code=error.status_code, headers=headers)

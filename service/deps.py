@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-import secrets
 from typing import Annotated
 
-from fastapi import Depends, Header, HTTPException, Request
+from fastapi import Depends, HTTPException, Request, Security
+from fastapi.security import APIKeyHeader
 
 from viapoint.service.runner import JobRunner
 from viapoint.service.settings import Settings
 from viapoint.service.store import JobStore
 
-__all__ = ["ReadAccess", "RunnerDep", "SettingsDep", "StoreDep", "WriteAccess", "unprocessable"]
+__all__ = ["ERRORS", "ReadAccess", "RunnerDep", "SettingsDep", "StoreDep", "WriteAccess", "unprocessable"]
 
 
 def get_store(request: Request) -> JobStore:
@@ -31,22 +31,25 @@ RunnerDep = Annotated[JobRunner, Depends(get_runner)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
-def _check(settings: Settings, key: str | None) -> None:
-    if settings.api_key and not (key and secrets.compare_digest(key, settings.api_key)):
-        raise HTTPException(401, "missing or wrong X-API-Key", headers={"WWW-Authenticate": "X-API-Key"})
+#: The key itself is checked by ``guard.Guard`` before a body is read; this declares it in OpenAPI.
+API_KEY = APIKeyHeader(name="X-API-Key", auto_error=False, description="needed when the service has a key")
 
 
-def require_write(settings: SettingsDep, x_api_key: Annotated[str | None, Header()] = None) -> None:
-    _check(settings, x_api_key)
+def _documented(key: Annotated[str | None, Security(API_KEY)] = None) -> None:
+    return None
 
 
-def require_read(settings: SettingsDep, x_api_key: Annotated[str | None, Header()] = None) -> None:
-    if settings.protect_reads:
-        _check(settings, x_api_key)
+WriteAccess = Depends(_documented)
+ReadAccess = Depends(_documented)
 
-
-WriteAccess = Depends(require_write)
-ReadAccess = Depends(require_read)
+#: The error responses every route may give, for the OpenAPI schema.
+ERRORS = {
+    401: {"description": "an API key is set and X-API-Key is missing or wrong"},
+    404: {"description": "no such job or batch"},
+    409: {"description": "no result yet, or an Idempotency-Key reused with another body"},
+    413: {"description": "body over the limit"},
+    422: {"description": "a field is wrong: the detail names it"},
+}
 
 
 def unprocessable(field: str, message: str) -> HTTPException:

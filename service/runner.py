@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import os
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import CancelledError, Executor, Future
 from concurrent.futures.process import BrokenProcessPool
@@ -23,6 +24,8 @@ from viapoint.service.worker import run_job
 __all__ = ["JobRunner", "dask_executor", "local_executor"]
 
 log = logging.getLogger("viapoint.service")
+#: How often finished jobs past the retention are deleted.
+PRUNE_INTERVAL_S = 5.0
 
 
 def local_executor(workers: int) -> tuple[Executor, int]:
@@ -89,7 +92,13 @@ class JobRunner:
             self._wake.notify_all()
 
     def _loop(self) -> None:
+        pruned = 0.0
         while True:
+            if self.settings.retention_s is not None and time.monotonic() - pruned > PRUNE_INTERVAL_S:
+                pruned = time.monotonic()
+                removed = self.store.prune(self.settings.retention_s)
+                if removed:
+                    log.info("pruned %d finished jobs older than %g s", removed, self.settings.retention_s)
             with self._wake:
                 if self._stopping:
                     return

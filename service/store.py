@@ -7,6 +7,8 @@ cannot overwrite a newer one); the service writes states and results.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 import sqlite3
 import threading
@@ -16,7 +18,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["STATES", "TERMINAL", "JobStore"]
+__all__ = ["STATES", "TERMINAL", "IdempotencyConflict", "JobStore"]
 
 STATES = ("queued", "running", "succeeded", "failed", "cancelled")
 TERMINAL = ("succeeded", "failed", "cancelled")
@@ -48,6 +50,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     updated REAL NOT NULL
 );
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status, created);
+CREATE INDEX IF NOT EXISTS jobs_finished ON jobs(finished);
 CREATE INDEX IF NOT EXISTS jobs_batch ON jobs(batch_id, position);
 """
 
@@ -74,14 +77,31 @@ def _decode(row: sqlite3.Row | None) -> dict[str, Any] | None:
     return out
 
 
-class JobStore:
-    """Thread-safe access to the store (one connection, one lock)."""
+class IdempotencyConflict(Exception):
+    """An ``Idempotency-Key`` already used with a different request."""
 
-    def __init__(self, path: str) -> None:
+
+def request_digest(request: dict) -> str:
+    return hashlib.sha256(json.dumps(request, sort_keys=True).encode()).hexdigest()
+
+
+class JobStore:
+    """Thread-safe access to the store (one connection, one lock).
+
+    Args:
+        path: The SQLite file.
+        idempotency_ttl_s: How long a job's ``Idempotency-Key`` is remembered.
+    """
+
+    def __init__(self, path: str, idempotency_ttl_s: float = 86400.0) -> None:
         self.path = path
+        self.idempotency_ttl_s = idempotency_ttl_s
         self._lock = threading.RLock()
         self._db = connect(path)
         self._db.executescript(_SCHEMA)
+        for column in ("request_digest TEXT", "delete_requested INTEGER NOT NULL DEFAULT 0"):
+            with contextlib.suppress(sqlite3.OperationalError):  # a store from an earlier version
+                self._db.execute(f"ALTER TABLE jobs ADD COLUMN {column}")
 
     @contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:
@@ -97,32 +117,45 @@ class JobStore:
     # -- writes -------------------------------------------------------------------------
     def add_job(self, request: dict, *, idempotency_key: str | None = None, batch_id: str | None = None,
                 position: int = 0) -> tuple[dict, bool]:
-        """Store a queued job; returns (job, created). An existing key returns its job."""
+        """Store a queued job; returns (job, created).
+
+        A live ``idempotency_key`` seen with the same request returns that job; with another
+        request it raises ``IdempotencyConflict``; an expired one is forgotten.
+        """
         now = time.time()
+        digest = request_digest(request)
         with self._transaction() as db:
             if idempotency_key is not None:
-                row = db.execute(f"SELECT {_SUMMARY} FROM jobs WHERE idempotency_key = ?",
+                row = db.execute(f"SELECT {_SUMMARY}, request_digest FROM jobs WHERE idempotency_key = ?",
                                  (idempotency_key,)).fetchone()
+                if row is not None and row["created"] >= now - self.idempotency_ttl_s:
+                    if row["request_digest"] != digest:
+                        raise IdempotencyConflict(idempotency_key)
+                    return {k: v for k, v in _decode(row).items() if k != "request_digest"}, False
                 if row is not None:
-                    return _decode(row), False
+                    db.execute("UPDATE jobs SET idempotency_key = NULL WHERE id = ?", (row["id"],))
             job_id = uuid.uuid4().hex
             scenario = request["scenario"] if isinstance(request["scenario"], str) else \
                 request["scenario"].get("name", "inline")
             db.execute(
                 "INSERT INTO jobs (id, idempotency_key, batch_id, position, status, request, scenario, optimizer,"
-                " created, updated) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?)",
+                " created, updated, request_digest) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?)",
                 (job_id, idempotency_key, batch_id, position, json.dumps(request), scenario,
-                 request["optimizer"]["name"], now, now),
+                 request["optimizer"]["name"], now, now, digest),
             )
         return self.job(job_id), True
 
     def add_batch(self, config: dict, requests: list[dict]) -> str:
-        batch_id = uuid.uuid4().hex
+        """A batch and its jobs, in one transaction."""
+        batch_id, now = uuid.uuid4().hex, time.time()
+        rows = [(uuid.uuid4().hex, batch_id, position, json.dumps(r), r["scenario"] if isinstance(r["scenario"], str)
+                 else r["scenario"].get("name", "inline"), r["optimizer"]["name"], now, now, request_digest(r))
+                for position, r in enumerate(requests)]
         with self._transaction() as db:
             db.execute("INSERT INTO batches (id, config, created) VALUES (?, ?, ?)",
-                       (batch_id, json.dumps(config), time.time()))
-        for position, request in enumerate(requests):
-            self.add_job(request, batch_id=batch_id, position=position)
+                       (batch_id, json.dumps(config), now))
+            db.executemany("INSERT INTO jobs (id, batch_id, position, status, request, scenario, optimizer, created,"
+                           " updated, request_digest) VALUES (?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?)", rows)
         return batch_id
 
     def claim(self, limit: int) -> list[dict]:
@@ -148,19 +181,70 @@ class JobStore:
                 (status, None if result is None else json.dumps(result), error, now, now,
                  1 if status == "succeeded" else 0, job_id, attempt),
             )
+            db.execute("DELETE FROM jobs WHERE id = ? AND delete_requested = 1", (job_id,))
             return cursor.rowcount == 1
 
     def requeue(self, job_id: str, attempt: int, *, worker_died: bool) -> None:
+        """An attempt that lost its worker: queued again, or cancelled if that was asked for."""
+        now = time.time()
         with self._transaction() as db:
             db.execute("UPDATE jobs SET status = 'queued', worker_deaths = worker_deaths + ?, updated = ? "
                        "WHERE id = ? AND attempts = ? AND status = 'running'",
-                       (int(worker_died), time.time(), job_id, attempt))
+                       (int(worker_died), now, job_id, attempt))
+            self._settle_cancelled(db, now)
 
     def requeue_running(self) -> int:
-        """Jobs left running by a service that died go back to the queue (attempts kept)."""
+        """Jobs left running by a service that died go back to the queue (attempts kept);
+        those whose cancellation was asked for end cancelled instead."""
+        now = time.time()
         with self._transaction() as db:
-            return db.execute("UPDATE jobs SET status = 'queued', updated = ? WHERE status = 'running'",
-                              (time.time(),)).rowcount
+            count = db.execute("UPDATE jobs SET status = 'queued', updated = ? WHERE status = 'running'",
+                               (now,)).rowcount
+            self._settle_cancelled(db, now)
+            return count
+
+    @staticmethod
+    def _settle_cancelled(db: sqlite3.Connection, now: float) -> None:
+        db.execute("UPDATE jobs SET status = 'cancelled', finished = ?, updated = ?, "
+                   "error = COALESCE(error, 'cancelled; its worker was lost') "
+                   "WHERE status = 'queued' AND cancel_requested = 1", (now, now))
+        db.execute("DELETE FROM jobs WHERE delete_requested = 1 AND status IN ('succeeded', 'failed', 'cancelled')")
+
+    def delete_job(self, job_id: str) -> str | None:
+        """Delete a job: at once unless it is running (then it is cancelled and goes when it stops).
+        Returns ``"deleted"``, ``"deleting"`` or None if there is no such job."""
+        now = time.time()
+        with self._transaction() as db:
+            row = db.execute("SELECT status FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            if row is None:
+                return None
+            if row["status"] == "running":
+                db.execute("UPDATE jobs SET cancel_requested = 1, delete_requested = 1, updated = ? WHERE id = ?",
+                           (now, job_id))
+                return "deleting"
+            db.execute("DELETE FROM jobs WHERE id = ?", (job_id,))
+            return "deleted"
+
+    def delete_batch(self, batch_id: str) -> dict | None:
+        """Delete a batch and its jobs (running ones as ``delete_job``); None if there is no such batch."""
+        with self._lock:
+            if self._db.execute("SELECT 1 FROM batches WHERE id = ?", (batch_id,)).fetchone() is None:
+                return None
+            ids = [r[0] for r in self._db.execute("SELECT id FROM jobs WHERE batch_id = ?", (batch_id,))]
+            outcomes = [self.delete_job(i) for i in ids]
+            with self._transaction() as db:  # its running jobs go when they stop
+                db.execute("DELETE FROM batches WHERE id = ?", (batch_id,))
+        return {"deleted": outcomes.count("deleted"), "deleting": outcomes.count("deleting")}
+
+    def prune(self, older_than_s: float) -> int:
+        """Delete finished jobs older than the retention, and batches left empty; returns the jobs deleted."""
+        cutoff = time.time() - older_than_s
+        with self._transaction() as db:
+            count = db.execute("DELETE FROM jobs WHERE status IN ('succeeded', 'failed', 'cancelled') "
+                               "AND finished < ?", (cutoff,)).rowcount
+            db.execute("DELETE FROM batches WHERE created < ? AND NOT EXISTS "
+                       "(SELECT 1 FROM jobs WHERE jobs.batch_id = batches.id)", (cutoff,))
+        return count
 
     def request_cancel(self, job_id: str) -> dict | None:
         now = time.time()

@@ -208,7 +208,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     if not 0 < args.port < 65536:
         raise UsageError(f"--port: must be between 1 and 65535, got {args.port}")
     settings = Settings.from_env(host=args.host, port=args.port, workers=args.workers, db_path=args.db,
-                                 dask_address=args.dask, api_key=args.api_key)
+                                 dask_address=args.dask, api_key=args.api_key, api_key_file=args.api_key_file)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     engine = f"dask at {settings.dask_address}" if settings.dask_address else f"{settings.workers} local workers"
     print(f"viapoint service on http://{settings.host}:{settings.port} (docs at /docs), store {settings.db_path}, "
@@ -275,7 +275,9 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--workers", type=_positive_int, help="local worker processes (default: all cores)")
     serve.add_argument("--dask", help="address of a Dask scheduler to run jobs on")
     serve.add_argument("--db", help="SQLite job store (default viapoint-jobs.db or VIAPOINT_DB)")
-    serve.add_argument("--api-key", help="require this key for mutating requests (or VIAPOINT_API_KEY)")
+    serve.add_argument("--api-key-file", help="require the key in this file on every request but /health "
+                       "(or VIAPOINT_API_KEY_FILE / VIAPOINT_API_KEY)")
+    serve.add_argument("--api-key", help="the key itself (visible in ps: prefer --api-key-file)")
     serve.set_defaults(handler=_cmd_serve)
     scenarios = commands.add_parser("scenarios", help="list the shipped scenarios")
     scenarios.add_argument("--initial", action="store_true", help="also print initial-trajectory metrics")

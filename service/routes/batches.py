@@ -3,26 +3,62 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Request
+from starlette.concurrency import run_in_threadpool
 
-from viapoint.experiments.config import SweepConfig
+from viapoint.experiments.config import ConfigError, parse_config
 from viapoint.experiments.report import comparison_rows
-from viapoint.service.deps import ReadAccess, RunnerDep, SettingsDep, StoreDep, WriteAccess, unprocessable
+from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, SettingsDep, StoreDep, WriteAccess, unprocessable
 from viapoint.service.routes.jobs import check_request
 from viapoint.service.store import STATES
 
-router = APIRouter(prefix="/batches", tags=["batches"])
+router = APIRouter(prefix="/batches", tags=["batches"], responses=ERRORS)
 
 
-@router.post("", status_code=202, dependencies=[WriteAccess])
-def submit_batch(config: SweepConfig, store: StoreDep, runner: RunnerDep, settings: SettingsDep) -> dict:
+@router.post("", status_code=202, dependencies=[WriteAccess], openapi_extra={"requestBody": {
+    "required": True, "content": {"application/json": {"schema": {"$ref": "#/components/schemas/SweepConfig"}}}}})
+async def submit_batch(request: Request, store: StoreDep, runner: RunnerDep, settings: SettingsDep) -> dict:
+    """A sweep config as JSON: every scenario × variant × optimiser × seed becomes one job.
+
+    Sizes are checked by counting before anything is expanded, and the work runs off the
+    event loop: a hostile batch is refused without holding up other requests.
+    """
+    try:
+        data = await request.json()
+    except ValueError:
+        raise unprocessable("", "the body is not valid JSON") from None
+    return await run_in_threadpool(_accept, data, store, runner, settings)
+
+
+def _accept(data, store, runner, settings) -> dict:
+    if isinstance(data, dict):
+        for i, variant in enumerate(data.get("variants") or []):
+            weights = variant.get("weights") if isinstance(variant, dict) else None
+            for name, value in (weights or {}).items() if isinstance(weights, dict) else ():
+                if isinstance(value, list) and len(value) > settings.max_weight_values:
+                    raise unprocessable(f"variants.{i}.weights.{name}",
+                                        f"{len(value)} values; at most {settings.max_weight_values}")
+    try:
+        config = parse_config(data, "body", shipped_only=True)
+    except ConfigError as error:
+        raise unprocessable("", str(error).splitlines()[0].removeprefix("body: ")) from None
+    count = config.job_count()
+    if count > settings.max_batch_jobs:
+        raise unprocessable("", f"the batch expands into {count} jobs; at most {settings.max_batch_jobs}")
     jobs = config.jobs()
-    if len(jobs) > settings.max_batch_jobs:
-        raise unprocessable("", f"the batch expands into {len(jobs)} jobs; at most {settings.max_batch_jobs}")
     for job in jobs:
         check_request(job.request)
     batch_id = store.add_batch(config.model_dump(), [job.request.model_dump() for job in jobs])
     runner.notify()
     return {"id": batch_id, "jobs": len(jobs), "status": "queued"}
+
+
+@router.delete("/{batch_id}", dependencies=[WriteAccess])
+def delete_batch(batch_id: str, store: StoreDep) -> dict:
+    """Remove a batch and its jobs (running ones are cancelled first and go when they stop)."""
+    outcome = store.delete_batch(batch_id)
+    if outcome is None:
+        raise HTTPException(404, f"no batch {batch_id}")
+    return {"id": batch_id, **outcome}
 
 
 @router.get("/{batch_id}", dependencies=[ReadAccess])

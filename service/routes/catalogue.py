@@ -35,5 +35,6 @@ def optimizers() -> list[dict]:
 
 
 @router.get("/health")
-def health(store: StoreDep, runner: RunnerDep) -> dict:
+async def health(store: StoreDep, runner: RunnerDep) -> dict:
+    """On the event loop, not the thread pool: it answers while every thread is busy."""
     return {"status": "ok", "version": __version__, "jobs": store.counts(), "slots": runner.slots}

@@ -4,39 +4,61 @@ from __future__ import annotations
 
 import asyncio
 import csv
+import functools
 import io
 import json
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
 from fastapi.responses import JSONResponse, StreamingResponse
 
-from viapoint.env import ScenarioError, list_scenarios
+from viapoint.env import ScenarioError, list_scenarios, load_scenario
 from viapoint.env.scenario import URDFRobotModel
 from viapoint.optimizers.solve import SolveRequest
-from viapoint.service.deps import ReadAccess, RunnerDep, StoreDep, WriteAccess, unprocessable
-from viapoint.service.store import TERMINAL
+from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, StoreDep, WriteAccess, unprocessable
+from viapoint.service.store import TERMINAL, IdempotencyConflict
 
-router = APIRouter(prefix="/jobs", tags=["jobs"])
+router = APIRouter(prefix="/jobs", tags=["jobs"], responses=ERRORS)
 
 Status = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
+@functools.lru_cache(maxsize=64)
+def _shipped(name: str):
+    return load_scenario(name)
+
+
 def check_request(request: SolveRequest, field: str = "") -> None:
-    """What the schema cannot see: the scenario and variant exist, no server files are read."""
+    """What the schema cannot see, before a job is queued: the scenario and variant exist, no
+    server files are read, an inline scenario can be planned (start, goal, limits), and an
+    optimiser asks for no more processes than the machine has cores."""
     prefix = f"{field}." if field else ""
-    if isinstance(request.scenario, str) and request.scenario not in list_scenarios():
-        raise unprocessable(f"{prefix}scenario", f"unknown scenario {request.scenario!r}; choose from "
-                            f"{list_scenarios()} or give an inline definition")
-    try:
-        scenario = request.load_scenario()
-    except ScenarioError as error:
-        raise unprocessable(f"{prefix}scenario", str(error)) from None
-    if isinstance(scenario.robot, URDFRobotModel):
-        raise unprocessable(f"{prefix}scenario.robot", "URDF files are not read over HTTP; use a catalogue robot")
+    if isinstance(request.scenario, str):
+        if request.scenario not in list_scenarios():
+            raise unprocessable(f"{prefix}scenario", f"unknown scenario {request.scenario!r}; choose from "
+                                f"{list_scenarios()} or give an inline definition")
+        scenario = _shipped(request.scenario)
+    else:
+        try:
+            scenario = request.load_scenario()
+        except ScenarioError as error:
+            raise unprocessable(f"{prefix}scenario", str(error)) from None
+        if isinstance(scenario.robot, URDFRobotModel):
+            raise unprocessable(f"{prefix}scenario.robot", "URDF files are not read over HTTP; use a catalogue robot")
     if request.variant is not None and request.variant not in scenario.variants:
         raise unprocessable(f"{prefix}variant", f"{request.variant!r} is not a variant of {scenario.name!r}; "
                             f"choose from {sorted(scenario.variants)}")
+    workers = request.optimizer.options.get("workers")
+    if isinstance(workers, int) and workers > (os.cpu_count() or 1):
+        raise unprocessable(f"{prefix}optimizer.options.workers",
+                            f"at most {os.cpu_count() or 1} (the machine's cores), got {workers}")
+    if not isinstance(request.scenario, str):
+        try:  # plan it now: a start outside the limits or an unreachable goal is the client's error
+            request.problem().close()
+        except (ScenarioError, ValueError) as error:
+            raise unprocessable(f"{prefix}scenario", str(error).splitlines()[0]) from None
 
 
 def _found(job: dict | None, job_id: str) -> dict:
@@ -55,9 +77,16 @@ def _public(job: dict) -> dict:
 @router.post("", status_code=202, dependencies=[WriteAccess])
 def submit(body: SolveRequest, store: StoreDep, runner: RunnerDep,
            idempotency_key: Annotated[str | None, Header(max_length=200)] = None) -> Response:
-    """Queue one optimisation job. A repeated ``Idempotency-Key`` returns the first job (200)."""
+    """Queue one optimisation job. An ``Idempotency-Key`` seen with the same body returns that
+    job (200); with another body it is a 409."""
+    if idempotency_key is not None and not idempotency_key.strip():
+        raise HTTPException(422, [{"loc": ["header", "Idempotency-Key"], "msg": "must not be empty",
+                                   "type": "value_error"}])
     check_request(body)
-    job, created = store.add_job(body.model_dump(), idempotency_key=idempotency_key)
+    try:
+        job, created = store.add_job(body.model_dump(), idempotency_key=idempotency_key)
+    except IdempotencyConflict:
+        raise HTTPException(409, "Idempotency-Key already used with a different request") from None
     runner.notify()
     return JSONResponse({"id": job["id"], "status": job["status"]}, status_code=202 if created else 200)
 
@@ -65,7 +94,8 @@ def submit(body: SolveRequest, store: StoreDep, runner: RunnerDep,
 @router.get("", dependencies=[ReadAccess])
 def list_jobs(store: StoreDep, status: Status | None = None, scenario: str | None = None,
               optimizer: str | None = None, batch: str | None = None,
-              limit: Annotated[int, Query(ge=1, le=200)] = 50, offset: Annotated[int, Query(ge=0)] = 0) -> dict:
+              limit: Annotated[int, Query(ge=1, le=200)] = 50,
+              offset: Annotated[int, Query(ge=0, le=2**31)] = 0) -> dict:
     items, total = store.jobs(status=status, scenario=scenario, optimizer=optimizer, batch_id=batch,
                               limit=limit, offset=offset)
     return {"items": [_public(j) for j in items], "total": total, "limit": limit, "offset": offset}
@@ -83,6 +113,15 @@ def cancel(job_id: str, store: StoreDep) -> dict:
         return {"id": job_id, "status": job["status"]}
     job = store.request_cancel(job_id)
     return {"id": job_id, "status": job["status"], "cancel_requested": True}
+
+
+@router.delete("/{job_id}", dependencies=[WriteAccess])
+def delete(job_id: str, store: StoreDep) -> dict:
+    """Remove a job; a running one is cancelled first and removed when its worker lets go."""
+    outcome = store.delete_job(job_id)
+    if outcome is None:
+        raise HTTPException(404, f"no job {job_id}")
+    return {"id": job_id, "status": outcome}
 
 
 @router.get("/{job_id}/events", dependencies=[ReadAccess])
@@ -133,22 +172,37 @@ def trajectory_csv(job_id: str, store: StoreDep) -> Response:
 
 @router.get("/{job_id}/figure.png", dependencies=[ReadAccess], response_class=Response,
             responses={200: {"content": {"image/png": {}}}})
-def figure_png(job_id: str, store: StoreDep) -> Response:
+async def figure_png(job_id: str, store: StoreDep) -> Response:
+    """Rendered once per result on its own thread (at most one at a time), then served from memory."""
+    job = _result(store, job_id)
+    key = (job_id, job["finished"])
+    if key not in _FIGURES:
+        png = await asyncio.get_running_loop().run_in_executor(_RENDERER, _render, job)
+        _FIGURES[key] = png
+        while len(_FIGURES) > 64:
+            _FIGURES.pop(next(iter(_FIGURES)))
+    return Response(_FIGURES[key], media_type="image/png")
+
+
+_RENDERER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viapoint-figures")
+_FIGURES: dict[tuple, bytes] = {}
+
+
+def _render(job: dict) -> bytes:
     import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     from viapoint.env.figures import trajectory_figure
 
-    job = _result(store, job_id)
     request = SolveRequest.model_validate(job["request"])
+    result = job["result"]
     with request.problem() as problem:
-        figure = trajectory_figure(problem, np.asarray(job["result"]["design_vector"]),
-                                   f"{job['result']['scenario']} {job['result']['variant'] or ''}")
+        figure = trajectory_figure(problem, np.asarray(result["design_vector"]),
+                                   " ".join(filter(None, [result["scenario"], result["variant"]])))
         buffer = io.BytesIO()
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-
         FigureCanvasAgg(figure)
         figure.savefig(buffer, format="png", dpi=100)
-    return Response(buffer.getvalue(), media_type="image/png")
+    return buffer.getvalue()
 
 
 __all__ = ["check_request", "router"]

@@ -128,10 +128,13 @@ def test_idempotency_key_gives_one_job(server):
         other = client.post("/jobs", json=body, headers={"Idempotency-Key": "abc-2"})
         assert first.status_code == 202 and again.status_code == 200
         assert first.json()["id"] == again.json()["id"] != other.json()["id"]
+        changed = client.post("/jobs", json=body | {"seed": 9}, headers={"Idempotency-Key": "abc-1"})
+        assert changed.status_code == 409  # the same key with another body
+        assert client.post("/jobs", json=body, headers={"Idempotency-Key": " "}).status_code == 422
         assert client.get("/jobs").json()["total"] == 2
 
 
-def test_api_key_guards_mutations(server_factory):
+def test_api_key_guards_every_route_but_health(server_factory):
     server = server_factory("--workers", "1", env={"VIAPOINT_API_KEY": "s3cret"})
     body = {"scenario": "paper-two-link", "optimizer": {"name": "random"}, "budget": 10}
     with server.client() as anonymous, server.client(**{"X-API-Key": "s3cret"}) as trusted:
@@ -140,5 +143,7 @@ def test_api_key_guards_mutations(server_factory):
         assert server.client(**{"X-API-Key": "wrong"}).post("/jobs", json=body).status_code == 401
         job_id = trusted.post("/jobs", json=body).json()["id"]
         assert anonymous.post(f"/jobs/{job_id}/cancel").status_code == 401
-        assert anonymous.get("/jobs").status_code == 200  # reads stay open unless protected
+        assert anonymous.get("/jobs").status_code == 401  # reads are guarded too
+        assert anonymous.get(f"/jobs/{job_id}").status_code == 401
+        assert trusted.get(f"/jobs/{job_id}").status_code == 200
         assert anonymous.get("/health").status_code == 200

@@ -2,7 +2,7 @@
 
 ``Problem`` owns the scene (built once), the start configuration, the initial
 trajectory and the scale references, and evaluates design vectors: cost, criteria,
-scaled terms, penalties and the metrics of DESIGN §2.
+scaled terms, penalties and the metrics of docs/problem.md.
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ _WHY = """## Where ours agree with the study, where they differ, and why
   lower f3 below the initial trajectory's, as the study does; with it off (test1) the
   motion costs more power, as in the study. The directions agree; the sizes cannot be
   compared directly, since the study's absolute power figures do not follow from the
-  definitions it states (DESIGN §3).
+  definitions it states (see docs/problem.md).
 - **Time.** The study's durations grow in every test; ours shrink wherever the time
   criterion is not held back by the power one. Our time term is (T / T_ref)² with
   weight 1, and once the obstacles are cleared nothing else resists it in test1, so

@@ -1,4 +1,4 @@
-"""One optimisation job, from request to the result JSON of DESIGN §4.
+"""One optimisation job, from request to the result JSON (docs/results.md).
 
 The CLI, the sweep runner and the job service all run jobs through ``solve``.
 """

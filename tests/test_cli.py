@@ -19,7 +19,7 @@ def test_scenarios_lists_the_study_scenarios_with_initial_metrics():
     result = run_cli("scenarios", "--initial")
     assert result.returncode == 0, result.stderr
     assert "paper-two-link" in result.stdout and "paper-elbow" in result.stdout
-    assert "energy=205.02 J" in result.stdout  # DESIGN §3: the two-link initial trajectory
+    assert "energy=205.02 J" in result.stdout  # the two-link initial trajectory (docs/problem.md)
 
 
 def test_robots_lists_the_catalogue():

@@ -130,7 +130,7 @@ def test_idempotency_key_gives_one_job(server):
         assert first.json()["id"] == again.json()["id"] != other.json()["id"]
         changed = client.post("/jobs", json=body | {"seed": 9}, headers={"Idempotency-Key": "abc-1"})
         assert changed.status_code == 409  # the same key with another body
-        assert client.post("/jobs", json=body, headers={"Idempotency-Key": " "}).status_code == 422
+        assert client.post("/jobs", json=body, headers={"Idempotency-Key": ""}).status_code == 422
         assert client.get("/jobs").json()["total"] == 2
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -24,6 +25,8 @@ from viapoint.service.worker import run_job
 __all__ = ["JobRunner", "dask_executor", "local_executor"]
 
 log = logging.getLogger("viapoint.service")
+#: How long a broken pool's worker is given to report its exit code.
+EXIT_WAIT_S = 2.0
 #: How often finished jobs past the retention are deleted.
 PRUNE_INTERVAL_S = 5.0
 
@@ -40,17 +43,30 @@ def dask_executor(address: str) -> tuple[Executor, int]:
     return client.get_executor(pure=False), slots
 
 
-def _worker_alive(job: dict | None) -> bool:
-    """Whether the process that ran ``job`` still lives (a zombie counts as dead).
+def _worker_died(executor: Executor, job: dict | None) -> bool:
+    """Whether the process that ran ``job`` died (rather than being stopped with its broken pool).
 
-    A killed worker is a zombie until its pool reaps it, and the pool fails its
-    futures before it terminates the other workers: at that moment only the
-    process that died is dead, which is how its job is told from the innocent ones.
+    A local pool knows its processes: one that was killed has a negative exit code
+    other than SIGTERM's, which is what the pool sends the innocent ones when it breaks
+    (they may also still be running). Where the pool cannot tell, /proc decides.
     """
     worker = (job or {}).get("worker") or {}
     pid = worker.get("pid")
     if pid is None:
-        return False  # it died before it reported: count it
+        return True  # it died before it reported: count it
+    process = (getattr(executor, "_processes", None) or {}).get(pid)
+    if process is not None:
+        # the pool can notice the break a moment before the kernel reports the exit
+        deadline = time.monotonic() + EXIT_WAIT_S
+        while process.exitcode is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        code = process.exitcode
+        return code is not None and code != -signal.SIGTERM
+    return not _worker_alive(pid)
+
+
+def _worker_alive(pid: int) -> bool:
+    """Whether process ``pid`` still lives (a zombie counts as dead)."""
     try:
         with open(f"/proc/{pid}/stat") as handle:
             state = handle.read().rsplit(")", 1)[1].split()[0]
@@ -78,7 +94,7 @@ class JobRunner:
                  make_executor: Callable[[], tuple[Executor, int]]) -> None:
         self.store, self.settings, self._make = store, settings, make_executor
         self._executor, self._slots = make_executor()
-        self._inflight: dict[Future, tuple[str, int]] = {}
+        self._inflight: dict[Future, tuple[str, int, Executor]] = {}
         self._wake = threading.Condition()
         self._stopping = False
         self._broken = False
@@ -118,7 +134,7 @@ class JobRunner:
         self._broken = False
 
     def _submit(self, job: dict) -> None:
-        attempt = job["attempts"]
+        attempt, executor = job["attempts"], self._executor
         try:
             future = self._executor.submit(run_job, job["id"], attempt, job["request"], self.store.path,
                                            self.settings.job_time_limit_s)
@@ -129,16 +145,16 @@ class JobRunner:
                 self._broken = True
             return
         with self._wake:
-            self._inflight[future] = (job["id"], attempt)
+            self._inflight[future] = (job["id"], attempt, executor)
         future.add_done_callback(self._done)
 
     def _done(self, future: Future) -> None:
         with self._wake:
-            job_id, attempt = self._inflight.pop(future)
+            job_id, attempt, executor = self._inflight.pop(future)
         try:
             outcome = future.result()
         except (BrokenProcessPool, CancelledError) as error:
-            self._lost_worker(job_id, attempt, error)
+            self._lost_worker(job_id, attempt, error, executor=executor)
         except Exception as error:
             if type(error).__name__ == "KilledWorker":  # dask gave up after its own retries
                 self._lost_worker(job_id, attempt, error, died=True)
@@ -148,17 +164,18 @@ class JobRunner:
             self.store.finish(job_id, attempt, outcome["status"], outcome["result"], outcome["error"])
         self.notify()
 
-    def _lost_worker(self, job_id: str, attempt: int, error: BaseException, died: bool | None = None) -> None:
+    def _lost_worker(self, job_id: str, attempt: int, error: BaseException, died: bool | None = None,
+                     executor: Executor | None = None) -> None:
         if self._stopping:
             return  # shutting down: the job stays running and is queued again at the next start
         if isinstance(error, BrokenProcessPool):
             with self._wake:
                 self._broken = True
         job = self.store.job(job_id)
-        died = (not _worker_alive(job)) if died is None else died
+        died = _worker_died(executor or self._executor, job) if died is None else died
         deaths = (job or {}).get("worker_deaths", 0) + int(died)
         if deaths >= self.settings.max_worker_deaths:
-            self.store.finish(job_id, attempt, "failed",
+            self.store.finish(job_id, attempt, "failed", worker_died=died,
                               error=f"its worker process died {deaths} times (killed by a signal or out of memory)")
         else:
             log.warning("job %s lost its worker (%s); queued again", job_id, type(error).__name__)

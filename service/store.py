@@ -171,15 +171,16 @@ class JobStore:
         return [self.job(i, with_request=True) for i in ids]
 
     def finish(self, job_id: str, attempt: int, status: str, result: dict | None = None,
-               error: str | None = None) -> bool:
+               error: str | None = None, *, worker_died: bool = False) -> bool:
         """Record the end of attempt ``attempt``; False if that attempt is stale."""
         now = time.time()
         with self._transaction() as db:
             cursor = db.execute(
                 "UPDATE jobs SET status = ?, result = ?, error = ?, finished = ?, updated = ?, "
-                "completions = completions + ? WHERE id = ? AND attempts = ? AND status = 'running'",
+                "completions = completions + ?, worker_deaths = worker_deaths + ? "
+                "WHERE id = ? AND attempts = ? AND status = 'running'",
                 (status, None if result is None else json.dumps(result), error, now, now,
-                 1 if status == "succeeded" else 0, job_id, attempt),
+                 1 if status == "succeeded" else 0, int(worker_died), job_id, attempt),
             )
             db.execute("DELETE FROM jobs WHERE id = ? AND delete_requested = 1", (job_id,))
             return cursor.rowcount == 1

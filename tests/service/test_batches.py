@@ -96,16 +96,22 @@ def test_a_killed_worker_retries_its_job_and_the_service_keeps_serving(server_fa
 
 
 def test_a_job_that_keeps_killing_its_worker_fails_with_the_reason(server_factory):
-    server = server_factory("--workers", "1")
+    """Two jobs on two workers; only one job's worker is killed, three times: that job fails with
+    exactly three deaths, the other is never blamed (the pool breaks for both each time)."""
+    server = server_factory("--workers", "2")
     body = {"scenario": "paper-elbow", "optimizer": {"name": "cmaes"}, "budget": 500_000}
     with server.client() as client:
         job_id = client.post("/jobs", json=body).json()["id"]
+        other = client.post("/jobs", json=body | {"seed": 1}).json()["id"]
         for attempt in range(1, 4):
             worker = wait_for(lambda a=attempt: (j := client.get(f"/jobs/{job_id}").json())["attempts"] == a
-                              and j["worker"])
+                              and j["status"] == "running" and j["worker"])
+            wait_for(lambda: client.get(f"/jobs/{other}").json()["worker"])  # both are running
             os.kill(worker["pid"], signal.SIGKILL)
         job = wait_for(lambda: (j := client.get(f"/jobs/{job_id}").json())["status"] == "failed" and j)
-    assert "died 3 times" in job["error"]
+        assert "died 3 times" in job["error"] and job["worker_deaths"] == 3
+        assert client.get(f"/jobs/{other}").json()["worker_deaths"] == 0
+        client.post(f"/jobs/{other}/cancel")
 
 
 def test_dask_cluster_gives_the_same_results(server_factory, tmp_path):

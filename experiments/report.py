@@ -49,9 +49,8 @@ _WHY = """## Where ours agree with the study, where they differ, and why
   time, so shorter motions need not cost more f3.
 - **Obstacles.** Our elbow obstacles are an interpretation (the study gives none),
   placed on the initial trajectory, and our links are capsules of 0.05 m radius: the
-  initial trajectories collide, as the study reports for the two-link arm. Every
-  optimised trajectory above is collision-free on the dense grid and within 1 mm of
-  the goal, as the study reports for its own.
+  initial trajectories collide, as the study reports for the two-link arm.
+  {feasible}
 - **Two via points.** They can represent every one-via-point spline, so test3 is
   never worse than test2 at its optimum; BFGS shows it, CMA-ES at 6000 evaluations
   in 12 dimensions does not always converge that far.
@@ -347,8 +346,9 @@ def write_report(config: SweepConfig, results: list[dict], out_dir: str | Path, 
     ]
     if command:
         lines += [f"Command: `{command}`", ""]
-    lines += ["Metrics are recomputed on the dense grid (20 × N samples); f3 is the study's mechanical-power "
-              "criterion ∫Σ(uᵢq̇ᵢ)²dt, mean power is energy / duration with energy ∫Σ|uᵢq̇ᵢ|dt.", ""]
+    lines += ["Metrics are recomputed on the dense grid ((N − 1)·20 + 1 samples, which holds the cost grid); "
+              "f3 is the study's mechanical-power criterion ∫Σ(uᵢq̇ᵢ)²dt, mean power is energy / duration with "
+              "energy ∫Σ|uᵢq̇ᵢ|dt.", ""]
     by_scenario: dict[str, list[dict]] = defaultdict(list)
     for r in results:
         by_scenario[r["scenario"]].append(r)
@@ -373,7 +373,12 @@ def write_report(config: SweepConfig, results: list[dict], out_dir: str | Path, 
         lines += ["## Time against power", "", f"![front]({front.relative_to(out_dir)})", ""]
     lines += ["## Optimisers compared", "", *_comparison(results)]
     if config.compare_with == "study":
-        lines += [_WHY]
+        ok = sum(map(success, results))
+        feasible = (f"All {ok} optimised trajectories above are feasible (collision-free on the dense grid, within "
+                    "the goal tolerance, inside the limits), as the study reports for its own." if ok == len(results)
+                    else f"{ok} of {len(results)} optimised trajectories above are feasible; the others are not "
+                    "(their verdicts are in the result files), unlike the study's.")
+        lines += [_WHY.replace("{feasible}", feasible)]
     path = out_dir / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -6,6 +6,7 @@ normalised design box), the reward is ``-f`` and the episode terminates.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
@@ -157,20 +158,10 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __reduce__(self):
         # The PyBullet client cannot be pickled: a copy is built from the arguments.
-        return make_env, tuple(self._kwargs.values())
+        return functools.partial(make_env, **self._kwargs), ()
 
 
-def make_env(
-    scenario: str = "paper-two-link",
-    variant: str | None = None,
-    via_points: int | None = None,
-    weights: Mapping[str, float] | None = None,
-    samples: int | None = None,
-    obstacle_spread: float = 0.0,
-    goal_spread: float = 0.0,
-    render_mode: str | None = None,
-) -> PathPlanningEnv:
+def make_env(**kwargs: Any) -> PathPlanningEnv:
     """The registered entry point: a plain function, so that ``gym.make`` hands every
     argument (``render_mode`` included) to the env's own validation."""
-    return PathPlanningEnv(scenario, variant, via_points, weights, samples, obstacle_spread, goal_spread,
-                           render_mode)
+    return PathPlanningEnv(**kwargs)

@@ -22,7 +22,7 @@ from viapoint.env.robots import DHRobot
 from viapoint.env.scenario import Scenario, ScenarioError, load_scenario
 from viapoint.env.scene import Scene
 from viapoint.env.spline import JointSpline, SampledMotion
-from viapoint.env.verdict import Verdict, judge
+from viapoint.env.verdict import Verdict, judge, verdicts
 
 __all__ = ["DEFAULT_WEIGHTS", "BatchEvaluation", "Evaluation", "Problem", "column_row"]
 
@@ -476,33 +476,43 @@ class Problem:
         return judge(dense.metrics, self.scenario.position_tolerance,
                      None if cost_grid is None else cost_grid.metrics, self.samples)
 
-    def verdicts(self, X: np.ndarray, *, goals: np.ndarray | None = None, centres: np.ndarray | None = None,
-                 cost_clearance: np.ndarray | None = None, designed: bool = False) -> list[Verdict]:
-        """Verdicts of B designs at once, for the environment's ``info`` (``designed``: X is
-        ``BatchEvaluation.x``, already through ``design``).
+    def verdicts(self, batch: BatchEvaluation, *, goals: np.ndarray | None = None,
+                 centres: np.ndarray | None = None) -> list[Verdict]:
+        # goals (B, 3) and centres (B, K, 3) as given to ``evaluate_batch``
+        """Verdicts of an evaluated batch, for the environment's ``info``.
 
-        The dense grid's clearance comes from the compiled sweep (exact for DH
-        robots; for mesh robots the capsules, which can only err towards
-        "collision"); joint and velocity limits are exact; torques are sampled on
-        the dense grid only where the scenario has torque limits.
+        The end-effector error and the joint and velocity limits are exact already;
+        a negative clearance on the collision grid (a subset of the dense grid) is a
+        collision already. Only the other candidates are swept over the dense grid,
+        by the compiled sweep (exact for DH robots; for mesh robots the capsules, which
+        can only err towards "collision"); torques are sampled on the dense grid only
+        where the scenario has torque limits.
         """
-        X = np.atleast_2d(np.asarray(X, dtype=float))
-        span, coarse = self.dense_samples - 1, self.samples - 1
-        if self.scenario.torque_limits is None and span % coarse == 0:
-            # the dense grid as the pruned fine grid of the cost grid: the same minimum, far fewer samples
-            run = self._run(X, self.samples, span // coarse, centres, goals, designed)
-        else:
-            run = self._run(X, self.dense_samples, 1, centres, goals, designed)
-        metrics = self._measure(run, goals)[2]
-        out = []
-        for i in range(X.shape[0]):
-            dense = {k: v[i] for k, v in metrics.items() if np.ndim(v) == 1}
-            if not len(self.scene.obstacles):
-                dense["clearance_m"] = None
-            seen = None if cost_clearance is None or not len(self.scene.obstacles) else {
-                "clearance_m": cost_clearance[i]}
-            out.append(judge(dense, self.scenario.position_tolerance, seen, self.samples))
-        return out
+        metrics = {k: np.array(v, dtype=float) for k, v in batch.metrics.items() if np.ndim(v) == 1}
+        obstacles = len(self.scene.obstacles) > 0
+        cost_clearance = metrics["clearance_m"].copy()
+        grid = self.samples - 1
+        nested = (self.dense_samples - 1) % (grid * self.scenario.collision_oversampling) == 0
+        open_rows = ~(cost_clearance < 0) if obstacles and nested else np.ones(len(batch), dtype=bool)
+        if self.scenario.torque_limits is not None:
+            open_rows[:] = True
+        if open_rows.any():
+            rows = batch.x[open_rows]
+            row_goals = None if goals is None else np.broadcast_to(goals, (len(batch), 3))[open_rows]
+            row_centres = None if centres is None else np.asarray(centres)[open_rows]
+            span = self.dense_samples - 1
+            if self.scenario.torque_limits is None and span % grid == 0:
+                # the dense grid as the pruned fine grid of the cost grid: the same minimum, far fewer samples
+                run = self._run(rows, self.samples, span // grid, row_centres, row_goals, designed=True)
+            else:
+                run = self._run(rows, self.dense_samples, 1, row_centres, row_goals, designed=True)
+            for key, values in self._measure(run, row_goals)[2].items():
+                if key in metrics and np.ndim(values) == 1:
+                    metrics[key][open_rows] = values
+        if not obstacles:
+            metrics["clearance_m"] = np.full(len(batch), np.nan)
+        return verdicts(metrics, self.scenario.position_tolerance, cost_clearance, self.samples)
+
 
     # -- gradients --------------------------------------------------------------------
     def gradient(self, x: np.ndarray, *, weights: Mapping[str, float] | None = None) -> tuple[float, np.ndarray]:

@@ -222,10 +222,9 @@ def score(problem: Problem, actions: np.ndarray, tasks: list[Task]) -> tuple[np.
                                               goals=goals, centres=centres,
                                               references=np.array([t.references for t in tasks]))
     metrics = batch.columns()
-    verdicts = problem.verdicts(batch.x, goals=goals, centres=centres, cost_clearance=batch.metrics["clearance_m"],
-                                designed=True)
+    verdicts = problem.verdicts(batch, goals=goals, centres=centres)
     violations = np.empty(len(tasks), dtype=object)
-    violations[:] = [v.violations for v in verdicts]
+    violations[:] = [list(v.violations) for v in verdicts]
     columns = {"criteria": metrics["criteria"], "scaled": metrics["scaled"], "penalty": metrics["penalty"],
                "metrics": metrics, "feasible": np.array([v.feasible for v in verdicts]), "violations": violations}
     return np.where(finite, -batch.objective, -INFEASIBLE_COST), columns, finite

@@ -18,7 +18,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-__all__ = ["JOINT_TOLERANCE", "RELATIVE_TOLERANCE", "VIOLATIONS", "Verdict", "judge"]
+import numpy as np
+
+__all__ = ["JOINT_TOLERANCE", "RELATIVE_TOLERANCE", "VIOLATIONS", "Verdict", "judge", "verdicts"]
 
 VIOLATIONS = ("collision", "goal", "joint_limit", "velocity_limit", "torque_limit")
 #: rad: the smooth limit penalty lets an optimum pressed on a limit overshoot it by about 1e-6 rad.
@@ -80,3 +82,24 @@ def judge(dense: Mapping, goal_tolerance: float, cost_grid: Mapping | None = Non
             violations.append(name)
             reasons.append(f"{100 * share:.3g} % above the limit")
     return Verdict(not violations, violations, reasons)
+
+
+def verdicts(dense: Mapping[str, np.ndarray], goal_tolerance: float, cost_clearance: np.ndarray | None = None,
+             samples: int | None = None) -> list[Verdict]:
+    """``judge`` for B candidates at once: ``dense`` holds (B,) metric columns (clearance nan without
+    obstacles); only the candidates that break something are judged one by one, for their reasons."""
+    clearance = np.asarray(dense["clearance_m"], dtype=float)
+    broken = (np.nan_to_num(clearance, nan=1.0) < 0) | (np.asarray(dense["ee_error_m"]) >= goal_tolerance)
+    broken |= np.asarray(dense.get("joint_limit_violation_rad", 0.0)) > JOINT_TOLERANCE
+    for key in ("velocity_limit_violation", "torque_limit_violation"):
+        broken |= np.asarray(dense.get(key, 0.0)) > RELATIVE_TOLERANCE
+    out = [FEASIBLE] * len(clearance)
+    for i in np.flatnonzero(broken):
+        row = {k: (None if k == "clearance_m" and np.isnan(v[i]) else float(v[i])) for k, v in dense.items()
+               if np.ndim(v) == 1}
+        seen = None if cost_clearance is None or np.isnan(clearance[i]) else {"clearance_m": float(cost_clearance[i])}
+        out[i] = judge(row, goal_tolerance, seen, samples)
+    return out
+
+
+FEASIBLE = Verdict(True)

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
 
 from viapoint.env.criteria import CRITERIA
 from viapoint.env.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot
@@ -32,9 +32,10 @@ __all__ = [
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 
 Vector3 = tuple[float, float, float]
-NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-Finite = Annotated[float, Field(allow_inf_nan=False)]
+#: Every length, mass and time in a scenario is bounded: a robot arm is not 1e308 m long.
+NonNegative = Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)]
+Finite = Annotated[float, Field(ge=-1e3, le=1e3, allow_inf_nan=False)]
 
 
 class ScenarioError(ValueError):
@@ -142,16 +143,35 @@ class Variant(_Strict):
         return {k: float(value.get(k, 0.0)) for k in CRITERIA}
 
 
+def _robot_kind(value: Any) -> str | None:
+    """Which robot form a value is: a catalogue name, a DH table or a URDF (None: neither)."""
+    if isinstance(value, str):
+        return "name"
+    if isinstance(value, dict | DHRobotModel | URDFRobotModel):
+        is_urdf = isinstance(value, URDFRobotModel) or (isinstance(value, dict) and "urdf" in value)
+        return "urdf" if is_urdf else "dh"
+    return None
+
+
+#: A robot by name, DH table or URDF; errors name the form's own fields (``robot.masses``),
+#: not pydantic's union members.
+RobotField = Annotated[
+    Annotated[str, Tag("name")] | Annotated[DHRobotModel, Tag("dh")] | Annotated[URDFRobotModel, Tag("urdf")],
+    Discriminator(_robot_kind, custom_error_type="robot",
+                  custom_error_message="give a catalogue name, a DH table (dh: ...) or a URDF (urdf: ...)"),
+]
+
+
 class Scenario(_Strict):
     """A validated scenario (see the module docstring for the fields)."""
 
     name: str = Field(min_length=1)
     description: str = ""
-    robot: str | DHRobotModel | URDFRobotModel
+    robot: RobotField
     gravity: tuple[Finite, Finite, Finite] = (0.0, 0.0, -9.81)
     start: StartModel
     goal: tuple[Finite, Finite, Finite]
-    reference_duration: Positive
+    reference_duration: Annotated[float, Field(gt=0, le=3600, allow_inf_nan=False)]
     duration_bounds: tuple[Positive, Positive] | None = None
     samples: int = Field(50, ge=3, le=5000)
     dense_factor: int = Field(20, ge=1, le=100)

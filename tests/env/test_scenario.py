@@ -84,3 +84,22 @@ def test_inline_dh_robot_lengths_are_checked():
                      "joint_limits": [[-1, 1], [-1, 1]]}
     with pytest.raises(ScenarioError, match="masses needs 2 entries"):
         parse_scenario(data)
+
+
+@pytest.mark.parametrize(
+    ("robot", "duration", "message"),
+    [
+        ({"dh": [[1, 0, 0]], "masses": [1, 2], "inertia_radius": 0.1, "joint_limits": [[-1, 1]]}, 1.0,
+         "field 'robot.dh': masses needs 1 entries"),
+        (3, 1.0, "field 'robot': give a catalogue name, a DH table"),
+        ({"dh": [[1e308, 0, 0]], "masses": [1], "inertia_radius": 0.1, "joint_limits": [[-1, 1]]}, 1.0,
+         "field 'robot.dh.dh.0.0': Input should be less than or equal to 1000"),
+        ("two-link-planar", 1e300, "field 'reference_duration': Input should be less than or equal to 3600"),
+    ],
+)
+def test_inline_robots_and_sizes_get_plain_messages(robot, duration, message):
+    """No pydantic union internals (function-after[...]) in a message; absurd sizes refused."""
+    with pytest.raises(ScenarioError) as error:
+        parse_scenario({"name": "x", "robot": robot, "start": {"configuration": [0.0]}, "goal": [1, 0, 0],
+                        "reference_duration": duration})
+    assert message in str(error.value) and "function-after" not in str(error.value)

@@ -172,6 +172,9 @@ class JobRunner:
             with self._wake:
                 self._broken = True
         job = self.store.job(job_id)
+        if job is not None and (job.get("error") or "").startswith("time limit"):
+            self.store.finish(job_id, attempt, "failed", error=job["error"])  # killed at the hard limit
+            return
         died = _worker_died(executor or self._executor, job) if died is None else died
         deaths = (job or {}).get("worker_deaths", 0) + int(died)
         if deaths >= self.settings.max_worker_deaths:

@@ -307,3 +307,9 @@ def write_progress(connection: sqlite3.Connection, job_id: str, attempt: int, pr
     )
     row = connection.execute("SELECT cancel_requested FROM jobs WHERE id = ?", (job_id,)).fetchone()
     return bool(row is None or row[0])
+
+
+def write_overrun(connection: sqlite3.Connection, job_id: str, attempt: int, message: str) -> None:
+    """From a worker about to kill itself at the hard time limit: the reason, for the service."""
+    connection.execute("UPDATE jobs SET error = ?, updated = ? WHERE id = ? AND attempts = ? AND status = 'running'",
+                       (message, time.time(), job_id, attempt))

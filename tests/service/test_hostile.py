@@ -196,3 +196,18 @@ def _running(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
     except OSError:
         return False
+
+
+def test_the_time_limit_holds_inside_a_long_iteration(server_factory):
+    """One iteration far longer than the limit (4096 iiwa candidates at 2000 samples): the attempt is
+    killed at the limit plus a grace, and the job fails saying so, instead of running on."""
+    server = server_factory("--workers", "1", env={"VIAPOINT_JOB_TIME_LIMIT": "1"})
+    body = {"scenario": "iiwa-reach", "samples": 2000, "optimizer": {"name": "random", "options": {"batch": 4096}},
+            "budget": 1_000_000}
+    with server.client() as client:
+        started = time.monotonic()
+        job_id = client.post("/jobs", json=body).json()["id"]
+        job = wait_for(lambda: (j := client.get(f"/jobs/{job_id}").json())["status"] == "failed" and j, timeout=120)
+        assert "time limit of 1 s exceeded; the attempt was killed" in job["error"] and job["worker_deaths"] == 0
+        assert time.monotonic() - started < 60  # the iteration alone would take minutes
+        assert client.get("/health").json()["status"] == "ok"

@@ -15,6 +15,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
 from viapoint import __version__
+from viapoint.service.broadcast import Broadcaster
 from viapoint.service.guard import Guard
 from viapoint.service.routes import batches, catalogue, jobs
 from viapoint.service.runner import JobRunner, dask_executor, local_executor
@@ -41,10 +42,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         else:
             runner = JobRunner(store, settings, lambda: local_executor(settings.workers))
         app.state.store, app.state.runner, app.state.settings = store, runner, settings
+        app.state.broadcaster = Broadcaster(store)
         runner.start()
+        app.state.broadcaster.start()
         try:
             yield
         finally:
+            await app.state.broadcaster.stop()
             runner.stop()
             store.close()
 

@@ -286,6 +286,15 @@ class JobStore:
                                     (batch_id,)).fetchall()
         return _decode(row) | {"jobs": [_decode(j) for j in jobs]}
 
+    def snapshots(self, job_ids: list[str]) -> dict[str, tuple]:
+        """``(status, error, progress)`` of each job that exists, in one query (for the event streams)."""
+        marks = ",".join("?" * len(job_ids))
+        with self._lock:
+            rows = self._db.execute(f"SELECT id, status, error, progress FROM jobs WHERE id IN ({marks})",
+                                    job_ids).fetchall()
+        return {r["id"]: (r["status"], r["error"], None if r["progress"] is None else json.loads(r["progress"]))
+                for r in rows}
+
     def counts(self) -> dict[str, int]:
         with self._lock:
             rows = self._db.execute("SELECT status, COUNT(*) FROM jobs GROUP BY status").fetchall()

@@ -13,6 +13,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
 from fastapi.responses import JSONResponse, StreamingResponse
+from starlette.concurrency import run_in_threadpool
 
 from viapoint.env import ScenarioError, list_scenarios, load_scenario
 from viapoint.env.scenario import URDFRobotModel
@@ -125,29 +126,46 @@ def delete(job_id: str, store: StoreDep) -> dict:
 
 
 @router.get("/{job_id}/events", dependencies=[ReadAccess])
-async def events(job_id: str, request: Request, store: StoreDep) -> StreamingResponse:
-    """Server-sent events: ``state`` on every state change, ``progress`` while running."""
-    _found(store.job(job_id), job_id)
+async def events(job_id: str, request: Request) -> StreamingResponse:
+    """Server-sent events: ``state`` on every state change, ``progress`` while running.
+
+    Every stream listens to the one broadcaster of the process: open streams cost no
+    store queries of their own.
+    """
+    store, broadcaster = request.app.state.store, request.app.state.broadcaster
+    if not await run_in_threadpool(store.snapshots, [job_id]):
+        raise HTTPException(404, f"no job {job_id}")
 
     async def stream():
-        last_status, last_progress, idle = None, None, 0.0
-        while True:
-            job = store.job(job_id)
-            if job["status"] != last_status:
-                last_status = job["status"]
-                yield f"event: state\ndata: {json.dumps({'status': last_status, 'error': job['error']})}\n\n"
-            if job["progress"] != last_progress and job["status"] == "running":
-                last_progress = job["progress"]
-                yield f"event: progress\ndata: {json.dumps(last_progress)}\n\n"
-            if last_status in TERMINAL or await request.is_disconnected():
-                return
-            await asyncio.sleep(0.2)
-            idle += 0.2
-            if idle >= 10:
-                idle = 0.0
-                yield ": keep-alive\n\n"
+        queue = broadcaster.subscribe(job_id)
+        last_status, last_progress = None, None
+        try:
+            while True:
+                try:
+                    status, error, progress = await asyncio.wait_for(queue.get(), timeout=KEEP_ALIVE_S)
+                except TimeoutError:
+                    if await request.is_disconnected():
+                        return
+                    yield ": keep-alive\n\n"
+                    continue
+                if status == "gone":
+                    return
+                if status != last_status:
+                    last_status = status
+                    yield f"event: state\ndata: {json.dumps({'status': status, 'error': error})}\n\n"
+                if progress != last_progress and status == "running":
+                    last_progress = progress
+                    yield f"event: progress\ndata: {json.dumps(progress)}\n\n"
+                if status in TERMINAL:
+                    return
+        finally:
+            broadcaster.unsubscribe(job_id, queue)
 
     return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
+
+
+#: Seconds of silence before a stream sends a comment (and notices a client that left).
+KEEP_ALIVE_S = 10.0
 
 
 def _result(store: StoreDep, job_id: str) -> dict:

@@ -211,3 +211,27 @@ def test_the_time_limit_holds_inside_a_long_iteration(server_factory):
         assert "time limit of 1 s exceeded; the attempt was killed" in job["error"] and job["worker_deaths"] == 0
         assert time.monotonic() - started < 60  # the iteration alone would take minutes
         assert client.get("/health").json()["status"] == "ok"
+
+
+def test_many_open_event_streams_share_one_poller(server):
+    """60 streams on one job: each sees it finish, and /health answers while they are open."""
+    from tests.service.conftest import follow_events
+
+    with server.client() as client:
+        job_id = client.post("/jobs", json={"scenario": "paper-elbow", "optimizer": {"name": "cmaes"},
+                                            "budget": 3000}).json()["id"]
+        finals: list[str] = []
+        lock = threading.Lock()
+
+        def follow():
+            events = follow_events(server, job_id, timeout=120)
+            with lock:
+                finals.append(events[-1][1]["status"])
+
+        threads = [threading.Thread(target=follow) for _ in range(60)]
+        for thread in threads:
+            thread.start()
+        assert client.get("/health").status_code == 200
+        for thread in threads:
+            thread.join()
+    assert finals == ["succeeded"] * 60

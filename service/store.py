@@ -58,6 +58,13 @@ _SUMMARY = ("id, idempotency_key, batch_id, status, scenario, optimizer, progres
             "worker_deaths, completions, cancel_requested, worker, created, started, finished")
 
 
+#: The fields of a result that a batch's comparison needs, as a JSON object built by SQLite.
+_RESULT_SUMMARY = "CASE WHEN result IS NULL THEN NULL ELSE json_object(" + ", ".join(
+    f"'{field}', result -> '$.{field}'" for field in
+    ("scenario", "variant", "optimizer", "seed", "status", "feasible", "violations", "objective", "evaluations",
+     "wall_time_s", "history")) + ") END"
+
+
 def connect(path: str) -> sqlite3.Connection:
     connection = sqlite3.connect(path, timeout=30.0, isolation_level=None, check_same_thread=False)
     connection.row_factory = sqlite3.Row
@@ -278,12 +285,14 @@ class JobStore:
         return [_decode(r) for r in rows], int(total)
 
     def batch(self, batch_id: str) -> dict | None:
+        """A batch with its jobs; each job's ``result`` holds only what a comparison reads
+        (SQLite picks the fields out: the samples of a big result are never loaded)."""
         with self._lock:
             row = self._db.execute("SELECT * FROM batches WHERE id = ?", (batch_id,)).fetchone()
             if row is None:
                 return None
-            jobs = self._db.execute(f"SELECT {_SUMMARY}, result FROM jobs WHERE batch_id = ? ORDER BY position",
-                                    (batch_id,)).fetchall()
+            jobs = self._db.execute(f"SELECT {_SUMMARY}, {_RESULT_SUMMARY} AS result FROM jobs WHERE batch_id = ? "
+                                    "ORDER BY position", (batch_id,)).fetchall()
         return _decode(row) | {"jobs": [_decode(j) for j in jobs]}
 
     def snapshots(self, job_ids: list[str]) -> dict[str, tuple]:

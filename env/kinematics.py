@@ -36,30 +36,6 @@ def dh_frames(dh: Sequence[Sequence[float]], q: Sequence[float]) -> np.ndarray:
     return np.stack(frames)
 
 
-def dh_origins(dh: Sequence[Sequence[float]], qs: np.ndarray) -> np.ndarray:
-    """Origins of DH frames 0..n for many configurations at once, shape ``(N, n + 1, 3)``.
-
-    Works on the frame's three axis columns (each ``(N, 3)``) rather than on 4x4
-    matrices: ``Rz(theta) Tz(d) Tx(a)`` moves the origin by ``a cos x + a sin y + d z``
-    and ``Rz(theta) Rx(alpha)`` turns the axes.
-    """
-    qs = np.atleast_2d(np.asarray(qs, dtype=float))
-    count = qs.shape[0]
-    x, y, z = (np.broadcast_to(axis, (count, 3)) for axis in np.eye(3))
-    origin = np.zeros((count, 3))
-    origins = [origin]
-    last = len(dh) - 1
-    for joint, ((a, alpha, d), theta) in enumerate(zip(dh, qs.T, strict=True)):
-        ct, st = np.cos(theta)[:, None], np.sin(theta)[:, None]
-        turned_x, turned_y = ct * x + st * y, ct * y - st * x
-        origin = origin + a * turned_x + d * z
-        origins.append(origin)
-        if joint < last:
-            ca, sa = np.cos(alpha), np.sin(alpha)
-            x, y, z = turned_x, ca * turned_y + sa * z, ca * z - sa * turned_y
-    return np.stack(origins, axis=1)
-
-
 def dh_end_effector(dh: Sequence[Sequence[float]], q: Sequence[float]) -> np.ndarray:
     """Origin of the last DH frame."""
     return dh_frames(dh, q)[-1, :3, 3]

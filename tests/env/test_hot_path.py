@@ -228,3 +228,40 @@ def test_goal_projection_lands_on_the_goal_and_keeps_what_is_there(iiwa):
     again = iiwa.evaluator.project_on_goal(projected, iiwa.goal, iiwa.limits)
     np.testing.assert_array_equal(again, projected)  # already on the set: unchanged
     assert np.all(np.linalg.norm(projected - start, axis=1) < 0.5)  # a nearby point of the set
+
+
+def test_compiled_reductions_equal_the_numpy_references():
+    """The kernel's refined minima and exact joint ranges against criteria.refined_minimum and
+    spline.position_range / peak_speed (the readable references)."""
+    from viapoint.env import kernels
+    from viapoint.env.criteria import refined_minimum
+    from viapoint.env.spline import peak_speed, position_range
+
+    rng = np.random.default_rng(9)
+    times = np.sort(rng.uniform(0.1, 4.0, (6, 4)), axis=1)
+    times[:, 0] = 0.0
+    positions = rng.uniform(-2, 2, (6, 4, 3))
+    coefficients = kernels.spline_coefficients(times, positions)
+    distances = rng.uniform(-0.1, 1.0, (6, 40, 2))
+    t = np.tile(np.linspace(0, 1, 5), (6, 1))
+    zeros = np.zeros((6, 5, 3))
+    clearances, _, _, _, _, _, _, lowest, highest, top_speed = kernels.summarize(
+        t, zeros, zeros, distances, coefficients, times, positions)
+    np.testing.assert_allclose(clearances, refined_minimum(distances), atol=1e-15)
+    reference_low, reference_high = position_range(coefficients, np.diff(times, axis=1), positions)
+    np.testing.assert_allclose(lowest, reference_low, atol=1e-12)
+    np.testing.assert_allclose(highest, reference_high, atol=1e-12)
+    np.testing.assert_allclose(top_speed, peak_speed(coefficients, np.diff(times, axis=1)), atol=1e-12)
+
+
+def test_compiled_samples_are_the_clamped_spline(elbow):
+    """q, qd, qdd on the cost grid equal JointSpline (itself checked against scipy's CubicSpline)."""
+    from viapoint.env import JointSpline
+
+    rng = np.random.default_rng(10)
+    X = elbow.layout.decode(rng.uniform(-1, 1, (4, elbow.layout.size)))
+    raw = elbow.evaluate_batch(X).raw
+    for b, x in enumerate(elbow.design(X)):
+        motion = JointSpline(*elbow.layout.knots(x, elbow.start)).sample(raw.t[b])
+        for ours, theirs in ((raw.q, motion.q), (raw.qd, motion.qd), (raw.qdd, motion.qdd)):
+            np.testing.assert_allclose(ours[b], theirs, rtol=1e-12, atol=1e-12)

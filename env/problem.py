@@ -304,12 +304,6 @@ class Problem:
         """Where the obstacles are now, (K, 3)."""
         return np.array([o.position for o in self.scene.obstacles], dtype=float).reshape(-1, 3)
 
-    def _valid_rows(self, X: np.ndarray) -> np.ndarray:
-        """Rows that are trajectories at all: finite, with knot times increasing and T > 0."""
-        finite = np.all(np.isfinite(X), axis=1)
-        times, _ = self.layout.knots_batch(np.where(finite[:, None], X, 0.0), self.start)
-        return finite & np.all(np.diff(times, axis=1) > 0, axis=1)
-
     def design(self, X: np.ndarray, goals: np.ndarray | None = None) -> np.ndarray:
         """The design vector(s) as evaluated: with ``final="on-goal"`` the final configuration
         moved onto the goal's IK set, otherwise X itself."""
@@ -329,10 +323,14 @@ class Problem:
         """The kernel on the valid rows of X (invalid rows run the initial design instead);
         ``designed`` says X already went through ``design``."""
         X = X if designed else self.design(X, goals)
-        valid = self._valid_rows(X)
+        finite = np.all(np.isfinite(X), axis=1)
+        times, positions = self.layout.knots_batch(np.where(finite[:, None], X, 0.0), self.start)
+        # rows that are trajectories at all: finite, knot times increasing, T > 0
+        valid = finite & np.all(np.diff(times, axis=1) > 0, axis=1)
         if not valid.all():
-            X = np.where(valid[:, None], X, getattr(self, "initial_x", X[valid][0] if valid.any() else X[0]))
-        times, positions = self.layout.knots_batch(X, self.start)
+            stand_in = self.initial_x if hasattr(self, "initial_x") else X[np.argmax(valid)]
+            X = np.where(valid[:, None], X, stand_in)
+            times, positions = self.layout.knots_batch(X, self.start)
         centres = np.broadcast_to(self.obstacle_centres() if centres is None else centres,
                                   (X.shape[0], len(self.scene.obstacles), 3))
         raw = self.evaluator.run(times, positions, samples, oversampling, centres)

@@ -476,8 +476,8 @@ class Problem:
 
     def verdicts(self, batch: BatchEvaluation, *, goals: np.ndarray | None = None,
                  centres: np.ndarray | None = None) -> list[Verdict]:
-        # goals (B, 3) and centres (B, K, 3) as given to ``evaluate_batch``
-        """Verdicts of an evaluated batch, for the environment's ``info``.
+        """Verdicts of an evaluated batch, for the environment's ``info`` (``goals`` (B, 3) and
+        ``centres`` (B, K, 3) as given to ``evaluate_batch``).
 
         The end-effector error and the joint and velocity limits are exact already;
         a negative clearance on the collision grid (a subset of the dense grid) is a

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from viapoint.env.criteria import INFEASIBLE_COST
+from viapoint.env.criteria import CRITERIA, INFEASIBLE_COST
 from viapoint.env.problem import Problem
 from viapoint.env.scenario import ScenarioError
 
@@ -191,8 +191,6 @@ def _vectors(what: str, values: Any, count: int) -> np.ndarray:
 
 
 def _references(scaling) -> np.ndarray:
-    from viapoint.env.criteria import CRITERIA
-
     return np.array([scaling.references[k] for k in CRITERIA])
 
 

@@ -78,7 +78,7 @@ class PathPlanningVectorEnv(VectorEnv):
         rewards, columns, finite = score(self.problem, actions, self._tasks)
         final_obs = np.empty(self.num_envs, dtype=object)
         final_obs[:] = list(self._observations())
-        final_info = _final_info(columns, finite)
+        final_info = self._final_info(columns, finite)
         # every episode ended: the next ones start now (same-step autoreset)
         self._tasks = [self.tasks.draw(rng) for rng in self._generators]
         mask = np.ones(self.num_envs, dtype=bool)
@@ -101,15 +101,18 @@ class PathPlanningVectorEnv(VectorEnv):
             infos[f"_{key}"] = mask.copy()
         return infos
 
+    def _final_info(self, columns: dict, finite: np.ndarray) -> dict:
+        """Metric columns in ``_add_info``'s layout (each key with its ``_key`` mask); rows with a
+        non-finite action carry only the "infeasible" note, as a single env's info does."""
+        if finite.all():
+            return _masked(columns, np.ones(len(finite), dtype=bool))
+        infos: dict = {}
+        for i, ok in enumerate(finite):
+            infos = self._add_info(infos, info_row(columns, i) if ok else {"infeasible": INFEASIBLE_ACTION}, i)
+        return infos
+
     def close_extras(self, **kwargs: Any) -> None:
         self.problem.close()
-
-
-def _final_info(columns: dict, finite: np.ndarray) -> dict:
-    """Metric columns in ``_add_info``'s layout (each key with its ``_key`` mask)."""
-    if not finite.all():  # rows with a non-finite action carry only the "infeasible" note
-        return _infeasible_rows(columns, finite)
-    return _masked(columns, np.ones(len(finite), dtype=bool))
 
 
 def _masked(columns: dict, mask: np.ndarray) -> dict:
@@ -118,15 +121,6 @@ def _masked(columns: dict, mask: np.ndarray) -> dict:
         out[name] = _masked(column, mask) if isinstance(column, dict) else column
         out[f"_{name}"] = mask.copy()
     return out
-
-
-def _infeasible_rows(columns: dict, finite: np.ndarray) -> dict:
-    infos: dict = {}
-    helper = VectorEnv.__new__(VectorEnv)
-    helper.num_envs = len(finite)
-    for i, ok in enumerate(finite):
-        infos = helper._add_info(infos, info_row(columns, i) if ok else {"infeasible": INFEASIBLE_ACTION}, i)
-    return infos
 
 
 def make_vector_env(num_envs: int = 1, **kwargs: Any) -> PathPlanningVectorEnv:

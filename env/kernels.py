@@ -462,6 +462,81 @@ def evaluate_trajectories(
 
 
 @njit(cache=True)
+def _spline_row(knot_times, coefficients, b, t, out):
+    """q(t) of candidate b into out (n,)."""
+    segments = coefficients.shape[1]
+    segment = 0
+    while segment < segments - 1 and t >= knot_times[b, segment + 1]:
+        segment += 1
+    s = t - knot_times[b, segment]
+    for i in range(out.shape[0]):
+        out[i] = ((coefficients[b, segment, 0, i] * s + coefficients[b, segment, 1, i]) * s
+                  + coefficients[b, segment, 2, i]) * s + coefficients[b, segment, 3, i]
+
+
+@njit(cache=True)
+def refine_clearance(
+    knot_times, coefficients, known, factor,
+    parent, slot, rot, trans, axis, cap_link, cap_a, cap_b, cap_r, reach, kinds, centres, sizes,
+):
+    """Exact minimum distance per obstacle over a grid ``factor`` times finer than a computed one.
+
+    ``known`` (B, F, obstacles) are the distances of a fine grid from
+    ``evaluate_trajectories`` (rows not computed are ``inf``; every ``stride``-th
+    is).  Each new row lies between two computed rows a and b; it is computed only
+    if the reach bound ``max(d_a - move_a, d_b - move_b)`` (see
+    ``evaluate_trajectories``) is below the smallest distance known so far, which
+    starts at the known grid's minimum: so the result is the minimum over all
+    (F - 1) * factor + 1 rows, at the cost of the few rows that could hold it.
+
+    Returns:
+        (B, obstacles) smallest distance per obstacle on the refined grid.
+    """
+    batch, rows, obstacles = known.shape
+    n = coefficients.shape[3]
+    links = parent.shape[0]
+    dense = (rows - 1) * factor + 1
+    out = np.empty((batch, obstacles))
+    R, p = np.empty((links, 3, 3)), np.empty((links, 3))
+    scratch_a, scratch_b = np.empty((3, 3)), np.empty((3, 3))
+    ends = np.empty((cap_link.shape[0], 2, 3))
+    o, d, h, breaks = np.empty(3), np.empty(3), np.empty(3), np.empty(8)
+    q_left, q_right, q = np.empty(n), np.empty(n), np.empty(n)
+    row_distances = np.empty(obstacles)
+    for b in range(batch):
+        duration = knot_times[b, coefficients.shape[1]]
+        for k in range(obstacles):
+            out[b, k] = np.min(known[b, :, k])
+        left = 0
+        _spline_row(knot_times, coefficients, b, 0.0, q_left)
+        while left < rows - 1:
+            right = left + 1
+            while not math.isfinite(known[b, right, 0]):
+                right += 1
+            _spline_row(knot_times, coefficients, b, duration * right / (rows - 1), q_right)
+            for row in range(left * factor + 1, right * factor):
+                _spline_row(knot_times, coefficients, b, duration * row / (dense - 1), q)
+                move_left, move_right = 0.0, 0.0
+                for i in range(n):
+                    move_left += reach[i] * abs(q[i] - q_left[i])
+                    move_right += reach[i] * abs(q[i] - q_right[i])
+                wanted = False
+                for k in range(obstacles):
+                    if max(known[b, left, k] - move_left, known[b, right, k] - move_right) < out[b, k]:
+                        wanted = True
+                if wanted:
+                    _frames(q, parent, slot, rot, trans, axis, R, p, scratch_a, scratch_b)
+                    _distances(R, p, cap_link, cap_a, cap_b, cap_r, kinds, centres[b], sizes, row_distances,
+                               ends, o, d, h, breaks)
+                    for k in range(obstacles):
+                        out[b, k] = min(out[b, k], row_distances[k])
+            left = right
+            for i in range(n):
+                q_left[i] = q_right[i]
+    return out
+
+
+@njit(cache=True)
 def link_points(qs, parent, slot, rot, trans, axis, point_link, point_offset):
     """World positions (S, P, 3) of points fixed in links, for each configuration row of qs."""
     rows, links = qs.shape[0], parent.shape[0]

@@ -22,7 +22,7 @@ from viapoint.env.robots import DHRobot
 from viapoint.env.scenario import Scenario, ScenarioError, load_scenario
 from viapoint.env.scene import Scene
 from viapoint.env.spline import JointSpline, SampledMotion
-from viapoint.env.verdict import Verdict, judge, verdicts
+from viapoint.env.verdict import Verdict, judge, violation_masks
 
 __all__ = ["DEFAULT_WEIGHTS", "BatchEvaluation", "Evaluation", "Problem", "column_row"]
 
@@ -474,42 +474,42 @@ class Problem:
         return judge(dense.metrics, self.scenario.position_tolerance,
                      None if cost_grid is None else cost_grid.metrics, self.samples)
 
-    def verdicts(self, batch: BatchEvaluation, *, goals: np.ndarray | None = None,
-                 centres: np.ndarray | None = None) -> list[Verdict]:
-        """Verdicts of an evaluated batch, for the environment's ``info`` (``goals`` (B, 3) and
-        ``centres`` (B, K, 3) as given to ``evaluate_batch``).
+    def violations(self, batch: BatchEvaluation, *, goals: np.ndarray | None = None,
+                   centres: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The verdict of an evaluated batch as ``violation_masks``, for the environment's ``info``
+        (``goals`` (B, 3) and ``centres`` (B, K, 3) as given to ``evaluate_batch``).
 
         The end-effector error and the joint and velocity limits are exact already;
         a negative clearance on the collision grid (a subset of the dense grid) is a
-        collision already. Only the other candidates are swept over the dense grid,
-        by the compiled sweep (exact for DH robots; for mesh robots the capsules, which
-        can only err towards "collision"); torques are sampled on the dense grid only
-        where the scenario has torque limits.
+        collision already. For the other candidates the collision grid is refined to
+        the dense grid where its minimum can be (``refine_clearance``: exact for DH
+        robots; for mesh robots the capsules, which can only err towards
+        "collision"); where the scenario has torque limits, or the grids do not nest,
+        the whole dense grid is evaluated.
         """
         metrics = {k: np.array(v, dtype=float) for k, v in batch.metrics.items() if np.ndim(v) == 1}
         obstacles = len(self.scene.obstacles) > 0
-        cost_clearance = metrics["clearance_m"].copy()
-        grid = self.samples - 1
-        nested = (self.dense_samples - 1) % (grid * self.scenario.collision_oversampling) == 0
-        open_rows = ~(cost_clearance < 0) if obstacles and nested else np.ones(len(batch), dtype=bool)
-        if self.scenario.torque_limits is not None:
-            open_rows[:] = True
-        if open_rows.any():
-            rows = batch.x[open_rows]
-            row_goals = None if goals is None else np.broadcast_to(goals, (len(batch), 3))[open_rows]
-            row_centres = None if centres is None else np.asarray(centres)[open_rows]
-            span = self.dense_samples - 1
-            if self.scenario.torque_limits is None and span % grid == 0:
-                # the dense grid as the pruned fine grid of the cost grid: the same minimum, far fewer samples
-                run = self._run(rows, self.samples, span // grid, row_centres, row_goals, designed=True)
-            else:
-                run = self._run(rows, self.dense_samples, 1, row_centres, row_goals, designed=True)
-            for key, values in self._measure(run, row_goals)[2].items():
-                if key in metrics and np.ndim(values) == 1:
-                    metrics[key][open_rows] = values
+        span, grid = self.dense_samples - 1, (self.samples - 1) * self.scenario.collision_oversampling
+        row_goals = None if goals is None else np.broadcast_to(goals, (len(batch), 3))
+        row_centres = np.broadcast_to(self.obstacle_centres() if centres is None else centres,
+                                      (len(batch), len(self.scene.obstacles), 3))
+        nested = span % grid == 0 and batch.raw.distances.shape[1] == grid + 1
+        if self.scenario.torque_limits is not None or (obstacles and not nested):
+            run = self._run(batch.x, self.dense_samples, 1, row_centres, row_goals, designed=True)
+            metrics.update({k: v for k, v in self._measure(run, row_goals)[2].items() if np.ndim(v) == 1})
+        elif obstacles:
+            # the dense grid nests the collision grid: refine only where the minimum can be
+            open_rows = ~(metrics["clearance_m"] < 0)
+            if open_rows.any():
+                times, _ = self.layout.knots_batch(batch.x[open_rows], self.start)
+                raw = batch.raw
+                refined = self.evaluator.refine_clearance(
+                    replace(raw, coefficients=raw.coefficients[open_rows], distances=raw.distances[open_rows]),
+                    times, span // grid, row_centres[open_rows])
+                metrics["clearance_m"][open_rows] = refined.min(axis=1)
         if not obstacles:
             metrics["clearance_m"] = np.full(len(batch), np.nan)
-        return verdicts(metrics, self.scenario.position_tolerance, cost_clearance, self.samples)
+        return violation_masks(metrics, self.scenario.position_tolerance)
 
 
     # -- gradients --------------------------------------------------------------------

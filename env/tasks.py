@@ -220,9 +220,10 @@ def score(problem: Problem, actions: np.ndarray, tasks: list[Task]) -> tuple[np.
                                               goals=goals, centres=centres,
                                               references=np.array([t.references for t in tasks]))
     metrics = batch.columns()
-    verdicts = problem.verdicts(batch, goals=goals, centres=centres)
+    masks = problem.violations(batch, goals=goals, centres=centres)
+    broken = np.column_stack(list(masks.values()))
     violations = np.empty(len(tasks), dtype=object)
-    violations[:] = [list(v.violations) for v in verdicts]
+    violations[:] = [[name for name, hit in zip(masks, row, strict=True) if hit] for row in broken.tolist()]
     columns = {"criteria": metrics["criteria"], "scaled": metrics["scaled"], "penalty": metrics["penalty"],
-               "metrics": metrics, "feasible": np.array([v.feasible for v in verdicts]), "violations": violations}
+               "metrics": metrics, "feasible": ~broken.any(axis=1), "violations": violations}
     return np.where(finite, -batch.objective, -INFEASIBLE_COST), columns, finite

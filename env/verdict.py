@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["JOINT_TOLERANCE", "RELATIVE_TOLERANCE", "VIOLATIONS", "Verdict", "judge", "verdicts"]
+__all__ = ["JOINT_TOLERANCE", "RELATIVE_TOLERANCE", "VIOLATIONS", "Verdict", "judge", "verdicts", "violation_masks"]
 
 VIOLATIONS = ("collision", "goal", "joint_limit", "velocity_limit", "torque_limit")
 #: rad: the smooth limit penalty lets an optimum pressed on a limit overshoot it by about 1e-6 rad.
@@ -47,9 +47,28 @@ class Verdict:
         return {"feasible": self.feasible, "violations": list(self.violations), "reasons": list(self.reasons)}
 
 
+def violation_masks(dense: Mapping[str, np.ndarray], goal_tolerance: float) -> dict[str, np.ndarray]:
+    """Which of B candidates break each limit (``VIOLATIONS`` order, the ones that apply).
+
+    ``dense`` holds (B,) dense-grid metric columns; a clearance of nan (or a
+    missing column) means no obstacles, a missing limit column no such limit.
+    """
+    error = np.asarray(dense["ee_error_m"], dtype=float)
+    masks = {}
+    clearance = dense.get("clearance_m")
+    if clearance is not None:
+        masks["collision"] = np.nan_to_num(np.asarray(clearance, dtype=float), nan=1.0) < 0
+    masks["goal"] = error >= goal_tolerance
+    masks["joint_limit"] = np.asarray(dense.get("joint_limit_violation_rad", 0.0)) > JOINT_TOLERANCE
+    for name in ("velocity_limit", "torque_limit"):
+        if f"{name}_violation" in dense:
+            masks[name] = np.asarray(dense[f"{name}_violation"]) > RELATIVE_TOLERANCE
+    return {name: np.broadcast_to(mask, error.shape) for name, mask in masks.items()}
+
+
 def judge(dense: Mapping, goal_tolerance: float, cost_grid: Mapping | None = None,
           samples: int | None = None) -> Verdict:
-    """The verdict of dense-grid metrics.
+    """The verdict of one trajectory's dense-grid metrics, with a reason per violation.
 
     Args:
         dense: Metrics on the dense grid (``Problem.report(x).metrics``).
@@ -58,46 +77,39 @@ def judge(dense: Mapping, goal_tolerance: float, cost_grid: Mapping | None = Non
             optimiser could not see (it fell between cost samples).
         samples: The cost grid's N, for that message.
     """
-    violations, reasons = [], []
-    clearance = dense.get("clearance_m")
-    if clearance is not None and clearance < 0:
-        violations.append("collision")
-        reason = f"clearance {clearance:.3g} m"
+    columns = {k: np.array([np.nan if v is None else v], dtype=float) for k, v in dense.items()
+               if v is None or isinstance(v, int | float | np.number | np.bool_)}
+    broken = [name for name, mask in violation_masks(columns, goal_tolerance).items() if mask[0]]
+    return Verdict(not broken, broken, [_reason(name, dense, goal_tolerance, cost_grid, samples) for name in broken])
+
+
+def _reason(name: str, dense: Mapping, goal_tolerance: float, cost_grid: Mapping | None, samples: int | None) -> str:
+    if name == "collision":
+        reason = f"clearance {dense['clearance_m']:.3g} m"
         seen = None if cost_grid is None else cost_grid.get("clearance_m")
         if seen is not None and seen >= 0:
             reason += (f"; between cost samples: the cost grid (N = {samples}) saw {seen:.3g} m, "
                        "use more samples")
-        reasons.append(reason)
-    error = dense["ee_error_m"]
-    if error >= goal_tolerance:
-        violations.append("goal")
-        reasons.append(f"end-effector error {1e3 * error:.3g} mm >= {1e3 * goal_tolerance:.3g} mm")
-    excess = dense.get("joint_limit_violation_rad", 0.0)
-    if excess > JOINT_TOLERANCE:
-        violations.append("joint_limit")
-        reasons.append(f"{excess:.3g} rad beyond a joint limit")
-    for name, key in (("velocity_limit", "velocity_limit_violation"), ("torque_limit", "torque_limit_violation")):
-        share = dense.get(key, 0.0)
-        if share > RELATIVE_TOLERANCE:
-            violations.append(name)
-            reasons.append(f"{100 * share:.3g} % above the limit")
-    return Verdict(not violations, violations, reasons)
+        return reason
+    if name == "goal":
+        return f"end-effector error {1e3 * dense['ee_error_m']:.3g} mm >= {1e3 * goal_tolerance:.3g} mm"
+    if name == "joint_limit":
+        return f"{dense['joint_limit_violation_rad']:.3g} rad beyond a joint limit"
+    return f"{100 * dense[name + '_violation']:.3g} % above the limit"
 
 
 def verdicts(dense: Mapping[str, np.ndarray], goal_tolerance: float, cost_clearance: np.ndarray | None = None,
              samples: int | None = None) -> list[Verdict]:
-    """``judge`` for B candidates at once: ``dense`` holds (B,) metric columns (clearance nan without
-    obstacles); only the candidates that break something are judged one by one, for their reasons."""
-    clearance = np.asarray(dense["clearance_m"], dtype=float)
-    broken = (np.nan_to_num(clearance, nan=1.0) < 0) | (np.asarray(dense["ee_error_m"]) >= goal_tolerance)
-    broken |= np.asarray(dense.get("joint_limit_violation_rad", 0.0)) > JOINT_TOLERANCE
-    for key in ("velocity_limit_violation", "torque_limit_violation"):
-        broken |= np.asarray(dense.get(key, 0.0)) > RELATIVE_TOLERANCE
-    out = [FEASIBLE] * len(clearance)
+    """``judge`` for B candidates at once (``dense`` as for ``violation_masks``); only the
+    candidates that break something are judged one by one, for their reasons."""
+    broken = np.logical_or.reduce(list(violation_masks(dense, goal_tolerance).values()))
+    out = [FEASIBLE] * len(broken)
     for i in np.flatnonzero(broken):
-        row = {k: (None if k == "clearance_m" and np.isnan(v[i]) else float(v[i])) for k, v in dense.items()
-               if np.ndim(v) == 1}
-        seen = None if cost_clearance is None or np.isnan(clearance[i]) else {"clearance_m": float(cost_clearance[i])}
+        row = {k: float(v[i]) for k, v in dense.items() if np.ndim(v) == 1}
+        if np.isnan(row.get("clearance_m", 0.0)):
+            row["clearance_m"] = None
+        seen = None if cost_clearance is None or row.get("clearance_m") is None else {
+            "clearance_m": float(cost_clearance[i])}
         out[i] = judge(row, goal_tolerance, seen, samples)
     return out
 

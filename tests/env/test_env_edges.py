@@ -95,3 +95,24 @@ def test_info_carries_the_verdict_and_the_reward_is_the_cost_grid_objective(plan
     with Problem("paper-two-link", variant="test2") as problem:
         # the action is float32, so the design differs from initial_x by float32 rounding
         assert reward == pytest.approx(-problem.evaluate(problem.initial_x).objective, rel=1e-6)
+
+
+def test_batched_verdict_equals_the_reports_verdict():
+    """The env's per-step verdict (collision grid refined where it matters) names exactly the
+    violations that the result verdict (the whole dense grid) names."""
+    from viapoint.env import Problem
+    from viapoint.env.tasks import TaskSampler, score
+
+    with Problem("paper-two-link", variant="test2") as problem:
+        rng = np.random.default_rng(3)
+        start = problem.layout.encode(problem.initial_x)
+        actions = np.vstack([start + rng.normal(0.0, scale, (12, start.size)) for scale in (0.02, 0.2, 1.0)])
+        actions = np.clip(actions, -1.0, 1.0)
+        tasks = [TaskSampler(problem, 0.0, 0.0).nominal] * len(actions)
+        _, columns, _ = score(problem, actions, tasks)
+        X = problem.design(problem.layout.decode(actions))
+        expected = [problem.judge(problem.report(x)).violations for x in X]
+        assert [list(v) for v in columns["violations"]] == expected
+        assert list(columns["feasible"]) == [not v for v in expected]
+        assert any(expected) and not all(expected)  # both kinds are in the sample
+

@@ -166,6 +166,23 @@ def test_pruned_fine_grid_equals_the_full_one(scenario):
         np.testing.assert_array_equal(refined_minimum(pruned), refined_minimum(full))
 
 
+@pytest.mark.parametrize("scenario", ["paper-two-link", "iiwa-reach"])
+def test_refined_clearance_is_the_dense_grids_minimum(scenario):
+    """Refining the collision grid ten times over gives exactly the minimum of the whole
+    finer grid, computing only a fraction of its rows."""
+    with Problem(scenario) as problem:
+        rng = np.random.default_rng(8)
+        Z = np.vstack([problem.layout.encode(problem.initial_x), rng.uniform(-1, 1, (8, problem.layout.size))])
+        X = problem.layout.decode(Z)
+        times, positions = problem.layout.knots_batch(X, problem.start)
+        centres = _centres(problem.scene, len(X))
+        k = problem.scenario.collision_oversampling
+        coarse = problem.evaluator.run(times, positions, 50, k, centres)
+        refined = problem.evaluator.refine_clearance(coarse, times, 10, centres)
+        full = problem.evaluator.run(times, positions, 49 * k * 10 + 1, 1, centres).distances
+        np.testing.assert_array_equal(refined, full.min(axis=1))
+
+
 def test_batch_equals_one_by_one(elbow):
     rng = np.random.default_rng(6)
     Z = rng.uniform(-1, 1, (9, elbow.layout.size))

@@ -16,7 +16,7 @@ import numpy as np
 from viapoint.env import Problem
 from viapoint.optimizers.objective import safe_costs
 
-__all__ = ["die_with_parent", "evaluate_in_worker", "problem_pool", "spawned_pool"]
+__all__ = ["die_with_parent", "evaluate_in_worker", "lower_priority", "problem_pool", "spawned_pool"]
 
 _WORKER_PROBLEM: Problem | None = None
 
@@ -26,6 +26,11 @@ def die_with_parent() -> None:
     no pool outlives the job, sweep or service that started it, however that one ends."""
     if sys.platform.startswith("linux"):
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
+
+
+def lower_priority(niceness: int) -> None:
+    """Pool initializer: run at this scheduling niceness (children inherit it)."""
+    os.setpriority(os.PRIO_PROCESS, 0, max(niceness, os.getpriority(os.PRIO_PROCESS, 0)))
 
 
 def spawned_pool(workers: int, initializer=None, initargs: tuple = ()) -> ProcessPoolExecutor:

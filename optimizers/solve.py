@@ -12,9 +12,9 @@ from importlib.metadata import PackageNotFoundError, version
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema, field_validator
 
-from viapoint.env import CRITERIA, Evaluation, Problem, Scenario, load_scenario, parse_scenario
+from viapoint.env import CRITERIA, Evaluation, Problem, Scenario, list_scenarios, load_scenario, parse_scenario
 from viapoint.optimizers.objective import Progress
 from viapoint.optimizers.registry import OPTIMIZERS, minimize, validate_options
 
@@ -43,8 +43,9 @@ class SolveRequest(BaseModel):
     """Everything that defines one job; equal requests give equal results."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    scenario: str | dict[str, Any] = Field(description="a shipped scenario's name or an inline definition")
-    variant: str | None = None
+    scenario: Annotated[str, WithJsonSchema({"type": "string", "enum": list_scenarios()})] | dict[str, Any] = Field(
+        description="a shipped scenario's name or an inline definition")
+    variant: str | None = Field(None, description="one of the scenario's variants (GET /scenarios lists them)")
     label: str | None = Field(None, max_length=200, description="name reported as the result's variant")
     weights: dict[str, Annotated[float, Field(ge=0, allow_inf_nan=False)]] | None = None
     via_points: int | None = Field(None, ge=0, le=20, strict=True)

@@ -21,6 +21,7 @@ from viapoint.service.routes import batches, catalogue, jobs
 from viapoint.service.runner import JobRunner, dask_executor, local_executor
 from viapoint.service.settings import Settings
 from viapoint.service.store import JobStore
+from viapoint.service.submitter import Submitter
 
 __all__ = ["create_app"]
 
@@ -40,15 +41,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if settings.dask_address:
             runner = JobRunner(store, settings, lambda: dask_executor(settings.dask_address))
         else:
-            runner = JobRunner(store, settings, lambda: local_executor(settings.workers))
+            runner = JobRunner(store, settings, lambda: local_executor(settings.workers, settings.worker_niceness))
         app.state.store, app.state.runner, app.state.settings = store, runner, settings
         app.state.broadcaster = Broadcaster(store)
+        app.state.submitter = Submitter(store, runner.notify)
         runner.start()
         app.state.broadcaster.start()
+        app.state.submitter.start()
         try:
             yield
         finally:
             await app.state.broadcaster.stop()
+            app.state.submitter.stop()
             runner.stop()
             store.close()
 
@@ -63,12 +67,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(StarletteHTTPException, _http_error)
     for module in (jobs, batches, catalogue):
         app.include_router(module.router)
-    app.openapi = lambda: _openapi(app)
+    app.openapi = lambda: _openapi(app, keyed=settings.api_key is not None)
     return app
 
 
-def _openapi(app: FastAPI) -> dict:
-    """FastAPI's schema, plus the sweep config that ``POST /batches`` reads itself (off the event loop)."""
+def _openapi(app: FastAPI, keyed: bool) -> dict:
+    """FastAPI's schema, plus the sweep config that ``POST /batches`` reads itself (off the event loop);
+    the ``X-API-Key`` scheme only when the service has a key (without one, nothing asks for it)."""
     if app.openapi_schema is None:
         from fastapi.openapi.utils import get_openapi
 
@@ -79,6 +84,12 @@ def _openapi(app: FastAPI) -> dict:
         components = schema.setdefault("components", {}).setdefault("schemas", {})
         components.update(config.pop("$defs", {}))
         components["SweepConfig"] = config
+        if not keyed:
+            schema["components"].pop("securitySchemes", None)
+            for operations in schema["paths"].values():
+                for operation in operations.values():
+                    operation.pop("security", None)
+                    operation.get("responses", {}).pop("401", None)
         app.openapi_schema = schema
     return app.openapi_schema
 

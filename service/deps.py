@@ -10,32 +10,47 @@ from fastapi.security import APIKeyHeader
 from viapoint.service.runner import JobRunner
 from viapoint.service.settings import Settings
 from viapoint.service.store import JobStore
+from viapoint.service.submitter import Submitter
 
-__all__ = ["ERRORS", "ReadAccess", "RunnerDep", "SettingsDep", "StoreDep", "WriteAccess", "unprocessable"]
+__all__ = [
+    "ERRORS",
+    "ReadAccess",
+    "RunnerDep",
+    "SettingsDep",
+    "StoreDep",
+    "SubmitterDep",
+    "WriteAccess",
+    "unprocessable",
+]
 
 
-def get_store(request: Request) -> JobStore:
+async def get_store(request: Request) -> JobStore:
     return request.app.state.store
 
 
-def get_runner(request: Request) -> JobRunner:
+async def get_runner(request: Request) -> JobRunner:
     return request.app.state.runner
 
 
-def get_settings(request: Request) -> Settings:
+async def get_submitter(request: Request) -> Submitter:
+    return request.app.state.submitter
+
+
+async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
 StoreDep = Annotated[JobStore, Depends(get_store)]
 RunnerDep = Annotated[JobRunner, Depends(get_runner)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
+SubmitterDep = Annotated[Submitter, Depends(get_submitter)]
 
 
 #: The key itself is checked by ``guard.Guard`` before a body is read; this declares it in OpenAPI.
 API_KEY = APIKeyHeader(name="X-API-Key", auto_error=False, description="needed when the service has a key")
 
 
-def _documented(key: Annotated[str | None, Security(API_KEY)] = None) -> None:
+async def _documented(key: Annotated[str | None, Security(API_KEY)] = None) -> None:
     return None
 
 
@@ -44,6 +59,7 @@ ReadAccess = Depends(_documented)
 
 #: The error responses every route may give, for the OpenAPI schema.
 ERRORS = {
+    400: {"description": "the body is not JSON (or not UTF-8)"},
     401: {"description": "an API key is set and X-API-Key is missing or wrong"},
     404: {"description": "no such job or batch"},
     409: {"description": "no result yet, or an Idempotency-Key reused with another body"},

@@ -17,7 +17,7 @@ from collections.abc import Callable
 from concurrent.futures import CancelledError, Executor, Future
 from concurrent.futures.process import BrokenProcessPool
 
-from viapoint.optimizers.pool import spawned_pool
+from viapoint.optimizers.pool import lower_priority, spawned_pool
 from viapoint.service.settings import Settings
 from viapoint.service.store import JobStore
 from viapoint.service.worker import run_job
@@ -31,8 +31,8 @@ EXIT_WAIT_S = 2.0
 PRUNE_INTERVAL_S = 5.0
 
 
-def local_executor(workers: int) -> tuple[Executor, int]:
-    return spawned_pool(workers), workers
+def local_executor(workers: int, niceness: int = 0) -> tuple[Executor, int]:
+    return spawned_pool(workers, lower_priority, (niceness,)), workers
 
 
 def dask_executor(address: str) -> tuple[Executor, int]:

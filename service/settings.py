@@ -22,6 +22,9 @@ class Settings:
         port: TCP port.
         db_path: SQLite file of the job store.
         workers: Local worker processes (ignored with ``dask_address``).
+        worker_niceness: Scheduling niceness (0-19) of the local worker processes: jobs
+            take the cores the API does not need, so submissions and reads stay quick
+            while jobs run.
         dask_address: Scheduler of a Dask cluster to run jobs on instead.
         api_key: If set, every request but ``/health`` needs it in the ``X-API-Key`` header.
         job_time_limit_s: Wall-clock limit per job.
@@ -38,6 +41,7 @@ class Settings:
     port: int = 8000
     db_path: str = "viapoint-jobs.db"
     workers: int = field(default_factory=lambda: os.cpu_count() or 1)
+    worker_niceness: int = 10
     dask_address: str | None = None
     api_key: str | None = None
     job_time_limit_s: float = 600.0
@@ -72,6 +76,11 @@ class Settings:
                 if not number > 0:
                     raise ValueError(f"VIAPOINT_{variable}: must be > 0, got {text!r}")
                 values[name] = int(number) if name.startswith("max_") else number
+        niceness = _env("WORKER_NICENESS")
+        if niceness is not None:
+            if not niceness.strip().isdigit() or int(niceness) > 19:
+                raise ValueError(f"VIAPOINT_WORKER_NICENESS: must be an integer 0-19, got {niceness!r}")
+            values["worker_niceness"] = int(niceness)
         origins = _env("CORS_ORIGINS")
         if origins:
             values["cors_origins"] = tuple(o.strip() for o in origins.split(",") if o.strip())

@@ -122,35 +122,46 @@ class JobStore:
                 raise
 
     # -- writes -------------------------------------------------------------------------
-    def add_job(self, request: dict, *, idempotency_key: str | None = None, batch_id: str | None = None,
-                position: int = 0) -> tuple[dict, bool]:
+    def add_job(self, request: dict, *, idempotency_key: str | None = None) -> tuple[dict, bool]:
         """Store a queued job; returns (job, created).
 
         A live ``idempotency_key`` seen with the same request returns that job; with another
         request it raises ``IdempotencyConflict``; an expired one is forgotten.
         """
+        outcome = self.add_jobs([(request, idempotency_key)])[0]
+        if isinstance(outcome, IdempotencyConflict):
+            raise outcome
+        return outcome
+
+    def add_jobs(self, entries: list[tuple[dict, str | None]]) -> list[tuple[dict, bool] | IdempotencyConflict]:
+        """``add_job`` for many (request, idempotency key) pairs in one transaction (one commit):
+        per entry its (job summary, created) or the ``IdempotencyConflict`` it raised."""
         now = time.time()
-        digest = request_digest(request)
         with self._transaction() as db:
-            if idempotency_key is not None:
-                row = db.execute(f"SELECT {_SUMMARY}, request_digest FROM jobs WHERE idempotency_key = ?",
-                                 (idempotency_key,)).fetchone()
-                if row is not None and row["created"] >= now - self.idempotency_ttl_s:
-                    if row["request_digest"] != digest:
-                        raise IdempotencyConflict(idempotency_key)
-                    return {k: v for k, v in _decode(row).items() if k != "request_digest"}, False
-                if row is not None:
-                    db.execute("UPDATE jobs SET idempotency_key = NULL WHERE id = ?", (row["id"],))
-            job_id = uuid.uuid4().hex
-            scenario = request["scenario"] if isinstance(request["scenario"], str) else \
-                request["scenario"].get("name", "inline")
-            db.execute(
-                "INSERT INTO jobs (id, idempotency_key, batch_id, position, status, request, scenario, optimizer,"
-                " created, updated, request_digest) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?)",
-                (job_id, idempotency_key, batch_id, position, json.dumps(request), scenario,
-                 request["optimizer"]["name"], now, now, digest),
-            )
-        return self.job(job_id), True
+            return [self._insert_job(db, request, key, now) for request, key in entries]
+
+    def _insert_job(self, db: sqlite3.Connection, request: dict, idempotency_key: str | None,
+                    now: float) -> tuple[dict, bool] | IdempotencyConflict:
+        digest = request_digest(request)
+        if idempotency_key is not None:
+            row = db.execute(f"SELECT {_SUMMARY}, request_digest FROM jobs WHERE idempotency_key = ?",
+                             (idempotency_key,)).fetchone()
+            if row is not None and row["created"] >= now - self.idempotency_ttl_s:
+                if row["request_digest"] != digest:
+                    return IdempotencyConflict(idempotency_key)
+                return {k: v for k, v in _decode(row).items() if k != "request_digest"}, False
+            if row is not None:
+                db.execute("UPDATE jobs SET idempotency_key = NULL WHERE id = ?", (row["id"],))
+        job_id = uuid.uuid4().hex
+        scenario = request["scenario"] if isinstance(request["scenario"], str) else \
+            request["scenario"].get("name", "inline")
+        db.execute(
+            "INSERT INTO jobs (id, idempotency_key, position, status, request, scenario, optimizer,"
+            " created, updated, request_digest) VALUES (?, ?, 0, 'queued', ?, ?, ?, ?, ?, ?)",
+            (job_id, idempotency_key, json.dumps(request), scenario, request["optimizer"]["name"], now, now, digest),
+        )
+        return {"id": job_id, "status": "queued", "scenario": scenario, "optimizer": request["optimizer"]["name"],
+                "created": now}, True
 
     def add_batch(self, config: dict, requests: list[dict]) -> str:
         """A batch and its jobs, in one transaction."""

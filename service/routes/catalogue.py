@@ -7,12 +7,13 @@ from fastapi import APIRouter
 from viapoint import __version__
 from viapoint.env import CATALOGUE, list_scenarios, load_scenario
 from viapoint.optimizers import OPTIMIZERS
-from viapoint.service.deps import ReadAccess, RunnerDep, StoreDep
+from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, StoreDep
 
 router = APIRouter(tags=["catalogue"])
+GUARDED = {401: ERRORS[401]}
 
 
-@router.get("/scenarios", dependencies=[ReadAccess])
+@router.get("/scenarios", dependencies=[ReadAccess], responses=GUARDED)
 def scenarios() -> list[dict]:
     out = []
     for name in list_scenarios():
@@ -23,12 +24,12 @@ def scenarios() -> list[dict]:
     return out
 
 
-@router.get("/robots", dependencies=[ReadAccess])
+@router.get("/robots", dependencies=[ReadAccess], responses=GUARDED)
 def robots() -> list[dict]:
     return [{"name": name, "kind": type(r).__name__, "description": r.description} for name, r in CATALOGUE.items()]
 
 
-@router.get("/optimizers", dependencies=[ReadAccess])
+@router.get("/optimizers", dependencies=[ReadAccess], responses=GUARDED)
 def optimizers() -> list[dict]:
     return [{"name": name, "description": s.description, "default_budget": s.default_budget,
              "stochastic": s.stochastic, "options": s.options.model_json_schema()} for name, s in OPTIMIZERS.items()]

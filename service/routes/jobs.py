@@ -18,12 +18,24 @@ from starlette.concurrency import run_in_threadpool
 from viapoint.env import ScenarioError, list_scenarios, load_scenario
 from viapoint.env.scenario import URDFRobotModel
 from viapoint.optimizers.solve import SolveRequest
-from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, StoreDep, WriteAccess, unprocessable
+from viapoint.service.deps import (
+    ERRORS,
+    ReadAccess,
+    StoreDep,
+    SubmitterDep,
+    WriteAccess,
+    unprocessable,
+)
 from viapoint.service.store import TERMINAL, IdempotencyConflict
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], responses=ERRORS)
 
 Status = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+
+
+@functools.lru_cache(maxsize=1)
+def _shipped_names() -> tuple[str, ...]:
+    return tuple(list_scenarios())
 
 
 @functools.lru_cache(maxsize=64)
@@ -37,9 +49,9 @@ def check_request(request: SolveRequest, field: str = "") -> None:
     optimiser asks for no more processes than the machine has cores."""
     prefix = f"{field}." if field else ""
     if isinstance(request.scenario, str):
-        if request.scenario not in list_scenarios():
+        if request.scenario not in _shipped_names():
             raise unprocessable(f"{prefix}scenario", f"unknown scenario {request.scenario!r}; choose from "
-                                f"{list_scenarios()} or give an inline definition")
+                                f"{list(_shipped_names())} or give an inline definition")
         scenario = _shipped(request.scenario)
     else:
         try:
@@ -75,20 +87,23 @@ def _public(job: dict) -> dict:
     return job
 
 
-@router.post("", status_code=202, dependencies=[WriteAccess])
-def submit(body: SolveRequest, store: StoreDep, runner: RunnerDep,
-           idempotency_key: Annotated[str | None, Header(max_length=200)] = None) -> Response:
+@router.post("", status_code=202, dependencies=[WriteAccess],
+             responses={200: {"description": "an Idempotency-Key seen with this body: its job"}})
+async def submit(body: SolveRequest, submitter: SubmitterDep,
+                 idempotency_key: Annotated[str | None, Header(max_length=200)] = None) -> Response:
     """Queue one optimisation job. An ``Idempotency-Key`` seen with the same body returns that
     job (200); with another body it is a 409."""
     if idempotency_key is not None and not idempotency_key.strip():
         raise HTTPException(422, [{"loc": ["header", "Idempotency-Key"], "msg": "must not be empty",
                                    "type": "value_error"}])
-    check_request(body)
+    if isinstance(body.scenario, str):
+        check_request(body)  # dictionary look-ups only
+    else:
+        await run_in_threadpool(check_request, body)  # plans the inline scenario
     try:
-        job, created = store.add_job(body.model_dump(), idempotency_key=idempotency_key)
+        job, created = await submitter.add(body.model_dump(), idempotency_key)
     except IdempotencyConflict:
         raise HTTPException(409, "Idempotency-Key already used with a different request") from None
-    runner.notify()
     return JSONResponse({"id": job["id"], "status": job["status"]}, status_code=202 if created else 200)
 
 

@@ -170,6 +170,8 @@ def test_a_killed_service_leaves_no_worker_or_pool_behind(server):
         wait_for(lambda: (client.get(f"/jobs/{job_id}").json()["progress"] or {}).get("evaluations"), timeout=120)
     descendants = _descendants(server.process.pid)
     assert len(descendants) >= 3  # the service's worker and the job's two pool workers
+    workers = [pid for pid in descendants if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+    assert len(workers) >= 3 and all(os.getpriority(os.PRIO_PROCESS, pid) == 10 for pid in workers)
     server.stop(signal.SIGKILL)
     wait_for(lambda: not any(_running(pid) for pid in descendants), timeout=30, interval=0.5)
 

@@ -134,6 +134,28 @@ def test_idempotency_key_gives_one_job(server):
         assert client.get("/jobs").json()["total"] == 2
 
 
+def test_concurrent_submissions_each_stored_once(server):
+    """Submissions arriving together are committed in groups: every 202 is its own job, and
+    one Idempotency-Key sent many times at once still gives one job."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    body = {"scenario": "paper-two-link", "optimizer": {"name": "random"}, "budget": 5}
+
+    def post(keyed: bool):
+        with server.client() as client:
+            return client.post("/jobs", json=body, headers={"Idempotency-Key": "same"} if keyed else {})
+
+    with ThreadPoolExecutor(16) as pool:
+        responses = list(pool.map(post, [i % 4 == 0 for i in range(48)]))
+    keyed = [r for i, r in enumerate(responses) if i % 4 == 0]
+    plain = [r for i, r in enumerate(responses) if i % 4]
+    assert all(r.status_code == 202 for r in plain) and len({r.json()["id"] for r in plain}) == len(plain)
+    assert sorted(r.status_code for r in keyed) == [200] * (len(keyed) - 1) + [202]
+    assert len({r.json()["id"] for r in keyed}) == 1
+    with server.client() as client:
+        assert client.get("/jobs").json()["total"] == len(plain) + 1
+
+
 def test_api_key_guards_every_route_but_health(server_factory):
     server = server_factory("--workers", "1", env={"VIAPOINT_API_KEY": "s3cret"})
     body = {"scenario": "paper-two-link", "optimizer": {"name": "random"}, "budget": 10}

@@ -1,4 +1,13 @@
-"""schemathesis against the service's own OpenAPI schema: no 5xx, no schema violations."""
+"""schemathesis against the service's own OpenAPI schema: every check, 100 examples per operation.
+
+With a key the schema declares it and schemathesis also checks that requests without
+it, or with a wrong one, get 401; without a key the schema asks for none.  One
+setting departs from schemathesis' defaults: a schema-valid ``POST /jobs`` or
+``POST /batches`` may get 422, because some rules span fields and cannot be written
+in JSON Schema (a variant must be one of its scenario's, an inline scenario must
+be plannable, ``workers`` at most the machine's cores).  Every other operation
+keeps the default, and every other check runs as shipped.
+"""
 
 from __future__ import annotations
 
@@ -6,17 +15,32 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 
-def test_schemathesis_finds_no_server_errors(server_factory, tmp_path):
-    server = server_factory("--workers", "1")
+CONFIG = """\
+max-stream-events = 5
+
+[[operations]]
+include-method = "POST"
+include-path-regex = "^/(jobs|batches)$"
+checks.positive_data_acceptance.expected-statuses = ["2XX", "401", "404", "409", "422"]
+"""
+
+
+@pytest.mark.parametrize("keyed", [True, False], ids=["with-key", "without-key"])
+def test_schemathesis_all_checks_pass(server_factory, tmp_path, keyed):
+    key = "schema-test-key-7f3a"
+    (tmp_path / "key").write_text(key)
+    (tmp_path / "schemathesis.toml").write_text(CONFIG)
+    server = server_factory("--workers", "1", *(["--api-key-file", str(tmp_path / "key")] if keyed else []))
     schemathesis = Path(sys.executable).with_name("schemathesis")
     result = subprocess.run(
-        [str(schemathesis), "run", f"{server.url}/openapi.json",
-         "--checks", "not_a_server_error,response_schema_conformance,content_type_conformance",
-         "--max-examples", "12", "--request-timeout", "30", "--seed", "1",
-         "--exclude-path", "/jobs/{job_id}/events"],
+        [str(schemathesis), "--config-file", str(tmp_path / "schemathesis.toml"), "run", f"{server.url}/openapi.json",
+         *(["-H", f"X-API-Key: {key}"] if keyed else []),
+         "--checks", "all", "--max-examples", "100", "--request-timeout", "30", "--seed", "1"],
         capture_output=True, text=True, timeout=600, cwd=tmp_path,
     )
     assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
-    with server.client() as client:
+    with server.client(**({"X-API-Key": key} if keyed else {})) as client:
         assert client.get("/health").status_code == 200  # still serving
+        assert ("securitySchemes" in client.get("/openapi.json").json()["components"]) == keyed

@@ -208,8 +208,9 @@ def scaling_figure(result: dict, path: Path) -> None:
     save_figure(figure, path)
 
 
-def service(requests_per_client: int = 40) -> list[dict]:
-    """Submissions per second and latency against a real server on loopback."""
+def service(requests_per_client: int = 60) -> list[dict]:
+    """Submissions per second and latency against a real server on loopback (1, 8, 20 and 32
+    clients in turn; the 1-client round warms the server up: its imports, caches, first job)."""
     import tempfile
 
     import httpx
@@ -231,7 +232,7 @@ def service(requests_per_client: int = 40) -> list[dict]:
                 time.sleep(0.1)
         body = {"scenario": "paper-two-link", "optimizer": {"name": "random"}, "budget": 5}
         rows = []
-        for clients in (1, 8, 20):
+        for clients in (1, 8, 20, 32):
             latencies: list[float] = []
             lock = threading.Lock()
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import logging
 import math
@@ -48,6 +49,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         runner.start()
         app.state.broadcaster.start()
         app.state.submitter.start()
+        # what start-up built lives as long as the process: keep the collector from walking it
+        # again and again (a full pass over it paused requests for ~100 ms)
+        gc.collect()
+        gc.freeze()
         try:
             yield
         finally:

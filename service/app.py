@@ -17,9 +17,10 @@ from starlette.routing import Match
 
 from viapoint import __version__
 from viapoint.service.broadcast import Broadcaster
+from viapoint.service.channels import DaskRelay, StoreChannel
 from viapoint.service.guard import Guard
 from viapoint.service.routes import batches, catalogue, jobs
-from viapoint.service.runner import JobRunner, dask_executor, local_executor
+from viapoint.service.runner import JobRunner, dask_client, dask_executor, local_executor
 from viapoint.service.settings import Settings
 from viapoint.service.store import JobStore
 from viapoint.service.submitter import Submitter
@@ -39,10 +40,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         requeued = store.requeue_running()
         if requeued:
             log.warning("%d jobs were running when the service stopped: queued again", requeued)
+        relay = None
         if settings.dask_address:
-            runner = JobRunner(store, settings, lambda: dask_executor(settings.dask_address))
+            client = dask_client(settings.dask_address)
+            relay = DaskRelay(store, client)
+            runner = JobRunner(store, settings, lambda: dask_executor(client), relay.channel, relay)
+            relay.start()
         else:
-            runner = JobRunner(store, settings, lambda: local_executor(settings.workers, settings.worker_niceness))
+            runner = JobRunner(store, settings, lambda: local_executor(settings.workers, settings.worker_niceness),
+                               StoreChannel(settings.db_path))
         app.state.store, app.state.runner, app.state.settings = store, runner, settings
         app.state.broadcaster = Broadcaster(store)
         app.state.submitter = Submitter(store, runner.notify)
@@ -59,6 +65,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await app.state.broadcaster.stop()
             app.state.submitter.stop()
             runner.stop()
+            if relay is not None:
+                relay.stop()
+                relay.client.close()
             store.close()
 
     app = FastAPI(title="viapoint", version=__version__, lifespan=lifespan,

@@ -8,6 +8,7 @@ counting the death against that job only; the pool is then replaced.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import signal
@@ -17,12 +18,14 @@ from collections.abc import Callable
 from concurrent.futures import CancelledError, Executor, Future
 from concurrent.futures.process import BrokenProcessPool
 
+from viapoint import __version__
 from viapoint.optimizers.pool import lower_priority, spawned_pool
+from viapoint.service.channels import DaskChannel, DaskRelay, StoreChannel
 from viapoint.service.settings import Settings
 from viapoint.service.store import JobStore
 from viapoint.service.worker import run_job
 
-__all__ = ["JobRunner", "dask_executor", "local_executor"]
+__all__ = ["JobRunner", "dask_client", "dask_executor", "local_executor"]
 
 log = logging.getLogger("viapoint.service")
 #: How long a broken pool's worker is given to report its exit code.
@@ -35,12 +38,43 @@ def local_executor(workers: int, niceness: int = 0) -> tuple[Executor, int]:
     return spawned_pool(workers, lower_priority, (niceness,)), workers
 
 
-def dask_executor(address: str) -> tuple[Executor, int]:
+def dask_client(address: str):
+    """A client of the scheduler at ``address``, refused (ValueError) unless every worker runs
+    this version of viapoint."""
     from distributed import Client
 
-    client = Client(address, set_as_default=False)
-    slots = max(1, sum(client.nthreads().values()))
-    return client.get_executor(pure=False), slots
+    client = Client(address, set_as_default=False, timeout=30)
+    try:
+        versions = client.run(_viapoint_version)
+    except Exception as error:
+        client.close()
+        raise ValueError(f"--dask {address}: the workers cannot run viapoint ({type(error).__name__}: {error})") \
+            from None
+    if not versions:
+        log.warning("--dask %s: no workers yet; those that join later are not checked", address)
+    problem = version_mismatch(versions, __version__)
+    if problem:
+        client.close()
+        raise ValueError(f"--dask {address}: {problem}")
+    return client
+
+
+def version_mismatch(versions: dict[str, str], expected: str) -> str | None:
+    """What is wrong with the workers' viapoint versions (worker address -> version), if anything."""
+    wrong = {worker: v for worker, v in versions.items() if v != expected}
+    if wrong:
+        return f"every worker needs viapoint {expected}; " + ", ".join(f"{w} has {v}" for w, v in sorted(wrong.items()))
+    return None
+
+
+def _viapoint_version() -> str:
+    import viapoint
+
+    return viapoint.__version__
+
+
+def dask_executor(client) -> tuple[Executor, int]:
+    return client.get_executor(pure=False), max(1, sum(client.nthreads().values()))
 
 
 def _worker_died(executor: Executor, job: dict | None) -> bool:
@@ -90,11 +124,13 @@ class JobRunner:
         make_executor: Builds ``(executor, slots)``; called again after a pool breaks.
     """
 
-    def __init__(self, store: JobStore, settings: Settings,
-                 make_executor: Callable[[], tuple[Executor, int]]) -> None:
+    def __init__(self, store: JobStore, settings: Settings, make_executor: Callable[[], tuple[Executor, int]],
+                 channel: StoreChannel | DaskChannel, relay: DaskRelay | None = None) -> None:
         self.store, self.settings, self._make = store, settings, make_executor
+        self.channel, self.relay = channel, relay
         self._executor, self._slots = make_executor()
         self._inflight: dict[Future, tuple[str, int, Executor]] = {}
+        self._completed: list[Future] = []
         self._wake = threading.Condition()
         self._stopping = False
         self._broken = False
@@ -121,11 +157,16 @@ class JobRunner:
                 if self._broken and not self._inflight:
                     self._replace_executor()
                 free = 0 if self._broken else self._slots - len(self._inflight)
-            if free > 0:
+            with self._wake:
+                completed, self._completed = self._completed, []
+            for future in completed:
+                self._settle(future)
+            if free > 0 and not completed:
                 for job in self.store.claim(free):
                     self._submit(job)
             with self._wake:
-                self._wake.wait(timeout=0.5)
+                if not self._completed and not completed:
+                    self._wake.wait(timeout=0.5)
 
     def _replace_executor(self) -> None:
         log.warning("replacing the broken worker pool")
@@ -136,7 +177,7 @@ class JobRunner:
     def _submit(self, job: dict) -> None:
         attempt, executor = job["attempts"], self._executor
         try:
-            future = self._executor.submit(run_job, job["id"], attempt, job["request"], self.store.path,
+            future = self._executor.submit(run_job, job["id"], attempt, job["request"], self.channel,
                                            self.settings.job_time_limit_s)
         except (BrokenProcessPool, RuntimeError) as error:
             log.warning("could not submit %s (%s); queued again", job["id"], error)
@@ -149,6 +190,13 @@ class JobRunner:
         future.add_done_callback(self._done)
 
     def _done(self, future: Future) -> None:
+        """Done callback: runs on the executor's own thread (Dask's event loop, the pool's
+        manager), which must not wait on anything, so the outcome is settled by the loop."""
+        with self._wake:
+            self._completed.append(future)
+            self._wake.notify_all()
+
+    def _settle(self, future: Future) -> None:
         with self._wake:
             job_id, attempt, executor = self._inflight.pop(future)
         try:
@@ -171,6 +219,9 @@ class JobRunner:
         if isinstance(error, BrokenProcessPool):
             with self._wake:
                 self._broken = True
+        if self.relay is not None:
+            with contextlib.suppress(Exception):
+                self.relay.drain()  # an overrun's reason may still be on its way
         job = self.store.job(job_id)
         if job is not None and (job.get("error") or "").startswith("time limit"):
             self.store.finish(job_id, attempt, "failed", error=job["error"])  # killed at the hard limit

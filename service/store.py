@@ -315,6 +315,15 @@ class JobStore:
         return {r["id"]: (r["status"], r["error"], None if r["progress"] is None else json.loads(r["progress"]))
                 for r in rows}
 
+    def record_progress(self, job_id: str, attempt: int, progress: dict, worker: dict | None = None) -> bool:
+        """``write_progress`` on the service's own connection (progress relayed from a remote worker)."""
+        with self._lock:
+            return write_progress(self._db, job_id, attempt, progress, worker)
+
+    def record_overrun(self, job_id: str, attempt: int, message: str) -> None:
+        with self._lock:
+            write_overrun(self._db, job_id, attempt, message)
+
     def counts(self) -> dict[str, int]:
         with self._lock:
             rows = self._db.execute("SELECT status, COUNT(*) FROM jobs GROUP BY status").fetchall()

@@ -9,7 +9,7 @@ import threading
 import time
 
 from viapoint.optimizers.solve import SolveRequest, solve
-from viapoint.service.store import connect, write_overrun, write_progress
+from viapoint.service.channels import DaskChannel, StoreChannel
 
 __all__ = ["run_job"]
 
@@ -20,23 +20,22 @@ PROGRESS_INTERVAL = 0.25
 HARD_GRACE_S = 2.0
 
 
-def _overrun(db_path: str, job_id: str, attempt: int, time_limit_s: float) -> None:
-    """The hard limit: say why in the store, then end this process (its pools die with it)."""
-    connection = connect(db_path)
-    write_overrun(connection, job_id, attempt, f"time limit of {time_limit_s:g} s exceeded; the attempt was killed")
-    connection.close()
+def _overrun(channel: StoreChannel | DaskChannel, job_id: str, attempt: int, time_limit_s: float) -> None:
+    """The hard limit: tell the service why, then end this process (its pools die with it)."""
+    channel.overrun(job_id, attempt, f"time limit of {time_limit_s:g} s exceeded; the attempt was killed")
     os.kill(os.getpid(), signal.SIGKILL)
 
 
-def run_job(job_id: str, attempt: int, request: dict, db_path: str, time_limit_s: float) -> dict:
-    """Solve one job; returns ``{"status", "result", "error"}`` for the service to store."""
-    connection = connect(db_path)
+def run_job(job_id: str, attempt: int, request: dict, channel: StoreChannel | DaskChannel,
+            time_limit_s: float) -> dict:
+    """Solve one job, reporting through ``channel``; returns ``{"status", "result", "error"}``
+    for the service to store."""
+    channel.open()
     worker = {"pid": os.getpid(), "host": socket.gethostname()}
-    write_progress(connection, job_id, attempt, {"iteration": 0, "evaluations": 0, "best_objective": None},
-                   worker)
+    channel.progress(job_id, attempt, {"iteration": 0, "evaluations": 0, "best_objective": None}, worker)
     started = time.monotonic()
     state = {"last": 0.0, "stop": None}
-    watchdog = threading.Timer(time_limit_s + HARD_GRACE_S, _overrun, (db_path, job_id, attempt, time_limit_s))
+    watchdog = threading.Timer(time_limit_s + HARD_GRACE_S, _overrun, (channel, job_id, attempt, time_limit_s))
     watchdog.daemon = True
     watchdog.start()
 
@@ -49,7 +48,7 @@ def run_job(job_id: str, attempt: int, request: dict, db_path: str, time_limit_s
             state["last"] = now
             snapshot = {"iteration": progress.iteration, "evaluations": progress.evaluations,
                         "best_objective": progress.best_objective}
-            if write_progress(connection, job_id, attempt, snapshot):
+            if channel.progress(job_id, attempt, snapshot):
                 state["stop"] = "cancelled"
                 return True
         return False
@@ -58,7 +57,7 @@ def run_job(job_id: str, attempt: int, request: dict, db_path: str, time_limit_s
         result = solve(SolveRequest.model_validate(request), callback=callback)
     finally:
         watchdog.cancel()
-        connection.close()
+        channel.close()
     if state["stop"] == "cancelled":
         return {"status": "cancelled", "result": result, "error": "cancelled while running"}
     if state["stop"] is not None:

@@ -118,9 +118,10 @@ def test_paging_bounds_allow_and_the_schema(server):
         assert client.get("/jobs", params={"offset": 2**63}).status_code == 422
         response = client.put("/jobs")
         assert response.status_code == 405 and "GET" in response.headers["allow"]
-        schema = client.get("/openapi.json").json()
-        assert "X-API-Key" in str(schema["components"]["securitySchemes"])
-        assert {"401", "404", "422"} <= set(schema["paths"]["/jobs/{job_id}"]["get"]["responses"])
+        schema = client.get("/openapi.json").json()  # this server has no key: nothing asks for one
+        assert "securitySchemes" not in schema["components"]
+        responses = set(schema["paths"]["/jobs/{job_id}"]["get"]["responses"])
+        assert {"404", "422"} <= responses and "401" not in responses
         assert "SweepConfig" in schema["components"]["schemas"]
 
 

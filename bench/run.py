@@ -293,7 +293,73 @@ def env_steps(steps: int = 2000) -> list[dict]:
     return rows
 
 
-SECTIONS = ("evaluation_cost", "batch_throughput", "time_to_solution", "no_stall", "scaling", "env_steps", "service")
+def cluster_throughput(jobs: int = 16) -> list[dict]:
+    """Jobs per minute of one batch on the local pool (2 workers) and on a Dask cluster of a
+    scheduler and 2 single-thread workers started with the ``dask`` command, on this machine."""
+    import tempfile
+
+    import httpx
+
+    dask = str(Path(sys.executable).with_name("dask"))
+    folder = Path(tempfile.mkdtemp())
+    config = {"name": "throughput", "scenarios": ["paper-two-link"], "variants": [{"name": "test2"}],
+              "optimizers": [{"name": "random"}], "seeds": jobs, "budget": 600}
+    env = {**os.environ, "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0"}
+    processes: list[subprocess.Popen] = []
+
+    def start(*command: str) -> subprocess.Popen:
+        process = subprocess.Popen(command, cwd=folder, env=env, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL)
+        processes.append(process)
+        return process
+
+    def run_batch(*serve_args: str) -> float:
+        port = _free_port()
+        server = start(sys.executable, "-m", "viapoint.cli", "serve", "--port", str(port), "--db",
+                       str(folder / f"{port}.db"), *serve_args)
+        url = f"http://127.0.0.1:{port}"
+        try:
+            for _ in range(300):
+                try:
+                    if httpx.get(url + "/health", timeout=1).json()["slots"] == 2:
+                        break
+                except (httpx.HTTPError, ValueError, KeyError):
+                    pass
+                time.sleep(0.2)
+            with httpx.Client(base_url=url, timeout=60) as client:
+                started = time.perf_counter()
+                batch_id = client.post("/batches", json=config).json()["id"]
+                while client.get(f"/batches/{batch_id}").json()["status"] != "finished":
+                    time.sleep(0.05)
+                return time.perf_counter() - started
+        finally:
+            server.terminate()
+            server.wait(timeout=30)
+
+    try:
+        rows = [{"engine": "local pool, 2 workers", "jobs": jobs, "wall_s": run_batch("--workers", "2")}]
+        port = _free_port()
+        start(dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")
+        for _ in range(2):
+            start(dask, "worker", f"tcp://127.0.0.1:{port}", "--nthreads", "1", "--no-nanny", "--no-dashboard")
+        rows.append({"engine": "Dask, 2 workers", "jobs": jobs, "wall_s": run_batch("--dask", f"tcp://127.0.0.1:{port}")})
+        for row in rows:
+            row["jobs_per_min"] = 60 * jobs / row["wall_s"]
+        return rows
+    finally:
+        for process in processes:
+            process.kill()
+            process.wait(timeout=30)
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+SECTIONS = ("evaluation_cost", "batch_throughput", "time_to_solution", "no_stall", "scaling", "env_steps", "service",
+            "cluster_throughput")
 
 
 def main() -> int:
@@ -311,6 +377,7 @@ def main() -> int:
         "scaling": lambda: scaling(repeats),
         "env_steps": lambda: env_steps(500 if quick else 2000),
         "service": lambda: service(10 if quick else 40),
+        "cluster_throughput": lambda: cluster_throughput(8 if quick else 16),
     }
     for name in wanted:
         results[name] = runs[name]()

@@ -85,6 +85,7 @@ class DaskRelay:
         self.store, self.client = store, client
         self.channel = DaskChannel(f"viapoint-progress-{uuid.uuid4().hex}")
         self._lock = threading.Lock()
+        self._queue = None  # made on first use, by whichever thread pumps first
         self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._run, name="viapoint-dask-relay", daemon=True)
 
@@ -112,8 +113,9 @@ class DaskRelay:
         from distributed import Event, Queue
 
         with self._lock:
-            queue = Queue(self.channel.queue_name, client=self.client)
-            messages = []
+            if self._queue is None:
+                self._queue = Queue(self.channel.queue_name, client=self.client)
+            queue, messages = self._queue, []
             if timeout is not None:
                 try:
                     messages.append(queue.get(timeout=timeout))

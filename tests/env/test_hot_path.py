@@ -30,6 +30,14 @@ def _centres(scene: Scene, count: int) -> np.ndarray:
                            (count, len(scene.obstacles), 3))
 
 
+def _study_splines(problem: Problem, seed: int, count: int):
+    """Knots of the initial design and ``count`` random designs, with the obstacles' centres."""
+    rng = np.random.default_rng(seed)
+    Z = np.vstack([problem.layout.encode(problem.initial_x), rng.uniform(-1, 1, (count, problem.layout.size))])
+    times, positions = problem.layout.knots_batch(problem.layout.decode(Z), problem.start)
+    return times, positions, _centres(problem.scene, len(Z))
+
+
 @pytest.mark.parametrize("name", ROBOTS)
 def test_torques_are_pybullets_inverse_dynamics(name):
     """Kernel (and numpy model) torques on spline samples equal calculateInverseDynamics to 1e-9."""
@@ -151,11 +159,7 @@ def test_pruned_fine_grid_equals_the_full_one(scenario):
     from viapoint.env.criteria import refined_minimum
 
     with Problem(scenario) as problem:
-        rng = np.random.default_rng(4)
-        Z = np.vstack([problem.layout.encode(problem.initial_x), rng.uniform(-1, 1, (6, problem.layout.size))])
-        X = problem.layout.decode(Z)
-        times, positions = problem.layout.knots_batch(X, problem.start)
-        centres = _centres(problem.scene, len(X))
+        times, positions, centres = _study_splines(problem, seed=4, count=6)
         k = problem.scenario.collision_oversampling
         pruned = problem.evaluator.run(times, positions, 50, k, centres).distances
         full = problem.evaluator.run(times, positions, 49 * k + 1, 1, centres).distances
@@ -171,11 +175,7 @@ def test_refined_clearance_is_the_dense_grids_minimum(scenario):
     """Refining the collision grid ten times over gives exactly the minimum of the whole
     finer grid, computing only a fraction of its rows."""
     with Problem(scenario) as problem:
-        rng = np.random.default_rng(8)
-        Z = np.vstack([problem.layout.encode(problem.initial_x), rng.uniform(-1, 1, (8, problem.layout.size))])
-        X = problem.layout.decode(Z)
-        times, positions = problem.layout.knots_batch(X, problem.start)
-        centres = _centres(problem.scene, len(X))
+        times, positions, centres = _study_splines(problem, seed=8, count=8)
         k = problem.scenario.collision_oversampling
         coarse = problem.evaluator.run(times, positions, 50, k, centres)
         refined = problem.evaluator.refine_clearance(coarse, times, 10, centres)

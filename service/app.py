@@ -20,7 +20,7 @@ from viapoint.service.broadcast import Broadcaster
 from viapoint.service.channels import DaskRelay, StoreChannel
 from viapoint.service.guard import Guard
 from viapoint.service.routes import batches, catalogue, jobs
-from viapoint.service.runner import JobRunner, dask_client, dask_executor, local_executor
+from viapoint.service.runner import DaskConnection, JobRunner, local_executor
 from viapoint.service.settings import Settings
 from viapoint.service.store import JobStore
 from viapoint.service.submitter import Submitter
@@ -42,9 +42,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             log.warning("%d jobs were running when the service stopped: queued again", requeued)
         relay = None
         if settings.dask_address:
-            client = dask_client(settings.dask_address)
-            relay = DaskRelay(store, client)
-            runner = JobRunner(store, settings, lambda: dask_executor(client), relay.channel, relay)
+            connection = DaskConnection(settings.dask_address)
+            relay = DaskRelay(store, connection)
+            runner = JobRunner(store, settings, connection.executor, relay.channel, relay, connection.slots)
             relay.start()
         else:
             runner = JobRunner(store, settings, lambda: local_executor(settings.workers, settings.worker_niceness),
@@ -67,7 +67,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             runner.stop()
             if relay is not None:
                 relay.stop()
-                relay.client.close()
+                relay.connection.close()
             store.close()
 
     app = FastAPI(title="viapoint", version=__version__, lifespan=lifespan,

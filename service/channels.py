@@ -79,13 +79,19 @@ class DaskChannel:
 
 class DaskRelay:
     """The service's end of ``DaskChannel``: one thread writing the workers' messages into the
-    store and setting the cancel event of every attempt whose job was asked to stop."""
+    store and setting the cancel event of every attempt whose job was asked to stop.
 
-    def __init__(self, store: JobStore, client) -> None:
-        self.store, self.client = store, client
+    Args:
+        store: The job store.
+        connection: Gives the current Dask client (``DaskConnection``); the queue is made
+            again on a new client or after an error (a restarted scheduler has none).
+    """
+
+    def __init__(self, store: JobStore, connection) -> None:
+        self.store, self.connection = store, connection
         self.channel = DaskChannel(f"viapoint-progress-{uuid.uuid4().hex}")
         self._lock = threading.Lock()
-        self._queue = None  # made on first use, by whichever thread pumps first
+        self._queue = self._queue_client = None  # made on first use, by whichever thread pumps first
         self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._run, name="viapoint-dask-relay", daemon=True)
 
@@ -105,6 +111,8 @@ class DaskRelay:
             try:
                 self._pump(timeout=0.5)
             except Exception as error:  # the scheduler went away: try again when it is back
+                with self._lock:
+                    self._queue = None
                 if not self._stopping.is_set():
                     log.warning("progress relay: %s: %s", type(error).__name__, error)
                     self._stopping.wait(1.0)
@@ -113,8 +121,9 @@ class DaskRelay:
         from distributed import Event, Queue
 
         with self._lock:
-            if self._queue is None:
-                self._queue = Queue(self.channel.queue_name, client=self.client)
+            client = self.connection.client
+            if self._queue is None or self._queue_client is not client:
+                self._queue, self._queue_client = Queue(self.channel.queue_name, client=client), client
             queue, messages = self._queue, []
             if timeout is not None:
                 try:
@@ -127,4 +136,4 @@ class DaskRelay:
                 if "overrun" in message:
                     self.store.record_overrun(job_id, attempt, message["overrun"])
                 elif self.store.record_progress(job_id, attempt, message["progress"], message.get("worker")):
-                    Event(cancel_event_name(job_id, attempt), client=self.client).set()
+                    Event(cancel_event_name(job_id, attempt), client=client).set()

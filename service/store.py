@@ -336,8 +336,14 @@ class JobStore:
 
 def write_progress(connection: sqlite3.Connection, job_id: str, attempt: int, progress: dict,
                    worker: dict | None = None) -> bool:
-    """From a worker: record progress; returns True when the job should stop (cancelled)."""
+    """From a worker: record progress; returns True when the job should stop (cancelled).
+
+    The first report names the worker and is stamped ``began`` on this machine's clock,
+    from which the service holds a silent attempt to its time limit.
+    """
     now = time.time()
+    if worker is not None:
+        worker = {**worker, "began": now}
     connection.execute(
         "UPDATE jobs SET progress = ?, updated = ?, worker = COALESCE(?, worker) "
         "WHERE id = ? AND attempts = ? AND status = 'running'",

@@ -36,31 +36,56 @@ def _open_files(pid: int) -> set[str]:
         return set()
 
 
-@pytest.fixture
-def cluster(tmp_path):
-    """A scheduler and two workers, each its own process in its own directory; a worker
+class Cluster:
+    """A scheduler and workers, each its own `dask` process in its own directory; a worker
     death is a failed task at once (allowed-failures 0), so the service does the retrying."""
-    port = free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("VIAPOINT_")}
-    env["DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES"] = "0"
-    processes = []
 
-    def start(name: str, *args: str) -> subprocess.Popen:
-        folder = tmp_path / name
+    def __init__(self, folder: Path) -> None:
+        self.folder, self.port = folder, free_port()
+        self.address = f"tcp://127.0.0.1:{self.port}"
+        self.env = {k: v for k, v in os.environ.items() if not k.startswith("VIAPOINT_")}
+        self.env["DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES"] = "0"
+        self.processes: list[subprocess.Popen] = []
+        self.folders: list[Path] = []
+
+    def _start(self, *args: str) -> subprocess.Popen:
+        folder = self.folder / f"{args[0]}-{len(self.processes)}"
         folder.mkdir()
-        process = subprocess.Popen([DASK, *args], cwd=folder, env=env, stdout=subprocess.DEVNULL,
+        process = subprocess.Popen([DASK, *args], cwd=folder, env=self.env, stdout=subprocess.DEVNULL,
                                    stderr=subprocess.DEVNULL)
-        processes.append(process)
+        self.processes.append(process)
+        self.folders.append(folder)
         return process
 
-    address = f"tcp://127.0.0.1:{port}"
-    start("scheduler", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")
-    workers = [start(f"worker-{i}", "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard")
-               for i in range(2)]
-    yield address, workers, [tmp_path / "worker-0", tmp_path / "worker-1"]
-    for process in processes:
-        process.kill()
-        process.wait(timeout=30)
+    def start_scheduler(self) -> subprocess.Popen:
+        return self._start("scheduler", "--host", "127.0.0.1", "--port", str(self.port), "--no-dashboard")
+
+    def start_workers(self, count: int = 2) -> list[subprocess.Popen]:
+        return [self._start("worker", self.address, "--nthreads", "1", "--no-nanny", "--no-dashboard")
+                for _ in range(count)]
+
+    def stop(self) -> None:
+        for process in self.processes:
+            process.kill()
+            process.wait(timeout=30)
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    cluster = Cluster(tmp_path)
+    cluster.start_scheduler()
+    workers = cluster.start_workers()
+    yield cluster.address, workers, cluster.folders[1:]
+    cluster.stop()
+
+
+@pytest.fixture
+def bare_cluster(tmp_path):
+    """A cluster the test starts (and restarts) itself."""
+    cluster = Cluster(tmp_path / "cluster")
+    cluster.folder.mkdir()
+    yield cluster
+    cluster.stop()
 
 
 def test_a_batch_on_a_cluster_of_processes_shares_no_file(server_factory, tmp_path, cluster):
@@ -127,3 +152,66 @@ def test_workers_must_run_this_version(cluster):
     assert version_mismatch({"tcp://a:1": __version__, "tcp://b:2": "0.0.9"}, __version__) == (
         f"every worker needs viapoint {__version__}; tcp://b:2 has 0.0.9")
     assert version_mismatch({"tcp://a:1": __version__}, __version__) is None
+
+
+def _running_with_progress(client, jobs: list[str]) -> list[str]:
+    rows = [client.get(f"/jobs/{j}").json() for j in jobs]
+    return [row["id"] for row in rows if row["status"] == "running" and (row["progress"] or {}).get("evaluations")]
+
+
+def test_a_scheduler_that_goes_away_and_comes_back_loses_no_job(server_factory, tmp_path, bare_cluster):
+    """kill -9 of the scheduler mid-batch, back (with new workers, as a deployment restarts
+    them) after longer than the service's Dask connect timeout: every job ends once."""
+    scheduler = bare_cluster.start_scheduler()
+    bare_cluster.start_workers()
+    server = server_factory("--dask", bare_cluster.address, db=tmp_path / "jobs.db",
+                            env={"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "3s"})
+    with server.client() as client:
+        wait_for(lambda: client.get("/health").json()["slots"] == 2, timeout=60)
+        batch_id = client.post("/batches", json=SLOW_JOBS).json()["id"]
+        jobs = [row["id"] for row in client.get(f"/batches/{batch_id}").json()["jobs"]]
+        wait_for(lambda: len(_running_with_progress(client, jobs)) == 2, timeout=120, interval=0.1)
+        scheduler.kill()
+        scheduler.wait(timeout=30)
+        time.sleep(6)  # the client's reconnection (3 s) gives up: the service makes a new one
+        assert client.get("/health").status_code == 200  # the service itself stays up
+        assert all(client.get(f"/jobs/{j}").json()["status"] in ("queued", "running") for j in jobs)
+        bare_cluster.start_scheduler()
+        bare_cluster.start_workers()
+        batch = wait_for(lambda: batch_finished(client, batch_id), timeout=300)
+        rows = [client.get(f"/jobs/{j}").json() for j in jobs]
+    assert [row["status"] for row in rows] == ["succeeded"] * len(jobs)
+    assert [row["completions"] for row in rows] == [1] * len(jobs)  # none lost, none twice
+    assert [row["worker_deaths"] for row in rows] == [0] * len(jobs)  # a lost scheduler is no worker's death
+    assert batch["counts"]["succeeded"] == len(jobs)
+
+
+def test_the_time_limit_holds_on_a_worker_that_stops_answering(server_factory, tmp_path, bare_cluster):
+    """A worker frozen mid-job (SIGSTOP: it cannot run its own watchdog) still has its job
+    ended at the time limit, by the service; the other worker goes on with the queue."""
+    bare_cluster.start_scheduler()
+    workers = bare_cluster.start_workers()
+    limit = 3.0
+    server = server_factory("--dask", bare_cluster.address, db=tmp_path / "jobs.db",
+                            env={"VIAPOINT_JOB_TIME_LIMIT": str(limit)})
+    with server.client() as client:
+        wait_for(lambda: client.get("/health").json()["slots"] == 2, timeout=60)
+        slow = client.post("/jobs", json={"scenario": "paper-two-link", "variant": "test2", "samples": 1000,
+                                          "optimizer": {"name": "random"}, "budget": 1_000_000}).json()["id"]
+        pid = wait_for(lambda: (client.get(f"/jobs/{slow}").json()["worker"] or {}).get("pid"), timeout=120)
+        frozen = next(w for w in workers if w.pid == pid)
+        os.kill(frozen.pid, signal.SIGSTOP)
+        stopped = time.monotonic()
+        try:
+            row = wait_for(lambda: (r := client.get(f"/jobs/{slow}").json())["status"] != "running" and r,
+                           timeout=60, interval=0.2)
+            waited = time.monotonic() - stopped
+            quick = client.post("/jobs", json={"scenario": "paper-two-link", "variant": "test2",
+                                               "optimizer": {"name": "random"}, "budget": 200}).json()["id"]
+            after = wait_for(lambda: (r := client.get(f"/jobs/{quick}").json())["status"] not in
+                             ("queued", "running") and r, timeout=120)
+        finally:
+            os.kill(frozen.pid, signal.SIGCONT)
+    assert row["status"] == "failed" and row["error"].startswith(f"time limit of {limit:g} s exceeded"), row
+    assert waited < 60
+    assert after["status"] == "succeeded" and after["worker"]["pid"] != frozen.pid

@@ -216,6 +216,25 @@ def test_the_time_limit_holds_inside_a_long_iteration(server_factory):
         assert client.get("/health").json()["status"] == "ok"
 
 
+def test_a_stopped_worker_is_held_to_the_limit_by_the_service(server_factory):
+    """A local worker frozen mid-job (SIGSTOP: its own watchdog cannot run) is killed by the
+    service after the limit and its grace; the job fails saying so and the pool is replaced."""
+    server = server_factory("--workers", "1", env={"VIAPOINT_JOB_TIME_LIMIT": "2"})
+    body = {"scenario": "paper-two-link", "optimizer": {"name": "random"}, "budget": 1_000_000, "samples": 1000}
+    with server.client() as client:
+        job_id = client.post("/jobs", json=body).json()["id"]
+        pid = wait_for(lambda: (client.get(f"/jobs/{job_id}").json()["worker"] or {}).get("pid"), timeout=60)
+        os.kill(pid, signal.SIGSTOP)
+        job = wait_for(lambda: (j := client.get(f"/jobs/{job_id}").json())["status"] != "running" and j, timeout=60)
+        assert job["status"] == "failed" and "so the service did" in job["error"], job
+        wait_for(lambda: not _running(pid), timeout=30)
+        after = client.post("/jobs", json={"scenario": "paper-two-link", "optimizer": {"name": "random"},
+                                           "budget": 100}).json()["id"]
+        done = wait_for(lambda: (j := client.get(f"/jobs/{after}").json())["status"] not in ("queued", "running")
+                        and j, timeout=120)
+    assert done["status"] == "succeeded" and done["worker"]["pid"] != pid
+
+
 def test_many_open_event_streams_share_one_poller(server):
     """60 streams on one job: each sees it finish, and /health answers while they are open."""
     from tests.service.conftest import follow_events

@@ -138,6 +138,14 @@ class TrajectoryEvaluator:
             np.asarray(links, dtype=np.int64), np.ascontiguousarray(offsets, dtype=float).reshape(-1, 3),
         )
 
+    def potential_energy(self, qs: np.ndarray) -> np.ndarray:
+        """Gravitational potential energy (S,) of configurations ``qs`` (S, n), zero with every
+        centre of mass at the world origin: -sum over links of m g . c (J)."""
+        masses, coms, _, gravity, _ = self._inertial
+        centres = self.points(qs, np.arange(len(masses)), coms)
+        # row by row, not a matrix product: a candidate's value must not depend on its batch
+        return -np.sum(np.sum(centres * gravity, axis=-1) * masses, axis=-1)
+
     def project_on_goal(self, qs: np.ndarray, goals: np.ndarray, limits: np.ndarray,
                         iterations: int = 30) -> np.ndarray:
         """Configurations (B, n) moved onto the goal's IK set (see ``kernels.project_on_goal``)."""

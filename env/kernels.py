@@ -7,6 +7,8 @@ recursive Newton–Euler torques.  The same physics in numpy (``model.py``) and
 PyBullet itself are what the tests hold it against.
 
 Every array argument is float64 or int64 and C-contiguous; ``batch.py`` packs them.
+The kernels release the GIL (``nogil``): a job's progress reporter and its time-limit
+watchdog keep running while a long batch is evaluated.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ __all__ = ["evaluate_trajectories", "link_points", "spline_coefficients"]
 SPHERE, BOX = 0, 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _clamped_coefficients(times, positions, out):
     """Cubic coefficients (segments, 4, n) of the clamped spline through one candidate's knots."""
     count, n = positions.shape
@@ -64,7 +66,7 @@ def _clamped_coefficients(times, positions, out):
             out[j, 3, i] = positions[j, i]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def spline_coefficients(knot_times, knot_positions):
     """Coefficients ``(B, K - 1, 4, n)`` of each candidate's clamped spline (``c0 s^3 + ... + c3``)."""
     batch, count, n = knot_positions.shape
@@ -74,7 +76,7 @@ def spline_coefficients(knot_times, knot_positions):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _rodrigues(axis, theta, out):
     c, s = math.cos(theta), math.sin(theta)
     v = 1.0 - c
@@ -90,7 +92,7 @@ def _rodrigues(axis, theta, out):
     out[2, 2] = c + z * z * v
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _frames(q, parent, slot, rot, trans, axis, R, p, scratch_a, scratch_b):
     """World rotation R[l] and origin p[l] of every link at configuration q."""
     for link in range(parent.shape[0]):
@@ -131,7 +133,7 @@ def _frames(q, parent, slot, rot, trans, axis, R, p, scratch_a, scratch_b):
                     R[link, i, j] = scratch_a[i, j]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _segment_point(ax, ay, az, dx, dy, dz, cx, cy, cz):
     """Distance from the segment a + s d (s in [0, 1]) to point c."""
     ox, oy, oz = cx - ax, cy - ay, cz - az
@@ -143,7 +145,7 @@ def _segment_point(ax, ay, az, dx, dy, dz, cx, cy, cz):
     return math.sqrt(ex * ex + ey * ey + ez * ez)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _box_gap_sq(o, d, h, s):
     total = 0.0
     for a in range(3):
@@ -153,7 +155,7 @@ def _box_gap_sq(o, d, h, s):
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _box_depth(o, d, h, s):
     worst = -np.inf
     for a in range(3):
@@ -161,7 +163,7 @@ def _box_depth(o, d, h, s):
     return worst
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _segment_box(o, d, h, breaks):
     """Signed distance from the segment o + s d (box-centred coordinates) to the box of half sizes h.
 
@@ -222,7 +224,7 @@ def _segment_box(o, d, h, breaks):
     return depth
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _distances(R, p, cap_link, cap_a, cap_b, cap_r, kinds, centres, sizes, out, ends, o, d, h, breaks):
     """Smallest signed distance from any capsule to each obstacle, into out (obstacles,)."""
     for c in range(cap_link.shape[0]):
@@ -257,14 +259,14 @@ def _distances(R, p, cap_link, cap_a, cap_b, cap_r, kinds, centres, sizes, out, 
         out[k] = best
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cross_into(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _rnea(qd, qdd, R, p, parent, slot, axis, mass, com, inertia, gravity, rotor, tau, work):
     """Recursive Newton–Euler in world coordinates for one configuration, into tau (n,)."""
     links = parent.shape[0]
@@ -339,7 +341,7 @@ def _rnea(qd, qdd, R, p, parent, slot, axis, mass, com, inertia, gravity, rotor,
                 moment[up, i] += moment[link, i] + tmp[i]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def evaluate_trajectories(
     knot_times, coefficients, samples, stride,
     parent, slot, rot, trans, axis, mass, com, inertia, gravity, rotor,
@@ -461,7 +463,7 @@ def evaluate_trajectories(
     return q_out, qd_out, qdd_out, tau_out, dist_out, ee_out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _spline_row(knot_times, coefficients, b, t, out):
     """q(t) of candidate b into out (n,)."""
     segments = coefficients.shape[1]
@@ -474,7 +476,7 @@ def _spline_row(knot_times, coefficients, b, t, out):
                   + coefficients[b, segment, 2, i]) * s + coefficients[b, segment, 3, i]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def refine_clearance(
     knot_times, coefficients, known, factor,
     parent, slot, rot, trans, axis, cap_link, cap_a, cap_b, cap_r, reach, kinds, centres, sizes,
@@ -536,7 +538,7 @@ def refine_clearance(
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def link_points(qs, parent, slot, rot, trans, axis, point_link, point_offset):
     """World positions (S, P, 3) of points fixed in links, for each configuration row of qs."""
     rows, links = qs.shape[0], parent.shape[0]
@@ -554,7 +556,7 @@ def link_points(qs, parent, slot, rot, trans, axis, point_link, point_offset):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _refined_minimum(column):
     """Vertex of the parabola through the smallest sample and its neighbours (never above it)."""
     rows = column.shape[0]
@@ -571,7 +573,7 @@ def _refined_minimum(column):
     return lowest
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def summarize(t, torque, qd, distances, coefficients, knot_times, knot_positions):
     """Per-candidate reductions of an evaluated batch, in one pass.
 
@@ -647,13 +649,13 @@ def summarize(t, torque, qd, distances, coefficients, knot_times, knot_positions
     return clearances, clearance, power_sq, energy, peak_power, peak_torque, peak_velocity, lowest, highest, top_speed
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _det3(m):
     return (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]) - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
             + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def project_on_goal(configurations, goals, limits, parent, slot, rot, trans, axis, ee_link, ee_offset, iterations):
     """Each row moved onto the goal's inverse-kinematics set by damped Gauss–Newton steps.
 

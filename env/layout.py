@@ -56,6 +56,11 @@ class DesignLayout:
         x = np.asarray(x, dtype=float)
         return x[:m], x[m : m + m * n].reshape(m, n), float(x[m + m * n]), x[m + m * n + 1 :]
 
+    def retimed(self, x: np.ndarray, duration: float) -> np.ndarray:
+        """Design ``x`` with total duration ``duration``: via times scaled with it, joint values kept."""
+        times, vias, old, final = self.split(x)
+        return self.join(times * (duration / old), vias, duration, final)
+
     @staticmethod
     def join(times: np.ndarray, vias: np.ndarray, duration: float, final: np.ndarray) -> np.ndarray:
         return np.concatenate([np.ravel(times), np.ravel(vias), [duration], np.ravel(final)])
@@ -113,14 +118,14 @@ class DesignLayout:
         m = self.via_points
         lo_t, hi_t = self.duration_range
         span = self.limits[:, 1] - self.limits[:, 0]
-        return np.concatenate([np.full(m, hi_t), np.tile(span, m), [hi_t - lo_t], span])
+        return np.concatenate([np.full(m, hi_t), np.tile(span, m), [(hi_t - lo_t) or hi_t], span])
 
     def encode(self, x: np.ndarray) -> np.ndarray:
         """Point of the normalised box for a valid physical design vector ``x``."""
         self.validate(x)
         times, vias, duration, final = self.split(x)
         lo_t, hi_t = self.duration_range
-        s_duration = (duration - lo_t) / (hi_t - lo_t)
+        s_duration = (duration - lo_t) / (hi_t - lo_t) if hi_t > lo_t else 0.0  # a held duration
         s_times, previous = [], 0.0
         for j, t in enumerate(times, start=1):
             lo, hi = self._time_room(j, previous)

@@ -91,6 +91,11 @@ class BatchEvaluation:
                 out[name] = values.astype(bool if values.dtype == bool else float)
         if not self.raw.distances.shape[-1]:  # no obstacles: no clearance
             out["clearance_m"] = np.full(len(self), None, dtype=object)
+        unbounded = ~(self.metrics["f3_lower_bound"] > 0)
+        if unbounded.any():  # no lift, no bound: the ratio has no value
+            ratio = out["f3_over_bound"].astype(object)
+            ratio[unbounded] = None
+            out["f3_over_bound"] = ratio
         out.update(
             power_sq_integral=self.criteria["power"].astype(float),
             criteria={k: v.astype(float) for k, v in self.criteria.items()},
@@ -176,6 +181,7 @@ class Problem:
         self.layout = DesignLayout(
             m, self.scene.joint_limits, self.scenario.duration_range(), self.scenario.min_gap_fraction
         )
+        self.held_duration: float | None = None
         self._check_limit_lengths()
         self.goal = np.asarray(self.scenario.goal, dtype=float)
         self.start = self._start_configuration()
@@ -223,6 +229,19 @@ class Problem:
         goal = np.asarray(goal, dtype=float)
         self.scaling, self.initial_x = self.plan(goal)
         self.goal = goal
+
+    def hold_duration(self, duration: float | None) -> None:
+        """Hold the total duration T at ``duration`` (the points of an epsilon-constraint front;
+        T stays in the design vector, fixed), or let it range over the scenario's bounds
+        again (None).  The scale references do not change, so costs stay comparable."""
+        if duration is None:
+            bounds = self.scenario.duration_range()
+        elif not (np.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration: must be a positive number of seconds, got {duration}")
+        else:
+            bounds = (float(duration), float(duration))
+        self.layout = replace(self.layout, duration_range=bounds)
+        self.held_duration = duration
 
     @property
     def limits(self) -> np.ndarray:
@@ -345,6 +364,10 @@ class Problem:
                                         raw.coefficients, times, np.ascontiguousarray(positions))
         ee_error = np.linalg.norm(raw.end_effector - (self.goal if goals is None else goals), axis=-1)
         duration = times[:, -1]
+        # rest to rest, the work is the potential-energy change: by Cauchy-Schwarz
+        # f3 >= (sum_i int |u_i qd_i| dt)^2 / (n T) >= dPE^2 / (n T)
+        lift = self.evaluator.potential_energy(positions[:, -1]) - self.evaluator.potential_energy(positions[:, 0])
+        bound = lift**2 / (self.dof * duration)
         criteria = {
             "obstacle": C.obstacle_criterion(clearances, self.scenario.safety_distance),
             "time": duration**2,
@@ -370,6 +393,9 @@ class Problem:
             "collision": clearance < 0,
             "ee_error_m": ee_error,
             "joint_limit_violation_rad": excess["joint"].max(axis=1),
+            "potential_energy_change_J": lift,
+            "f3_lower_bound": bound,
+            "f3_over_bound": np.divide(power_sq, bound, out=np.full_like(bound, np.nan), where=bound > 0),
         }
         for name in ("velocity", "torque"):
             if name in excess:
@@ -539,7 +565,7 @@ class Problem:
 
     def __reduce__(self):
         # A PyBullet client cannot be pickled: a copy rebuilds its own scene.
-        return _rebuild, self._arguments
+        return _rebuild, (*self._arguments, self.held_duration)
 
     def __enter__(self) -> Problem:
         return self
@@ -548,8 +574,12 @@ class Problem:
         self.close()
 
 
-def _rebuild(scenario, variant, weights, via_points, samples, final) -> Problem:
-    return Problem(scenario, variant=variant, weights=weights, via_points=via_points, samples=samples, final=final)
+def _rebuild(scenario, variant, weights, via_points, samples, final, held_duration=None) -> Problem:
+    problem = Problem(scenario, variant=variant, weights=weights, via_points=via_points, samples=samples,
+                      final=final)
+    if held_duration is not None:
+        problem.hold_duration(held_duration)
+    return problem
 
 
 def _central_points(x: np.ndarray, steps: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ __all__ = ["SCALAR_METRICS", "load_results", "result_path", "run_sweep", "write_
 SCALAR_METRICS = (
     "duration_s", "energy_J", "mean_power_W", "power_sq_integral", "peak_power_W",
     "clearance_m", "collision", "ee_error_m", "joint_limit_violation_rad",
+    "potential_energy_change_J", "f3_lower_bound", "f3_over_bound",
 )
 
 
@@ -153,7 +154,7 @@ def _row(result: dict) -> dict:
     }
     for prefix, metrics in (("", result["metrics"]), ("initial_", result["initial_metrics"])):
         for name in SCALAR_METRICS:
-            row[prefix + name] = metrics[name]
+            row[prefix + name] = metrics.get(name)  # results of older versions lack newer metrics
         if not prefix:
             for group in ("criteria", "scaled"):
                 for criterion, value in metrics[group].items():

@@ -20,9 +20,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validat
 from viapoint.env import CRITERIA, ScenarioError, list_scenarios, load_scenario
 from viapoint.env.validation import validate_mapping
 from viapoint.optimizers import OPTIMIZERS
+from viapoint.optimizers.front import FrontRequest, duration_grid
 from viapoint.optimizers.solve import OptimizerChoice, SolveRequest
 
-__all__ = ["ConfigError", "Job", "SweepConfig", "SweepVariant", "load_config", "parse_config"]
+__all__ = ["ConfigError", "FrontSpec", "Job", "SweepConfig", "SweepVariant", "load_config", "parse_config"]
 
 Weight = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
@@ -35,10 +36,31 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+class FrontSpec(_Strict):
+    """An epsilon-constraint front: T held at each of ``points`` durations (evenly spaced in
+    log T from the scenario's shortest duration to ``longest`` x its reference duration)
+    and the cost minimised at each, warm-started from its neighbour."""
+
+    points: int = Field(10, ge=2, le=64, description="durations on the grid")
+    longest: float = Field(2.0, gt=0, le=100, allow_inf_nan=False, description="longest duration / T_ref")
+    restarts: int = Field(1, ge=0, le=16, description="extra starts per point (perturbed warm starts)")
+
+
 class SweepVariant(_Strict):
     name: str = Field(min_length=1)
     weights: dict[str, Weight | list[Weight]] | None = None
     via_points: int | None = Field(None, ge=0, le=20)
+    front: FrontSpec | None = Field(None, description="an epsilon-constraint front instead of one solve per job")
+
+    @model_validator(mode="after")
+    def _front_has_fixed_weights(self) -> SweepVariant:
+        if self.front is not None:
+            if self.weights is None:
+                raise ValueError("front: needs the weights of the cost held at each duration")
+            listed = [k for k, v in self.weights.items() if isinstance(v, list)]
+            if listed:
+                raise ValueError(f"front: the weights are fixed along a front, {listed[0]!r} is a list")
+        return self
 
     @field_validator("weights")
     @classmethod
@@ -106,10 +128,17 @@ class SweepConfig(_Strict):
         return value
 
     @model_validator(mode="after")
-    def _variants_exist(self) -> SweepConfig:
+    def _variants_exist(self, info: ValidationInfo) -> SweepConfig:
+        if (info.context or {}).get("shipped_only") and any(v.front is not None for v in self.variants):
+            raise ValueError("front: epsilon-constraint fronts run with `viapoint sweep`, not as service batches")
         for scenario in self.scenarios:
             own = load_scenario(scenario).variants
             for variant in self.variants:
+                if variant.front is not None:
+                    try:
+                        duration_grid(load_scenario(scenario), variant.front.points, variant.front.longest)
+                    except ValueError as error:
+                        raise ValueError(f"variant {variant.name!r} on {scenario!r}: front: {error}") from None
                 if variant.weights is None and variant.name not in own:
                     raise ValueError(
                         f"variant {variant.name!r} gives no weights and is not a variant of {scenario!r}"
@@ -129,19 +158,15 @@ class SweepConfig(_Strict):
             seeds = range(self.seeds) if OPTIMIZERS[optimizer.name].stochastic else range(1)
             for (label, weights, via_points), seed in itertools.product(variant.expand(), seeds):
                 own = weights is None
-                request = SolveRequest(
-                    scenario=scenario,
-                    variant=label if own else None,
-                    label=label,
-                    weights=weights,
-                    via_points=via_points,
-                    samples=self.samples,
-                    final=self.final,
-                    optimizer=optimizer,
-                    seed=seed,
-                    budget=self.budget,
-                )
-                out.append(Job(request))
+                fields = dict(scenario=scenario, variant=label if own else None, label=label, weights=weights,
+                              via_points=via_points, samples=self.samples, final=self.final, optimizer=optimizer,
+                              seed=seed, budget=self.budget)
+                if variant.front is None:
+                    out.append(Job(SolveRequest(**fields)))
+                else:
+                    spec = variant.front
+                    durations = duration_grid(load_scenario(scenario), spec.points, spec.longest)
+                    out.append(Job(FrontRequest(**fields, durations=durations, restarts=spec.restarts)))
         return out
 
 
@@ -150,6 +175,7 @@ class Job:
 
     def __init__(self, request: SolveRequest) -> None:
         self.request = request
+        self.kind = "front" if isinstance(request, FrontRequest) else "solve"
         digest = hashlib.sha256(json.dumps(request.model_dump(), sort_keys=True).encode()).hexdigest()[:10]
         r = request
         scenario = Path(r.scenario).stem

@@ -15,8 +15,10 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from viapoint.env import load_scenario
 from viapoint.env.figures import draw_workspace, save_figure, workspace_axes
 from viapoint.experiments.config import SweepConfig
+from viapoint.experiments.fronts import front_section
 from viapoint.optimizers.solve import SolveRequest, software_versions
 
 __all__ = ["STUDY_CHANGES", "STUDY_CPU_S", "success", "write_report"]
@@ -331,6 +333,7 @@ def write_report(config: SweepConfig, results: list[dict], out_dir: str | Path, 
     """Write ``report.md`` and its figures; returns the report's path."""
     out_dir = Path(out_dir)
     figures = out_dir / "figures"
+    every, results = results, [r for r in results if r.get("kind") != "front"]
     groups = _group(results)
     optimizers = _ordered(r["optimizer"]["name"] for r in results)
     versions = software_versions()
@@ -339,7 +342,7 @@ def write_report(config: SweepConfig, results: list[dict], out_dir: str | Path, 
         "",
         config.description.strip(),
         "",
-        f"{len(results)} jobs · generated {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC on "
+        f"{len(every)} jobs · generated {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC on "
         f"{platform.machine()} with {os.cpu_count()} cores · viapoint {versions['viapoint']}, "
         f"pybullet {versions['pybullet']}, numpy {versions['numpy']}, scipy {versions['scipy']}, cma {versions['cma']}",
         "",
@@ -353,6 +356,8 @@ def write_report(config: SweepConfig, results: list[dict], out_dir: str | Path, 
     for r in results:
         by_scenario[r["scenario"]].append(r)
     sweep = any(isinstance(w, list) for v in config.variants for w in (v.weights or {}).values())
+    references = {s: load_scenario(s).reference_duration for s in config.scenarios}
+    fronts = front_section(every, references, figures, out_dir)
     for scenario, scenario_results in by_scenario.items():
         variants = _ordered(r["variant"] for r in scenario_results)
         lines += [f"## {scenario}", ""]
@@ -370,8 +375,10 @@ def write_report(config: SweepConfig, results: list[dict], out_dir: str | Path, 
         lines += [f"![convergence]({curves.relative_to(out_dir)})", ""]
     if sweep:
         front = _pareto_figure(by_scenario, figures / "time-power-front.png")
-        lines += ["## Time against power", "", f"![front]({front.relative_to(out_dir)})", ""]
-    lines += ["## Optimisers compared", "", *_comparison(results)]
+        lines += ["## Time against power: the weight sweep", "", f"![front]({front.relative_to(out_dir)})", ""]
+    lines += fronts
+    if results:
+        lines += ["## Optimisers compared", "", *_comparison(results)]
     if config.compare_with == "study":
         ok = sum(map(success, results))
         feasible = (f"All {ok} optimised trajectories above are feasible (collision-free on the dense grid, within "

@@ -16,6 +16,7 @@ from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
 from viapoint.experiments.config import Job, SweepConfig
+from viapoint.optimizers.front import FrontRequest, solve_front
 from viapoint.optimizers.pool import spawned_pool
 from viapoint.optimizers.solve import SolveRequest, solve
 
@@ -39,8 +40,17 @@ def _write_json(path: Path, document: dict) -> None:
     os.replace(temporary, path)
 
 
-def _run_job(request: dict) -> dict:
+def _run_job(kind: str, request: dict) -> dict:
+    if kind == "front":
+        return solve_front(FrontRequest.model_validate(request))
     return solve(SolveRequest.model_validate(request))
+
+
+def _objective(result: dict) -> float:
+    """A solve's cost; a front's lowest (its shortest duration's is the highest)."""
+    if result.get("kind") == "front":
+        return min((p["objective"] for p in result["points"]), default=float("nan"))
+    return result["objective"]
 
 
 class _Progress:
@@ -53,10 +63,11 @@ class _Progress:
 
     def update(self, job: Job, result: dict | None, seconds: float) -> None:
         self.done += 1
-        status = "FAILED" if result is None else f"f={result['objective']:.4g}"
+        objective = None if result is None else _objective(result)
+        status = "FAILED" if result is None else f"f={objective:.4g}"
         seconds = seconds if result is None else result["wall_time_s"]
         if result is not None:
-            self.best = min(self.best, result["objective"])
+            self.best = min(self.best, objective)
         r = job.request
         line = (f"[{self.done:4d}/{self.total}] best f={self.best:.4g} · {Path(r.scenario).stem} {r.label} "
                 f"{r.optimizer.name} s{r.seed}: {status} ({seconds:.1f} s)")
@@ -98,7 +109,7 @@ def run_sweep(
         for job in pending:
             started = time.perf_counter()
             try:
-                finish(job, _run_job(job.request.model_dump()), "", time.perf_counter() - started)
+                finish(job, _run_job(job.kind, job.request.model_dump()), "", time.perf_counter() - started)
             except Exception as error:  # one bad job must not end the sweep
                 finish(job, None, f"{type(error).__name__}: {error}", time.perf_counter() - started)
     else:
@@ -112,7 +123,7 @@ def _run_pool(pending: list[Job], workers: int, finish) -> None:
         started = {}
         futures = {}
         for job in pending:
-            future = pool.submit(_run_job, job.request.model_dump())
+            future = pool.submit(_run_job, job.kind, job.request.model_dump())
             futures[future] = job
             started[future] = time.perf_counter()
         remaining = set(futures)
@@ -165,17 +176,36 @@ def _row(result: dict) -> dict:
     return row
 
 
-def write_tables(results: list[dict], out_dir: str | Path) -> tuple[Path, Path]:
-    """``results.csv`` (a row per job, metrics as columns) and ``results.jsonl``."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    rows = [_row(r) for r in results]
-    csv_path, jsonl_path = out_dir / "results.csv", out_dir / "results.jsonl"
+def _front_rows(result: dict) -> list[dict]:
+    rows = []
+    for index, point in enumerate(result["points"]):
+        row = {"job": result.get("job", ""), "scenario": result["scenario"], "variant": result["variant"],
+               "optimizer": result["optimizer"]["name"], "seed": result["seed"], "via_points": result["via_points"],
+               "duration_s": point["duration_s"], "feasible": point["feasible"],
+               "non_dominated": index in result["front"], "violations": " ".join(point["violations"]),
+               "objective": point["objective"], "dense_objective": point["metrics"]["dense_objective"]}
+        rows.append(row | {name: point["metrics"].get(name) for name in SCALAR_METRICS})
+    return rows
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
     fields = list(dict.fromkeys(k for row in rows for k in row))
-    with csv_path.open("w", newline="") as handle:
+    with path.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
         writer.writerows(rows)
+
+
+def write_tables(results: list[dict], out_dir: str | Path) -> tuple[Path, Path]:
+    """``results.csv`` (a row per solve, metrics as columns), ``fronts.csv`` (a row per point of
+    each epsilon-constraint front, when there are any) and ``results.jsonl`` (every document)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path, jsonl_path = out_dir / "results.csv", out_dir / "results.jsonl"
+    _write_csv(csv_path, [_row(r) for r in results if r.get("kind") != "front"])
+    fronts = [row for r in results if r.get("kind") == "front" for row in _front_rows(r)]
+    if fronts:
+        _write_csv(out_dir / "fronts.csv", fronts)
     with jsonl_path.open("w") as handle:
         for result in results:
             handle.write(json.dumps(result) + "\n")

@@ -103,10 +103,59 @@ def test_shipped_configs_are_valid():
         sizes[name] = len(load_config(f"experiments/{name}.yaml").jobs())
     # BFGS is deterministic: one run per variant; CMA-ES runs every seed.
     assert sizes["paper"] == 2 * 3 * (1 + 3)
-    assert sizes["pareto"] == 2 * 7
+    assert sizes["pareto"] == 2 * (7 + 2) * 2  # scenarios x (weights + fronts) x optimisers
 
 
 def test_weight_lists_expand_into_variants():
     config = parse_config(_broken(variants=[{"name": "w", "weights": {"time": 1, "power": [0.5, 2]}}]))
     labels = [job.request.label for job in config.jobs() if job.request.optimizer.name == "bfgs"]
     assert labels == ["w-power0.5", "w-power2"]
+
+
+FRONT = {
+    "name": "front",
+    "scenarios": ["paper-two-link"],
+    "variants": [
+        {"name": "sum", "weights": {"obstacle": 0.001, "time": 1, "position": 1, "power": [0.3, 3]}},
+        {"name": "eps", "weights": {"obstacle": 0.001, "time": 0, "position": 1, "power": 1},
+         "front": {"points": 3, "restarts": 0}},
+    ],
+    "optimizers": [{"name": "bfgs"}],
+    "budget": 300,
+}
+
+
+def test_a_front_sweep_writes_the_fronts_table_and_report(tmp_path):
+    config = tmp_path / "front.yaml"
+    config.write_text(yaml.safe_dump(FRONT))
+    out = tmp_path / "out"
+    result = run_cli("sweep", str(config), "--out", str(out), "--workers", "2")
+    assert result.returncode == 0, result.stderr
+    rows = list(csv.DictReader((out / "fronts.csv").open()))
+    assert [float(r["duration_s"]) for r in rows] == pytest.approx([5.0, 10.0, 20.0])  # 0.5, 1, 2 x T_ref
+    assert all(r["feasible"] == "True" and float(r["f3_over_bound"]) > 1 for r in rows)
+    assert len(list(csv.DictReader((out / "results.csv").open()))) == 2  # the weighted-sum solves
+    report = (out / "report.md").read_text()
+    assert "epsilon-constraint fronts" in report and "hypervolume" in report
+    assert "| ε-constraint, 1 via · bfgs | 3 |" in report
+    figure = out / "figures" / "paper-two-link-fronts.png"
+    assert imread(figure)[..., :3].std() > 0.05 and figure.name in report
+
+
+@pytest.mark.parametrize(
+    ("variant", "message"),
+    [
+        ({"name": "e", "front": {"points": 3}}, "needs the weights"),
+        ({"name": "e", "weights": {"power": [1, 2]}, "front": {}}, "'power' is a list"),
+        ({"name": "e", "weights": {"power": 1}, "front": {"points": 1}}, "points"),
+        ({"name": "e", "weights": {"power": 1}, "front": {"longest": 0.2}}, "not above the shortest"),
+    ],
+)
+def test_bad_front_variants_name_the_field(variant, message):
+    with pytest.raises(ConfigError, match=message):
+        parse_config(_broken(variants=[variant]))
+
+
+def test_a_service_refuses_front_sweeps():
+    with pytest.raises(ConfigError, match="front"):
+        parse_config(FRONT, shipped_only=True)

@@ -75,10 +75,16 @@ def _reference(fronts: list[Front]) -> tuple[float, float]:
 def _figure(scenario: str, fronts: list[Front], path: Path) -> Path:
     figure = Figure(figsize=(7.0, 4.8))
     ax = figure.add_subplot(1, 1, 1)
+    index_of: dict[str, int] = {}
     for front in fronts:
         if not len(front):
             continue
-        style = dict(marker="o", linewidth=1.2) if front.kind == "epsilon" else dict(marker="s", linestyle="none")
+        second = index_of.setdefault(front.label.rsplit("· ", 1)[-1], len(index_of)) % 2
+        if front.kind == "epsilon":  # one optimiser's front over another's: both must show
+            style = dict(marker="ox"[second], linestyle="-" if not second else "--", linewidth=1.2,
+                         markerfacecolor="none" if not second else None, markersize=7 if not second else 6)
+        else:
+            style = dict(marker="sD"[second], linestyle="none", alpha=0.8)
         ax.plot(front.coordinates[:, 0], front.coordinates[:, 1], label=front.label, **style)
     everything = [p for f in fronts for p in f.points]
     lifts = [abs(p["metrics"]["potential_energy_change_J"]) for p in everything
@@ -115,6 +121,26 @@ def _quality_table(fronts: list[Front], reference: tuple[float, float]) -> list[
         lines.append(f"| {front.label} | {len(front)} | {front.coordinates[0, 0]:.2f}–{front.coordinates[-1, 0]:.2f} "
                      f"| {_largest_gap(front):.2f} | {volume:.4g} | {volume / area:.1%} |")
     return [*lines, ""]
+
+
+def _above(front: Front, reference: Front) -> np.ndarray:
+    """How far each of ``front``'s points lies above ``reference`` at the same duration
+    (log-log interpolation; points outside its durations are left out)."""
+    T, f3 = reference.coordinates[:, 0], reference.coordinates[:, 1]
+    inside = (front.coordinates[:, 0] >= T[0]) & (front.coordinates[:, 0] <= T[-1])
+    expected = np.exp(np.interp(np.log(front.coordinates[inside, 0]), np.log(T), np.log(f3)))
+    return front.coordinates[inside, 1] / expected - 1
+
+
+def _weighted_against(fronts: list[Front], best: Front) -> list[str]:
+    lines = []
+    for front in fronts:
+        if front.kind == "weighted":
+            excess = _above(front, best)
+            if excess.size:
+                lines.append(f"- The {front.label} front's points lie {np.median(excess):.1%} (median) and "
+                             f"{excess.max():.1%} (most) above the {best.label} front at the same durations.")
+    return [*lines, ""] if lines else []
 
 
 def _points_table(front: Front) -> list[str]:
@@ -173,6 +199,7 @@ def front_section(results: list[dict], reference_durations: dict[str, float], fi
         if epsilon:
             best = max(epsilon, key=lambda f: hypervolume(f.coordinates, reference))
             lines += [trade_off(best, reference_durations[scenario]), ""]
+            lines += _weighted_against(populated, best)
         for front in epsilon:
             lines += _points_table(front)
     return lines

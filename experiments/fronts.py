@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 from viapoint.env.figures import save_figure
 from viapoint.optimizers.front import non_dominated
 
-__all__ = ["Front", "front_section", "fronts_of", "hypervolume"]
+__all__ = ["Front", "draw_bound", "front_section", "fronts_of", "hypervolume"]
 
 #: The reference point sits this factor beyond the largest T and f3 of a scenario's fronts.
 REFERENCE_MARGIN = 1.1
@@ -86,14 +86,7 @@ def _figure(scenario: str, fronts: list[Front], path: Path) -> Path:
         else:
             style = dict(marker="sD"[second], linestyle="none", alpha=0.8)
         ax.plot(front.coordinates[:, 0], front.coordinates[:, 1], label=front.label, **style)
-    everything = [p for f in fronts for p in f.points]
-    lifts = [abs(p["metrics"]["potential_energy_change_J"]) for p in everything
-             if p["metrics"].get("potential_energy_change_J") is not None]
-    if lifts and min(lifts) > 0:
-        dof = len(everything[0]["metrics"]["peak_torque_Nm"])
-        durations = np.geomspace(min(p["duration_s"] for p in everything), max(p["duration_s"] for p in everything))
-        ax.plot(durations, min(lifts) ** 2 / (dof * durations), "k--", linewidth=1,
-                label=f"bound ΔPE²/(nT), ΔPE = {min(lifts):.3g} J")
+    draw_bound(ax, [p["metrics"] for f in fronts for p in f.points])
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("duration T (s)")
@@ -103,6 +96,18 @@ def _figure(scenario: str, fronts: list[Front], path: Path) -> Path:
     ax.legend(fontsize=7)
     figure.tight_layout()
     return save_figure(figure, path)
+
+
+def draw_bound(ax, metrics: list[dict]) -> None:
+    """The physical bound dPE^2 / (n T) over the plans' durations, for the smallest lift among
+    them (a bound for each of them), as a dashed curve."""
+    lifts = [abs(m["potential_energy_change_J"]) for m in metrics if m.get("potential_energy_change_J") is not None]
+    if not lifts or min(lifts) == 0:
+        return
+    dof = len(metrics[0]["peak_torque_Nm"])
+    durations = np.geomspace(min(m["duration_s"] for m in metrics), max(m["duration_s"] for m in metrics))
+    ax.plot(durations, min(lifts) ** 2 / (dof * durations), "k--", linewidth=1,
+            label=f"bound ΔPE²/(nT), ΔPE = {min(lifts):.3g} J")
 
 
 def _largest_gap(front: Front) -> float:

@@ -18,7 +18,8 @@ from matplotlib.figure import Figure
 from viapoint.env import load_scenario
 from viapoint.env.figures import draw_workspace, save_figure, workspace_axes
 from viapoint.experiments.config import SweepConfig
-from viapoint.experiments.fronts import front_section
+from viapoint.experiments.fronts import draw_bound, front_section
+from viapoint.optimizers.front import non_dominated
 from viapoint.optimizers.solve import SolveRequest, software_versions
 
 __all__ = ["STUDY_CHANGES", "STUDY_CPU_S", "success", "write_report"]
@@ -68,6 +69,7 @@ _ROWS = (
     ("f3 = ∫Σ(u·q̇)² (W²s)", "power_sq_integral", "{:.1f}"),
     ("clearance (m)", "clearance_m", "{:.3f}"),
     ("end-effector error (m)", "ee_error_m", "{:.1e}"),
+    ("f3 / bound ΔPE²/(nT)", "f3_over_bound", "{:.2f}"),
 )
 
 
@@ -114,8 +116,8 @@ def _study_table(scenario: str, optimizer: str, variants: list[str], groups: dic
     lines = [f"**{optimizer}** (median over seeds, range in brackets)", "", head,
              "|---" * (len(present) + 2) + "|"]
     for label, key, fmt in _ROWS:
-        cells = [_median_spread([initial[key]], fmt)]
-        cells += [_median_spread([r["metrics"][key] for r in runs[v]], fmt) for v in present]
+        cells = [_median_spread([initial.get(key)], fmt)]
+        cells += [_median_spread([r["metrics"].get(key) for r in runs[v]], fmt) for v in present]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     lines.append("| evaluations | – | " + " | ".join(
         _median_spread([r["evaluations"] for r in runs[v]], "{:.0f}") for v in present) + " |")
@@ -255,17 +257,6 @@ def _convergence_figure(scenario: str, variants: list[str], optimizers: list[str
     return save_figure(figure, path)
 
 
-def _front(points: np.ndarray) -> np.ndarray:
-    """Indices of the non-dominated points (both coordinates minimised), by the first."""
-    order = np.argsort(points[:, 0])
-    front, best = [], np.inf
-    for i in order:
-        if points[i, 1] < best:
-            front.append(i)
-            best = points[i, 1]
-    return np.array(front, dtype=int)
-
-
 def _pareto_figure(scenario_results: dict[str, list[dict]], path: Path) -> Path:
     figure = Figure(figsize=(5.5 * len(scenario_results), 4.4))
     for col, (scenario, results) in enumerate(scenario_results.items()):
@@ -275,12 +266,13 @@ def _pareto_figure(scenario_results: dict[str, list[dict]], path: Path) -> Path:
         if len(points):
             weights = [r["weights"]["power"] / max(r["weights"]["time"], 1e-12) for r in ok]
             shown = ax.scatter(points[:, 0], points[:, 1], c=np.log10(np.maximum(weights, 1e-3)), cmap="viridis")
-            front = _front(points)
+            front = non_dominated(points)
             ax.plot(points[front, 0], points[front, 1], color="k", linewidth=1, label="non-dominated")
             figure.colorbar(shown, ax=ax, label="log10(power weight / time weight)")
         initial = results[0]["initial_metrics"]
         ax.scatter([initial["duration_s"]], [initial["power_sq_integral"]], marker="s", color="crimson",
                    label="initial (collides)" if initial["collision"] else "initial")
+        draw_bound(ax, [r["metrics"] for r in ok])
         _log_axes(ax, "duration T (s)", "f3 = ∫Σ(u·q̇)² (W²s)", scenario)
     figure.suptitle("Time against power: collision-free, on-target solutions of the weight sweep")
     figure.tight_layout()

@@ -182,7 +182,7 @@ class Problem:
             m, self.scene.joint_limits, self.scenario.duration_range(), self.scenario.min_gap_fraction
         )
         self.held_duration: float | None = None
-        self._check_limit_lengths()
+        self.actuator_limits = self._actuator_limits()
         self.goal = np.asarray(self.scenario.goal, dtype=float)
         self.start = self._start_configuration()
         self.scaling, self.initial_x = self.plan(self.goal)
@@ -204,11 +204,21 @@ class Problem:
             raise ValueError(f"via_points: must be between 0 and 20, got {via_points}")
         return merged, m
 
-    def _check_limit_lengths(self) -> None:
-        for field in ("velocity_limits", "torque_limits"):
-            value = getattr(self.scenario, field)
+    def _actuator_limits(self) -> dict[str, np.ndarray | None]:
+        """Velocity (rad/s) and torque (N m) limits per joint: the variant's, else the
+        scenario's, else the URDF's (None: unlimited)."""
+        chosen = self.scenario.variants.get(self.variant) if self.variant is not None else None
+        out = {}
+        for name in ("velocity", "torque"):
+            field = f"{name}_limits"
+            value = getattr(chosen, field, None)
+            source = f"variants.{self.variant}.{field}"
+            if value is None:
+                value, source = getattr(self.scenario, field), field
             if value is not None and len(value) != self.dof:
-                raise ScenarioError(f"{field}: needs {self.dof} entries (one per joint), got {len(value)}")
+                raise ScenarioError(f"{source}: needs {self.dof} entries (one per joint), got {len(value)}")
+            out[name] = self.scene.urdf_limits[name] if value is None else np.asarray(value, dtype=float)
+        return out
 
     @property
     def dof(self) -> int:
@@ -376,12 +386,10 @@ class Problem:
         }
         lo, hi = self.limits[:, 0], self.limits[:, 1]
         excess = {"joint": np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)}
-        if self.scenario.velocity_limits is not None:
-            limit = np.asarray(self.scenario.velocity_limits)
-            excess["velocity"] = np.maximum(top_speed - limit, 0.0) / limit
-        if self.scenario.torque_limits is not None:
-            limit = np.asarray(self.scenario.torque_limits)
-            excess["torque"] = np.maximum(peak_torque - limit, 0.0) / limit
+        for name, peak in (("velocity", top_speed), ("torque", peak_torque)):
+            limit = self.actuator_limits[name]
+            if limit is not None:
+                excess[name] = np.maximum(peak - limit, 0.0) / limit
         metrics = {
             "duration_s": duration,
             "energy_J": work,
@@ -520,7 +528,7 @@ class Problem:
         row_centres = np.broadcast_to(self.obstacle_centres() if centres is None else centres,
                                       (len(batch), len(self.scene.obstacles), 3))
         nested = span % grid == 0 and batch.raw.distances.shape[1] == grid + 1
-        if self.scenario.torque_limits is not None or (obstacles and not nested):
+        if self.actuator_limits["torque"] is not None or (obstacles and not nested):
             run = self._run(batch.x, self.dense_samples, 1, row_centres, row_goals, designed=True)
             metrics.update({k: v for k, v in self._measure(run, row_goals)[2].items() if np.ndim(v) == 1})
         elif obstacles:

@@ -129,10 +129,13 @@ class StartModel(_Strict):
 
 
 class Variant(_Strict):
-    """Weights per criterion and a number of via points."""
+    """Weights per criterion, a number of via points and, optionally, actuator limits (they
+    replace the scenario's)."""
 
     weights: dict[str, NonNegative]
     via_points: int = Field(1, ge=0, le=20)
+    velocity_limits: list[Positive] | None = None
+    torque_limits: list[Positive] | None = None
 
     @field_validator("weights")
     @classmethod

@@ -122,6 +122,13 @@ class Scene:
         self._dof_slot = np.array([names.index(n) for n in wanted])
         self.n_dof_total = len(movable)
         self.joint_limits = np.array([[infos[j][8], infos[j][9]] for j in self.joint_indices])
+        #: The URDF's effort and velocity limits per controlled joint (None for a DH robot,
+        #: whose generated URDF has none); PyBullet reports a missing limit as 0.
+        self.urdf_limits: dict[str, np.ndarray | None] = {"torque": None, "velocity": None}
+        if isinstance(robot, URDFRobot):
+            for name, column in (("torque", 10), ("velocity", 11)):
+                values = np.array([infos[j][column] for j in self.joint_indices], dtype=float)
+                self.urdf_limits[name] = values if np.all(values > 0) else None
         inertia = robot.actuator_inertia or (0.0,) * len(wanted)
         self.actuator_inertia = np.asarray(inertia, dtype=float)
         self.chain_links = self._chain_to(self.ee_link, infos)

@@ -17,3 +17,6 @@ variants:
   test1: {weights: {obstacle: 1, time: 1, power: 0, position: 1}, via_points: 1}
   test2: {weights: {obstacle: 1, time: 1, power: 1, position: 1}, via_points: 1}
   test3: {weights: {obstacle: 1, time: 1, power: 1, position: 1}, via_points: 2}
+  test1-limits:                     # test1 with actuator limits (ours: the study gives none)
+    {weights: {obstacle: 1, time: 1, power: 0, position: 1}, via_points: 1,
+     velocity_limits: [0.25, 0.25], torque_limits: [250.0, 80.0]}

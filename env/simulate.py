@@ -24,7 +24,7 @@ with quiet_native_output():
 from viapoint.env.problem import Problem
 from viapoint.env.scene import Scene
 
-__all__ = ["Replay", "replay", "simulate"]
+__all__ = ["Replay", "Simulation", "replay", "simulate"]
 
 #: The PD loop's natural frequency (rad/s): gains Kp = M_ii w^2, Kd = 2 M_ii w from the mass
 #: matrix's diagonal at the start, a critically damped joint of its own inertia.
@@ -98,8 +98,8 @@ def replay(problem: Problem, x: np.ndarray, *, feedback: bool = True, rate_hz: f
     """
     spline = problem.spline(np.asarray(x, dtype=float))
     duration = float(spline.knot_times[-1])
-    steps = int(round(duration * rate_hz))
-    t = np.arange(steps + 1) / rate_hz
+    steps = round(duration * rate_hz)
+    t = np.minimum(np.arange(steps + 1) / rate_hz, duration)
     desired = spline.sample(t)
     scene = Scene(problem.robot, problem.scenario.obstacle_list(), problem.scenario.gravity)
     try:
@@ -137,15 +137,54 @@ def replay(problem: Problem, x: np.ndarray, *, feedback: bool = True, rate_hz: f
     return Replay(t, desired.q, measured, commanded, saturated, ee_error, contact)
 
 
-def simulate(problem: Problem, x: np.ndarray, rate_hz: float = 1000.0) -> dict:
-    """The closed-loop and the open-loop replay of ``x``, summarised (``viapoint simulate``)."""
+@dataclass(frozen=True)
+class Simulation:
+    """The closed-loop and the open-loop replay of one plan (``viapoint simulate``)."""
+
+    rate_hz: float
+    limits: np.ndarray | None
+    closed_loop: Replay
+    open_loop: Replay
+
+    def summary(self) -> dict:
+        return {
+            "rate_hz": self.rate_hz,
+            "pd_frequency_hz": PD_FREQUENCY / (2 * np.pi),
+            "torque_limits_Nm": None if self.limits is None else self.limits.tolist(),
+            "feed_forward_and_pd": self.closed_loop.summary(self.limits),
+            "open_loop": self.open_loop.summary(self.limits),
+        }
+
+    def figure(self, title: str = ""):
+        """Tracking error of both runs (log scale) and the commanded torques against the limits."""
+        from matplotlib.figure import Figure
+
+        figure = Figure(figsize=(10, 4))
+        error_axes, torque_axes = figure.add_subplot(1, 2, 1), figure.add_subplot(1, 2, 2)
+        for run, label in ((self.closed_loop, "feed-forward + PD"), (self.open_loop, "feed-forward only")):
+            error = np.abs(run.measured - run.planned).max(axis=1)
+            error_axes.semilogy(run.t, np.maximum(error, 1e-12), label=label)
+        error_axes.set(xlabel="t (s)", ylabel="largest joint error (rad)", title="tracking the plan")
+        error_axes.grid(True, which="both", alpha=0.3)
+        error_axes.legend(fontsize=8)
+        run = self.closed_loop
+        for j in range(run.commanded.shape[1]):
+            line, = torque_axes.plot(run.t, run.commanded[:, j], label=f"joint {j + 1}")
+            if self.limits is not None:
+                for sign in (-1, 1):
+                    torque_axes.axhline(sign * self.limits[j], color=line.get_color(), linestyle=":", linewidth=0.8)
+        torque_axes.set(xlabel="t (s)", ylabel="commanded torque (N m)", title="torques (dotted: limits)")
+        torque_axes.grid(True, alpha=0.3)
+        torque_axes.legend(fontsize=7)
+        if title:
+            figure.suptitle(title)
+        figure.tight_layout()
+        return figure
+
+
+def simulate(problem: Problem, x: np.ndarray, rate_hz: float = 1000.0) -> Simulation:
+    """Replay ``x`` with feed-forward plus PD and with feed-forward only, against the problem's
+    torque limits."""
     limits = problem.actuator_limits["torque"]
-    closed = replay(problem, x, feedback=True, rate_hz=rate_hz, limits=limits)
-    open_loop = replay(problem, x, feedback=False, rate_hz=rate_hz, limits=limits)
-    return {
-        "rate_hz": rate_hz,
-        "pd_frequency_hz": PD_FREQUENCY / (2 * np.pi),
-        "torque_limits_Nm": None if limits is None else limits.tolist(),
-        "feed_forward_and_pd": closed.summary(limits),
-        "open_loop": open_loop.summary(limits),
-    }
+    return Simulation(rate_hz, limits, replay(problem, x, feedback=True, rate_hz=rate_hz, limits=limits),
+                      replay(problem, x, feedback=False, rate_hz=rate_hz, limits=limits))

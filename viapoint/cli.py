@@ -174,6 +174,72 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load_result(path: str):
+    """The request and design vector of a result JSON, checked before any work."""
+    from pydantic import ValidationError
+
+    from viapoint.optimizers.solve import SolveRequest
+
+    source = Path(path)
+    if not source.is_file():
+        raise UsageError(f"RESULT: no such file {path!r}")
+    try:
+        document = json.loads(source.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise UsageError(f"RESULT: {path!r} is not JSON ({error})") from None
+    if not isinstance(document, dict) or document.get("kind") == "front" or "design_vector" not in document:
+        raise UsageError(f"RESULT: {path!r} is not the result of one solve (viapoint solve --out)")
+    try:
+        request = SolveRequest.model_validate(document.get("request"))
+    except ValidationError as error:
+        raise UsageError(f"RESULT: its request is not valid: {error.errors()[0]['msg']}") from None
+    x = np.asarray(document["design_vector"], dtype=float)
+    return document, request, x
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from viapoint.env.simulate import simulate
+
+    document, request, x = _load_result(args.result)
+    out = _writable_file("--out", args.out)
+    figure = _writable_file("--figure", args.figure, ".png")
+    if not 100 <= args.rate <= 20000:
+        raise UsageError(f"--rate: must be between 100 and 20000 Hz, got {args.rate:g}")
+    problem = request.problem()
+    try:
+        problem.layout.validate(x)
+        simulation = simulate(problem, x, rate_hz=args.rate)
+    finally:
+        problem.close()
+    summary = simulation.summary()
+    if out:
+        out.write_text(json.dumps(summary, indent=1))
+    if figure:
+        from viapoint.env.figures import save_figure
+
+        save_figure(simulation.figure(f"{document['scenario']} {document.get('variant') or ''}: replayed at "
+                                      f"{args.rate:g} Hz"), figure)
+    print(_simulation_text(summary))
+    for label, path in (("summary", out), ("figure", figure)):
+        if path:
+            print(f"  {label}: {path}")
+    return 0
+
+
+def _simulation_text(summary: dict) -> str:
+    lines = [f"replayed in PyBullet's forward dynamics at {summary['rate_hz']:g} Hz:"]
+    for key, label in (("feed_forward_and_pd", "feed-forward + PD"), ("open_loop", "feed-forward only")):
+        run = summary[key]
+        contact = "none" if run["first_contact_s"] is None else f"at {run['first_contact_s']:.3f} s"
+        limits = "" if run["torque_over_limit"] is None else (
+            f", peak torque {max(run['torque_over_limit']):.0%} of its limit"
+            + (f" (saturated {run['saturated_share']:.0%} of the time)" if run["saturated"] else ""))
+        lines.append(f"  {label}: max joint error {max(run['max_error_rad']):.2e} rad "
+                     f"(first second {max(run['max_error_first_1_s_rad']):.2e}), end-effector error at the end "
+                     f"{run['ee_error_m']:.2e} m, contact {contact}{limits}")
+    return "\n".join(lines)
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from viapoint.experiments.config import load_config
     from viapoint.experiments.report import write_report
@@ -279,6 +345,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "(or VIAPOINT_API_KEY_FILE / VIAPOINT_API_KEY)")
     serve.add_argument("--api-key", help="the key itself (visible in ps: prefer --api-key-file)")
     serve.set_defaults(handler=_cmd_serve)
+    simulate = commands.add_parser("simulate", help="replay a result in PyBullet's forward dynamics")
+    simulate.add_argument("result", help="a result JSON (viapoint solve --out)")
+    simulate.add_argument("--rate", type=float, default=1000.0, help="simulation rate in Hz (default 1000)")
+    simulate.add_argument("--out", help="write the summary JSON here")
+    simulate.add_argument("--figure", help="write the tracking figure (PNG) here")
+    simulate.set_defaults(handler=_cmd_simulate)
     scenarios = commands.add_parser("scenarios", help="list the shipped scenarios")
     scenarios.add_argument("--initial", action="store_true", help="also print initial-trajectory metrics")
     scenarios.set_defaults(handler=_cmd_scenarios)

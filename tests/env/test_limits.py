@@ -41,7 +41,7 @@ def test_dh_robots_have_limits_only_where_given():
 def test_a_variants_limits_need_one_value_per_joint():
     data = load_scenario("paper-two-link").model_dump(mode="json")
     data["variants"]["odd"] = {"weights": {"time": 1}, "velocity_limits": [1.0, 1.0, 1.0]}
-    with pytest.raises(ScenarioError, match="variants.odd.velocity_limits: needs 2 entries"):
+    with pytest.raises(ScenarioError, match=r"variants\.odd\.velocity_limits: needs 2 entries"):
         Problem(parse_scenario(data), variant="odd")
 
 

@@ -22,6 +22,8 @@ ENV_IDS: dict[str, dict] = {
     "viapoint/TwoLinkPlanar-v0": {"scenario": "paper-two-link", "variant": "test2"},
     "viapoint/Elbow3R-v0": {"scenario": "paper-elbow", "variant": "test2"},
     "viapoint/IiwaReach-v0": {"scenario": "iiwa-reach", "variant": "balanced"},
+    "viapoint/PandaReach-v0": {"scenario": "panda-shelf", "variant": "balanced"},
+    "viapoint/PandaTable-v0": {"scenario": "panda-table", "variant": "balanced"},
 }
 
 

@@ -70,6 +70,7 @@ _ROWS = (
     ("clearance (m)", "clearance_m", "{:.3f}"),
     ("end-effector error (m)", "ee_error_m", "{:.1e}"),
     ("f3 / bound ΔPE²/(nT)", "f3_over_bound", "{:.2f}"),
+    ("T / T_toppra (time-optimal under the limits)", "duration_over_time_optimal", "{:.2f}"),
 )
 
 

@@ -26,6 +26,7 @@ SCALAR_METRICS = (
     "duration_s", "energy_J", "mean_power_W", "power_sq_integral", "peak_power_W",
     "clearance_m", "collision", "ee_error_m", "joint_limit_violation_rad",
     "potential_energy_change_J", "f3_lower_bound", "f3_over_bound",
+    "time_optimal_duration_s", "duration_over_time_optimal",
 )
 
 

@@ -99,6 +99,22 @@ def _metrics_document(evaluation: Evaluation) -> dict:
                       "scaled": evaluation.scaled}
 
 
+def _time_optimal(problem: Problem, x: np.ndarray) -> dict:
+    """T_toppra, the fastest traversal of the plan's path under its actuator limits, and
+    T / T_toppra (both None without limits, or where no timing of the path meets them)."""
+    from viapoint.env.retime import retime_plan
+
+    try:
+        retiming = retime_plan(problem, x)
+    except ValueError:
+        retiming = None
+    if retiming is None:
+        return {"time_optimal_duration_s": None, "duration_over_time_optimal": None}
+    duration = problem.layout.split(x)[2]
+    return {"time_optimal_duration_s": retiming.duration_s,
+            "duration_over_time_optimal": duration / retiming.duration_s}
+
+
 def result_document(
     request: SolveRequest,
     problem: Problem,
@@ -120,6 +136,7 @@ def result_document(
     cost_grid, initial_cost_grid = problem.evaluate(x), problem.evaluate(problem.initial_x)
     verdict = problem.judge(final, cost_grid)
     motion = cost_grid.motion
+    metrics = _metrics_document(final) | _time_optimal(problem, x)
     return {
         "scenario": problem.scenario.name,
         "variant": request.label or request.variant,
@@ -139,7 +156,7 @@ def result_document(
         "weights": problem.weights,
         "via_points": problem.layout.via_points,
         "final": problem.final,
-        "metrics": _metrics_document(final),
+        "metrics": metrics,
         "initial_metrics": _metrics_document(initial),
         "trajectory": {
             "knot_times": knot_times.tolist(),

@@ -226,6 +226,49 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_retime(args: argparse.Namespace) -> int:
+    from viapoint.env.retime import limit_use, retime_plan
+
+    _, request, x = _load_result(args.result)
+    out = _writable_file("--out", args.out)
+    acceleration = None
+    if args.acceleration:
+        try:
+            acceleration = np.array([float(v) for v in args.acceleration.split(",")])
+        except ValueError:
+            raise UsageError(f"--acceleration: expected numbers separated by commas, got {args.acceleration!r}") \
+                from None
+    problem = request.problem()
+    try:
+        problem.layout.validate(x)
+        if acceleration is not None and (acceleration.shape != (problem.dof,) or not np.all(acceleration > 0)
+                                         or not np.all(np.isfinite(acceleration))):
+            raise UsageError(f"--acceleration: needs {problem.dof} positive numbers (one per joint)")
+        retiming = retime_plan(problem, x, acceleration)
+        if retiming is None:
+            raise UsageError("the plan's problem has no velocity, acceleration or torque limits: "
+                             "any path can be run arbitrarily fast (give --acceleration)")
+        use = limit_use(problem, retiming, acceleration)
+    finally:
+        problem.close()
+    duration = problem.layout.split(x)[2]
+    summary = {"duration_s": duration, "time_optimal_duration_s": retiming.duration_s,
+               "duration_over_time_optimal": duration / retiming.duration_s, "grid": retiming.grid,
+               "durations_by_grid": retiming.durations, "converged": retiming.converged, "limit_use": use}
+    if out:
+        out.write_text(json.dumps(summary, indent=1))
+    print(f"T = {duration:.3f} s, T_toppra = {retiming.duration_s:.3f} s, T / T_toppra = "
+          f"{summary['duration_over_time_optimal']:.3f} (grid {retiming.grid}: "
+          + " → ".join(f"{d:.4f}" for d in retiming.durations) + " s"
+          + ("" if retiming.converged else ", not converged to 0.1 %: an upper bound") + ")")
+    for name, values in use.items():
+        if values is not None:
+            print(f"  time-optimal {name}: " + ", ".join(f"{v:.0%}" for v in values) + " of the limits")
+    if out:
+        print(f"  summary: {out}")
+    return 0
+
+
 def _simulation_text(summary: dict) -> str:
     lines = [f"replayed in PyBullet's forward dynamics at {summary['rate_hz']:g} Hz:"]
     for key, label in (("feed_forward_and_pd", "feed-forward + PD"), ("open_loop", "feed-forward only")):
@@ -351,6 +394,11 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--out", help="write the summary JSON here")
     simulate.add_argument("--figure", help="write the tracking figure (PNG) here")
     simulate.set_defaults(handler=_cmd_simulate)
+    retime = commands.add_parser("retime", help="the time-optimal timing of a result's path (toppra)")
+    retime.add_argument("result", help="a result JSON (viapoint solve --out)")
+    retime.add_argument("--acceleration", help="joint acceleration limits, rad/s² (e.g. 2,2)")
+    retime.add_argument("--out", help="write the summary JSON here")
+    retime.set_defaults(handler=_cmd_retime)
     scenarios = commands.add_parser("scenarios", help="list the shipped scenarios")
     scenarios.add_argument("--initial", action="store_true", help="also print initial-trajectory metrics")
     scenarios.set_defaults(handler=_cmd_scenarios)

@@ -21,7 +21,7 @@ def _urdf_limits(problem: Problem) -> dict[str, list[float]]:
             "velocity": [float(joints[n].get("velocity")) for n in names]}
 
 
-@pytest.mark.parametrize("name", ["iiwa-reach"])
+@pytest.mark.parametrize("name", ["iiwa-reach", "panda-shelf"])
 def test_urdf_robots_take_their_limits_from_the_urdf(name):
     with Problem(name) as problem:
         expected = _urdf_limits(problem)

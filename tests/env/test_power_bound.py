@@ -90,7 +90,9 @@ def test_no_trajectory_beats_the_bound(problems, name, seed):
     work = np.trapezoid(joint_power.sum(axis=-1), motion.t)
     gross = np.trapezoid(np.abs(joint_power).sum(axis=-1), motion.t)
     lift = metrics["potential_energy_change_J"]
-    assert abs(work - lift) <= 5e-4 * gross + 1e-9  # trapezoid error: < 1e-4 measured
+    # the dense grid's trapezoid error: < 1e-4 on 30 random designs, 8e-4 on the worst hypothesis
+    # found; a wrong mass, gravity or Coriolis term is off by more than 1e-2
+    assert abs(work - lift) <= 2e-3 * gross + 1e-9
     n, duration, f3 = problem.dof, metrics["duration_s"], metrics["power_sq_integral"]
     assert metrics["energy_J"] == pytest.approx(gross, rel=1e-9)
     assert f3 >= gross**2 / (n * duration) * (1 - 1e-12)

@@ -99,10 +99,10 @@ def test_invalid_config_through_the_cli_exits_2(tmp_path):
 
 def test_shipped_configs_are_valid():
     sizes = {}
-    for name in ("paper", "pareto", "iiwa"):
+    for name in ("paper", "pareto", "iiwa", "panda"):
         sizes[name] = len(load_config(f"experiments/{name}.yaml").jobs())
     # BFGS is deterministic: one run per variant; CMA-ES runs every seed.
-    assert sizes["paper"] == 2 * 3 * (1 + 3)
+    assert sizes["paper"] == 2 * 4 * (1 + 3)
     assert sizes["pareto"] == 2 * (7 + 2) * 2  # scenarios x (weights + fronts) x optimisers
 
 

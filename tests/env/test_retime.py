@@ -1,0 +1,80 @@
+"""The time-optimal reference (toppra): the trapezoid in closed form, limits kept when replayed."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tests.test_cli import run_cli
+from viapoint.env import Problem
+from viapoint.env.retime import limit_use, retime, retime_plan
+from viapoint.optimizers.registry import minimize
+from viapoint.optimizers.solve import SolveRequest, solve
+
+
+@pytest.mark.parametrize(("distance", "expected"), [
+    (3.0, 3.0 / 1.0 + 1.0 / 2.0),  # cruise at v: T = D / v + v / a
+    (0.2, 2.0 * np.sqrt(0.2 / 2.0)),  # never reaches v: T = 2 sqrt(D / a)
+])
+def test_a_single_joint_is_the_trapezoid(distance, expected):
+    """One joint from 0 to D, |q'| <= 1 rad/s, |q''| <= 2 rad/s^2: whatever the spline's own
+    timing, the fastest traversal of the segment is the bang-coast-bang trapezoid."""
+    retiming = retime(np.array([0.0, 5.0]), np.array([[0.0], [distance]]), velocity=np.array([1.0]),
+                      acceleration=np.array([2.0]))
+    assert retiming.duration_s == pytest.approx(expected, rel=2e-3)
+    assert retiming.duration_s >= expected * (1 - 1e-6)  # the discretised problem is the stricter one
+    _, q, qd, qdd = retiming.sample(4001)
+    assert q[0, 0] == pytest.approx(0.0, abs=1e-9) and q[-1, 0] == pytest.approx(distance, rel=1e-9)
+    assert np.abs(qd).max() <= 1.0 * (1 + 1e-3)
+    assert np.abs(qdd).max() <= 2.0 * (1 + 1e-2)
+
+
+def test_without_limits_there_is_no_reference():
+    assert retime(np.array([0.0, 1.0]), np.array([[0.0], [1.0]])) is None
+
+
+@pytest.fixture(scope="module")
+def limited_plan():
+    problem = Problem("paper-two-link", variant="test1-limits")
+    x = minimize(problem, "cmaes", seed=0).x
+    yield problem, x
+    problem.close()
+
+
+def test_the_plan_is_no_faster_than_the_time_optimal_timing(limited_plan):
+    """The plan keeps its limits, so the fastest timing of its path can only be as quick or
+    quicker; replayed, the time-optimal trajectory keeps them too, and at least one binds."""
+    problem, x = limited_plan
+    retiming = retime_plan(problem, x)
+    assert retiming.converged
+    assert retiming.duration_s <= problem.layout.split(x)[2] * (1 + 1e-3)
+    use = limit_use(problem, retiming)
+    assert use["acceleration"] is None
+    # kept at the grid points; between them, within the grid resolution (0.11 % measured)
+    assert max(use["velocity"]) <= 1 + 5e-3 and max(use["torque"]) <= 1 + 1e-2
+    assert max(max(use["velocity"]), max(use["torque"])) >= 0.99
+
+
+def test_results_report_t_over_t_toppra():
+    limited = solve(SolveRequest(scenario="paper-two-link", variant="test1-limits", budget=800))
+    assert limited["metrics"]["duration_over_time_optimal"] >= 1 - 1e-3
+    assert limited["metrics"]["time_optimal_duration_s"] == pytest.approx(
+        limited["metrics"]["duration_s"] / limited["metrics"]["duration_over_time_optimal"])
+    free = solve(SolveRequest(scenario="paper-two-link", variant="test2", budget=200))
+    assert free["metrics"]["time_optimal_duration_s"] is None
+
+
+def test_retime_from_the_command_line(tmp_path, limited_plan):
+    result = tmp_path / "result.json"
+    assert run_cli("solve", "--scenario", "paper-two-link", "--variant", "test1-limits", "--budget", "800",
+                   "--out", str(result)).returncode == 0
+    summary = tmp_path / "retime.json"
+    done = run_cli("retime", str(result), "--out", str(summary))
+    assert done.returncode == 0, done.stderr
+    assert "T / T_toppra" in done.stdout
+    document = json.loads(summary.read_text())
+    assert document["duration_over_time_optimal"] >= 1 - 1e-3 and document["converged"]
+    bad = run_cli("retime", str(result), "--acceleration", "1,x")
+    assert bad.returncode == 2 and "--acceleration" in bad.stderr

@@ -53,8 +53,10 @@ class SceneRenderer:
         projection = self.scene.client.computeProjectionMatrixFOV(45.0, self.width / self.height, 0.05, 50.0)
         return view, projection
 
-    def render(self, poses: np.ndarray, path: np.ndarray) -> np.ndarray:
-        """RGB image ``(height, width, 3)`` uint8 of ``poses`` (rows of joint values) and ``path``."""
+    def render(self, poses: np.ndarray, path: np.ndarray, frame: np.ndarray | None = None) -> np.ndarray:
+        """RGB image ``(height, width, 3)`` uint8 of ``poses`` (rows of joint values) and ``path``;
+        the camera is fitted to ``frame`` (points that must be in view) if given, so that the
+        frames of an animation share one camera."""
         client = self.scene.client
         poses = np.atleast_2d(poses)
         picks = np.linspace(0, len(poses) - 1, len(self._ghosts)).astype(int)
@@ -65,7 +67,7 @@ class SceneRenderer:
             client.resetBasePositionAndOrientation(body, point.tolist(), (0, 0, 0, 1))
         obstacles = np.array([o.position for o in self.scene.obstacles]).reshape(-1, 3)
         chain = self.scene.chain_points(poses[picks]).reshape(-1, 3)
-        view, projection = self._camera(np.vstack([chain, obstacles, path]))
+        view, projection = self._camera(np.vstack([chain, obstacles, path]) if frame is None else frame)
         _, _, rgba, _, _ = client.getCameraImage(
             self.width, self.height, view, projection, renderer=pybullet.ER_TINY_RENDERER
         )

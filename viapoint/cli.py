@@ -135,6 +135,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     out = _writable_file("--out", args.out)
     plot = _writable_file("--plot", args.plot, ".png")
+    animation = _writable_file("--animate", args.animate, ".gif")
     try:
         request = SolveRequest(
             scenario=args.scenario,
@@ -166,9 +167,13 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         x = np.asarray(result["design_vector"])
         save_figure(trajectory_figure(problem, x, " ".join(filter(None, [result["scenario"], result["variant"]]))),
                     plot)
+    if animation:
+        from viapoint.env.animate import write_gif
+
+        write_gif(problem, np.asarray(result["design_vector"]), animation)
     problem.close()
     print(_summary(result, setup))
-    for label, path in (("result", out), ("figure", plot)):
+    for label, path in (("result", out), ("figure", plot), ("animation", animation)):
         if path:
             print(f"  {label}: {path}")
     return 0
@@ -266,6 +271,28 @@ def _cmd_retime(args: argparse.Namespace) -> int:
             print(f"  time-optimal {name}: " + ", ".join(f"{v:.0%}" for v in values) + " of the limits")
     if out:
         print(f"  summary: {out}")
+    return 0
+
+
+def _frames(value: int) -> int:
+    if not 2 <= value <= 400:
+        raise UsageError(f"--frames: must be between 2 and 400, got {value}")
+    return value
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from viapoint.env.animate import write_gif
+
+    _, request, x = _load_result(args.result)
+    out = _writable_file("--out", args.out, ".gif")
+    frames = _frames(args.frames)
+    problem = request.problem()
+    try:
+        problem.layout.validate(x)
+        data = write_gif(problem, x, out, frames)
+    finally:
+        problem.close()
+    print(f"animation: {out} ({frames} frames, {len(data) / 1e3:.0f} kB)")
     return 0
 
 
@@ -370,6 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--budget", type=int, help="most evaluations (default per optimizer)")
     solve.add_argument("--out", help="write the result JSON here")
     solve.add_argument("--plot", help="write the trajectory figure (PNG) here")
+    solve.add_argument("--animate", help="write the motion as an animated GIF here")
     solve.set_defaults(handler=_cmd_solve)
     sweep = commands.add_parser("sweep", help="run a sweep config and write its tables and report")
     sweep.add_argument("config", help="a sweep config (YAML), e.g. experiments/paper.yaml")
@@ -399,6 +427,11 @@ def build_parser() -> argparse.ArgumentParser:
     retime.add_argument("--acceleration", help="joint acceleration limits, rad/s² (e.g. 2,2)")
     retime.add_argument("--out", help="write the summary JSON here")
     retime.set_defaults(handler=_cmd_retime)
+    animate = commands.add_parser("animate", help="render a result's motion as an animated GIF")
+    animate.add_argument("result", help="a result JSON (viapoint solve --out)")
+    animate.add_argument("--out", required=True, help="the GIF to write")
+    animate.add_argument("--frames", type=int, default=48, help="frames (default 48), played in real time")
+    animate.set_defaults(handler=_cmd_animate)
     scenarios = commands.add_parser("scenarios", help="list the shipped scenarios")
     scenarios.add_argument("--initial", action="store_true", help="also print initial-trajectory metrics")
     scenarios.set_defaults(handler=_cmd_scenarios)

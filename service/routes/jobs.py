@@ -207,31 +207,45 @@ def trajectory_csv(job_id: str, store: StoreDep) -> Response:
             responses={200: {"content": {"image/png": {}}}})
 async def figure_png(job_id: str, store: StoreDep) -> Response:
     """Rendered once per result on its own thread (at most one at a time), then served from memory."""
-    job = _result(store, job_id)
-    key = (job_id, job["finished"])
-    if key not in _FIGURES:
-        png = await asyncio.get_running_loop().run_in_executor(_RENDERER, _render, job)
-        _FIGURES[key] = png
-        while len(_FIGURES) > 64:
-            _FIGURES.pop(next(iter(_FIGURES)))
-    return Response(_FIGURES[key], media_type="image/png")
+    return Response(await _rendered(_result(store, job_id), "png"), media_type="image/png")
+
+
+@router.get("/{job_id}/animation.gif", dependencies=[ReadAccess], response_class=Response,
+            responses={200: {"content": {"image/gif": {}}}})
+async def animation_gif(job_id: str, store: StoreDep) -> Response:
+    """The motion as an animated GIF (48 frames in real time), rendered like the figure."""
+    return Response(await _rendered(_result(store, job_id), "gif"), media_type="image/gif")
 
 
 _RENDERER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viapoint-figures")
-_FIGURES: dict[tuple, bytes] = {}
+_RENDERED: dict[tuple, bytes] = {}
+#: Bytes of rendered figures and animations kept in memory (oldest dropped first).
+RENDER_CACHE_BYTES = 32_000_000
 
 
-def _render(job: dict) -> bytes:
+async def _rendered(job: dict, kind: str) -> bytes:
+    key = (kind, job["id"], job["finished"])
+    if key not in _RENDERED:
+        _RENDERED[key] = await asyncio.get_running_loop().run_in_executor(_RENDERER, _render, job, kind)
+        while sum(map(len, _RENDERED.values())) > RENDER_CACHE_BYTES and len(_RENDERED) > 1:
+            _RENDERED.pop(next(iter(_RENDERED)))
+    return _RENDERED[key]
+
+
+def _render(job: dict, kind: str) -> bytes:
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
+    from viapoint.env.animate import write_gif
     from viapoint.env.figures import trajectory_figure
 
     request = SolveRequest.model_validate(job["request"])
     result = job["result"]
+    x = np.asarray(result["design_vector"])
     with request.problem() as problem:
-        figure = trajectory_figure(problem, np.asarray(result["design_vector"]),
-                                   " ".join(filter(None, [result["scenario"], result["variant"]])))
+        if kind == "gif":
+            return write_gif(problem, x)
+        figure = trajectory_figure(problem, x, " ".join(filter(None, [result["scenario"], result["variant"]])))
         buffer = io.BytesIO()
         FigureCanvasAgg(figure)
         figure.savefig(buffer, format="png", dpi=100)

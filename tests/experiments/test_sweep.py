@@ -45,6 +45,8 @@ def test_tiny_sweep_writes_tables_report_and_figures(tiny_run):
     report = (out / "report.md").read_text()
     assert "| duration (s) |" in report
     assert "study: time / power" not in report  # only with compare_with: study
+    motion = out / "figures" / "paper-two-link-motion.gif"
+    assert motion.read_bytes()[:6] == b"GIF89a" and motion.name in report
     figures = sorted((out / "figures").glob("*.png"))
     assert figures
     for figure in figures:

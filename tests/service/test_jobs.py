@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import io
 
+import imageio.v3 as iio
+import numpy as np
 import pytest
 
 from tests.service.conftest import follow_events, wait_for
@@ -29,6 +31,7 @@ def test_job_result_equals_a_direct_solve(server, scenario):
         job = client.get(f"/jobs/{job_id}").json()
         table = client.get(f"/jobs/{job_id}/trajectory.csv")
         figure = client.get(f"/jobs/{job_id}/figure.png")
+        animation = client.get(f"/jobs/{job_id}/animation.gif")
     direct = solve(SolveRequest.model_validate(body))
     assert job["status"] == "succeeded" and job["completions"] == 1
     assert job["result"]["design_vector"] == direct["design_vector"]
@@ -38,6 +41,9 @@ def test_job_result_equals_a_direct_solve(server, scenario):
     assert table.headers["content-type"].startswith("text/csv")
     assert rows[0][:3] == ["t", "q1", "q2"] and len(rows) == 51
     assert figure.headers["content-type"] == "image/png" and figure.content[:8] == b"\x89PNG\r\n\x1a\n"
+    assert animation.headers["content-type"] == "image/gif" and animation.content[:6] == b"GIF89a"
+    frames = iio.imread(animation.content, index=None, extension=".gif")
+    assert frames.shape[0] == 48 and frames[0].std() > 1 and np.abs(frames[0] - frames[-1]).mean() > 0.1  # it moves
 
 
 def test_progress_events_while_running(server):

@@ -217,6 +217,13 @@ async def animation_gif(job_id: str, store: StoreDep) -> Response:
     return Response(await _rendered(_result(store, job_id), "gif"), media_type="image/gif")
 
 
+@router.post("/{job_id}/simulate", dependencies=[WriteAccess])
+async def simulate_job(job_id: str, store: StoreDep) -> dict:
+    """The result replayed in PyBullet's forward dynamics at 1 kHz, with feed-forward plus PD and
+    with feed-forward only (as ``viapoint simulate``); computed once per result, like the figure."""
+    return json.loads(await _rendered(_result(store, job_id), "simulation"))
+
+
 _RENDERER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viapoint-figures")
 _RENDERED: dict[tuple, bytes] = {}
 #: Bytes of rendered figures and animations kept in memory (oldest dropped first).
@@ -245,6 +252,10 @@ def _render(job: dict, kind: str) -> bytes:
     with request.problem() as problem:
         if kind == "gif":
             return write_gif(problem, x)
+        if kind == "simulation":
+            from viapoint.env.simulate import simulate
+
+            return json.dumps(simulate(problem, x).summary()).encode()
         figure = trajectory_figure(problem, x, " ".join(filter(None, [result["scenario"], result["variant"]])))
         buffer = io.BytesIO()
         FigureCanvasAgg(figure)

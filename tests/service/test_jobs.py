@@ -32,6 +32,7 @@ def test_job_result_equals_a_direct_solve(server, scenario):
         table = client.get(f"/jobs/{job_id}/trajectory.csv")
         figure = client.get(f"/jobs/{job_id}/figure.png")
         animation = client.get(f"/jobs/{job_id}/animation.gif")
+        simulation = client.post(f"/jobs/{job_id}/simulate")
     direct = solve(SolveRequest.model_validate(body))
     assert job["status"] == "succeeded" and job["completions"] == 1
     assert job["result"]["design_vector"] == direct["design_vector"]
@@ -42,6 +43,9 @@ def test_job_result_equals_a_direct_solve(server, scenario):
     assert rows[0][:3] == ["t", "q1", "q2"] and len(rows) == 51
     assert figure.headers["content-type"] == "image/png" and figure.content[:8] == b"\x89PNG\r\n\x1a\n"
     assert animation.headers["content-type"] == "image/gif" and animation.content[:6] == b"GIF89a"
+    assert simulation.status_code == 200
+    tracked = simulation.json()["feed_forward_and_pd"]
+    assert max(tracked["max_error_rad"]) < 1e-2 and "first_contact_s" in tracked
     frames = iio.imread(animation.content, index=None, extension=".gif")
     assert frames.shape[0] == 48 and frames[0].std() > 1 and np.abs(frames[0] - frames[-1]).mean() > 0.1  # it moves
 

@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv run test test-slow lint serve bench report clean
+.PHONY: venv run test test-slow test-browser browser lint serve bench report clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -20,6 +20,14 @@ run: venv
 
 test: venv lint
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
+
+# The dashboard in real Chromium: Debian's chromium and chromium-driver, installed here when absent.
+browser:
+	@command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null)
+
+test-browser: venv browser
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m browser tests/ui
 
 test-slow: venv
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m slow

@@ -19,7 +19,7 @@ from viapoint import __version__
 from viapoint.service.broadcast import Broadcaster
 from viapoint.service.channels import DaskRelay, StoreChannel
 from viapoint.service.guard import Guard
-from viapoint.service.routes import batches, catalogue, jobs
+from viapoint.service.routes import batches, catalogue, jobs, ui
 from viapoint.service.runner import DaskConnection, JobRunner, local_executor
 from viapoint.service.settings import Settings
 from viapoint.service.store import JobStore
@@ -79,7 +79,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                            allow_headers=["*"])
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_exception_handler(StarletteHTTPException, _http_error)
-    for module in (jobs, batches, catalogue):
+    for module in (jobs, batches, catalogue, ui):
         app.include_router(module.router)
     app.openapi = lambda: _openapi(app, keyed=settings.api_key is not None)
     return app

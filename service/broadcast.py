@@ -22,7 +22,9 @@ class Broadcaster:
 
     def __init__(self, store: JobStore) -> None:
         self.store = store
-        self._queues: dict[str, set[asyncio.Queue]] = defaultdict(set)
+        #: job id -> the queues following it, each with whether it follows several jobs (then
+        #: it receives ``(job_id, snapshot)``, else the snapshot alone)
+        self._queues: dict[str, dict[asyncio.Queue, bool]] = defaultdict(dict)
         self._last: dict[str, tuple] = {}
         self._task: asyncio.Task | None = None
 
@@ -35,15 +37,18 @@ class Broadcaster:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
 
-    def subscribe(self, job_id: str) -> asyncio.Queue:
-        queue: asyncio.Queue = asyncio.Queue()
-        self._queues[job_id].add(queue)
+    def subscribe(self, job_id: str, queue: asyncio.Queue | None = None) -> asyncio.Queue:
+        """A queue of ``job_id``'s snapshots; given a queue, add this job to it, tagged
+        ``(job_id, snapshot)`` (one stream following several jobs)."""
+        tagged = queue is not None
+        queue = queue if tagged else asyncio.Queue()
+        self._queues[job_id][queue] = tagged
         if job_id in self._last:
-            queue.put_nowait(self._last[job_id])
+            queue.put_nowait((job_id, self._last[job_id]) if tagged else self._last[job_id])
         return queue
 
     def unsubscribe(self, job_id: str, queue: asyncio.Queue) -> None:
-        self._queues[job_id].discard(queue)
+        self._queues[job_id].pop(queue, None)
         if not self._queues[job_id]:
             del self._queues[job_id]
             self._last.pop(job_id, None)
@@ -57,6 +62,6 @@ class Broadcaster:
                     snapshot = snapshots.get(job_id, ("gone", None, None))
                     if snapshot != self._last.get(job_id):
                         self._last[job_id] = snapshot
-                        for queue in self._queues.get(job_id, ()):
-                            queue.put_nowait(snapshot)
+                        for queue, tagged in list(self._queues.get(job_id, {}).items()):
+                            queue.put_nowait((job_id, snapshot) if tagged else snapshot)
             await asyncio.sleep(TICK_S)

@@ -8,7 +8,9 @@ import json
 
 __all__ = ["Guard"]
 
-OPEN_PATHS = ("/health",)
+OPEN_PATHS = ("/health", "/", "/ui")
+#: The dashboard's static files hold no data: they load without the key (the page asks for it).
+OPEN_PREFIXES = ("/ui/",)
 
 
 class Guard:
@@ -29,7 +31,8 @@ class Guard:
             await self.app(scope, receive, send)
             return
         headers = dict(scope["headers"])
-        if self.key is not None and scope["path"] not in OPEN_PATHS:
+        path = scope["path"]
+        if self.key is not None and path not in OPEN_PATHS and not path.startswith(OPEN_PREFIXES):
             given = headers.get(b"x-api-key", b"")
             if not hmac.compare_digest(given, self.key):
                 await _reply(send, 401, "missing or wrong X-API-Key", [(b"www-authenticate", b"X-API-Key")])

@@ -59,10 +59,15 @@ _SUMMARY = ("id, idempotency_key, batch_id, status, scenario, optimizer, progres
 
 
 #: The fields of a result that a batch's comparison needs, as a JSON object built by SQLite.
+#: A listing's row: the summary, what the request names and what the result scored.
+_LISTING = _SUMMARY + (", COALESCE(request ->> '$.label', request ->> '$.variant') AS variant, "
+                       "request ->> '$.seed' AS seed, result ->> '$.objective' AS objective, "
+                       "result ->> '$.feasible' AS feasible, result ->> '$.wall_time_s' AS wall_time_s")
 _RESULT_SUMMARY = "CASE WHEN result IS NULL THEN NULL ELSE json_object(" + ", ".join(
     f"'{field}', result -> '$.{field}'" for field in
     ("scenario", "variant", "optimizer", "seed", "status", "feasible", "violations", "objective", "evaluations",
-     "wall_time_s", "history")) + ") END"
+     "wall_time_s", "history")) + ", 'metrics', json_object('duration_s', result -> '$.metrics.duration_s', " \
+    "'power_sq_integral', result -> '$.metrics.power_sq_integral')) END"
 
 
 def connect(path: str) -> sqlite3.Connection:
@@ -291,9 +296,12 @@ class JobStore:
         where = ("WHERE " + " AND ".join(clauses)) if clauses else ""
         with self._lock:
             total = self._db.execute(f"SELECT COUNT(*) FROM jobs {where}", values).fetchone()[0]
-            rows = self._db.execute(f"SELECT {_SUMMARY} FROM jobs {where} ORDER BY created, position "
+            rows = self._db.execute(f"SELECT {_LISTING} FROM jobs {where} ORDER BY created, position "
                                     "LIMIT ? OFFSET ?", [*values, limit, offset]).fetchall()
-        return [_decode(r) for r in rows], int(total)
+        items = [_decode(r) for r in rows]
+        for item in items:
+            item["feasible"] = None if item["feasible"] is None else bool(item["feasible"])
+        return items, int(total)
 
     def batch(self, batch_id: str) -> dict | None:
         """A batch with its jobs; each job's ``result`` holds only what a comparison reads
@@ -305,6 +313,23 @@ class JobStore:
             jobs = self._db.execute(f"SELECT {_SUMMARY}, {_RESULT_SUMMARY} AS result FROM jobs WHERE batch_id = ? "
                                     "ORDER BY position", (batch_id,)).fetchall()
         return _decode(row) | {"jobs": [_decode(j) for j in jobs]}
+
+    def batches(self, limit: int = 50, offset: int = 0) -> tuple[list[dict], int]:
+        """Batches, newest first, each with its name and its jobs counted by state."""
+        with self._lock:
+            total = self._db.execute("SELECT COUNT(*) FROM batches").fetchone()[0]
+            rows = self._db.execute(
+                "SELECT b.id, b.created, b.config ->> '$.name' AS name, j.status, COUNT(j.id) AS count "
+                "FROM (SELECT * FROM batches ORDER BY created DESC LIMIT ? OFFSET ?) AS b "
+                "LEFT JOIN jobs AS j ON j.batch_id = b.id GROUP BY b.id, j.status ORDER BY b.created DESC",
+                (limit, offset)).fetchall()
+        out: dict[str, dict] = {}
+        for row in rows:
+            entry = out.setdefault(row["id"], {"id": row["id"], "name": row["name"], "created": row["created"],
+                                               "counts": {state: 0 for state in STATES}})
+            if row["status"] is not None:
+                entry["counts"][row["status"]] = row["count"]
+        return list(out.values()), int(total)
 
     def snapshots(self, job_ids: list[str]) -> dict[str, tuple]:
         """``(status, error, progress)`` of each job that exists, in one query (for the event streams)."""

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Request
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Query, Request
 from starlette.concurrency import run_in_threadpool
 
 from viapoint.experiments.config import ConfigError, parse_config
@@ -52,6 +54,25 @@ def _accept(data, store, runner, settings) -> dict:
     return {"id": batch_id, "jobs": len(jobs), "status": "queued"}
 
 
+@router.get("", dependencies=[ReadAccess])
+def list_batches(store: StoreDep, limit: Annotated[int, Query(ge=1, le=200)] = 50,
+                 offset: Annotated[int, Query(ge=0, le=2**31)] = 0) -> dict:
+    """Batches, newest first, with their jobs counted by state."""
+    items, total = store.batches(limit, offset)
+    return {"items": items, "total": total, "limit": limit, "offset": offset}
+
+
+#: Points of a convergence history kept in a batch's rows (the first, the last, and evenly between).
+HISTORY_POINTS = 60
+
+
+def _thinned(history: list) -> list:
+    if len(history) <= HISTORY_POINTS:
+        return history
+    picks = sorted({round(i * (len(history) - 1) / (HISTORY_POINTS - 1)) for i in range(HISTORY_POINTS)})
+    return [history[i] for i in picks]
+
+
 @router.delete("/{batch_id}", dependencies=[WriteAccess])
 def delete_batch(batch_id: str, store: StoreDep) -> dict:
     """Remove a batch and its jobs (running ones are cancelled first and go when they stop)."""
@@ -78,6 +99,12 @@ def get_batch(batch_id: str, store: StoreDep, request: Request) -> dict:
             "variant": result["variant"] if result else None, "seed": result["seed"] if result else None,
             "objective": result["objective"] if result else None, "error": job["error"],
             "attempts": job["attempts"],
+            "feasible": result.get("feasible") if result else None,
+            "evaluations": result.get("evaluations") if result else None,
+            "wall_time_s": result.get("wall_time_s") if result else None,
+            "duration_s": (result.get("metrics") or {}).get("duration_s") if result else None,
+            "power_sq_integral": (result.get("metrics") or {}).get("power_sq_integral") if result else None,
+            "history": _thinned(result.get("history") or []) if result else None,
         })
     done = counts["succeeded"] + counts["failed"] + counts["cancelled"]
     return {

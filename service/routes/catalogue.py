@@ -7,7 +7,7 @@ from fastapi import APIRouter
 from viapoint import __version__
 from viapoint.env import CATALOGUE, list_scenarios, load_scenario
 from viapoint.optimizers import OPTIMIZERS
-from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, StoreDep
+from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, SettingsDep, StoreDep
 
 router = APIRouter(tags=["catalogue"])
 GUARDED = {401: ERRORS[401]}
@@ -36,6 +36,7 @@ def optimizers() -> list[dict]:
 
 
 @router.get("/health")
-async def health(store: StoreDep, runner: RunnerDep) -> dict:
+async def health(store: StoreDep, runner: RunnerDep, settings: SettingsDep) -> dict:
     """On the event loop, not the thread pool: it answers while every thread is busy."""
-    return {"status": "ok", "version": __version__, "jobs": store.counts(), "slots": runner.slots}
+    return {"status": "ok", "version": __version__, "jobs": store.counts(), "slots": runner.slots,
+            "api_key_required": settings.api_key is not None}

@@ -117,6 +117,48 @@ def list_jobs(store: StoreDep, status: Status | None = None, scenario: str | Non
     return {"items": [_public(j) for j in items], "total": total, "limit": limit, "offset": offset}
 
 
+#: Most jobs one stream of ``GET /jobs/events`` may follow.
+MAX_FOLLOWED = 200
+
+
+@router.get("/events", dependencies=[ReadAccess])
+async def many_events(request: Request, ids: Annotated[str, Query(max_length=MAX_FOLLOWED * 33)]) -> StreamingResponse:
+    """Server-sent ``job`` events for several jobs at once (``ids``: comma-separated, at most
+    200): ``{id, status, error, progress}`` whenever one of them changes (status ``gone`` for
+    a job that does not exist or was deleted); the stream ends when every one of them has
+    ended. A page following a table of jobs needs one connection, not one per row."""
+    wanted = list(dict.fromkeys(i for i in ids.split(",") if i))
+    if not wanted or len(wanted) > MAX_FOLLOWED:
+        raise HTTPException(422, f"ids: give 1 to {MAX_FOLLOWED} job ids separated by commas")
+    broadcaster = request.app.state.broadcaster
+
+    async def stream():
+        queue: asyncio.Queue = asyncio.Queue()
+        ended: set[str] = set()
+        for job_id in wanted:
+            broadcaster.subscribe(job_id, queue)
+        try:
+            while True:
+                try:
+                    job_id, (status, error, progress) = await asyncio.wait_for(queue.get(), timeout=KEEP_ALIVE_S)
+                except TimeoutError:
+                    if await request.is_disconnected():
+                        return
+                    yield ": keep-alive\n\n"
+                    continue
+                data = {"id": job_id, "status": status, "error": error, "progress": progress}
+                yield f"event: job\ndata: {json.dumps(data)}\n\n"
+                if status in TERMINAL or status == "gone":
+                    ended.add(job_id)
+                    if len(ended) == len(wanted):
+                        return
+        finally:
+            for job_id in wanted:
+                broadcaster.unsubscribe(job_id, queue)
+
+    return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
+
+
 @router.get("/{job_id}", dependencies=[ReadAccess])
 def get_job(job_id: str, store: StoreDep) -> dict:
     return _public(_found(store.job(job_id, with_request=True, with_result=True), job_id))

@@ -1,0 +1,473 @@
+// The viapoint dashboard: jobs, a job, batches, a batch, a new batch. Plain JavaScript, no build.
+// It uses the same HTTP API as any client; the API key (if the service has one) is kept in
+// sessionStorage and sent as X-API-Key, and event streams are read with fetch so they carry it.
+"use strict";
+
+const STATES = ["queued", "running", "succeeded", "failed", "cancelled"];
+const TERMINAL = new Set(["succeeded", "failed", "cancelled"]);
+const PAGE = 25;
+const view = document.getElementById("view");
+let cleanup = [];
+
+// ---- talking to the service -------------------------------------------------------------
+const api = {
+  key: sessionStorage.getItem("viapoint-key") || "",
+  headers(extra = {}) { return this.key ? { "X-API-Key": this.key, ...extra } : extra; },
+  async request(method, path, body) {
+    const init = { method, headers: this.headers(body ? { "Content-Type": "application/json" } : {}) };
+    if (body) init.body = JSON.stringify(body);
+    const response = await fetch(path, init);
+    if (response.status === 401) { askForKey("This service needs its API key."); throw new ApiError(401, null); }
+    const data = response.headers.get("content-type")?.includes("json") ? await response.json() : null;
+    if (!response.ok) throw new ApiError(response.status, data);
+    return data;
+  },
+  get(path) { return this.request("GET", path); },
+  post(path, body) { return this.request("POST", path, body); },
+  del(path) { return this.request("DELETE", path); },
+  async blob(path) {
+    const response = await fetch(path, { headers: this.headers() });
+    if (!response.ok) throw new ApiError(response.status, null);
+    return URL.createObjectURL(await response.blob());
+  },
+  // Server-sent events through fetch (EventSource cannot send a header); returns a stop function.
+  stream(path, onEvent) {
+    const control = new AbortController();
+    (async () => {
+      try {
+        const response = await fetch(path, { headers: this.headers(), signal: control.signal });
+        if (!response.ok || !response.body) return;
+        const reader = response.body.pipeThrough(new TextDecoderStream()).getReader();
+        let buffer = "";
+        for (;;) {
+          const { value, done } = await reader.read();
+          if (done) return;
+          buffer += value;
+          let cut;
+          while ((cut = buffer.indexOf("\n\n")) >= 0) {
+            const block = buffer.slice(0, cut);
+            buffer = buffer.slice(cut + 2);
+            const name = /^event: (.*)$/m.exec(block)?.[1], data = /^data: (.*)$/m.exec(block)?.[1];
+            if (name && data) onEvent(name, JSON.parse(data));
+          }
+        }
+      } catch (error) {
+        if (error.name !== "AbortError") console.warn("event stream ended:", error.message);
+      }
+    })();
+    return () => control.abort();
+  },
+};
+
+class ApiError extends Error {
+  constructor(status, data) {
+    super(`HTTP ${status}`);
+    this.status = status;
+    this.detail = data?.detail;
+  }
+}
+
+function askForKey(message) {
+  const form = document.getElementById("key-form");
+  form.hidden = false;
+  notice(message);
+  document.getElementById("api-key").focus();
+}
+
+document.getElementById("key-form").addEventListener("submit", (event) => {
+  event.preventDefault();
+  api.key = document.getElementById("api-key").value.trim();
+  sessionStorage.setItem("viapoint-key", api.key);
+  notice("");
+  route();
+});
+
+function notice(text) { document.getElementById("notice").textContent = text; }
+
+// ---- small DOM helpers ----------------------------------------------------------------
+function h(tag, attrs = {}, ...children) {
+  const node = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k.startsWith("on")) node.addEventListener(k.slice(2), v);
+    else if (v !== undefined && v !== null && v !== false) node.setAttribute(k, v === true ? "" : v);
+  }
+  for (const child of children.flat()) if (child !== null && child !== undefined) node.append(child);
+  return node;
+}
+const num = (v, digits = 4) => (v === null || v === undefined ? "–" : Number(v).toPrecision(digits));
+const state = (s) => h("span", { class: `state state-${s}`, "data-state": s }, s);
+const yesNo = (v) => (v === null || v === undefined ? "–" : v ? "yes" : "no");
+function median(values) {
+  const v = values.filter(Number.isFinite).sort((a, b) => a - b);
+  return v.length ? (v[(v.length - 1) >> 1] + v[v.length >> 1]) / 2 : null;
+}
+
+// ---- routing --------------------------------------------------------------------------
+const ROUTES = [
+  [/^#\/jobs\/([0-9a-f]+)$/, (id) => jobView(id), "jobs"],
+  [/^#\/batches\/([0-9a-f]+)$/, (id) => batchView(id), "batches"],
+  [/^#\/batches$/, () => batchesView(), "batches"],
+  [/^#\/new$/, () => newBatchView(), "new"],
+  [/^#\/jobs(\?.*)?$/, (query) => jobsView(new URLSearchParams((query || "").slice(1))), "jobs"],
+];
+
+async function route() {
+  cleanup.forEach((stop) => stop());
+  cleanup = [];
+  const hash = location.hash || "#/jobs";
+  for (const [pattern, render, tab] of ROUTES) {
+    const match = pattern.exec(hash);
+    if (!match) continue;
+    document.querySelectorAll("nav a").forEach((a) => a.toggleAttribute("aria-current", a.dataset.view === tab));
+    document.querySelectorAll("nav a[aria-current]").forEach((a) => a.setAttribute("aria-current", "page"));
+    try {
+      await render(match[1]);
+    } catch (error) {
+      if (error.status !== 401) view.replaceChildren(h("p", {}, `Could not load this view: ${error.message}`));
+    }
+    return;
+  }
+  location.hash = "#/jobs";
+}
+window.addEventListener("hashchange", route);
+
+// ---- Jobs -----------------------------------------------------------------------------
+async function jobsView(params) {
+  const offset = Number(params.get("offset") || 0);
+  const filters = Object.fromEntries(["status", "scenario", "optimizer"].map((k) => [k, params.get(k) || ""]));
+  const query = new URLSearchParams({ limit: PAGE, offset });
+  for (const [k, v] of Object.entries(filters)) if (v) query.set(k, v);
+  const [page, scenarios, optimizers] = await Promise.all([
+    api.get(`/jobs?${query}`), api.get("/scenarios"), api.get("/optimizers")]);
+  const choose = (name, label, options) => h("div", {},
+    h("label", { for: `filter-${name}` }, label),
+    h("select", { id: `filter-${name}`, name, onchange: (e) => {
+      const next = new URLSearchParams(params);
+      next.set(name, e.target.value);
+      next.delete("offset");
+      location.hash = `#/jobs?${next}`;
+    } }, h("option", { value: "" }, "all"), options.map((o) => h("option", { value: o, selected: o === filters[name] }, o))));
+  const body = h("tbody");
+  const rows = new Map();
+  for (const job of page.items) {
+    const row = jobRow(job);
+    rows.set(job.id, row);
+    body.append(row.tr);
+  }
+  const pager = h("div", { class: "pager" },
+    h("button", { disabled: offset === 0, onclick: () => pageTo(Math.max(0, offset - PAGE)) }, "Previous"),
+    h("span", {}, `${page.total ? offset + 1 : 0}–${Math.min(offset + PAGE, page.total)} of ${page.total}`),
+    h("button", { disabled: offset + PAGE >= page.total, onclick: () => pageTo(offset + PAGE) }, "Next"));
+  function pageTo(o) { const next = new URLSearchParams(params); next.set("offset", o); location.hash = `#/jobs?${next}`; }
+  view.replaceChildren(h("h1", {}, "Jobs"),
+    h("div", { class: "filters" }, choose("status", "State", STATES), choose("scenario", "Scenario",
+      scenarios.map((s) => s.name)), choose("optimizer", "Optimiser", optimizers.map((o) => o.name))),
+    h("div", { class: "scroll" }, h("table", { id: "jobs-table" },
+      h("thead", {}, h("tr", {}, ["scenario", "variant", "optimiser", "seed", "state", "progress", "objective",
+        "feasible", "wall time (s)", ""].map((c) => h("th", { scope: "col" }, c)))), body)), pager);
+  follow([...rows.keys()], (event) => {
+    const row = rows.get(event.id);
+    if (!row) return;
+    row.update(event);
+    if (TERMINAL.has(event.status) && row.status !== event.status) refreshSoon();
+    row.status = event.status;
+  });
+  let timer = null;
+  function refreshSoon() { clearTimeout(timer); timer = setTimeout(() => { if (location.hash.startsWith("#/jobs") && !location.hash.startsWith("#/jobs/")) route(); }, 800); }
+  cleanup.push(() => clearTimeout(timer));
+}
+
+function jobRow(job) {
+  const stateCell = h("td", {}, state(job.status));
+  const progressCell = h("td", { class: "num" }, progressText(job.progress));
+  const actions = h("td", {});
+  const tr = h("tr", { "data-job": job.id },
+    h("td", {}, h("a", { href: `#/jobs/${job.id}` }, job.scenario)), h("td", {}, job.variant ?? "–"),
+    h("td", {}, job.optimizer), h("td", { class: "num" }, job.seed ?? "–"), stateCell, progressCell,
+    h("td", { class: "num" }, num(job.objective)), h("td", {}, yesNo(job.feasible)),
+    h("td", { class: "num" }, job.wall_time_s == null ? "–" : job.wall_time_s.toFixed(2)), actions);
+  function setActions(status) {
+    actions.replaceChildren(TERMINAL.has(status)
+      ? h("button", { onclick: () => act("del", `/jobs/${job.id}`), "aria-label": `delete job ${job.id}` }, "Delete")
+      : h("button", { onclick: () => act("post", `/jobs/${job.id}/cancel`), "aria-label": `cancel job ${job.id}`,
+                      "data-cancel": job.id }, "Cancel"));
+  }
+  setActions(job.status);
+  return {
+    tr, status: job.status,
+    update(event) {
+      stateCell.replaceChildren(state(event.status));
+      progressCell.textContent = progressText(event.progress);
+      setActions(event.status);
+    },
+  };
+}
+
+function progressText(progress) {
+  return progress && progress.evaluations ? `${progress.evaluations} evals` : "–";
+}
+
+async function act(method, path) {
+  try {
+    await api[method](path);
+  } catch (error) {
+    notice(`${path}: ${error.detail ?? error.message}`);
+  }
+  if (method === "del") route();
+}
+
+function follow(ids, onJob) {
+  for (let i = 0; i < ids.length; i += 200) {
+    const chunk = ids.slice(i, i + 200);
+    cleanup.push(api.stream(`/jobs/events?ids=${chunk.join(",")}`, (name, data) => name === "job" && onJob(data)));
+  }
+}
+
+// ---- Job ------------------------------------------------------------------------------
+const METRICS = [
+  ["duration (s)", "duration_s"], ["energy (J)", "energy_J"], ["f3 = ∫Σ(u·q̇)² (W²s)", "power_sq_integral"],
+  ["f3 / bound ΔPE²/(nT)", "f3_over_bound"], ["T / T_toppra", "duration_over_time_optimal"],
+  ["clearance (m)", "clearance_m"], ["end-effector error (m)", "ee_error_m"], ["cost (dense grid)", "dense_objective"],
+];
+
+async function jobView(id) {
+  const job = await api.get(`/jobs/${id}`);
+  const result = job.result;
+  const live = [];
+  const curve = h("div", { class: "panel", id: "convergence" });
+  const draw = () => {
+    const points = result?.history?.length ? result.history : live;
+    curve.replaceChildren(h("h2", {}, "Convergence"), points.length ? Plots.lines([{ name: job.optimizer,
+      points }], { title: "best cost against evaluations", xlabel: "evaluations", ylabel: "best cost", logy: true })
+      : h("p", {}, "No progress yet."));
+  };
+  draw();
+  const header = h("p", {}, `${job.scenario} · ${result?.variant ?? job.request?.variant ?? "–"} · ${job.optimizer}`
+    + ` · seed ${job.request?.seed ?? 0} · `, state(job.status),
+    TERMINAL.has(job.status) ? null : h("button", { onclick: () => act("post", `/jobs/${id}/cancel`) }, "Cancel"));
+  const parts = [h("h1", {}, `Job ${id.slice(0, 8)}`), header];
+  if (job.error) parts.push(h("p", {}, `Error: ${job.error}`));
+  const grid = h("div", { class: "grid" }, curve);
+  parts.push(grid);
+  if (result) {
+    const verdict = h("div", { class: "panel" }, h("h2", {}, "Verdict"),
+      h("p", { class: result.feasible ? "verdict-ok" : "verdict-bad", id: "verdict" }, result.verdict.summary),
+      result.verdict.reasons.length ? h("ul", {}, result.verdict.reasons.map((r) => h("li", {}, r))) : null,
+      h("p", {}, downloads(id)));
+    const table = h("table", {}, h("thead", {}, h("tr", {}, h("th", {}, "metric"), h("th", { class: "num" }, "initial"),
+      h("th", { class: "num" }, "optimised"))), h("tbody", {}, METRICS.map(([label, key]) => h("tr", {},
+      h("td", {}, label), h("td", { class: "num" }, num(result.initial_metrics[key])),
+      h("td", { class: "num" }, num(result.metrics[key]))))));
+    grid.append(verdict, h("div", { class: "panel" }, h("h2", {}, "Metrics"), table), jointsPanel(result));
+    const figure = h("img", { alt: "workspace and joint trajectories of the plan", id: "figure" });
+    grid.append(h("div", { class: "panel" }, h("h2", {}, "Trajectory"), figure));
+    const motion = h("div", { class: "panel" }, h("h2", {}, "Motion"));
+    const show = h("button", { onclick: async () => {
+      show.disabled = true;
+      show.textContent = "Rendering…";
+      const gif = h("img", { alt: "the planned motion, played in real time" });
+      gif.src = await api.blob(`/jobs/${id}/animation.gif`);
+      show.replaceWith(gif);
+    } }, "Show the motion");
+    motion.append(show);
+    grid.append(motion);
+    api.blob(`/jobs/${id}/figure.png`).then((url) => { figure.src = url; }).catch(() => { figure.alt = "no figure"; });
+  }
+  view.replaceChildren(...parts);
+  if (!TERMINAL.has(job.status)) {
+    cleanup.push(api.stream(`/jobs/${id}/events`, (name, data) => {
+      if (name === "progress" && data.best_objective != null) { live.push([data.evaluations, data.best_objective]); draw(); }
+      if (name === "state" && TERMINAL.has(data.status)) route();
+    }));
+  }
+}
+
+function jointsPanel(result) {
+  const { t, q } = result.samples;
+  const series = q[0].map((_, j) => ({ name: `joint ${j + 1}`, points: t.map((time, k) => [time, q[k][j]]) }));
+  return h("div", { class: "panel", id: "joints" }, h("h2", {}, "Joint trajectories"),
+    Plots.lines(series, { title: "joint angles", xlabel: "t (s)", ylabel: "q (rad)" }));
+}
+
+function downloads(id) {
+  const save = (path, name) => async () => {
+    const url = await api.blob(path);
+    h("a", { href: url, download: name }).click();
+  };
+  return [h("button", { onclick: save(`/jobs/${id}`, `job-${id}.json`) }, "Result JSON"), " ",
+    h("button", { onclick: save(`/jobs/${id}/trajectory.csv`, `trajectory-${id}.csv`) }, "Trajectory CSV")];
+}
+
+// ---- Batches --------------------------------------------------------------------------
+async function batchesView() {
+  const page = await api.get("/batches?limit=100");
+  const rows = page.items.map((b) => {
+    const total = Object.values(b.counts).reduce((a, c) => a + c, 0);
+    const done = b.counts.succeeded + b.counts.failed + b.counts.cancelled;
+    return h("tr", { "data-batch": b.id }, h("td", {}, h("a", { href: `#/batches/${b.id}` }, b.name || b.id.slice(0, 8))),
+      h("td", {}, new Date(b.created * 1000).toLocaleString()),
+      h("td", {}, h("div", { class: "bar", role: "progressbar", "aria-valuemin": 0, "aria-valuemax": total,
+        "aria-valuenow": done }, h("span", { style: `width:${total ? (100 * done) / total : 0}%` }))),
+      h("td", { class: "num" }, `${done} / ${total}`),
+      h("td", {}, STATES.filter((s) => b.counts[s]).map((s) => `${s} ${b.counts[s]}`).join(", ")));
+  });
+  view.replaceChildren(h("h1", {}, "Batches"), page.items.length ? h("div", { class: "scroll" }, h("table", {},
+    h("thead", {}, h("tr", {}, ["batch", "created", "progress", "done", "states"].map((c) => h("th", { scope: "col" }, c)))),
+    h("tbody", {}, rows))) : h("p", {}, "No batches yet: ", h("a", { href: "#/new" }, "submit one"), "."));
+  const timer = setInterval(() => { if (location.hash === "#/batches") route(); }, 3000);
+  cleanup.push(() => clearInterval(timer));
+}
+
+async function batchView(id) {
+  const batch = await api.get(`/batches/${id}`);
+  const rows = batch.jobs;
+  const optimisers = [...new Set(rows.map((r) => r.optimizer))];
+  const comparison = h("table", { id: "comparison" }, h("thead", {}, h("tr", {}, ["optimiser", "jobs", "feasible",
+    "median cost", "median evaluations to 1 % of final", "≈ time to 1 % (s)", "median wall time (s)", "infeasible",
+    "failed or cancelled"].map((c) => h("th", { scope: "col" }, c)))),
+    h("tbody", {}, optimisers.map((o) => {
+      const row = batch.comparison.find((c) => c.optimizer === o);
+      const mine = rows.filter((r) => r.optimizer === o);
+      const toOnePercent = mine.filter((r) => r.history?.length).map((r) => {
+        const final = r.history[r.history.length - 1][1];
+        const hit = r.history.find(([, c]) => c <= final + 0.01 * Math.abs(final)) || r.history[r.history.length - 1];
+        return (r.wall_time_s * hit[0]) / Math.max(r.evaluations, 1);
+      });
+      return h("tr", { "data-optimizer": o }, h("td", {}, o), h("td", { class: "num" }, mine.length),
+        h("td", { class: "num" }, row ? `${Math.round(100 * row.success_rate)} %` : "–"),
+        h("td", { class: "num" }, num(row?.median_objective)),
+        h("td", { class: "num" }, row ? row.median_evaluations_to_1pct.toFixed(0) : "–"),
+        h("td", { class: "num" }, num(median(toOnePercent), 3)),
+        h("td", { class: "num" }, row ? row.median_wall_time_s.toFixed(2) : "–"),
+        h("td", { class: "num" }, mine.filter((r) => r.status === "succeeded" && r.feasible === false).length),
+        h("td", { class: "num" }, mine.filter((r) => r.status === "failed" || r.status === "cancelled").length));
+    })));
+  const finished = rows.filter((r) => r.status === "succeeded");
+  const curves = Plots.lines(finished.filter((r) => r.history?.length).map((r) => ({ name: r.id, group: r.optimizer,
+    points: r.history })), { title: "convergence of every job", xlabel: "evaluations", ylabel: "best cost", logy: true });
+  const spread = Plots.boxes(optimisers.map((o) => {
+    const mine = rows.filter((r) => r.optimizer === o);
+    const lost = mine.filter((r) => r.status !== "succeeded").length, bad = mine.filter((r) => r.feasible === false).length;
+    return { name: o, values: mine.filter((r) => r.status === "succeeded").map((r) => r.objective),
+             note: `${bad} infeasible, ${lost} not finished` };
+  }), { title: "final cost per optimiser", ylabel: "final cost", logy: true });
+  const feasible = finished.filter((r) => r.feasible && r.duration_s != null);
+  const points = feasible.map((r) => ({ x: r.duration_s, y: r.power_sq_integral, group: r.optimizer }));
+  const trade = Plots.scatter(points, { title: "time against power (feasible plans)", xlabel: "duration T (s)",
+    ylabel: "f3 (W²s)", logy: true, front: Plots.nonDominated(points) });
+  const jobs = h("tbody", {}, rows.map((r) => h("tr", { "data-job": r.id }, h("td", {}, h("a", { href: `#/jobs/${r.id}` },
+    r.scenario)), h("td", {}, r.variant ?? "–"), h("td", {}, r.optimizer), h("td", { class: "num" }, r.seed ?? "–"),
+    h("td", {}, state(r.status)), h("td", { class: "num" }, num(r.objective)), h("td", {}, yesNo(r.feasible)))));
+  view.replaceChildren(h("h1", {}, `Batch ${batch.config.name}`),
+    h("p", { id: "batch-status" }, `${batch.status} · ` + STATES.filter((s) => batch.counts[s]).map((s) =>
+      `${s} ${batch.counts[s]}`).join(", ")),
+    h("h2", {}, "Optimisers compared"), h("div", { class: "scroll" }, comparison),
+    h("div", { class: "grid" }, h("div", { class: "panel", id: "batch-convergence" }, curves),
+      h("div", { class: "panel", id: "batch-boxes" }, spread), h("div", { class: "panel", id: "batch-front" }, trade)),
+    h("h2", {}, "Jobs"), h("div", { class: "scroll" }, h("table", { id: "batch-jobs" }, h("thead", {}, h("tr", {},
+      ["scenario", "variant", "optimiser", "seed", "state", "objective", "feasible"].map((c) => h("th", { scope: "col" }, c)))),
+      jobs)));
+  if (batch.status !== "finished") {
+    let timer = null;
+    follow(rows.map((r) => r.id), (event) => {
+      const cell = view.querySelector(`#batch-jobs tr[data-job="${event.id}"] td:nth-child(5)`);
+      if (cell) cell.replaceChildren(state(event.status));
+      if (TERMINAL.has(event.status)) { clearTimeout(timer); timer = setTimeout(route, 1000); }
+    });
+    cleanup.push(() => clearTimeout(timer));
+  }
+}
+
+// ---- New batch ------------------------------------------------------------------------
+async function newBatchView() {
+  const [scenarios, optimizers] = await Promise.all([api.get("/scenarios"), api.get("/optimizers")]);
+  const variantNames = [...new Set(scenarios.flatMap((s) => Object.keys(s.variants)))];
+  const checks = (name, values, checked = []) => h("div", { class: "checks" }, values.map((v) => h("label", {},
+    h("input", { type: "checkbox", name, value: v, checked: checked.includes(v) }), ` ${v}`)));
+  const error = (field) => h("div", { class: "error", id: `error-${field}`, "aria-live": "polite" });
+  const form = h("form", { id: "new-batch", novalidate: true },
+    h("div", { class: "field" }, h("label", { for: "batch-name" }, "Name"),
+      h("input", { id: "batch-name", name: "name", value: "from-the-dashboard", required: true }), error("name")),
+    h("fieldset", {}, h("legend", {}, "Scenarios"), checks("scenarios", scenarios.map((s) => s.name), ["paper-two-link"]),
+      error("scenarios")),
+    h("fieldset", {}, h("legend", {}, "Variants"), checks("variants", variantNames, ["test2"]),
+      h("div", { class: "field" }, h("label", { for: "custom-weights" },
+        "Or weights of your own (a list sweeps it: power=0.1|1|10)"),
+        h("input", { id: "custom-weights", name: "weights", size: 50, placeholder: "obstacle=1, time=1, power=1, position=1" }),
+        h("label", { for: "custom-via" }, "via points"), h("input", { id: "custom-via", name: "via_points", type: "number",
+          min: 0, max: 20, value: 1 })), error("variants")),
+    h("fieldset", {}, h("legend", {}, "Optimisers"), optimizers.map((o) => h("div", { class: "field" },
+      h("label", {}, h("input", { type: "checkbox", name: "optimizers", value: o.name, checked: ["bfgs", "cmaes"].includes(o.name) }),
+        ` ${o.name}`), h("input", { name: `options-${o.name}`, "aria-label": `${o.name} options (JSON)`,
+        placeholder: "options as JSON, e.g. {\"popsize\": 8}", size: 40 }))), error("optimizers")),
+    h("div", { class: "filters" },
+      h("div", { class: "field" }, h("label", { for: "batch-seeds" }, "Seeds"),
+        h("input", { id: "batch-seeds", name: "seeds", type: "number", min: 1, max: 100, value: 2 }), error("seeds")),
+      h("div", { class: "field" }, h("label", { for: "batch-budget" }, "Budget (evaluations per job)"),
+        h("input", { id: "batch-budget", name: "budget", type: "number", min: 1, value: 600 }), error("budget"))),
+    error("form"),
+    h("button", { type: "submit", class: "primary" }, "Submit batch"));
+  form.addEventListener("submit", async (event) => {
+    event.preventDefault();
+    form.querySelectorAll(".error").forEach((e) => { e.textContent = ""; });
+    let config;
+    try { config = formConfig(form, optimizers); } catch (problem) { showError(problem.field, problem.message); return; }
+    try {
+      const batch = await api.post("/batches", config);
+      location.hash = `#/batches/${batch.id}`;
+    } catch (failure) {
+      const detail = Array.isArray(failure.detail) ? failure.detail[0] : { loc: [], msg: failure.detail ?? failure.message };
+      const loc = (detail.loc || []).filter((p) => p !== "body");
+      const said = String(detail.msg || "");
+      const named = /field '([a-z_]+)/.exec(said)?.[1];
+      showError(loc[0] || named || "form", said);
+    }
+  });
+  function showError(field, message) {
+    const target = form.querySelector(`#error-${field}`) || form.querySelector("#error-form");
+    target.textContent = message;
+    const input = form.querySelector(`[name="${field}"]`);
+    if (input) { input.setAttribute("aria-invalid", "true"); input.focus(); }
+  }
+  view.replaceChildren(h("h1", {}, "New batch"), h("p", {}, "Every scenario × variant × optimiser × seed is one job; "
+    + "the server checks the batch with the same rules as a sweep config."), form);
+}
+
+class FormProblem extends Error { constructor(field, message) { super(message); this.field = field; } }
+
+function formConfig(form, optimizers) {
+  const picked = (name) => [...form.querySelectorAll(`input[name="${name}"]:checked`)].map((i) => i.value);
+  const variants = picked("variants").map((name) => ({ name }));
+  const text = form.querySelector("#custom-weights").value.trim();
+  if (text) {
+    const weights = {};
+    for (const part of text.split(",").map((p) => p.trim()).filter(Boolean)) {
+      const [key, value] = part.split("=").map((p) => p.trim());
+      const values = (value ?? "").split("|").map(Number);
+      if (!key || values.some((v) => !Number.isFinite(v))) throw new FormProblem("variants", `weights: cannot read ${JSON.stringify(part)}`);
+      weights[key] = values.length > 1 ? values : values[0];
+    }
+    variants.push({ name: "custom", weights, via_points: Number(form.querySelector("#custom-via").value) });
+  }
+  const chosen = picked("optimizers").map((name) => {
+    const raw = form.querySelector(`[name="options-${name}"]`).value.trim();
+    let options = {};
+    if (raw) {
+      try { options = JSON.parse(raw); } catch { throw new FormProblem("optimizers", `${name} options: not JSON`); }
+    }
+    return { name, options };
+  });
+  return { name: form.querySelector("#batch-name").value.trim(), scenarios: picked("scenarios"), variants,
+           optimizers: chosen, seeds: Number(form.querySelector("#batch-seeds").value),
+           budget: Number(form.querySelector("#batch-budget").value) };
+}
+
+// ---- start ----------------------------------------------------------------------------
+(async () => {
+  try {
+    const health = await (await fetch("/health")).json();
+    if (health.api_key_required) document.getElementById("key-form").hidden = false;
+    if (health.api_key_required && !api.key) { askForKey("This service needs its API key."); return; }
+  } catch { notice("The service does not answer /health."); }
+  route();
+})();

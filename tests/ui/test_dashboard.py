@@ -1,0 +1,178 @@
+"""The dashboard in real Chromium (Debian's chromium and chromedriver, `make test-browser`),
+driven by Selenium against a real `viapoint serve` on a loopback port."""
+
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tests.service.conftest import Server, wait_for
+
+pytestmark = pytest.mark.browser
+
+SHOTS = Path(__file__).resolve().parents[2] / "docs" / "ui"
+CHROMIUM_FLAGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                  "--disable-dev-shm-usage"]
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    service = Server(tmp_path_factory.mktemp("ui") / "jobs.db", "--workers", "2")
+    yield service
+    service.stop()
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory):
+    from selenium import webdriver
+    from selenium.webdriver.chrome.options import Options
+    from selenium.webdriver.chrome.service import Service
+
+    if not (shutil.which("chromium") and shutil.which("chromedriver")):
+        pytest.fail("chromium and chromedriver are missing: run `make test-browser`, which installs them")
+    options = Options()
+    for flag in [*CHROMIUM_FLAGS, f"--user-data-dir={tmp_path_factory.mktemp('chromium')}"]:
+        options.add_argument(flag)
+    options.binary_location = shutil.which("chromium")
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=options)
+    driver.set_window_size(1280, 800)
+    yield driver
+    driver.quit()
+
+
+def _css(driver, selector: str):
+    return driver.find_elements("css selector", selector)
+
+
+def _shot(driver, name: str) -> None:
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    driver.execute_script("window.scrollTo(0, 0)")
+    driver.save_screenshot(str(SHOTS / f"{name}.png"))
+
+
+def _no_console_errors(driver, expected_status: str | None = None) -> None:
+    """No error in the console; ``expected_status``: a response the test provoked on purpose
+    (Chromium logs every 4xx as a failed resource)."""
+    errors = [entry for entry in driver.get_log("browser") if entry["level"] == "SEVERE"
+              and not (expected_status and entry["source"] == "network" and expected_status in entry["message"])]
+    assert not errors, errors
+
+
+def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser):
+    from selenium.webdriver.common.keys import Keys
+
+    browser.get(server.url + "/")
+    assert browser.current_url.endswith("/ui") or "/ui#" in browser.current_url
+    wait_for(lambda: _css(browser, "#jobs-table"), timeout=20)
+    browser.get(server.url + "/ui#/new")
+    wait_for(lambda: _css(browser, "#new-batch"), timeout=20)
+    _shot(browser, "new-batch")
+    name = _css(browser, "#batch-name")[0]
+    name.clear()
+    name.send_keys("browser-test")
+    budget = _css(browser, "#batch-budget")[0]
+    budget.clear()
+    budget.send_keys("1500")
+    # keyboard only: tab from the name to the submit button, then Enter
+    name.click()
+    for _ in range(80):
+        if browser.switch_to.active_element.get_attribute("type") == "submit":
+            break
+        browser.switch_to.active_element.send_keys(Keys.TAB)
+    assert browser.switch_to.active_element.text == "Submit batch"
+    browser.execute_script("window.__sameDocument = true")
+    browser.switch_to.active_element.send_keys(Keys.ENTER)
+    wait_for(lambda: "#/batches/" in browser.current_url, timeout=20)
+    batch_id = browser.current_url.rsplit("/", 1)[1]
+    seen = set()
+
+    def finished():  # read in one script: the view re-renders itself as jobs finish
+        states, status = browser.execute_script(
+            "return [[...document.querySelectorAll('#batch-jobs [data-state]')].map(e => e.dataset.state),"
+            " document.querySelector('#batch-status')?.textContent || '']")
+        seen.update(states)
+        return status.startswith("finished")
+
+    wait_for(finished, timeout=240, interval=0.2)
+    assert browser.execute_script("return window.__sameDocument === true")  # updated without a reload
+    assert seen & {"queued", "running"} and "succeeded" in seen
+    batch = httpx.get(f"{server.url}/batches/{batch_id}").json()
+    for row in batch["comparison"]:
+        cells = [c.text for c in _css(browser, f'#comparison tr[data-optimizer="{row["optimizer"]}"] td')]
+        assert cells[1] == str(len([j for j in batch["jobs"] if j["optimizer"] == row["optimizer"]]))
+        assert cells[2] == f"{round(100 * row['success_rate'])} %"
+        assert float(cells[3]) == pytest.approx(row["median_objective"], rel=1e-3)
+        assert float(cells[4]) == pytest.approx(row["median_evaluations_to_1pct"], abs=0.5)
+    jobs = len(batch["jobs"])
+    assert len(_css(browser, "#batch-convergence polyline")) == jobs
+    assert len(_css(browser, "#batch-boxes g[data-box]")) == len(batch["comparison"])
+    feasible = [j for j in batch["jobs"] if j["feasible"]]
+    assert len(_css(browser, "#batch-front circle")) == len(feasible)
+    _shot(browser, "batch")
+    browser.set_window_size(420, 800)  # a narrow window: the tables scroll, the plots stack
+    time.sleep(0.5)
+    _shot(browser, "batch-narrow")
+    assert browser.execute_script("return document.documentElement.scrollWidth") <= 440
+    browser.set_window_size(1280, 800)
+    browser.get(f"{server.url}/ui#/batches")
+    wait_for(lambda: _css(browser, f'tr[data-batch="{batch_id}"]'), timeout=20)
+    _shot(browser, "batches")
+    job_id = batch["jobs"][0]["id"]
+    browser.get(f"{server.url}/ui#/jobs/{job_id}")
+    wait_for(lambda: _css(browser, "#figure") and _css(browser, "#figure")[0].get_attribute("naturalWidth") not in
+             (None, "0"), timeout=60)
+    assert _css(browser, "#convergence polyline") and len(_css(browser, "#joints polyline")) == 2
+    verdict = _css(browser, "#verdict")[0].text
+    assert verdict == ("feasible" if batch["jobs"][0]["feasible"] else verdict) and verdict.split(":")[0] in (
+        "feasible", "infeasible")
+    _shot(browser, "job")
+    _no_console_errors(browser)
+
+
+def test_a_running_job_is_cancelled_from_the_jobs_table(server, browser):
+    body = {"scenario": "paper-two-link", "variant": "test2", "optimizer": {"name": "random"}, "budget": 1_000_000,
+            "samples": 1000}
+    job_id = httpx.post(f"{server.url}/jobs", json=body).json()["id"]
+    browser.get(f"{server.url}/ui#/jobs?status=running")
+    row = f'#jobs-table tr[data-job="{job_id}"]'
+    wait_for(lambda: _css(browser, f"{row} [data-state=running]") or browser.refresh(), timeout=60, interval=1)
+    _shot(browser, "jobs")
+    _css(browser, f'{row} button[data-cancel="{job_id}"]')[0].click()
+    wait_for(lambda: _css(browser, f"{row} [data-state=cancelled]"), timeout=60)  # live, without a reload
+    assert httpx.get(f"{server.url}/jobs/{job_id}").json()["status"] == "cancelled"
+    _no_console_errors(browser)
+
+
+def test_bad_form_input_is_shown_beside_its_field(server, browser):
+    browser.get(f"{server.url}/ui#/new")
+    wait_for(lambda: _css(browser, "#new-batch"), timeout=20)
+    seeds = _css(browser, "#batch-seeds")[0]
+    seeds.clear()
+    seeds.send_keys("0")
+    _css(browser, "#new-batch button[type=submit]")[0].click()
+    message = wait_for(lambda: _css(browser, "#error-seeds")[0].text, timeout=20)
+    assert "greater than or equal to 1" in message
+    assert seeds.get_attribute("aria-invalid") == "true"
+    _no_console_errors(browser, expected_status="422")
+
+
+def test_a_keyed_service_asks_for_its_key_and_keeps_it_in_the_session(tmp_path, browser):
+    keyed = Server(tmp_path / "keyed.db", "--workers", "1", "--api-key", "s3cret-key")
+    try:
+        browser.get(f"{keyed.url}/ui#/jobs")
+        key = wait_for(lambda: [k for k in _css(browser, "#api-key") if k.is_displayed()], timeout=20)[0]
+        assert not _css(browser, "#jobs-table")
+        key.send_keys("s3cret-key")
+        _css(browser, "#key-form button")[0].click()
+        wait_for(lambda: _css(browser, "#jobs-table"), timeout=20)
+        assert browser.execute_script("return sessionStorage.getItem('viapoint-key')") == "s3cret-key"
+        assert browser.execute_script("return localStorage.length") == 0
+    finally:
+        keyed.stop()
+        browser.execute_script("sessionStorage.clear()")

@@ -81,6 +81,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(StarletteHTTPException, _http_error)
     for module in (jobs, batches, catalogue, ui):
         app.include_router(module.router)
+    app.include_router(jobs.streams)
     app.openapi = lambda: _openapi(app, keyed=settings.api_key is not None)
     return app
 

@@ -117,19 +117,26 @@ def list_jobs(store: StoreDep, status: Status | None = None, scenario: str | Non
     return {"items": [_public(j) for j in items], "total": total, "limit": limit, "offset": offset}
 
 
-#: Most jobs one stream of ``GET /jobs/events`` may follow.
+#: Most jobs one stream of ``GET /events`` may follow.
 MAX_FOLLOWED = 200
 
 
-@router.get("/events", dependencies=[ReadAccess])
-async def many_events(request: Request, ids: Annotated[str, Query(max_length=MAX_FOLLOWED * 33)]) -> StreamingResponse:
-    """Server-sent ``job`` events for several jobs at once (``ids``: comma-separated, at most
+#: ``GET /events``: outside ``/jobs``, where ``/jobs/events`` would also name a job.
+streams = APIRouter(tags=["jobs"], responses=ERRORS)
+_IDS = rf"^[0-9a-f]{{1,64}}(,[0-9a-f]{{1,64}}){{0,{MAX_FOLLOWED - 1}}}$"
+
+
+SSE = {200: {"content": {"text/event-stream": {}}, "description": "server-sent events"}}
+
+
+@streams.get("/events", dependencies=[ReadAccess], response_class=StreamingResponse, responses=SSE)
+async def many_events(request: Request, jobs: Annotated[str, Query(pattern=_IDS, max_length=MAX_FOLLOWED * 65)],
+                      ) -> StreamingResponse:
+    """Server-sent ``job`` events for several jobs at once (``jobs``: ids separated by commas, at most
     200): ``{id, status, error, progress}`` whenever one of them changes (status ``gone`` for
     a job that does not exist or was deleted); the stream ends when every one of them has
     ended. A page following a table of jobs needs one connection, not one per row."""
-    wanted = list(dict.fromkeys(i for i in ids.split(",") if i))
-    if not wanted or len(wanted) > MAX_FOLLOWED:
-        raise HTTPException(422, f"ids: give 1 to {MAX_FOLLOWED} job ids separated by commas")
+    wanted = list(dict.fromkeys(jobs.split(",")))
     broadcaster = request.app.state.broadcaster
 
     async def stream():
@@ -182,7 +189,7 @@ def delete(job_id: str, store: StoreDep) -> dict:
     return {"id": job_id, "status": outcome}
 
 
-@router.get("/{job_id}/events", dependencies=[ReadAccess])
+@router.get("/{job_id}/events", dependencies=[ReadAccess], response_class=StreamingResponse, responses=SSE)
 async def events(job_id: str, request: Request) -> StreamingResponse:
     """Server-sent events: ``state`` on every state change, ``progress`` while running.
 

@@ -219,7 +219,7 @@ async function act(method, path) {
 function follow(ids, onJob) {
   for (let i = 0; i < ids.length; i += 200) {
     const chunk = ids.slice(i, i + 200);
-    cleanup.push(api.stream(`/jobs/events?ids=${chunk.join(",")}`, (name, data) => name === "job" && onJob(data)));
+    cleanup.push(api.stream(`/events?jobs=${chunk.join(",")}`, (name, data) => name === "job" && onJob(data)));
   }
 }
 

@@ -51,7 +51,7 @@ def test_one_stream_follows_several_jobs_until_all_have_ended(server):
     with server.client() as client:
         ids = [client.post("/jobs", json=body | {"seed": s}).json()["id"] for s in range(2)]
     events = []
-    with httpx.stream("GET", f"{server.url}/jobs/events", params={"ids": ",".join([*ids, "0" * 32])},
+    with httpx.stream("GET", f"{server.url}/events", params={"jobs": ",".join([*ids, "0" * 32])},
                       timeout=120) as response:
         assert response.status_code == 200
         for line in response.iter_lines():
@@ -59,4 +59,5 @@ def test_one_stream_follows_several_jobs_until_all_have_ended(server):
                 events.append(json.loads(line.removeprefix("data: ")))
     last = {event["id"]: event["status"] for event in events}
     assert last == {ids[0]: "succeeded", ids[1]: "succeeded", "0" * 32: "gone"}
-    assert httpx.get(f"{server.url}/jobs/events", params={"ids": ","}).status_code == 422
+    for bad in (",", "", "../x", ",".join(["ab"] * 201)):
+        assert httpx.get(f"{server.url}/events", params={"jobs": bad}).status_code == 422

@@ -188,18 +188,21 @@ def _representatives(scenario: str, variants: list[str], optimizers: list[str], 
                     yield row, col, v, o, result, problem
 
 
-def _animation(scenario: str, variants: list[str], optimizers: list[str], groups: dict, path: Path) -> Path | None:
-    """A GIF of the first optimiser's median-cost plan of the last variant (the fullest cost)."""
+def _animation(scenario: str, variants: list[str], optimizers: list[str], groups: dict,
+               path: Path) -> tuple[Path, str] | None:
+    """A GIF of the first optimiser's median-cost plan of the study's fullest variant (test3),
+    or of the last variant."""
     from viapoint.env.animate import write_gif
 
-    runs = groups.get((scenario, variants[-1], optimizers[0]))
+    variant = "test3" if "test3" in variants else variants[-1]
+    runs = groups.get((scenario, variant, optimizers[0]))
     if not runs:
         return None
     result = _representative(runs)
     path.parent.mkdir(parents=True, exist_ok=True)
     with _problem(result) as problem:
         write_gif(problem, np.asarray(result["design_vector"]), path)
-    return path
+    return path, variant
 
 
 def _poses_figure(scenario: str, variants: list[str], optimizers: list[str], groups: dict, path: Path) -> Path:
@@ -380,8 +383,8 @@ def write_report(config: SweepConfig, results: list[dict], out_dir: str | Path, 
             lines += [f"![poses]({poses.relative_to(out_dir)})", "", f"![joints]({joints.relative_to(out_dir)})", ""]
             motion = _animation(scenario, variants, optimizers, groups, figures / f"{scenario}-motion.gif")
             if motion is not None:
-                lines += [f"The {variants[-1]} plan of {optimizers[0]} in motion (real time):", "",
-                          f"![motion]({motion.relative_to(out_dir)})", ""]
+                lines += [f"The {motion[1]} plan of {optimizers[0]} in motion (real time):", "",
+                          f"![motion]({motion[0].relative_to(out_dir)})", ""]
         curves = _convergence_figure(scenario, variants, optimizers, groups, figures / f"{scenario}-convergence.png")
         lines += [f"![convergence]({curves.relative_to(out_dir)})", ""]
     if sweep:

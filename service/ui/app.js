@@ -387,10 +387,12 @@ async function newBatchView() {
   const error = (field) => h("div", { class: "error", id: `error-${field}`, "aria-live": "polite" });
   const form = h("form", { id: "new-batch", novalidate: true },
     h("div", { class: "field" }, h("label", { for: "batch-name" }, "Name"),
-      h("input", { id: "batch-name", name: "name", value: "from-the-dashboard", required: true }), error("name")),
-    h("fieldset", {}, h("legend", {}, "Scenarios"), checks("scenarios", scenarios.map((s) => s.name), ["paper-two-link"]),
-      error("scenarios")),
-    h("fieldset", {}, h("legend", {}, "Variants"), checks("variants", variantNames, ["test2"]),
+      h("input", { id: "batch-name", name: "name", value: "study", required: true }), error("name")),
+    h("p", {}, "Filled in with the study's batch: both study scenarios × test1–test3 × BFGS and CMA-ES, three seeds, "
+      + "the default budgets."),
+    h("fieldset", {}, h("legend", {}, "Scenarios"), checks("scenarios", scenarios.map((s) => s.name),
+      ["paper-two-link", "paper-elbow"]), error("scenarios")),
+    h("fieldset", {}, h("legend", {}, "Variants"), checks("variants", variantNames, ["test1", "test2", "test3"]),
       h("div", { class: "field" }, h("label", { for: "custom-weights" },
         "Or weights of your own (a list sweeps it: power=0.1|1|10)"),
         h("input", { id: "custom-weights", name: "weights", size: 50, placeholder: "obstacle=1, time=1, power=1, position=1" }),
@@ -402,9 +404,11 @@ async function newBatchView() {
         placeholder: "options as JSON, e.g. {\"popsize\": 8}", size: 40 }))), error("optimizers")),
     h("div", { class: "filters" },
       h("div", { class: "field" }, h("label", { for: "batch-seeds" }, "Seeds"),
-        h("input", { id: "batch-seeds", name: "seeds", type: "number", min: 1, max: 100, value: 2 }), error("seeds")),
-      h("div", { class: "field" }, h("label", { for: "batch-budget" }, "Budget (evaluations per job)"),
-        h("input", { id: "batch-budget", name: "budget", type: "number", min: 1, value: 600 }), error("budget"))),
+        h("input", { id: "batch-seeds", name: "seeds", type: "number", min: 1, max: 100, value: 3 }), error("seeds")),
+      h("div", { class: "field" }, h("label", { for: "batch-budget" }, "Budget (evaluations per job; empty: each "
+        + "optimiser's default)"),
+        h("input", { id: "batch-budget", name: "budget", type: "number", min: 1, placeholder: "default" }),
+        error("budget"))),
     error("form"),
     h("button", { type: "submit", class: "primary" }, "Submit batch"));
   form.addEventListener("submit", async (event) => {
@@ -457,9 +461,10 @@ function formConfig(form, optimizers) {
     }
     return { name, options };
   });
+  const budget = form.querySelector("#batch-budget").value.trim();
   return { name: form.querySelector("#batch-name").value.trim(), scenarios: picked("scenarios"), variants,
            optimizers: chosen, seeds: Number(form.querySelector("#batch-seeds").value),
-           budget: Number(form.querySelector("#batch-budget").value) };
+           ...(budget === "" ? {} : { budget: Number(budget) }) };
 }
 
 // ---- start ----------------------------------------------------------------------------

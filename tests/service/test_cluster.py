@@ -159,6 +159,7 @@ def _running_with_progress(client, jobs: list[str]) -> list[str]:
     return [row["id"] for row in rows if row["status"] == "running" and (row["progress"] or {}).get("evaluations")]
 
 
+@pytest.mark.slow  # `make test-slow`, which CI runs after `make test`
 def test_a_scheduler_that_goes_away_and_comes_back_loses_no_job(server_factory, tmp_path, bare_cluster):
     """kill -9 of the scheduler mid-batch, back (with new workers, as a deployment restarts
     them) after longer than the service's Dask connect timeout: every job ends once."""
@@ -186,6 +187,7 @@ def test_a_scheduler_that_goes_away_and_comes_back_loses_no_job(server_factory, 
     assert batch["counts"]["succeeded"] == len(jobs)
 
 
+@pytest.mark.slow
 def test_the_time_limit_holds_on_a_worker_that_stops_answering(server_factory, tmp_path, bare_cluster):
     """A worker frozen mid-job (SIGSTOP: it cannot run its own watchdog) still has its job
     ended at the time limit, by the service; the other worker goes on with the queue."""

@@ -27,6 +27,7 @@ checks.positive_data_acceptance.expected-statuses = ["2XX", "401", "404", "409",
 """
 
 
+@pytest.mark.slow  # 85 s: `make test-slow`, which CI runs after `make test`
 @pytest.mark.parametrize("keyed", [True, False], ids=["with-key", "without-key"])
 def test_schemathesis_all_checks_pass(server_factory, tmp_path, keyed):
     key = "schema-test-key-7f3a"

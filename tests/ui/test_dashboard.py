@@ -74,8 +74,14 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
     wait_for(lambda: _css(browser, "#new-batch"), timeout=20)
     _shot(browser, "new-batch")
     name = _css(browser, "#batch-name")[0]
+    assert name.get_attribute("value") == "study"  # the form starts as the study's batch
     name.clear()
     name.send_keys("browser-test")
+    for value in ("paper-elbow", "test1", "test3"):  # a smaller one for the test
+        _css(browser, f'input[type=checkbox][value="{value}"]')[0].click()
+    seeds = _css(browser, "#batch-seeds")[0]
+    seeds.clear()
+    seeds.send_keys("2")
     budget = _css(browser, "#batch-budget")[0]
     budget.clear()
     budget.send_keys("1500")

@@ -99,6 +99,21 @@ def _metrics_document(evaluation: Evaluation) -> dict:
                       "scaled": evaluation.scaled}
 
 
+#: Relative gap between the cost grid's cost and the dense grid's above which a result warns.
+GRID_GAP = 0.05
+
+
+def _warnings(cost_grid: Evaluation, dense: Evaluation, samples: int) -> list[str]:
+    """What a user should know that the verdict does not say: an optimum the cost grid sees
+    differently from the dense grid (power peaks or obstacle contacts between samples)."""
+    gap = abs(dense.objective - cost_grid.objective) / max(abs(dense.objective), 1e-12)
+    if gap <= GRID_GAP:
+        return []
+    return [f"the cost grid ({samples} samples) puts this plan's cost {gap:.0%} away from the dense grid's "
+            f"({cost_grid.objective:.4g} against {dense.objective:.4g}): the optimiser may have used features "
+            "between the samples; solve again with more samples"]
+
+
 def _time_optimal(problem: Problem, x: np.ndarray) -> dict:
     """T_toppra, the fastest traversal of the plan's path under its actuator limits, and
     T / T_toppra (both None without limits, or where no timing of the path meets them)."""
@@ -147,6 +162,7 @@ def result_document(
         "feasible": verdict.feasible,
         "violations": verdict.violations,
         "verdict": {"summary": verdict.summary(), "reasons": verdict.reasons},
+        "warnings": _warnings(cost_grid, final, problem.samples),
         "objective": cost_grid.objective,
         "initial_objective": initial_cost_grid.objective,
         "samples_n": problem.samples,

@@ -108,6 +108,7 @@ def _summary(result: dict, setup_s: float) -> str:
     lines = [head, f"  {'':26s} {'initial':>14s} {'optimised':>14s} {'change':>8s}"]
     lines += [f"  {a:26s} {b:>14s} {c:>14s} {d:>8s}" for a, b, c, d in rows]
     lines.append(f"  verdict: {result['verdict']['summary']}")
+    lines += [f"  warning: {warning}" for warning in result.get("warnings", [])]
     return "\n".join(lines)
 
 

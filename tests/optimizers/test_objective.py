@@ -90,3 +90,16 @@ def test_history_is_monotone_and_ends_at_the_result(two_link):
 def test_bad_options_name_the_option(name, options, message):
     with pytest.raises(ValueError, match=message):
         validate_options(name, options)
+
+
+def test_a_cost_grid_too_coarse_for_its_optimum_is_said_so():
+    """With 4 samples the optimiser's cost is far from the dense grid's: the result warns and
+    names both numbers; on the scenario's own 50 samples it does not."""
+    from viapoint.optimizers.solve import SolveRequest, solve
+
+    coarse = solve(SolveRequest(scenario="paper-two-link", variant="test2", samples=4, budget=400))
+    gap = abs(coarse["metrics"]["dense_objective"] - coarse["objective"]) / coarse["metrics"]["dense_objective"]
+    assert gap > 0.05 and len(coarse["warnings"]) == 1
+    assert coarse["warnings"][0].startswith("the cost grid (4 samples)")
+    fine = solve(SolveRequest(scenario="paper-two-link", variant="test2", budget=400))
+    assert fine["warnings"] == []

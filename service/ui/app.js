@@ -300,8 +300,8 @@ function downloads(id) {
 }
 
 // ---- Batches --------------------------------------------------------------------------
-async function batchesView() {
-  const page = await api.get("/batches?limit=100");
+async function batchesView(page) {
+  page = page || await api.get("/batches?limit=100");
   const rows = page.items.map((b) => {
     const total = Object.values(b.counts).reduce((a, c) => a + c, 0);
     const done = b.counts.succeeded + b.counts.failed + b.counts.cancelled;
@@ -315,8 +315,20 @@ async function batchesView() {
   view.replaceChildren(h("h1", {}, "Batches"), page.items.length ? h("div", { class: "scroll" }, h("table", {},
     h("thead", {}, h("tr", {}, ["batch", "created", "progress", "done", "states"].map((c) => h("th", { scope: "col" }, c)))),
     h("tbody", {}, rows))) : h("p", {}, "No batches yet: ", h("a", { href: "#/new" }, "submit one"), "."));
-  const timer = setInterval(() => { if (location.hash === "#/batches") route(); }, 3000);
-  cleanup.push(() => clearInterval(timer));
+  pollBatches(page);
+}
+
+// While a batch runs, look again every 3 s and redraw only on a change (a redraw every
+// time would take the keyboard focus away).
+function pollBatches(page) {
+  if (!page.items.some((b) => b.counts.queued + b.counts.running > 0)) return;
+  const timer = setTimeout(async () => {
+    if (location.hash !== "#/batches") return;
+    const next = await api.get("/batches?limit=100");
+    if (JSON.stringify(next) === JSON.stringify(page)) pollBatches(page);
+    else batchesView(next);
+  }, 3000);
+  cleanup.push(() => clearTimeout(timer));
 }
 
 async function batchView(id) {

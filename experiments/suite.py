@@ -1,0 +1,142 @@
+"""Benchmark suites as data: problem families, and instances reproducible from (family, seed).
+
+A family names scenarios and variants; with ``obstacle_spread``/``goal_spread`` each of its
+``seeds`` instances moves the scenario's obstacles and goal by seeded offsets drawn as the
+gymnasium environment draws them (``TaskSampler``: uniform in [-s, s] per axis, a goal
+without an IK solution drawn again), so that an instance is the same wherever and
+whenever it is made.  An instance is an inline scenario: any sweep, the job service or
+the gymnasium API can run it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from viapoint.env import Problem, load_scenario
+from viapoint.env.tasks import TaskSampler
+from viapoint.env.validation import validate_mapping
+
+__all__ = ["Instance", "SuiteConfig", "SuiteError", "instances", "load_suite"]
+
+SUITES = Path(__file__).resolve().parent / "suite"
+Spread = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+
+
+class SuiteError(ValueError):
+    """A suite file that cannot be used; the message names the field."""
+
+
+class Family(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str = Field(min_length=1, pattern=r"^[a-z0-9-]+$")
+    scenarios: list[str] = Field(min_length=1)
+    variants: list[str] = Field(min_length=1)
+    obstacle_spread: Spread = 0.0
+    goal_spread: Spread = 0.0
+    seeds: int = Field(1, ge=1, le=1000)
+
+    @model_validator(mode="after")
+    def _known(self) -> Family:
+        for scenario in self.scenarios:
+            own = load_scenario(scenario).variants
+            missing = [v for v in self.variants if v not in own]
+            if missing:
+                raise ValueError(f"{self.name}: {missing[0]!r} is not a variant of {scenario!r}")
+        if self.seeds > 1 and not (self.obstacle_spread or self.goal_spread):
+            raise ValueError(f"{self.name}: several seeds need an obstacle_spread or goal_spread")
+        return self
+
+
+class SuiteConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str = Field(min_length=1)
+    description: str = ""
+    families: list[Family] = Field(min_length=1)
+    quick: list[str] = Field(default_factory=list, description="instance names of the --quick subset")
+
+    @model_validator(mode="after")
+    def _unique(self) -> SuiteConfig:
+        names = [f.name for f in self.families]
+        if len(set(names)) != len(names):
+            raise ValueError("families: names must be unique")
+        return self
+
+
+@dataclass(frozen=True)
+class Instance:
+    """One problem of a suite: ``name`` is ``family/scenario/variant/seed``."""
+
+    name: str
+    family: str
+    variant: str
+    seed: int
+    scenario: dict
+
+    def problem(self) -> Problem:
+        return Problem(load_scenario_dict(self.scenario), variant=self.variant)
+
+
+def load_scenario_dict(data: dict):
+    from viapoint.env import parse_scenario
+
+    return parse_scenario(data, "instance")
+
+
+def load_suite(name_or_path: str | Path) -> SuiteConfig:
+    path = Path(name_or_path)
+    if not path.is_file():
+        path = SUITES / f"{name_or_path}.yaml"
+    if not path.is_file():
+        raise SuiteError(f"{name_or_path}: no such suite (shipped: {sorted(p.stem for p in SUITES.glob('*.yaml'))})")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise SuiteError(f"{path.name}: not valid YAML: {error}") from None
+    suite = validate_mapping(SuiteConfig, data, path.name, SuiteError)
+    unknown = sorted(set(suite.quick) - {i.name for i in instances(suite, plan=False)})
+    if unknown:
+        raise SuiteError(f"{path.name}: field 'quick': no instance {unknown[0]!r}")
+    return suite
+
+
+def instances(suite: SuiteConfig, *, quick: bool = False, plan: bool = True) -> list[Instance]:
+    """Every instance of ``suite`` (or its quick subset), in a fixed order.  ``plan=False``
+    only names them (no goal is drawn, nothing is built)."""
+    out = []
+    for family in suite.families:
+        for scenario in family.scenarios:
+            for variant in family.variants:
+                for seed in range(family.seeds):
+                    name = f"{family.name}/{scenario}/{variant}/{seed}"
+                    if quick and name not in suite.quick:
+                        continue
+                    data = _perturbed(scenario, variant, family, seed) if plan else {}
+                    out.append(Instance(name, family.name, variant, seed, data))
+    return out
+
+
+def _perturbed(scenario: str, variant: str, family: Family, seed: int) -> dict:
+    base = load_scenario(scenario)
+    data = base.model_dump(mode="json", exclude_none=True)
+    if not (family.obstacle_spread or family.goal_spread):
+        return data
+    with Problem(base, variant=variant) as problem:
+        sampler = TaskSampler(problem, family.obstacle_spread, family.goal_spread)
+        task = sampler.draw(np.random.default_rng([seed, _stable(family.name), _stable(scenario)]))
+    data["name"] = f"{scenario}~{family.name}-{seed}"
+    data["goal"] = [float(v) for v in task.goal]
+    for obstacle, centre in zip(data["obstacles"], task.centres, strict=True):
+        obstacle["position"] = [float(v) for v in centre]
+    return data
+
+
+def _stable(text: str) -> int:
+    """A seed from a name that does not change between runs (``hash`` of a str does)."""
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "little")

@@ -1,0 +1,57 @@
+"""Benchmark suites as data: 60 instances, each reproducible from (family, seed)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from viapoint.env import load_scenario
+from viapoint.experiments.suite import SuiteError, instances, load_suite
+
+
+def test_the_default_suite_has_sixty_named_instances_and_a_quick_subset():
+    suite = load_suite("default")
+    names = [i.name for i in instances(suite, plan=False)]
+    assert len(names) == len(set(names)) == 60
+    assert len({i.family for i in instances(suite, plan=False)}) == 10
+    assert set(suite.quick) <= set(names) and len(suite.quick) == 3
+
+
+@pytest.fixture(scope="module")
+def quick():
+    return instances(load_suite("default"), quick=True)
+
+
+def test_an_instance_is_the_same_every_time_it_is_made(quick):
+    again = instances(load_suite("default"), quick=True)
+    assert [i.scenario for i in again] == [i.scenario for i in quick]
+
+
+def test_perturbations_stay_within_their_spread_and_keep_the_goal_reachable(quick):
+    study, easy, medium = quick
+    assert study.scenario == load_scenario("paper-two-link").model_dump(mode="json", exclude_none=True)
+    for instance, spread in ((easy, 0.02), (medium, 0.05)):
+        nominal = load_scenario(instance.scenario["name"].split("~")[0])
+        goal = np.array(instance.scenario["goal"])
+        assert 0 < np.max(np.abs(goal - nominal.goal)) <= spread
+        for moved, original in zip(instance.scenario["obstacles"], nominal.obstacles, strict=True):
+            offset = np.abs(np.array(moved["position"]) - original.position)
+            assert 0 < offset.max() <= spread
+        with instance.problem() as problem:  # plannable: the goal has an IK solution
+            np.testing.assert_allclose(problem.goal, goal)
+            assert problem.end_effector(problem.initial_x[-problem.dof:]) == pytest.approx(goal, abs=1e-6)
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"families": [{"name": "x", "scenarios": ["paper-two-link"], "variants": ["test9"]}]}, "not a variant"),
+    ({"families": [{"name": "x", "scenarios": ["paper-two-link"], "variants": ["test1"], "seeds": 3}]},
+     "need an obstacle_spread"),
+    ({"quick": ["nothing/at/all/0"]}, "field 'quick'"),
+])
+def test_bad_suites_name_the_field(tmp_path, change, message):
+    data = {"name": "s", "families": [{"name": "study", "scenarios": ["paper-two-link"], "variants": ["test1"]}]}
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(data | change))
+    with pytest.raises(SuiteError, match=message):
+        load_suite(path)

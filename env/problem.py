@@ -185,6 +185,7 @@ class Problem:
         self.actuator_limits = self._actuator_limits()
         self.goal = np.asarray(self.scenario.goal, dtype=float)
         self.start = self._start_configuration()
+        self._start_energy = float(self.evaluator.potential_energy(self.start[None])[0])  # the start is fixed
         self.scaling, self.initial_x = self.plan(self.goal)
 
     # -- set-up -----------------------------------------------------------------------
@@ -376,7 +377,7 @@ class Problem:
         duration = times[:, -1]
         # rest to rest, the work is the potential-energy change: by Cauchy-Schwarz
         # f3 >= (sum_i int |u_i qd_i| dt)^2 / (n T) >= dPE^2 / (n T)
-        lift = self.evaluator.potential_energy(positions[:, -1]) - self.evaluator.potential_energy(positions[:, 0])
+        lift = self.evaluator.potential_energy(positions[:, -1]) - self._start_energy
         bound = lift**2 / (self.dof * duration)
         criteria = {
             "obstacle": C.obstacle_criterion(clearances, self.scenario.safety_distance),

@@ -11,13 +11,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
 
 from viapoint.env.criteria import CRITERIA
 from viapoint.env.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot
 from viapoint.env.scene import Obstacle
-from viapoint.env.validation import validate_mapping
+from viapoint.env.validation import read_yaml, validate_mapping
 
 __all__ = [
     "SCENARIO_DIR",
@@ -234,8 +233,4 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             raise ScenarioError(
                 f"unknown scenario {str(name_or_path)!r}; choose from {list_scenarios()} or give a file"
             )
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as error:
-        raise ScenarioError(f"{path}: not valid YAML: {error}") from None
-    return parse_scenario(data, str(path.name))
+    return parse_scenario(read_yaml(path, ScenarioError, str(path)), str(path.name))

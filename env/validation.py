@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, TypeVar
 
+import yaml
 from pydantic import BaseModel, ValidationError
 
-__all__ = ["describe", "validate_mapping"]
+__all__ = ["describe", "read_yaml", "validate_mapping"]
 
 Model = TypeVar("Model", bound=BaseModel)
 
@@ -29,3 +31,11 @@ def validate_mapping(model: type[Model], data: Any, source: str, error: type[Exc
         return model.model_validate(data, context=context)
     except ValidationError as problem:
         raise error(describe(problem, source)) from None
+
+
+def read_yaml(path: Path, error: type[Exception], source: str | None = None) -> Any:
+    """The YAML document in ``path``; raises ``error`` naming ``source`` (default the file's name)."""
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as problem:
+        raise error(f"{source or path.name}: not valid YAML: {problem}") from None

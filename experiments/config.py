@@ -14,11 +14,10 @@ import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from viapoint.env import CRITERIA, ScenarioError, list_scenarios, load_scenario
-from viapoint.env.validation import validate_mapping
+from viapoint.env.validation import read_yaml, validate_mapping
 from viapoint.optimizers import OPTIMIZERS
 from viapoint.optimizers.front import FrontRequest, duration_grid
 from viapoint.optimizers.solve import OptimizerChoice, SolveRequest
@@ -197,8 +196,4 @@ def load_config(path: str | Path) -> SweepConfig:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: no such config file")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as error:
-        raise ConfigError(f"{path.name}: not valid YAML: {error}") from None
-    return parse_config(data, path.name)
+    return parse_config(read_yaml(path, ConfigError), path.name)

@@ -16,12 +16,11 @@ from pathlib import Path
 from typing import Annotated
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from viapoint.env import Problem, load_scenario
+from viapoint.env import Problem, load_scenario, parse_scenario
 from viapoint.env.tasks import TaskSampler
-from viapoint.env.validation import validate_mapping
+from viapoint.env.validation import read_yaml, validate_mapping
 
 __all__ = ["Instance", "SuiteConfig", "SuiteError", "instances", "load_suite"]
 
@@ -80,13 +79,7 @@ class Instance:
     scenario: dict
 
     def problem(self) -> Problem:
-        return Problem(load_scenario_dict(self.scenario), variant=self.variant)
-
-
-def load_scenario_dict(data: dict):
-    from viapoint.env import parse_scenario
-
-    return parse_scenario(data, "instance")
+        return Problem(parse_scenario(self.scenario, self.name), variant=self.variant)
 
 
 def load_suite(name_or_path: str | Path) -> SuiteConfig:
@@ -95,11 +88,7 @@ def load_suite(name_or_path: str | Path) -> SuiteConfig:
         path = SUITES / f"{name_or_path}.yaml"
     if not path.is_file():
         raise SuiteError(f"{name_or_path}: no such suite (shipped: {sorted(p.stem for p in SUITES.glob('*.yaml'))})")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as error:
-        raise SuiteError(f"{path.name}: not valid YAML: {error}") from None
-    suite = validate_mapping(SuiteConfig, data, path.name, SuiteError)
+    suite = validate_mapping(SuiteConfig, read_yaml(path, SuiteError), path.name, SuiteError)
     unknown = sorted(set(suite.quick) - {i.name for i in instances(suite, plan=False)})
     if unknown:
         raise SuiteError(f"{path.name}: field 'quick': no instance {unknown[0]!r}")

@@ -203,6 +203,17 @@ def _load_result(path: str):
     return document, request, x
 
 
+@contextlib.contextmanager
+def _planned(request, x: np.ndarray):
+    """The result's problem, rebuilt from its request with the design checked against it; closed after."""
+    problem = request.problem()
+    try:
+        problem.layout.validate(x)
+        yield problem
+    finally:
+        problem.close()
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from viapoint.env.simulate import simulate
 
@@ -211,12 +222,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     figure = _writable_file("--figure", args.figure, ".png")
     if not 100 <= args.rate <= 20000:
         raise UsageError(f"--rate: must be between 100 and 20000 Hz, got {args.rate:g}")
-    problem = request.problem()
-    try:
-        problem.layout.validate(x)
+    with _planned(request, x) as problem:
         simulation = simulate(problem, x, rate_hz=args.rate)
-    finally:
-        problem.close()
     summary = simulation.summary()
     if out:
         out.write_text(json.dumps(summary, indent=1))
@@ -244,9 +251,7 @@ def _cmd_retime(args: argparse.Namespace) -> int:
         except ValueError:
             raise UsageError(f"--acceleration: expected numbers separated by commas, got {args.acceleration!r}") \
                 from None
-    problem = request.problem()
-    try:
-        problem.layout.validate(x)
+    with _planned(request, x) as problem:
         if acceleration is not None and (acceleration.shape != (problem.dof,) or not np.all(acceleration > 0)
                                          or not np.all(np.isfinite(acceleration))):
             raise UsageError(f"--acceleration: needs {problem.dof} positive numbers (one per joint)")
@@ -255,8 +260,6 @@ def _cmd_retime(args: argparse.Namespace) -> int:
             raise UsageError("the plan's problem has no velocity, acceleration or torque limits: "
                              "any path can be run arbitrarily fast (give --acceleration)")
         use = limit_use(problem, retiming, acceleration)
-    finally:
-        problem.close()
     duration = problem.layout.split(x)[2]
     summary = {"duration_s": duration, "time_optimal_duration_s": retiming.duration_s,
                "duration_over_time_optimal": duration / retiming.duration_s, "grid": retiming.grid,
@@ -287,12 +290,8 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     _, request, x = _load_result(args.result)
     out = _writable_file("--out", args.out, ".gif")
     frames = _frames(args.frames)
-    problem = request.problem()
-    try:
-        problem.layout.validate(x)
+    with _planned(request, x) as problem:
         data = write_gif(problem, x, out, frames)
-    finally:
-        problem.close()
     print(f"animation: {out} ({frames} frames, {len(data) / 1e3:.0f} kB)")
     return 0
 

@@ -72,10 +72,14 @@ def ik_solutions(
     tol: float = 1e-9,
     distinct: float = 1e-3,
     diff_step: float | None = None,
+    wanted: int | None = None,
 ) -> list[np.ndarray]:
-    """Distinct IK solutions found from each seed (order of first discovery)."""
+    """Distinct IK solutions found from each seed (order of first discovery), the first
+    ``wanted`` of them when that is given (the seeds after are not tried)."""
     found: list[np.ndarray] = []
     for seed in seeds:
+        if wanted is not None and len(found) >= wanted:
+            break
         q = solve_ik(forward, target, seed, limits, tol, diff_step)
         if q is not None and all(np.max(np.abs(q - other)) > distinct for other in found):
             found.append(q)

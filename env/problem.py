@@ -262,7 +262,7 @@ class Problem:
         """End-effector position at configuration ``q`` (double precision forward kinematics)."""
         return self.evaluator.end_effector(np.asarray(q, dtype=float))[0]
 
-    def _ik(self, target: np.ndarray, extra_seeds: list[np.ndarray]) -> list[np.ndarray]:
+    def _ik(self, target: np.ndarray, extra_seeds: list[np.ndarray], wanted: int | None = None) -> list[np.ndarray]:
         lo, hi = self.limits[:, 0], self.limits[:, 1]
         if self.dof <= 3:
             grid = [np.linspace(a, b, 6)[1:-1] for a, b in zip(lo, hi, strict=True)]
@@ -270,7 +270,7 @@ class Problem:
         else:
             rng = np.random.default_rng(0)
             seeds = list(rng.uniform(lo, hi, size=(24, self.dof)))
-        return ik_solutions(self.end_effector, target, self.limits, np.array(extra_seeds + seeds))
+        return ik_solutions(self.end_effector, target, self.limits, np.array(extra_seeds + seeds), wanted=wanted)
 
     def _start_configuration(self) -> np.ndarray:
         start = self.scenario.start
@@ -310,7 +310,7 @@ class Problem:
         so the cheapest obstacle-free one is the one of lowest power criterion f3.
         It does not depend on the weights, so every variant shares it.
         """
-        finals = self._ik(goal, [self.start])[:_MAX_CANDIDATES]
+        finals = self._ik(goal, [self.start], _MAX_CANDIDATES)
         if not finals:
             raise ScenarioError("goal: no inverse-kinematics solution inside the joint limits")
         designs = np.array([self._initial_design(q) for q in finals])

@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validat
 
 from viapoint.env import CRITERIA, ScenarioError, list_scenarios, load_scenario
 from viapoint.env.validation import read_yaml, validate_mapping
-from viapoint.optimizers import OPTIMIZERS
+from viapoint.optimizers import optimizer_spec
 from viapoint.optimizers.front import FrontRequest, duration_grid
 from viapoint.optimizers.solve import OptimizerChoice, SolveRequest
 
@@ -148,13 +148,13 @@ class SweepConfig(_Strict):
 
     def job_count(self) -> int:
         """How many jobs ``jobs`` makes, counted without making them."""
-        seeds = sum(self.seeds if OPTIMIZERS[o.name].stochastic else 1 for o in self.optimizers)
+        seeds = sum(self.seeds if optimizer_spec(o.name).stochastic else 1 for o in self.optimizers)
         return len(self.scenarios) * sum(v.count() for v in self.variants) * seeds
 
     def jobs(self) -> list[Job]:
         out = []
         for scenario, variant, optimizer in itertools.product(self.scenarios, self.variants, self.optimizers):
-            seeds = range(self.seeds) if OPTIMIZERS[optimizer.name].stochastic else range(1)
+            seeds = range(self.seeds) if optimizer_spec(optimizer.name).stochastic else range(1)
             for (label, weights, via_points), seed in itertools.product(variant.expand(), seeds):
                 own = weights is None
                 fields = dict(scenario=scenario, variant=label if own else None, label=label, weights=weights,
@@ -177,7 +177,7 @@ class Job:
         self.kind = "front" if isinstance(request, FrontRequest) else "solve"
         digest = hashlib.sha256(json.dumps(request.model_dump(), sort_keys=True).encode()).hexdigest()[:10]
         r = request
-        scenario = Path(r.scenario).stem
+        scenario = r.scenario_name
         self.key = f"{scenario}__{r.label}__{r.optimizer.name}__s{r.seed}__{digest}".replace("/", "_")
 
     def __repr__(self) -> str:

@@ -20,7 +20,7 @@ from viapoint.optimizers.front import FrontRequest, solve_front
 from viapoint.optimizers.pool import spawned_pool
 from viapoint.optimizers.solve import SolveRequest, solve
 
-__all__ = ["SCALAR_METRICS", "load_results", "result_path", "run_sweep", "write_tables"]
+__all__ = ["SCALAR_METRICS", "load_results", "result_path", "run_jobs", "run_sweep", "write_tables"]
 
 SCALAR_METRICS = (
     "duration_s", "energy_J", "mean_power_W", "power_sq_integral", "peak_power_W",
@@ -70,7 +70,7 @@ class _Progress:
         if result is not None:
             self.best = min(self.best, objective)
         r = job.request
-        line = (f"[{self.done:4d}/{self.total}] best f={self.best:.4g} · {Path(r.scenario).stem} {r.label} "
+        line = (f"[{self.done:4d}/{self.total}] best f={self.best:.4g} · {r.scenario_name} {r.label} "
                 f"{r.optimizer.name} s{r.seed}: {status} ({seconds:.1f} s)")
         self.stream.write(("\r" + line.ljust(110)) if self.tty else line + "\n")
         self.stream.flush()
@@ -90,8 +90,17 @@ def run_sweep(
 
     Results are in job order and include those found from an earlier run.
     """
+    return run_jobs(config.jobs(), out_dir, workers, on_result)
+
+
+def run_jobs(
+    jobs: list[Job],
+    out_dir: str | Path,
+    workers: int | None = None,
+    on_result: Callable[[Job, dict], None] | None = None,
+) -> tuple[list[dict], list[tuple[Job, str]]]:
+    """``run_sweep`` for a list of jobs (a sweep's, or a benchmark's)."""
     out_dir = Path(out_dir)
-    jobs = config.jobs()
     pending = [job for job in jobs if not result_path(out_dir, job).is_file()]
     workers = max(1, min(workers or os.cpu_count() or 1, len(pending) or 1))
     progress = _Progress(len(jobs), len(jobs) - len(pending))

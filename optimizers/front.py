@@ -26,7 +26,7 @@ from pydantic import Field
 
 from viapoint.env import Problem, Scenario
 from viapoint.optimizers.objective import Progress
-from viapoint.optimizers.registry import OPTIMIZERS, minimize
+from viapoint.optimizers.registry import minimize, optimizer_spec
 from viapoint.optimizers.solve import SolveRequest, software_versions
 
 __all__ = ["FrontRequest", "duration_grid", "embedded", "non_dominated", "solve_front"]
@@ -174,7 +174,7 @@ class _Walk:
 
     def _run(self, problem: Problem, x0: np.ndarray):
         request = self.request
-        budget = request.budget or OPTIMIZERS[request.optimizer.name].default_budget
+        budget = request.budget or optimizer_spec(request.optimizer.name).default_budget
         outcome = minimize(problem, request.optimizer.name, x0=x0, budget=budget, seed=request.seed,
                            options=request.optimizer.options, callback=self.callback)
         self.evaluations += outcome.evaluations

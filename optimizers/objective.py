@@ -95,7 +95,13 @@ class Objective:
         box_penalty: Add a quadratic penalty for points outside the box, for
             methods that do not know bounds (the design map is extended linearly
             by ``BOX_EXTENSION`` beyond it, then held).
-        weights: Replace the problem's weights (a method's preparatory stage).
+        weights: Replace the problem's weights (a method's preparatory stage, whose
+            best points are not the run's: it does not track ``first_feasible``).
+
+    ``history`` holds ``[evaluations, objective]`` at every improvement, with its
+    seconds since the start in ``history_seconds``; ``first_feasible`` is
+    ``(evaluations, seconds)`` where the best point so far first passed the
+    dense-grid verdict (``Problem.violations``, checked on each new best until then).
     """
 
     def __init__(
@@ -119,6 +125,9 @@ class Objective:
         self.best_objective = np.inf
         self.best_metrics: dict = {}
         self.history: list[list[float]] = []
+        self.history_seconds: list[float] = []
+        self.first_feasible: tuple[int, float] | None = None
+        self.track_feasible = weights is None
         self.failures = 0
         self.weights = weights
         self.started = time.perf_counter()
@@ -138,6 +147,7 @@ class Objective:
             values = np.concatenate([p[0] for p in parts])
             batches = [(metrics, 0) for p in parts for metrics in p[1]]
         inside = np.all(np.abs(Z) <= 1.0, axis=1)
+        improved_at = 0
         for row in range(len(Z)):
             self.evaluations += 1
             value = float(values[row])
@@ -146,9 +156,21 @@ class Objective:
             if inside[row] and value < self.best_objective:
                 self.best_objective, self.best_z, self.best_metrics = value, np.array(Z[row]), _metrics(*batches[row])
                 self.history.append([self.evaluations, value])
+                self.history_seconds.append(self.wall_time)
+                improved_at = self.evaluations
+        if improved_at and self.track_feasible and self.first_feasible is None and self._feasible(self.best_z):
+            self.first_feasible = (improved_at, self.wall_time)
         if self.box_penalty:
             values = values + BOX_PENALTY * np.sum((Z - np.clip(Z, -1.0, 1.0)) ** 2, axis=1)
         return values
+
+    def _feasible(self, z: np.ndarray) -> bool:
+        """The env's dense-grid verdict (``Problem.violations``) on box point z; not counted."""
+        try:
+            batch = self.problem.evaluate_batch_normalized(z[None], clip=False)
+            return bool(batch.valid[0]) and not any(m[0] for m in self.problem.violations(batch).values())
+        except Exception:  # a candidate that cannot be judged is not feasible
+            return False
 
     def problem_cost(self, z: Sequence[float]) -> float:
         """The score of a point already evaluated, without counting it again (the start's)."""

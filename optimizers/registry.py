@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import time
 from collections.abc import Callable, Mapping
@@ -12,11 +13,13 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from viapoint.env import Problem
+from viapoint.optimizers import external as E
 from viapoint.optimizers import methods as M
 from viapoint.optimizers.objective import Objective, Progress, Stop, safe_costs
 from viapoint.optimizers.pool import problem_pool
 
-__all__ = ["DEFAULT_BUDGET", "OPTIMIZERS", "OptimizeResult", "OptimizerSpec", "minimize", "validate_options"]
+__all__ = ["DEFAULT_BUDGET", "OPTIMIZERS", "OptimizeResult", "OptimizerSpec", "minimize", "optimizer_spec",
+           "validate_options"]
 
 DEFAULT_BUDGET = 3000
 #: Gradient methods count every point of a central difference (2 D + 1 a gradient),
@@ -48,6 +51,18 @@ _SPECS = (
 OPTIMIZERS: dict[str, OptimizerSpec] = {s[0]: OptimizerSpec(*s) for s in _SPECS}
 
 
+def optimizer_spec(name: str) -> OptimizerSpec:
+    """The spec of a built-in method or of an external one (``ng:NAME``, see ``external``);
+    ValueError names the choices."""
+    if name in OPTIMIZERS:
+        return OPTIMIZERS[name]
+    if isinstance(name, str) and name.startswith(E.PREFIX):
+        E.check_name(name)
+        return OptimizerSpec(name, f"Nevergrad {name[len(E.PREFIX):]} on the env's action box", E.NevergradOptions,
+                             functools.partial(E.run_nevergrad, name), False, DEFAULT_BUDGET, True)
+    raise ValueError(f"unknown optimizer {name!r}; choose from {sorted(OPTIMIZERS)} or ng:NAME (Nevergrad)")
+
+
 @dataclass(frozen=True)
 class OptimizeResult:
     """The best design found and how the run went.
@@ -60,6 +75,9 @@ class OptimizeResult:
         iterations: Optimiser iterations (generations for CMA-ES).
         wall_time_s: Wall-clock time of the run.
         history: ``[evaluations, best objective]`` at every improvement.
+        history_seconds: Seconds since the start of each ``history`` entry.
+        first_feasible: ``(evaluations, seconds)`` where the best point so far first
+            passed the dense-grid verdict, or None.
         status: ``"converged"``, ``"budget"`` or ``"cancelled"``.
         message: The method's own word on how it ended.
         failures: Candidates scored infeasible because their evaluation failed.
@@ -72,6 +90,8 @@ class OptimizeResult:
     iterations: int
     wall_time_s: float
     history: list[list[float]]
+    history_seconds: list[float]
+    first_feasible: tuple[int, float] | None
     status: str
     message: str
     failures: int
@@ -79,10 +99,9 @@ class OptimizeResult:
 
 def validate_options(name: str, options: Mapping | None) -> BaseModel:
     """The validated options of optimiser ``name``; ValueError names a bad option."""
-    if name not in OPTIMIZERS:
-        raise ValueError(f"optimizer: unknown {name!r}; choose from {sorted(OPTIMIZERS)}")
+    spec = optimizer_spec(name)
     try:
-        return OPTIMIZERS[name].options.model_validate(dict(options or {}))
+        return spec.options.model_validate(dict(options or {}))
     except ValidationError as error:
         first = error.errors()[0]
         where = ".".join(str(p) for p in first["loc"])
@@ -156,7 +175,7 @@ def minimize(
         callback: Called with a ``Progress`` per iteration; return True to cancel.
     """
     settings = validate_options(name, options)
-    spec = OPTIMIZERS[name]
+    spec = optimizer_spec(name)
     budget = spec.default_budget if budget is None else int(budget)
     if budget < 1:
         raise ValueError(f"budget: must be >= 1, got {budget}")
@@ -181,6 +200,8 @@ def minimize(
         iterations=objective.iterations,
         wall_time_s=objective.wall_time,
         history=objective.history,
+        history_seconds=objective.history_seconds,
+        first_feasible=objective.first_feasible,
         status=status,
         message=message,
         failures=objective.failures,

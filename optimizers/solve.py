@@ -9,6 +9,7 @@ import platform
 import time
 from collections.abc import Callable
 from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -16,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema, field_validat
 
 from viapoint.env import CRITERIA, Evaluation, Problem, Scenario, list_scenarios, load_scenario, parse_scenario
 from viapoint.optimizers.objective import Progress
-from viapoint.optimizers.registry import OPTIMIZERS, minimize, validate_options
+from viapoint.optimizers.registry import minimize, optimizer_spec, validate_options
 
 __all__ = ["OptimizerChoice", "SolveRequest", "result_document", "software_versions", "solve"]
 
@@ -31,8 +32,7 @@ class OptimizerChoice(BaseModel):
     @field_validator("name")
     @classmethod
     def _known(cls, value: str) -> str:
-        if value not in OPTIMIZERS:
-            raise ValueError(f"unknown optimizer {value!r}; choose from {sorted(OPTIMIZERS)}")
+        optimizer_spec(value)
         return value
 
     def model_post_init(self, _context: Any) -> None:
@@ -64,6 +64,13 @@ class SolveRequest(BaseModel):
             if unknown:
                 raise ValueError(f"unknown criterion {unknown[0]!r}; choose from {list(CRITERIA)}")
         return value
+
+    @property
+    def scenario_name(self) -> str:
+        """A short name of the scenario: a shipped one's, a file's stem or an inline one's ``name``."""
+        if isinstance(self.scenario, dict):
+            return str(self.scenario.get("name", "inline"))
+        return Path(self.scenario).stem
 
     def load_scenario(self) -> Scenario:
         if isinstance(self.scenario, str):
@@ -138,6 +145,8 @@ def result_document(
     evaluations: int,
     wall_time_s: float,
     history: list[list[float]],
+    history_seconds: list[float] | None = None,
+    first_feasible: tuple[int, float] | None = None,
     status: str = "succeeded",
     message: str = "",
 ) -> dict:
@@ -190,6 +199,9 @@ def result_document(
         "evaluations": evaluations,
         "wall_time_s": wall_time_s,
         "history": history,
+        "history_seconds": history_seconds or [],
+        "first_feasible": None if first_feasible is None else {
+            "evaluations": first_feasible[0], "seconds": first_feasible[1]},
         "versions": software_versions(),
         "request": request.model_dump(),
     }
@@ -211,7 +223,7 @@ def solve(
     own = problem is None
     problem = problem or request.problem()
     try:
-        spec = OPTIMIZERS[request.optimizer.name]
+        spec = optimizer_spec(request.optimizer.name)
         outcome = minimize(
             problem,
             request.optimizer.name,
@@ -228,6 +240,8 @@ def solve(
             evaluations=outcome.evaluations,
             wall_time_s=time.perf_counter() - started,
             history=outcome.history,
+            history_seconds=outcome.history_seconds,
+            first_feasible=outcome.first_feasible,
             status=status,
             message=outcome.message,
         )

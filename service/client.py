@@ -1,4 +1,4 @@
-"""`viapoint sweep --service URL`: run a sweep as a batch on a job service."""
+"""`viapoint sweep --service URL` (a sweep as a batch) and `viapoint benchmark --service URL` (its jobs)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import httpx
 from viapoint.experiments.config import Job, SweepConfig
 from viapoint.experiments.runner import _write_json, load_results, result_path
 
-__all__ = ["run_remote_sweep"]
+__all__ = ["run_remote_jobs", "run_remote_sweep"]
 
 
 def run_remote_sweep(url: str, config: SweepConfig, out_dir: str | Path, api_key: str | None = None,
@@ -45,4 +45,43 @@ def run_remote_sweep(url: str, config: SweepConfig, out_dir: str | Path, api_key
                 _write_json(result_path(out_dir, job), document["result"])
             else:
                 failures.append((job, f"{row['status']}: {row['error']}"))
+    return load_results(out_dir, jobs), failures
+
+
+def run_remote_jobs(url: str, jobs: list[Job], out_dir: str | Path, api_key: str | None = None,
+                    poll_s: float = 1.0) -> tuple[list[dict], list[tuple[Job, str]]]:
+    """Submit each job not yet in ``out_dir`` (``Idempotency-Key`` = its key, so a rerun finds the
+    jobs it queued before), follow them, and write each result as the local runner does."""
+    out_dir = Path(out_dir)
+    key = api_key or os.environ.get("VIAPOINT_API_KEY")
+    headers = {"X-API-Key": key} if key else {}
+    failures: list[tuple[Job, str]] = []
+    with httpx.Client(base_url=url.rstrip("/"), headers=headers, timeout=60.0) as client:
+        pending = {}
+        for job in jobs:
+            if result_path(out_dir, job).is_file():
+                continue
+            response = client.post("/jobs", json=job.request.model_dump(mode="json"),
+                                   headers={"Idempotency-Key": job.key})
+            if response.status_code >= 400:
+                failures.append((job, f"refused ({response.status_code}): {response.text}"))
+                continue
+            pending[response.json()["id"]] = job
+        total = len(pending)
+        while pending:
+            for job_id, job in list(pending.items()):
+                document = client.get(f"/jobs/{job_id}").raise_for_status().json()
+                if document["status"] == "succeeded":
+                    _write_json(result_path(out_dir, job), document["result"])
+                elif document["status"] in ("failed", "cancelled"):
+                    failures.append((job, f"{document['status']}: {document.get('error')}"))
+                else:
+                    continue
+                del pending[job_id]
+            line = f"service: {total - len(pending)} of {total} jobs finished"
+            sys.stderr.write(("\r" + line.ljust(60)) if sys.stderr.isatty() else line + "\n")
+            if pending:
+                time.sleep(poll_s)
+        if sys.stderr.isatty():
+            sys.stderr.write("\n")
     return load_results(out_dir, jobs), failures

@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import json
 import os
+import platform
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -333,6 +334,45 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 1 if failures else 0
 
 
+def _cmd_benchmark(args: argparse.Namespace) -> int:
+    from viapoint.experiments import benchmark as B
+    from viapoint.experiments.benchmark_report import write_benchmark_report
+    from viapoint.experiments.runner import run_jobs
+    from viapoint.experiments.suite import load_suite
+
+    suite = load_suite(args.suite)
+    optimizers = list(dict.fromkeys(o.strip() for o in args.optimizers.split(",") if o.strip()))
+    planned = B.benchmark_jobs(suite, optimizers, args.budget, args.seeds, args.quick)
+    out = Path(args.out or Path("results") / f"benchmark-{suite.name}{'-quick' if args.quick else ''}")
+    jobs = [p.job for p in planned]
+    if args.service:
+        from viapoint.service.client import run_remote_jobs
+
+        results, failures = run_remote_jobs(args.service, jobs, out, api_key=args.api_key)
+    else:
+        results, failures = run_jobs(jobs, out, workers=args.workers)
+    references = B.references_path(args.suite)
+    if args.update_references:
+        print(f"references: {B.update_references(references, suite, results)} instance(s) improved in {references}")
+    best = B.best_known(B.load_references(references), results)
+    runs = B.runs_of(results, {p.instance.name: p.instance.family for p in planned}, best)
+    versions = results[0]["versions"] if results else {}
+    header = [f"`viapoint benchmark {' '.join(sys.argv[2:])}`" if sys.argv[1:2] == ["benchmark"] else "",
+              f"Suite `{suite.name}`{' (quick subset)' if args.quick else ''}: "
+              f"{len({p.instance.name for p in planned})} instances; optimisers {', '.join(optimizers)}; "
+              f"budget {args.budget} evaluations; "
+              f"{args.seeds} seed(s) per stochastic optimiser; {len(results)} of {len(jobs)} runs finished.",
+              f"Targets f_best (1 + eps), eps = {', '.join(f'{e:g}' for e in B.EPSILONS)}; f_best from "
+              f"`{references.name}` ({len(B.load_references(references))} instances) or these runs, the lower.",
+              f"Machine: {os.cpu_count()} cores, {platform.processor() or platform.machine()}; versions: "
+              + ", ".join(f"{k} {v}" for k, v in versions.items()) + "."]
+    report = write_benchmark_report(runs, out, title=f"Benchmark: suite {suite.name}", header=header)
+    print(f"{len(results)} of {len(jobs)} runs done; report: {report}")
+    for job, error in failures:
+        print(f"failed: {job.key}: {error}", file=sys.stderr)
+    return 1 if failures else 0
+
+
 def _cmd_serve(args: argparse.Namespace) -> int:
     import logging
 
@@ -406,6 +446,21 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--service", help="submit to a running job service at this URL instead")
     sweep.add_argument("--api-key", help="the service's API key (or VIAPOINT_API_KEY)")
     sweep.set_defaults(handler=_cmd_sweep)
+    bench = commands.add_parser("benchmark", help="run optimisers on a benchmark suite: ECDFs, profiles, report")
+    bench.add_argument("suite", help="a shipped suite's name (default) or a suite file (YAML)")
+    bench.add_argument("--optimizers", default="bfgs,lbfgsb,cmaes,nelder-mead,random",
+                       help="comma-separated, built-in or ng:NAME (Nevergrad), e.g. bfgs,cmaes,ng:DE")
+    bench.add_argument("--budget", type=_positive_int, default=3000, help="evaluations per run (default 3000)")
+    bench.add_argument("--seeds", type=_positive_int, default=1, help="seeds per stochastic optimiser (default 1)")
+    bench.add_argument("--quick", action="store_true", help="only the suite's quick subset")
+    bench.add_argument("--out", help="output folder (default results/benchmark-<suite>)")
+    bench.add_argument("--workers", type=_positive_int, help="local worker processes (default: all cores)")
+    bench.add_argument("--service", help="submit to a running job service at this URL instead")
+    bench.add_argument("--api-key", help="the service's API key (or VIAPOINT_API_KEY)")
+    bench.add_argument("--update-references", action="store_true",
+                       help="record this run's better feasible objectives in the suite's references file")
+    bench.set_defaults(handler=_cmd_benchmark)
+
     serve = commands.add_parser("serve", help="run the HTTP job service")
     serve.add_argument("--host", default="127.0.0.1")
     serve.add_argument("--port", type=int, default=8000)

@@ -1,0 +1,183 @@
+"""Benchmarks: a suite's instances x optimisers x seeds, run as sweep jobs and measured as
+COCO and Dolan-More do.
+
+A run reaches target ``f_best (1 + eps)`` of its instance at the first evaluation
+(and second) where its best cost so far is at or below it, provided its result is
+feasible: an infeasible plan reaches nothing, however cheap.  ``f_best`` is the
+best-known reference (``references``) or the best feasible result of the runs at
+hand, whichever is lower.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from viapoint.experiments.config import Job
+from viapoint.experiments.suite import SUITES, Instance, SuiteConfig, instances
+from viapoint.optimizers import optimizer_spec
+from viapoint.optimizers.solve import OptimizerChoice, SolveRequest
+
+__all__ = [
+    "EPSILONS",
+    "BenchmarkJob",
+    "Run",
+    "benchmark_jobs",
+    "best_known",
+    "load_references",
+    "performance_profile",
+    "references_path",
+    "runs_of",
+    "update_references",
+]
+
+#: Target precisions: f_best (1 + eps).
+EPSILONS = (1e-1, 1e-2, 1e-3, 1e-4)
+
+
+@dataclass(frozen=True)
+class BenchmarkJob:
+    instance: Instance
+    job: Job
+
+
+def benchmark_jobs(suite: SuiteConfig, optimizers: list[str], budget: int, seeds: int,
+                   quick: bool = False) -> list[BenchmarkJob]:
+    """One job per instance x optimiser x seed (one seed for a deterministic optimiser)."""
+    if not optimizers:
+        raise ValueError("--optimizers: name at least one")
+    specs = [optimizer_spec(name) for name in optimizers]  # ValueError names an unknown one
+    out = []
+    for instance in instances(suite, quick=quick):
+        for name, spec in zip(optimizers, specs, strict=True):
+            for seed in range(seeds if spec.stochastic else 1):
+                request = SolveRequest(scenario=instance.scenario, variant=instance.variant, label=instance.name,
+                                       optimizer=OptimizerChoice(name=name), seed=seed, budget=budget)
+                out.append(BenchmarkJob(instance, Job(request)))
+    return out
+
+
+# -- best-known references ---------------------------------------------------------------
+
+def references_path(suite_name_or_path: str | Path) -> Path:
+    """A suite's references file: beside its YAML (``default.yaml`` -> ``default.references.json``)."""
+    path = Path(suite_name_or_path)
+    return path.with_suffix(".references.json") if path.is_file() else SUITES / f"{suite_name_or_path}.references.json"
+
+
+def load_references(path: Path) -> dict[str, dict]:
+    """``{instance: {"objective": f, "run": {...}}}``; empty when there is no file yet."""
+    if not path.is_file():
+        return {}
+    return json.loads(path.read_text())["instances"]
+
+
+def update_references(path: Path, suite: SuiteConfig, results: list[dict]) -> int:
+    """Keep, per instance, the lowest objective of a feasible result; returns how many improved."""
+    references = load_references(path)
+    improved = 0
+    for result in results:
+        name, objective = result["variant"], float(result["objective"])
+        if not result["feasible"] or objective >= references.get(name, {}).get("objective", np.inf):
+            continue
+        request = result["request"]
+        references[name] = {"objective": objective, "run": {
+            "optimizer": request["optimizer"], "seed": request["seed"], "budget": request["budget"],
+            "evaluations": result["evaluations"], "viapoint": result["versions"].get("viapoint"),
+            "found": time.strftime("%Y-%m-%d")}}
+        improved += 1
+    document = {"suite": suite.name, "note": "best feasible objective per instance by any run so far; "
+                "viapoint benchmark --update-references adds a run's", "instances": dict(sorted(references.items()))}
+    temporary = path.with_suffix(".tmp")
+    temporary.write_text(json.dumps(document, indent=1) + "\n")
+    os.replace(temporary, path)
+    return improved
+
+
+def best_known(references: dict[str, dict], results: list[dict]) -> dict[str, float]:
+    """f_best per instance: the reference or the runs' best feasible objective, the lower."""
+    best = {name: float(entry["objective"]) for name, entry in references.items()}
+    for result in results:
+        if result["feasible"]:
+            best[result["variant"]] = min(best.get(result["variant"], np.inf), float(result["objective"]))
+    return best
+
+
+# -- runtimes ----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Run:
+    """One benchmark run's measurements (``None``: not reached)."""
+
+    instance: str
+    family: str
+    optimizer: str
+    seed: int
+    feasible: bool
+    objective: float
+    f_best: float
+    evaluations: int
+    seconds: float
+    to_feasible: tuple[int, float] | None
+    to_target: dict[float, tuple[int, float] | None]
+
+    @property
+    def excess(self) -> float:
+        """(f - f_best) / f_best, inf when infeasible."""
+        if not self.feasible or not np.isfinite(self.f_best):
+            return np.inf
+        return (self.objective - self.f_best) / abs(self.f_best)
+
+
+def runs_of(results: list[dict], families: dict[str, str], best: dict[str, float]) -> list[Run]:
+    """The ``Run`` of every result (``families``: instance -> family)."""
+    out = []
+    for result in results:
+        name = result["variant"]
+        f_best = best.get(name, np.inf)
+        history = result["history"]
+        seconds = result.get("history_seconds") or [result["wall_time_s"]] * len(history)
+        to_target = {}
+        for eps in EPSILONS:
+            target = f_best * (1 + eps)
+            hit = next((i for i, (_, cost) in enumerate(history) if cost <= target), None)
+            to_target[eps] = None if hit is None or not result["feasible"] else (int(history[hit][0]), seconds[hit])
+        out.append(Run(name, families.get(name, name.split("/")[0]), result["optimizer"]["name"], result["seed"],
+                       bool(result["feasible"]), float(result["objective"]), f_best, int(result["evaluations"]),
+                       float(result["wall_time_s"]), _to_feasible(result), to_target))
+    return out
+
+
+def _to_feasible(result: dict) -> tuple[int, float] | None:
+    """When the run's best point was first feasible; a feasible result that the env's verdict
+    (capsules, conservative) never passed counts at its end; an infeasible result never."""
+    if not result["feasible"]:
+        return None
+    first = result.get("first_feasible")
+    if first is None:
+        return int(result["evaluations"]), float(result["wall_time_s"])
+    return int(first["evaluations"]), float(first["seconds"])
+
+
+def performance_profile(runs: list[Run], measure, taus: np.ndarray) -> dict[str, np.ndarray]:
+    """Dolan-More: per optimiser, the share of instances whose measure is within tau of the best
+    optimiser's.  ``measure(run)`` is a positive cost, inf for a failure; an optimiser's
+    measure on an instance is the median over its seeds."""
+    optimizers = sorted({r.optimizer for r in runs})
+    names = sorted({r.instance for r in runs})
+    table = np.full((len(optimizers), len(names)), np.inf)
+    for i, optimizer in enumerate(optimizers):
+        for j, name in enumerate(names):
+            values = [measure(r) for r in runs if r.optimizer == optimizer and r.instance == name]
+            if values:
+                table[i, j] = float(np.median(values))
+    best = table.min(axis=0)
+    solvable = np.isfinite(best)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratios = np.where(solvable, table / np.where(best > 0, best, 1.0), np.inf)
+    return {optimizer: np.array([(ratios[i] <= tau).mean() for tau in taus]) for i, optimizer in enumerate(optimizers)}

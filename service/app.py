@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import json
 import logging
@@ -36,6 +37,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
+        with contextlib.suppress(ImportError):
+            # validating an ng:NAME request imports Nevergrad (a second): here, not on the event loop
+            import nevergrad  # noqa: F401
         store = JobStore(settings.db_path, settings.idempotency_ttl_s)
         requeued = store.requeue_running()
         if requeued:

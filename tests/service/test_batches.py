@@ -167,3 +167,27 @@ def test_sweep_through_the_service_writes_the_same_outputs(server_factory, tmp_p
     for name in names:
         a, b = (json.loads((out / "jobs" / name).read_text()) for out in (remote, local))
         assert a["design_vector"] == b["design_vector"]
+
+
+def test_a_benchmark_through_the_service_equals_the_local_one_and_resumes(server_factory, tmp_path):
+    server = server_factory("--workers", "2")
+    suite = tmp_path / "tiny.yaml"
+    suite.write_text(yaml.safe_dump({"name": "tiny", "families": [
+        {"name": "moved", "scenarios": ["paper-two-link"], "variants": ["test2"], "goal_spread": 0.05,
+         "seeds": 2}]}))
+    arguments = ["benchmark", str(suite), "--optimizers", "bfgs,ng:TwoPointsDE", "--budget", "300"]
+    remote, local = tmp_path / "remote", tmp_path / "local"
+    assert run_cli(*arguments, "--service", server.url, "--out", str(remote)).returncode == 0
+    assert run_cli(*arguments, "--out", str(local), "--workers", "1").returncode == 0
+    names = sorted(p.name for p in (remote / "jobs").glob("*.json"))
+    assert names == sorted(p.name for p in (local / "jobs").glob("*.json")) and len(names) == 4
+    for name in names:  # inline (perturbed) scenarios, seeded: the same plans on both
+        a, b = (json.loads((out / "jobs" / name).read_text()) for out in (remote, local))
+        assert a["design_vector"] == b["design_vector"] and a["scenario"] == b["scenario"]
+    assert (remote / "report.md").is_file() and (remote / "runs.csv").is_file()
+    with server.client() as client:
+        total = client.get("/jobs").json()["total"]
+        (remote / "jobs" / names[0]).unlink()  # one result lost locally: fetched again, not run again
+        assert run_cli(*arguments, "--service", server.url, "--out", str(remote)).returncode == 0
+        assert client.get("/jobs").json()["total"] == total == 4
+    assert (remote / "jobs" / names[0]).is_file()

@@ -1,0 +1,109 @@
+"""Benchmarks: targets, ECDFs and profiles from hand-made results; a real run end to end."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from viapoint.experiments.benchmark import (
+    EPSILONS,
+    Run,
+    best_known,
+    load_references,
+    performance_profile,
+    runs_of,
+    update_references,
+)
+from viapoint.experiments.benchmark_report import ecdf
+from viapoint.experiments.suite import load_suite
+
+
+def _result(instance, optimizer, history, feasible=True, seed=0, first=None, evaluations=None):
+    return {"variant": instance, "optimizer": {"name": optimizer, "options": {}}, "seed": seed,
+            "feasible": feasible, "objective": history[-1][1], "history": history,
+            "history_seconds": [0.01 * e for e, _ in history], "wall_time_s": 1.0,
+            "evaluations": evaluations or history[-1][0], "first_feasible": first,
+            "request": {"optimizer": {"name": optimizer, "options": {}}, "seed": seed, "budget": 100},
+            "versions": {"viapoint": "test"}}
+
+
+def test_a_target_is_reached_at_the_first_improvement_below_it_and_never_by_an_infeasible_plan():
+    results = [_result("a", "x", [[1, 10.0], [40, 1.05], [90, 1.0]]),
+               _result("a", "y", [[1, 10.0], [5, 0.5]], feasible=False)]
+    best = best_known({}, results)
+    assert best == {"a": 1.0}  # the infeasible 0.5 is no reference
+    x, y = runs_of(results, {}, best)
+    assert x.to_target[1e-1] == (40, pytest.approx(0.4)) and x.to_target[1e-2] == (90, pytest.approx(0.9))
+    assert all(t is None for t in y.to_target.values()) and y.excess == np.inf and x.excess == 0
+    assert x.family == "a" and x.to_feasible == (90, 1.0)  # feasible, never checked: counted at its end
+
+
+def test_the_ecdf_counts_run_target_pairs():
+    results = [_result("a", "x", [[1, 10.0], [40, 1.05], [90, 1.0]]), _result("b", "x", [[1, 2.0]])]
+    runs = runs_of(results, {}, {"a": 1.0, "b": 1.0})  # b never gets within 10 %
+    share = ecdf(runs, 0, np.array([1.0, 50.0, 100.0]))["x"]
+    assert share.tolist() == [0.0, 1 / 8, 4 / 8]
+
+
+def _run(instance, optimizer, objective, feasible=True, seconds=1.0):
+    return Run(instance, "f", optimizer, 0, feasible, objective, 1.0, 10, seconds, (5, seconds) if feasible else None,
+               dict.fromkeys(EPSILONS))
+
+
+def test_the_performance_profile_is_dolan_and_mores():
+    runs = [_run("a", "x", 1.0), _run("a", "y", 2.0), _run("b", "x", 3.0), _run("b", "y", 1.5),
+            _run("c", "x", 1.0, feasible=False), _run("c", "y", 4.0)]
+    profile = performance_profile(runs, lambda r: r.objective if r.feasible else np.inf, np.array([1.0, 2.0, 10.0]))
+    # ratios: x (1, 2, inf), y (2, 1, 1)
+    assert profile["x"].tolist() == [1 / 3, 2 / 3, 2 / 3]
+    assert profile["y"].tolist() == [2 / 3, 1.0, 1.0]
+
+
+def test_references_keep_the_lowest_feasible_objective(tmp_path):
+    suite = load_suite("default")
+    path = tmp_path / "refs.json"
+    assert update_references(path, suite, [_result("a", "x", [[1, 2.0]]), _result("b", "x", [[1, 1.0]], False)]) == 1
+    assert update_references(path, suite, [_result("a", "y", [[1, 3.0]])]) == 0
+    assert update_references(path, suite, [_result("a", "z", [[1, 1.5]], seed=4)]) == 1
+    references = load_references(path)
+    assert set(references) == {"a"} and references["a"]["objective"] == 1.5
+    assert references["a"]["run"]["optimizer"]["name"] == "z" and references["a"]["run"]["seed"] == 4
+
+
+def test_a_benchmark_runs_resumes_and_reports(tmp_path):
+    suite = tmp_path / "tiny.yaml"
+    suite.write_text(yaml.safe_dump({"name": "tiny", "families": [
+        {"name": "study", "scenarios": ["paper-two-link"], "variants": ["test2"]},
+        {"name": "moved", "scenarios": ["paper-elbow"], "variants": ["test2"], "obstacle_spread": 0.05,
+         "seeds": 2}]}))
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "viapoint.cli", "benchmark", str(suite), "--optimizers",
+               "bfgs,random,ng:TwoPointsDE", "--budget", "400", "--seeds", "2", "--out", str(out),
+               "--workers", "2", "--update-references"]
+    first = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr
+    jobs = sorted((out / "jobs").glob("*.json"))
+    assert len(jobs) == 3 * (1 + 2 + 2)  # 3 instances x (bfgs once, random and ng twice)
+    stamps = [p.stat().st_mtime_ns for p in jobs]
+    rows = list(csv.DictReader((out / "runs.csv").open()))
+    assert len(rows) == len(jobs) and {r["family"] for r in rows} == {"study", "moved"}
+    references = json.loads((tmp_path / "tiny.references.json").read_text())["instances"]
+    feasible = [r for r in rows if r["feasible"] == "True"]
+    for name, entry in references.items():  # the reference is the best feasible run of its instance
+        own = [float(r["objective"]) for r in feasible if r["instance"] == name]
+        assert entry["objective"] == pytest.approx(min(own))
+    for row in feasible:
+        if float(row["objective"]) == references[row["instance"]]["objective"]:
+            assert row["eps_0.0001_evaluations"]  # the best run reaches every target
+    report = (out / "report.md").read_text()
+    for figure in ("ecdf.png", "profiles.png", "families.png"):
+        assert f"]({figure})" in report and (out / figure).stat().st_size > 10_000
+    second = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert second.returncode == 0, second.stderr
+    assert [p.stat().st_mtime_ns for p in jobs] == stamps  # resumed: nothing ran again

@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv run test test-slow test-browser browser lint serve bench report clean
+.PHONY: venv run test test-slow test-browser browser lint serve bench suite report clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -40,6 +40,11 @@ serve: venv
 
 bench: venv
 	MPLBACKEND=Agg $(BIN)/python -m bench.run
+
+# The benchmark's quick subset, every optimiser: results/benchmark-quick/report.md
+suite: venv
+	MPLBACKEND=Agg $(BIN)/viapoint benchmark default --quick --budget 2000 --out results/benchmark-quick \
+	  --optimizers bfgs,lbfgsb,cmaes,nelder-mead,random,ng:TwoPointsDE
 
 clean:
 	rm -rf $(VENV) results .pytest_cache .ruff_cache

@@ -331,6 +331,30 @@ function pollBatches(page) {
   cleanup.push(() => clearTimeout(timer));
 }
 
+// COCO's ECDF, as `viapoint benchmark` draws it: targets f_best (1 + eps) per problem (scenario and
+// variant), f_best the batch's best feasible cost; a job reaches a target at the first improvement
+// at or below it, and only when its plan is feasible.  A batch row's history is thinned, so a hit
+// may be drawn a few improvements late; the shares at the end are exact.
+const EPSILONS = [1e-1, 1e-2, 1e-3, 1e-4];
+function ecdfSeries(jobs) {
+  const problem = (r) => `${r.scenario}/${r.variant}`;
+  const best = new Map();
+  for (const r of jobs.filter((j) => j.feasible)) best.set(problem(r), Math.min(best.get(problem(r)) ?? Infinity, r.objective));
+  const budget = Math.max(1, ...jobs.map((r) => r.evaluations || 1));
+  return [...new Set(jobs.map((r) => r.optimizer))].map((o) => {
+    const mine = jobs.filter((r) => r.optimizer === o);
+    const hits = mine.flatMap((r) => EPSILONS.map((eps) => {
+      if (!r.feasible || !r.history?.length) return Infinity;
+      const hit = r.history.find(([, c]) => c <= best.get(problem(r)) * (1 + eps));
+      return hit ? hit[0] : Infinity;
+    }));
+    const steps = [...new Set(hits.filter(Number.isFinite))].sort((a, b) => a - b);
+    const share = (x) => hits.filter((e) => e <= x).length / Math.max(hits.length, 1);
+    const points = [[1, share(1)], ...steps.flatMap((x) => [[x, share(x - 1e-9)], [x, share(x)]]), [budget, share(budget)]];
+    return { name: o, group: o, points };
+  });
+}
+
 async function batchView(id) {
   const batch = await api.get(`/batches/${id}`);
   const rows = batch.jobs;
@@ -364,6 +388,8 @@ async function batchView(id) {
     return { name: o, values: mine.filter((r) => r.status === "succeeded").map((r) => r.objective),
              note: `${bad} infeasible, ${lost} not finished` };
   }), { title: "final cost per optimiser", ylabel: "final cost", logy: true });
+  const targets = Plots.lines(ecdfSeries(finished), { title: "ECDF: (job, target) pairs reached",
+    xlabel: "evaluations", ylabel: "share reached", logx: true });
   const feasible = finished.filter((r) => r.feasible && r.duration_s != null);
   const points = feasible.map((r) => ({ x: r.duration_s, y: r.power_sq_integral, group: r.optimizer }));
   const trade = Plots.scatter(points, { title: "time against power (feasible plans)", xlabel: "duration T (s)",
@@ -376,7 +402,8 @@ async function batchView(id) {
       `${s} ${batch.counts[s]}`).join(", ")),
     h("h2", {}, "Optimisers compared"), h("div", { class: "scroll" }, comparison),
     h("div", { class: "grid" }, h("div", { class: "panel", id: "batch-convergence" }, curves),
-      h("div", { class: "panel", id: "batch-boxes" }, spread), h("div", { class: "panel", id: "batch-front" }, trade)),
+      h("div", { class: "panel", id: "batch-boxes" }, spread), h("div", { class: "panel", id: "batch-ecdf" }, targets),
+      h("div", { class: "panel", id: "batch-front" }, trade)),
     h("h2", {}, "Jobs"), h("div", { class: "scroll" }, h("table", { id: "batch-jobs" }, h("thead", {}, h("tr", {},
       ["scenario", "variant", "optimiser", "seed", "state", "objective", "feasible"].map((c) => h("th", { scope: "col" }, c)))),
       jobs)));

@@ -8,9 +8,11 @@ import time
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 
 from tests.service.conftest import Server, wait_for
+from viapoint.experiments.benchmark import best_known, runs_of
 
 pytestmark = pytest.mark.browser
 
@@ -120,6 +122,17 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
     assert len(_css(browser, "#batch-boxes g[data-box]")) == len(batch["comparison"])
     feasible = [j for j in batch["jobs"] if j["feasible"]]
     assert len(_css(browser, "#batch-front circle")) == len(feasible)
+    # the ECDF panel counts what the benchmark's Python counts
+    finished = [j for j in batch["jobs"] if j["status"] == "succeeded"]
+    assert len(_css(browser, "#batch-ecdf polyline")) == len({j["optimizer"] for j in finished})
+    drawn = browser.execute_script("return ecdfSeries(arguments[0]).map(s => [s.name, s.points.at(-1)[1]])", finished)
+    as_results = [{"variant": f'{j["scenario"]}/{j["variant"]}', "optimizer": {"name": j["optimizer"]},
+                   "seed": j["seed"], "feasible": j["feasible"], "objective": j["objective"], "history": j["history"],
+                   "wall_time_s": j["wall_time_s"], "evaluations": j["evaluations"]} for j in finished]
+    runs = runs_of(as_results, {}, best_known({}, as_results))
+    for optimizer, share in drawn:
+        mine = [r for r in runs if r.optimizer == optimizer]
+        assert share == pytest.approx(np.mean([t is not None for r in mine for t in r.to_target.values()]))
     _shot(browser, "batch")
     browser.set_window_size(420, 800)  # a narrow window: the tables scroll, the plots stack
     time.sleep(0.5)

@@ -139,7 +139,8 @@ def _quasi_newton(objective: Objective, z0: np.ndarray, options: LBFGSBOptions, 
                               options={**settings, "hess_inv0": _initial_inverse_hessian(slope, bend,
                                                                                         options.initial_step)})
         message, start = str(result.message), objective.best_z
-        if objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):
+        # a start that met the gradient test is at a stationary point: another would only confirm it
+        if result.success or objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):
             break
     return message
 

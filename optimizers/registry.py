@@ -116,6 +116,8 @@ def _warm_start(spec: OptimizerSpec, objective: Objective, z0: np.ndarray, setti
     if not objective.problem.scene.obstacles:
         return z0
     stage = objective.stage(int(settings.warm_share * objective.budget), {**weights, "obstacle": 0.0})
+    if isinstance(settings, M.LBFGSBOptions):  # the stage finds a route; polishing it is the main run's job
+        settings = settings.model_copy(update={"restarts": 0})
     try:
         stage(z0)
         spec.run(stage, z0, settings, seed)

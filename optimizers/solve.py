@@ -6,7 +6,6 @@ The CLI, the sweep runner and the job service all run jobs through ``solve``.
 from __future__ import annotations
 
 import platform
-import time
 from collections.abc import Callable
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -219,7 +218,6 @@ def solve(
         callback: Progress callback (return True to cancel).
         problem: A problem already built for this request (saves the set-up).
     """
-    started = time.perf_counter()
     own = problem is None
     problem = problem or request.problem()
     try:
@@ -238,7 +236,7 @@ def solve(
             problem,
             outcome.x,
             evaluations=outcome.evaluations,
-            wall_time_s=time.perf_counter() - started,
+            wall_time_s=outcome.wall_time_s,  # the optimisation's: set-up and report excluded
             history=outcome.history,
             history_seconds=outcome.history_seconds,
             first_feasible=outcome.first_feasible,

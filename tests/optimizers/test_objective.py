@@ -46,8 +46,10 @@ def test_nan_candidates_are_infeasible_and_logged(two_link, caplog):
 @pytest.mark.parametrize("name", ["bfgs", "cmaes", "nelder-mead", "random", "lbfgsb"])
 def test_faulty_evaluations_never_end_a_run(flaky, name):
     result = minimize(flaky, name, budget=150, seed=1)
-    # a gradient needs 2 D + 1 evaluations: a method stops when fewer are left
-    assert 150 - (2 * flaky.layout.size + 1) < result.evaluations <= 150
+    # it ends by the budget (a gradient needs 2 D + 1 evaluations: a method stops when fewer
+    # are left) or by its own test, never by a fault
+    spent = 150 - (2 * flaky.layout.size + 1) < result.evaluations <= 150
+    assert (result.status == "budget" and spent) or (result.status == "converged" and result.evaluations <= 150)
     assert result.failures > 0
     assert np.isfinite(result.objective) and result.objective < INFEASIBLE_COST
 
@@ -103,3 +105,13 @@ def test_a_cost_grid_too_coarse_for_its_optimum_is_said_so():
     assert coarse["warnings"][0].startswith("the cost grid (4 samples)")
     fine = solve(SolveRequest(scenario="paper-two-link", variant="test2", budget=400))
     assert fine["warnings"] == []
+
+
+def test_a_quasi_newton_start_that_meets_its_gradient_test_is_not_restarted():
+    with Problem("paper-two-link", variant="test3") as problem:
+        default = minimize(problem, "bfgs")
+        once = minimize(problem, "bfgs", options={"restarts": 0})
+        assert default.message == once.message == "Optimization terminated successfully."
+        assert default.evaluations == once.evaluations and default.objective == once.objective
+        # the budget is not what ended it, and the obstacle-free warm start did not polish
+        assert default.status == "converged" and default.evaluations < 0.5 * 10000

@@ -78,9 +78,9 @@ def load_references(path: Path) -> dict[str, dict]:
 
 
 def update_references(path: Path, suite: SuiteConfig, results: list[dict]) -> int:
-    """Keep, per instance, the lowest objective of a feasible result; returns how many improved."""
+    """Keep, per instance, the lowest objective of a feasible result; returns how many instances improved."""
     references = load_references(path)
-    improved = 0
+    improved = set()
     for result in results:
         name, objective = result["variant"], float(result["objective"])
         if not result["feasible"] or objective >= references.get(name, {}).get("objective", np.inf):
@@ -90,13 +90,13 @@ def update_references(path: Path, suite: SuiteConfig, results: list[dict]) -> in
             "optimizer": request["optimizer"], "seed": request["seed"], "budget": request["budget"],
             "evaluations": result["evaluations"], "viapoint": result["versions"].get("viapoint"),
             "found": time.strftime("%Y-%m-%d")}}
-        improved += 1
+        improved.add(name)
     document = {"suite": suite.name, "note": "best feasible objective per instance by any run so far; "
                 "viapoint benchmark --update-references adds a run's", "instances": dict(sorted(references.items()))}
     temporary = path.with_suffix(".tmp")
     temporary.write_text(json.dumps(document, indent=1) + "\n")
     os.replace(temporary, path)
-    return improved
+    return len(improved)
 
 
 def best_known(references: dict[str, dict], results: list[dict]) -> dict[str, float]:

@@ -73,9 +73,13 @@ def _figures(runs: list[Run], out_dir: Path) -> list[tuple[str, str]]:
 
     families = sorted({r.family for r in runs}, key=lambda f: [r.family for r in runs].index(f))
     optimizers = sorted({r.optimizer for r in runs})
-    fig, axes = plt.subplots(1, len(families), figsize=(max(2.1 * len(families), 6), 4.2), sharey=True,
+    columns = min(len(families), 5)
+    rows = -(-len(families) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(2.4 * columns + 0.8, 3.4 * rows + 0.4), sharey=True,
                              squeeze=False)
-    for ax, family in zip(axes[0], families, strict=True):
+    for ax in axes.flat[len(families):]:
+        ax.set_visible(False)
+    for ax, family in zip(axes.flat, families, strict=False):
         data, failed = [], []
         for optimizer in optimizers:
             mine = [r for r in runs if r.family == family and r.optimizer == optimizer]
@@ -90,7 +94,8 @@ def _figures(runs: list[Run], out_dir: Path) -> list[tuple[str, str]]:
         ax.set(yscale="log", title=family)
         ax.title.set_fontsize(8)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("(f - f_best) / f_best (floor 1e-7)")
+    for row in axes:
+        row[0].set_ylabel("(f - f_best) / f_best (floor 1e-7)")
     fig.suptitle("final objective above the best known, per family; ✗ = infeasible results", fontsize=9)
     fig.tight_layout()
     fig.savefig(out_dir / "families.png", dpi=110)

@@ -70,7 +70,7 @@ def test_references_keep_the_lowest_feasible_objective(tmp_path):
     path = tmp_path / "refs.json"
     assert update_references(path, suite, [_result("a", "x", [[1, 2.0]]), _result("b", "x", [[1, 1.0]], False)]) == 1
     assert update_references(path, suite, [_result("a", "y", [[1, 3.0]])]) == 0
-    assert update_references(path, suite, [_result("a", "z", [[1, 1.5]], seed=4)]) == 1
+    assert update_references(path, suite, [_result("a", "w", [[1, 1.8]]), _result("a", "z", [[1, 1.5]], seed=4)]) == 1
     references = load_references(path)
     assert set(references) == {"a"} and references["a"]["objective"] == 1.5
     assert references["a"]["run"]["optimizer"]["name"] == "z" and references["a"]["run"]["seed"] == 4

@@ -140,7 +140,9 @@ def _quasi_newton(objective: Objective, z0: np.ndarray, options: LBFGSBOptions, 
                                                                                         options.initial_step)})
         message, start = str(result.message), objective.best_z
         # a start that met the gradient test is at a stationary point: another would only confirm it
-        if result.success or objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):
+        # (L-BFGS-B also stops "successfully" on a small relative reduction of f, which is no such test)
+        stationary = result.success and (not bounded or "PROJECTED GRADIENT" in message.upper())
+        if stationary or objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):
             break
     return message
 

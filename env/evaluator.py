@@ -107,13 +107,15 @@ class TrajectoryEvaluator:
         t = knot_times[:, -1:] * np.linspace(0.0, 1.0, samples)
         return RawBatch(t, q, qd, qdd, torque, distances, ee, coefficients)
 
-    def refine_clearance(self, raw: RawBatch, knot_times: np.ndarray, factor: int, centres: np.ndarray) -> np.ndarray:
+    def refine_clearance(self, raw: RawBatch, knot_times: np.ndarray, factor: int, centres: np.ndarray,
+                         below: float = np.inf) -> np.ndarray:
         """Smallest distance per obstacle (B, obstacles) on a grid ``factor`` times finer than the
-        fine grid of ``raw`` (a ``run`` of the same knot times), see ``kernels.refine_clearance``."""
+        fine grid of ``raw`` (a ``run`` of the same knot times), exact where it is under ``below``;
+        see ``kernels.refine_clearance``."""
         return kernels.refine_clearance(
             np.ascontiguousarray(knot_times, dtype=float), raw.coefficients, np.ascontiguousarray(raw.distances),
             int(factor), *self._tree, *self._capsules, self.reach, self.kinds,
-            np.ascontiguousarray(centres, dtype=float), self.sizes,
+            np.ascontiguousarray(centres, dtype=float), self.sizes, float(below),
         )
 
     def _reach(self) -> np.ndarray:

@@ -477,9 +477,32 @@ def _spline_row(knot_times, coefficients, b, t, out):
 
 
 @njit(cache=True, nogil=True)
+def _reach_speed(knot_times, coefficients, b, t0, t1, reach):
+    """A bound on how fast any capsule point of candidate b moves on [t0, t1]: the sum over
+    joints of reach_i * max |qd_i| there (each segment's qd is a quadratic, largest in
+    magnitude at an end or at its vertex)."""
+    total = 0.0
+    for i in range(coefficients.shape[3]):
+        fastest = 0.0
+        for segment in range(coefficients.shape[1]):
+            start = knot_times[b, segment]
+            low, high = max(t0, start) - start, min(t1, knot_times[b, segment + 1]) - start
+            if high < low:
+                continue
+            a2, a1, a0 = 3.0 * coefficients[b, segment, 0, i], 2.0 * coefficients[b, segment, 1, i], \
+                coefficients[b, segment, 2, i]
+            fastest = max(fastest, abs((a2 * low + a1) * low + a0), abs((a2 * high + a1) * high + a0))
+            if a2 != 0.0 and low < -a1 / (2.0 * a2) < high:
+                vertex = -a1 / (2.0 * a2)
+                fastest = max(fastest, abs((a2 * vertex + a1) * vertex + a0))
+        total += reach[i] * fastest
+    return total
+
+
+@njit(cache=True, nogil=True)
 def refine_clearance(
     knot_times, coefficients, known, factor,
-    parent, slot, rot, trans, axis, cap_link, cap_a, cap_b, cap_r, reach, kinds, centres, sizes,
+    parent, slot, rot, trans, axis, cap_link, cap_a, cap_b, cap_r, reach, kinds, centres, sizes, below,
 ):
     """Exact minimum distance per obstacle over a grid ``factor`` times finer than a computed one.
 
@@ -490,6 +513,11 @@ def refine_clearance(
     ``evaluate_trajectories``) is below the smallest distance known so far, which
     starts at the known grid's minimum: so the result is the minimum over all
     (F - 1) * factor + 1 rows, at the cost of the few rows that could hold it.
+    Only rows that could be closer than ``below`` are computed: a result under
+    ``below`` is the exact minimum, one at or above it says only that the minimum
+    is not under ``below`` (``below = inf``: always exact; 0: enough for a verdict).
+    A whole interval is passed over without sampling the spline when even its
+    fastest point (``_reach_speed``) could not bring a row that close.
 
     Returns:
         (B, obstacles) smallest distance per obstacle on the refined grid.
@@ -516,7 +544,13 @@ def refine_clearance(
             while not math.isfinite(known[b, right, 0]):
                 right += 1
             _spline_row(knot_times, coefficients, b, duration * right / (rows - 1), q_right)
-            for row in range(left * factor + 1, right * factor):
+            t_left, t_right = duration * left / (rows - 1), duration * right / (rows - 1)
+            sweep = _reach_speed(knot_times, coefficients, b, t_left, t_right, reach) * (t_right - t_left)
+            last = left * factor + 1  # no row between is wanted unless one could be closer:
+            for k in range(obstacles):  # none is closer than the ends' mean less the sweep
+                if 0.5 * (known[b, left, k] + known[b, right, k] - sweep) < min(out[b, k], below):
+                    last = right * factor
+            for row in range(left * factor + 1, last):
                 _spline_row(knot_times, coefficients, b, duration * row / (dense - 1), q)
                 move_left, move_right = 0.0, 0.0
                 for i in range(n):
@@ -524,7 +558,7 @@ def refine_clearance(
                     move_right += reach[i] * abs(q[i] - q_right[i])
                 wanted = False
                 for k in range(obstacles):
-                    if max(known[b, left, k] - move_left, known[b, right, k] - move_right) < out[b, k]:
+                    if max(known[b, left, k] - move_left, known[b, right, k] - move_right) < min(out[b, k], below):
                         wanted = True
                 if wanted:
                     _frames(q, parent, slot, rot, trans, axis, R, p, scratch_a, scratch_b)

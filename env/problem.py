@@ -517,7 +517,7 @@ class Problem:
         The end-effector error and the joint and velocity limits are exact already;
         a negative clearance on the collision grid (a subset of the dense grid) is a
         collision already. For the other candidates the collision grid is refined to
-        the dense grid where its minimum can be (``refine_clearance``: exact for DH
+        the dense grid where the clearance can be negative (``refine_clearance``: exact for DH
         robots; for mesh robots the capsules, which can only err towards
         "collision"); where the scenario has torque limits, or the grids do not nest,
         the whole dense grid is evaluated.
@@ -538,9 +538,10 @@ class Problem:
             if open_rows.any():
                 times, _ = self.layout.knots_batch(batch.x[open_rows], self.start)
                 raw = batch.raw
+                # the verdict asks only whether it is negative: rows that cannot be are not computed
                 refined = self.evaluator.refine_clearance(
                     replace(raw, coefficients=raw.coefficients[open_rows], distances=raw.distances[open_rows]),
-                    times, span // grid, row_centres[open_rows])
+                    times, span // grid, row_centres[open_rows], below=0.0)
                 metrics["clearance_m"][open_rows] = refined.min(axis=1)
         if not obstacles:
             metrics["clearance_m"] = np.full(len(batch), np.nan)

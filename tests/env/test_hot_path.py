@@ -181,6 +181,13 @@ def test_refined_clearance_is_the_dense_grids_minimum(scenario):
         refined = problem.evaluator.refine_clearance(coarse, times, 10, centres)
         full = problem.evaluator.run(times, positions, 49 * k * 10 + 1, 1, centres).distances
         np.testing.assert_array_equal(refined, full.min(axis=1))
+        # what the verdict asks: below 0 exact, otherwise only "not below 0"
+        signed = problem.evaluator.refine_clearance(coarse, times, 10, centres, below=0.0)
+        lowest = full.min(axis=1)
+        assert (lowest < 0).any() and (lowest >= 0).any()
+        np.testing.assert_array_equal(signed < 0, lowest < 0)
+        np.testing.assert_array_equal(signed[lowest < 0], lowest[lowest < 0])
+        assert np.all(signed >= lowest)
 
 
 def test_batch_equals_one_by_one(elbow):

@@ -7,6 +7,7 @@ import gc
 import json
 import logging
 import math
+import threading
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request
@@ -31,15 +32,20 @@ __all__ = ["create_app"]
 log = logging.getLogger("viapoint.service")
 
 
+def _import_nevergrad() -> None:
+    with contextlib.suppress(ImportError):
+        import nevergrad  # noqa: F401
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service; its lifespan opens the store, re-queues interrupted jobs and starts the runner."""
     settings = settings or Settings.from_env()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        with contextlib.suppress(ImportError):
-            # validating an ng:NAME request imports Nevergrad (a second): here, not on the event loop
-            import nevergrad  # noqa: F401
+        # Validating an ng:NAME request imports Nevergrad (1.5 s): a thread does it at start-up, so
+        # that requests never pay it on the event loop (one in its first seconds waits for it)
+        threading.Thread(target=_import_nevergrad, name="import-nevergrad", daemon=True).start()
         store = JobStore(settings.db_path, settings.idempotency_ttl_s)
         requeued = store.requeue_running()
         if requeued:

@@ -169,6 +169,7 @@ def test_sweep_through_the_service_writes_the_same_outputs(server_factory, tmp_p
         assert a["design_vector"] == b["design_vector"]
 
 
+@pytest.mark.slow
 def test_a_benchmark_through_the_service_equals_the_local_one_and_resumes(server_factory, tmp_path):
     server = server_factory("--workers", "2")
     suite = tmp_path / "tiny.yaml"

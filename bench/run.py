@@ -230,6 +230,7 @@ def service(requests_per_client: int = 60) -> list[dict]:
                 break
             except httpx.HTTPError:
                 time.sleep(0.1)
+        time.sleep(3.0)  # past the start-up's background imports: the figures are of a running service
         body = {"scenario": "paper-two-link", "optimizer": {"name": "random"}, "budget": 5}
         rows = []
         for clients in (1, 8, 20, 32):

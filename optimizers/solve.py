@@ -89,7 +89,7 @@ class SolveRequest(BaseModel):
 
 def software_versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
-    for name in ("viapoint", "pybullet", "numpy", "scipy", "cma", "gymnasium"):
+    for name in ("viapoint", "pybullet", "numpy", "scipy", "cma", "gymnasium", "nevergrad"):
         try:
             out[name] = version(name)
         except PackageNotFoundError:

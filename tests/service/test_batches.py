@@ -170,8 +170,22 @@ def test_sweep_through_the_service_writes_the_same_outputs(server_factory, tmp_p
 
 
 @pytest.mark.slow
-def test_a_benchmark_through_the_service_equals_the_local_one_and_resumes(server_factory, tmp_path):
-    server = server_factory("--workers", "2")
+@pytest.mark.parametrize("engine", ["pool", "dask"])
+def test_a_benchmark_through_the_service_equals_the_local_one_and_resumes(server_factory, tmp_path, engine):
+    cluster = None
+    if engine == "dask":
+        cluster = subprocess.Popen([sys.executable, "-c", _CLUSTER], stdout=subprocess.PIPE,
+                                   stderr=subprocess.DEVNULL, text=True)
+    try:
+        server = server_factory(*(("--dask", cluster.stdout.readline().strip()) if cluster else ("--workers", "2")))
+        _benchmark_through(server, tmp_path)
+    finally:
+        if cluster is not None:
+            cluster.terminate()
+            cluster.wait(timeout=30)
+
+
+def _benchmark_through(server, tmp_path):
     suite = tmp_path / "tiny.yaml"
     suite.write_text(yaml.safe_dump({"name": "tiny", "families": [
         {"name": "moved", "scenarios": ["paper-two-link"], "variants": ["test2"], "goal_spread": 0.05,

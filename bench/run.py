@@ -7,10 +7,8 @@ taken between figures measured in this run.  Nothing here is a test.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
-import platform
 import socket
 import statistics
 import subprocess
@@ -23,7 +21,7 @@ import numpy as np
 
 from viapoint.env import Problem
 from viapoint.optimizers import minimize
-from viapoint.optimizers.solve import software_versions
+from viapoint.optimizers.solve import machine_info
 
 OUT = Path(__file__).resolve().parent
 STUDY_CPU_S = {"paper-two-link": {"test1": 81, "test2": 83, "test3": 129},
@@ -37,13 +35,6 @@ def timed(function, repeats: int) -> dict:
         function()
         times.append(time.perf_counter() - started)
     return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times), "repeats": repeats}
-
-
-def machine() -> dict:
-    cpu = "unknown"
-    with contextlib.suppress(OSError, StopIteration), open("/proc/cpuinfo") as info:
-        cpu = next(line.split(":", 1)[1].strip() for line in info if line.startswith("model name"))
-    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), **software_versions()}
 
 
 def raw_calls(problem: Problem, x: np.ndarray, samples: int):
@@ -369,7 +360,7 @@ def main() -> int:
     wanted = only or list(SECTIONS)
     repeats = 5 if quick else 21
     started = time.perf_counter()
-    results = {"machine": machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+    results = {"machine": machine_info(), "when": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
     runs = {
         "evaluation_cost": lambda: evaluation_cost(repeats),
         "batch_throughput": lambda: batch_throughput(repeats),

@@ -5,6 +5,8 @@ The CLI, the sweep runner and the job service all run jobs through ``solve``.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import platform
 from collections.abc import Callable
 from importlib.metadata import PackageNotFoundError, version
@@ -18,7 +20,7 @@ from viapoint.env import CRITERIA, Evaluation, Problem, Scenario, list_scenarios
 from viapoint.optimizers.objective import Progress
 from viapoint.optimizers.registry import minimize, optimizer_spec, validate_options
 
-__all__ = ["OptimizerChoice", "SolveRequest", "result_document", "software_versions", "solve"]
+__all__ = ["OptimizerChoice", "SolveRequest", "machine_info", "result_document", "software_versions", "solve"]
 
 
 class OptimizerChoice(BaseModel):
@@ -85,6 +87,14 @@ class SolveRequest(BaseModel):
             samples=self.samples,
             final=self.final,
         )
+
+
+def machine_info() -> dict:
+    """The CPU model, core count and platform, with the software versions."""
+    cpu = "unknown"
+    with contextlib.suppress(OSError, StopIteration), open("/proc/cpuinfo") as info:
+        cpu = next(line.split(":", 1)[1].strip() for line in info if line.startswith("model name"))
+    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), **software_versions()}
 
 
 def software_versions() -> dict[str, str]:

@@ -6,7 +6,6 @@ import argparse
 import contextlib
 import json
 import os
-import platform
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -356,7 +355,9 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         print(f"references: {B.update_references(references, suite, results)} instance(s) improved in {references}")
     best = B.best_known(B.load_references(references), results)
     runs = B.runs_of(results, {p.instance.name: p.instance.family for p in planned}, best)
-    versions = results[0]["versions"] if results else {}
+    from viapoint.optimizers.solve import machine_info
+
+    machine = machine_info()
     header = [f"`viapoint benchmark {' '.join(sys.argv[2:])}`" if sys.argv[1:2] == ["benchmark"] else "",
               f"Suite `{suite.name}`{' (quick subset)' if args.quick else ''}: "
               f"{len({p.instance.name for p in planned})} instances; optimisers {', '.join(optimizers)}; "
@@ -364,8 +365,8 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
               f"{args.seeds} seed(s) per stochastic optimiser; {len(results)} of {len(jobs)} runs finished.",
               f"Targets f_best (1 + eps), eps = {', '.join(f'{e:g}' for e in B.EPSILONS)}; f_best from "
               f"`{references.name}` ({len(B.load_references(references))} instances) or these runs, the lower.",
-              f"Machine: {os.cpu_count()} cores, {platform.processor() or platform.machine()}; versions: "
-              + ", ".join(f"{k} {v}" for k, v in versions.items()) + "."]
+              f"Machine: {machine.pop('cpu')}, {machine.pop('cores')} cores, {machine.pop('platform')}; versions: "
+              + ", ".join(f"{k} {v}" for k, v in machine.items()) + "."]
     report = write_benchmark_report(runs, out, title=f"Benchmark: suite {suite.name}", header=header)
     print(f"{len(results)} of {len(jobs)} runs done; report: {report}")
     for job, error in failures:
@@ -413,10 +414,14 @@ class _Parser(argparse.ArgumentParser):
 
 def _cmd_optimizers(args: argparse.Namespace) -> int:
     from viapoint.optimizers import OPTIMIZERS
+    from viapoint.optimizers.external import NevergradOptions
 
     for name, spec in OPTIMIZERS.items():
         options = ", ".join(f"{k}={v.default}" for k, v in spec.options.model_fields.items())
         print(f"{name:12s} {spec.description} (budget {spec.default_budget})\n  options: {options}")
+    options = ", ".join(f"{k}={v.default}" for k, v in NevergradOptions.model_fields.items())
+    print(f"{'ng:NAME':12s} Nevergrad's optimiser NAME (e.g. ng:CMA, ng:TwoPointsDE, ng:NGOpt) on the env's action "
+          f"box, the nevergrad extra\n  options: {options}")
     return 0
 
 

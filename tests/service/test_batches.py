@@ -56,7 +56,8 @@ def test_bad_batches_are_rejected(server_factory):
         assert client.get("/jobs").json()["total"] == 0
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+@pytest.mark.parametrize("sig", [pytest.param(signal.SIGTERM, marks=pytest.mark.slow, id="SIGTERM"),
+                                 pytest.param(signal.SIGKILL, id="SIGKILL")])
 def test_restart_mid_batch_loses_nothing_and_runs_nothing_twice(server_factory, sig):
     server = server_factory("--workers", "2")
     config = TWELVE | {"seeds": 2, "budget": 1500, "optimizers": [{"name": "cmaes"}]}  # 8 jobs of ~1.5 s

@@ -88,6 +88,7 @@ def bare_cluster(tmp_path):
     cluster.stop()
 
 
+@pytest.mark.slow
 def test_a_batch_on_a_cluster_of_processes_shares_no_file(server_factory, tmp_path, cluster):
     address, workers, folders = cluster
     db = tmp_path / "service" / "jobs.db"

@@ -216,6 +216,7 @@ def test_the_time_limit_holds_inside_a_long_iteration(server_factory):
         assert client.get("/health").json()["status"] == "ok"
 
 
+@pytest.mark.slow
 def test_a_stopped_worker_is_held_to_the_limit_by_the_service(server_factory):
     """A local worker frozen mid-job (SIGSTOP: its own watchdog cannot run) is killed by the
     service after the limit and its grace; the job fails saying so and the pool is replaced."""

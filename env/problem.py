@@ -8,7 +8,7 @@ scaled terms, penalties and the metrics of docs/problem.md.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from itertools import product
 
 import numpy as np
@@ -104,6 +104,15 @@ class BatchEvaluation:
             objective=self.objective.astype(float),
         )
         return out
+
+    def take(self, rows) -> BatchEvaluation:
+        """The candidates ``rows`` (indices or a mask) as a batch of their own."""
+        def pick(arrays: dict) -> dict:
+            return {k: v[rows] for k, v in arrays.items()}
+
+        raw = RawBatch(*(getattr(self.raw, f.name)[rows] for f in fields(RawBatch)))
+        return BatchEvaluation(self.objective[rows], pick(self.criteria), pick(self.scaled), self.penalty[rows],
+                               pick(self.metrics), self.valid[rows], raw, self.x[rows])
 
     def item(self, i: int) -> Evaluation:
         """Candidate ``i`` as an ``Evaluation`` with plain Python metrics."""

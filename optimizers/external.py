@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from viapoint.optimizers.objective import Objective
 
-__all__ = ["PREFIX", "NevergradOptions", "nevergrad_names", "run_nevergrad"]
+__all__ = ["PREFIX", "NevergradOptions", "check_name", "nevergrad_names", "run_nevergrad"]
 
 PREFIX = "ng:"
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from viapoint.env import INFEASIBLE_COST, Problem
+from viapoint.env.problem import BatchEvaluation
 
 __all__ = ["Objective", "Progress", "Stop", "safe_costs"]
 
@@ -147,7 +148,7 @@ class Objective:
             values = np.concatenate([p[0] for p in parts])
             batches = [(metrics, 0) for p in parts for metrics in p[1]]
         inside = np.all(np.abs(Z) <= 1.0, axis=1)
-        improved_at = 0
+        improved_at, best_row = 0, 0
         for row in range(len(Z)):
             self.evaluations += 1
             value = float(values[row])
@@ -157,17 +158,22 @@ class Objective:
                 self.best_objective, self.best_z, self.best_metrics = value, np.array(Z[row]), _metrics(*batches[row])
                 self.history.append([self.evaluations, value])
                 self.history_seconds.append(self.wall_time)
-                improved_at = self.evaluations
-        if improved_at and self.track_feasible and self.first_feasible is None and self._feasible(self.best_z):
+                improved_at, best_row = self.evaluations, row
+        if improved_at and self.track_feasible and self.first_feasible is None \
+                and self._feasible(self.best_z, *batches[best_row]):
             self.first_feasible = (improved_at, self.wall_time)
         if self.box_penalty:
             values = values + BOX_PENALTY * np.sum((Z - np.clip(Z, -1.0, 1.0)) ** 2, axis=1)
         return values
 
-    def _feasible(self, z: np.ndarray) -> bool:
-        """The env's dense-grid verdict (``Problem.violations``) on box point z; not counted."""
+    def _feasible(self, z: np.ndarray, source, row: int) -> bool:
+        """The env's dense-grid verdict (``Problem.violations``) on box point z, from its row of
+        the batch just evaluated, or evaluated again (not counted) where a worker sent only metrics."""
         try:
-            batch = self.problem.evaluate_batch_normalized(z[None], clip=False)
+            if isinstance(source, BatchEvaluation):
+                batch = source.take([row])
+            else:
+                batch = self.problem.evaluate_batch_normalized(z[None], clip=False)
             return bool(batch.valid[0]) and not any(m[0] for m in self.problem.violations(batch).values())
         except Exception:  # a candidate that cannot be judged is not feasible
             return False

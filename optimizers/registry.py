@@ -57,10 +57,16 @@ def optimizer_spec(name: str) -> OptimizerSpec:
     if name in OPTIMIZERS:
         return OPTIMIZERS[name]
     if isinstance(name, str) and name.startswith(E.PREFIX):
-        E.check_name(name)
-        return OptimizerSpec(name, f"Nevergrad {name[len(E.PREFIX):]} on the env's action box", E.NevergradOptions,
-                             functools.partial(E.run_nevergrad, name), False, DEFAULT_BUDGET, True)
+        return _external_spec(name)
     raise ValueError(f"unknown optimizer {name!r}; choose from {sorted(OPTIMIZERS)} or ng:NAME (Nevergrad)")
+
+
+@functools.cache
+def _external_spec(name: str) -> OptimizerSpec:
+    """One spec per ``ng:`` name, checked against Nevergrad's registry once (a failed check is not cached)."""
+    E.check_name(name)
+    return OptimizerSpec(name, f"Nevergrad {name[len(E.PREFIX):]} on the env's action box", E.NevergradOptions,
+                         functools.partial(E.run_nevergrad, name), False, DEFAULT_BUDGET, True)
 
 
 @dataclass(frozen=True)

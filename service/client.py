@@ -15,14 +15,26 @@ from viapoint.experiments.runner import _write_json, load_results, result_path
 __all__ = ["run_remote_jobs", "run_remote_sweep"]
 
 
+def _client(url: str, api_key: str | None) -> httpx.Client:
+    key = api_key or os.environ.get("VIAPOINT_API_KEY")
+    return httpx.Client(base_url=url.rstrip("/"), headers={"X-API-Key": key} if key else {}, timeout=60.0)
+
+
+def _status(line: str | None) -> None:
+    """One progress line, rewritten in place on a terminal; None ends it."""
+    tty = sys.stderr.isatty()
+    if line is None:
+        sys.stderr.write("\n" if tty else "")
+    else:
+        sys.stderr.write(("\r" + line.ljust(90)) if tty else line + "\n")
+
+
 def run_remote_sweep(url: str, config: SweepConfig, out_dir: str | Path, api_key: str | None = None,
                      poll_s: float = 1.0) -> tuple[list[dict], list[tuple[Job, str]]]:
     """Submit ``config`` as a batch, follow it, and write each result as the local runner does."""
     out_dir = Path(out_dir)
     jobs = config.jobs()
-    key = api_key or os.environ.get("VIAPOINT_API_KEY")
-    headers = {"X-API-Key": key} if key else {}
-    with httpx.Client(base_url=url.rstrip("/"), headers=headers, timeout=60.0) as client:
+    with _client(url, api_key) as client:
         response = client.post("/batches", json=config.model_dump(mode="json"))
         if response.status_code >= 400:
             raise ValueError(f"--service: the service refused the batch ({response.status_code}): {response.text}")
@@ -32,12 +44,11 @@ def run_remote_sweep(url: str, config: SweepConfig, out_dir: str | Path, api_key
             counts = batch["counts"]
             line = (f"batch {batch_id[:8]}: " + ", ".join(f"{k} {v}" for k, v in counts.items() if v)
                     + f" of {len(batch['jobs'])}")
-            sys.stderr.write(("\r" + line.ljust(90)) if sys.stderr.isatty() else line + "\n")
+            _status(line)
             if batch["status"] == "finished":
                 break
             time.sleep(poll_s)
-        if sys.stderr.isatty():
-            sys.stderr.write("\n")
+        _status(None)
         failures = []
         for job, row in zip(jobs, batch["jobs"], strict=True):
             if row["status"] == "succeeded":
@@ -53,10 +64,8 @@ def run_remote_jobs(url: str, jobs: list[Job], out_dir: str | Path, api_key: str
     """Submit each job not yet in ``out_dir`` (``Idempotency-Key`` = its key, so a rerun finds the
     jobs it queued before), follow them, and write each result as the local runner does."""
     out_dir = Path(out_dir)
-    key = api_key or os.environ.get("VIAPOINT_API_KEY")
-    headers = {"X-API-Key": key} if key else {}
     failures: list[tuple[Job, str]] = []
-    with httpx.Client(base_url=url.rstrip("/"), headers=headers, timeout=60.0) as client:
+    with _client(url, api_key) as client:
         pending = {}
         for job in jobs:
             if result_path(out_dir, job).is_file():
@@ -78,10 +87,8 @@ def run_remote_jobs(url: str, jobs: list[Job], out_dir: str | Path, api_key: str
                 else:
                     continue
                 del pending[job_id]
-            line = f"service: {total - len(pending)} of {total} jobs finished"
-            sys.stderr.write(("\r" + line.ljust(60)) if sys.stderr.isatty() else line + "\n")
+            _status(f"service: {total - len(pending)} of {total} jobs finished")
             if pending:
                 time.sleep(poll_s)
-        if sys.stderr.isatty():
-            sys.stderr.write("\n")
+        _status(None)
     return load_results(out_dir, jobs), failures

@@ -353,8 +353,8 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     references = B.references_path(args.suite)
     if args.update_references:
         print(f"references: {B.update_references(references, suite, results)} instance(s) improved in {references}")
-    best = B.best_known(B.load_references(references), results)
-    runs = B.runs_of(results, {p.instance.name: p.instance.family for p in planned}, best)
+    known = B.load_references(references)
+    runs = B.runs_of(results, {p.instance.name: p.instance.family for p in planned}, B.best_known(known, results))
     from viapoint.optimizers.solve import machine_info
 
     machine = machine_info()
@@ -364,7 +364,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
               f"budget {args.budget} evaluations; "
               f"{args.seeds} seed(s) per stochastic optimiser; {len(results)} of {len(jobs)} runs finished.",
               f"Targets f_best (1 + eps), eps = {', '.join(f'{e:g}' for e in B.EPSILONS)}; f_best from "
-              f"`{references.name}` ({len(B.load_references(references))} instances) or these runs, the lower.",
+              f"`{references.name}` ({len(known)} instances) or these runs, the lower.",
               f"Machine: {machine.pop('cpu')}, {machine.pop('cores')} cores, {machine.pop('platform')}; versions: "
               + ", ".join(f"{k} {v}" for k, v in machine.items()) + "."]
     report = write_benchmark_report(runs, out, title=f"Benchmark: suite {suite.name}", header=header)

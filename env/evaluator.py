@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from viapoint.env import kernels
+from viapoint.env import adjoint, kernels
 from viapoint.env.capsules import Capsule, link_capsules
 from viapoint.env.model import RigidBodyModel
 from viapoint.env.robots import DHRobot, RobotSpec, dh_to_urdf
@@ -117,6 +117,23 @@ class TrajectoryEvaluator:
             int(factor), *self._tree, *self._capsules, self.reach, self.kinds,
             np.ascontiguousarray(centres, dtype=float), self.sizes, float(below),
         )
+
+    def trajectory_vjp(self, knot_times: np.ndarray, coefficients: np.ndarray, samples: int, stride: int,
+                       tau_bar: np.ndarray, qd_bar: np.ndarray, rows: np.ndarray, row_obstacle: np.ndarray,
+                       row_weight: np.ndarray, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One candidate's coefficient (K - 1, 4, n) and knot-time (K,) adjoints (see ``adjoint.trajectory_vjp``)."""
+        return adjoint.trajectory_vjp(
+            np.ascontiguousarray(knot_times, dtype=float), np.ascontiguousarray(coefficients), int(samples),
+            int(stride), np.ascontiguousarray(tau_bar), np.ascontiguousarray(qd_bar),
+            np.asarray(rows, dtype=np.int64), np.asarray(row_obstacle, dtype=np.int64),
+            np.asarray(row_weight, dtype=float), *self._tree, *self._inertial, *self._capsules, self.kinds,
+            np.ascontiguousarray(centres, dtype=float).reshape(-1, 3), self.sizes,
+        )
+
+    def end_effector_vjp(self, q: np.ndarray, point_bar: np.ndarray) -> np.ndarray:
+        """J(q)^T point_bar for the end-effector point (n,)."""
+        return adjoint.point_vjp(np.ascontiguousarray(q, dtype=float), np.asarray(point_bar, dtype=float),
+                                 *self._tree, self.ee, self.ee_offset)
 
     def _reach(self) -> np.ndarray:
         """Per controlled joint, a bound on how far any capsule point can be from its axis:

@@ -207,7 +207,10 @@ def _segment_box(o, d, h, breaks):
         s = lo
         if quadratic > 0.0:
             s = min(max(-linear / quadratic, lo), hi)
-        best = min(best, _box_gap_sq(o, d, h, s), _box_gap_sq(o, d, h, lo), _box_gap_sq(o, d, h, hi))
+        # the middle too: a piece inside the box has gap 0 there, while its ends lie on faces
+        # where rounding can leave a gap of 1e-17 (and hide the penetration)
+        best = min(best, _box_gap_sq(o, d, h, s), _box_gap_sq(o, d, h, lo), _box_gap_sq(o, d, h, hi),
+                   _box_gap_sq(o, d, h, middle))
     if best > 0.0:
         return math.sqrt(best)
     depth = min(_box_depth(o, d, h, 0.0), _box_depth(o, d, h, 1.0))

@@ -1,0 +1,204 @@
+"""The exact gradient of the cost of one design vector, in reverse mode.
+
+The cost reads a handful of things from an evaluated candidate: the duration, the
+torques and velocities on the cost grid (power), the refined minimum distance per
+obstacle (three fine-grid rows each), the end-effector position at T, and the
+extremes that set the limit excesses.  Their adjoints are formed here in numpy,
+pulled back through the samples' dynamics, distances and kinematics by
+``adjoint.trajectory_vjp`` (compiled), then through the clamped spline's
+construction (``spline_vjp``) onto the knots, the design vector's own entries.
+
+The cost is piecewise smooth: where the closest sample, capsule or face changes,
+or a limit starts to be exceeded, this is the gradient of the active piece (what
+a one-sided difference sees from inside it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from viapoint.env import criteria as C
+from viapoint.env import kernels
+
+__all__ = ["design_gradient", "spline_vjp"]
+
+
+def spline_vjp(times: np.ndarray, positions: np.ndarray, coefficients: np.ndarray,
+               coefficient_bar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Adjoints of the knot times (K,) and positions (K, n) from those of the clamped spline's
+    coefficients (K - 1, 4, n) (see ``kernels._clamped_coefficients``)."""
+    h = np.diff(times)[:, None]
+    slope = np.diff(positions, axis=0) / h
+    velocity = np.vstack([coefficients[:, 2, :], np.zeros((1, positions.shape[1]))])
+    c0, c1, c2, c3 = (coefficient_bar[:, k, :] for k in range(4))
+    velocity_bar = np.zeros_like(velocity)
+    velocity_bar[:-1] += c0 / h**2 - 2.0 * c1 / h + c2
+    velocity_bar[1:] += c0 / h**2 - c1 / h
+    slope_bar = -2.0 * c0 / h**2 + 3.0 * c1 / h
+    h_bar = np.sum(-2.0 * c0 * (velocity[:-1] + velocity[1:] - 2.0 * slope) / h**3
+                   - c1 * (3.0 * slope - 2.0 * velocity[:-1] - velocity[1:]) / h**2, axis=1)
+    position_bar = np.zeros_like(positions)
+    position_bar[:-1] += c3
+    inner = len(times) - 2
+    if inner > 0:
+        # the interior velocities solve A(h) v = rhs(h, slopes); A's row r reads
+        # h[r+1] v_r + 2 (h[r] + h[r+1]) v_{r+1} + h[r] v_{r+2}
+        hs = h[:, 0]
+        A = np.diag(2.0 * (hs[:-1] + hs[1:]))
+        A[np.arange(1, inner), np.arange(inner - 1)] = hs[2:]
+        A[np.arange(inner - 1), np.arange(1, inner)] = hs[:-2]
+        lam = np.linalg.solve(A.T, velocity_bar[1:-1])
+        v = velocity
+        h_bar[:-1] -= np.sum(lam * (2.0 * v[1:-1] + v[2:]), axis=1)
+        h_bar[1:] -= np.sum(lam * (v[:-2] + 2.0 * v[1:-1]), axis=1)
+        slope_bar[:-1] += 3.0 * hs[1:, None] * lam
+        slope_bar[1:] += 3.0 * hs[:-1, None] * lam
+        h_bar[1:] += 3.0 * np.sum(lam * slope[:-1], axis=1)
+        h_bar[:-1] += 3.0 * np.sum(lam * slope[1:], axis=1)
+    position_bar[1:] += slope_bar / h
+    position_bar[:-1] -= slope_bar / h
+    h_bar -= np.sum(slope_bar * slope, axis=1) / h[:, 0]
+    time_bar = np.zeros_like(times)
+    time_bar[1:] += h_bar
+    time_bar[:-1] -= h_bar
+    return time_bar, position_bar
+
+
+def _obstacle_rows(distances: np.ndarray, weights: np.ndarray) -> tuple[list, list, list]:
+    """Fine-grid rows, obstacles and adjoints of the refined minima (``kernels._refined_minimum``)
+    given each minimum's adjoint ``weights`` (K,)."""
+    rows, obstacles, bars = [], [], []
+    count = distances.shape[0]
+    for k, weight in enumerate(weights):
+        if weight == 0.0:
+            continue
+        column = distances[:, k]
+        index = int(np.argmin(column))
+        shares = [(index, 1.0)]
+        if 0 < index < count - 1:
+            left, mid, right = column[index - 1], column[index], column[index + 1]
+            curvature = left - 2.0 * mid + right
+            if curvature > 0.0 and np.isfinite(curvature):
+                delta = right - left
+                ratio = delta**2 / (8.0 * curvature**2)
+                shares = [(index - 1, delta / (4.0 * curvature) + ratio), (index, 1.0 - 2.0 * ratio),
+                          (index + 1, -delta / (4.0 * curvature) + ratio)]
+        for row, share in shares:
+            rows.append(row)
+            obstacles.append(k)
+            bars.append(weight * share)
+    return rows, obstacles, bars
+
+
+def _obstacle_slope(clearances: np.ndarray, safety: float) -> np.ndarray:
+    """d f1 / d d_k (see ``criteria.obstacle_criterion``)."""
+    far = -2.0 / np.maximum(clearances, safety) ** 3
+    return np.where(clearances >= safety, far, -2.0 / safety**3)
+
+
+def _joint_range_bar(coefficients, times, positions, excess, lo, hi, coefficient_bar, position_bar) -> None:
+    """Adjoint of the joint-limit penalty, onto the extreme that sets each joint's excess."""
+    for i in np.flatnonzero(excess > 0):
+        gain = 2.0 * C.LIMIT_PENALTY * excess[i]
+        candidates = [(positions[j, i], j, None) for j in range(len(times))]
+        for j in range(len(times) - 1):
+            c0, c1, c2, c3 = coefficients[j, :, i]
+            roots = np.roots([3.0 * c0, 2.0 * c1, c2]) if abs(c0) > 1e-300 or c1 != 0.0 else []
+            for s in np.real(roots[np.isreal(roots)]) if len(roots) else []:
+                if 0.0 < s < times[j + 1] - times[j]:
+                    candidates.append((((c0 * s + c1) * s + c2) * s + c3, j, s))
+        high = max(candidates, key=lambda c: c[0])
+        low = min(candidates, key=lambda c: c[0])
+        value, j, s, sign = (high + (1.0,)) if high[0] - hi[i] >= lo[i] - low[0] else (low + (-1.0,))
+        if s is None:
+            position_bar[j, i] += sign * gain
+        else:
+            coefficient_bar[j, :, i] += sign * gain * np.array([s**3, s**2, s, 1.0])
+
+
+def _speed_bar(coefficients, times, excess, limit, coefficient_bar, time_bar) -> None:
+    """Adjoint of the velocity-limit penalty, onto the fastest point of each joint (``summarize``)."""
+    for i in np.flatnonzero(excess > 0):
+        gain = 2.0 * C.LIMIT_PENALTY * excess[i] / limit[i]
+        best = (-1.0, 0, 0.0, False)
+        for j in range(len(times) - 1):
+            c0, c1, c2 = coefficients[j, :3, i]
+            h = times[j + 1] - times[j]
+            points = [(0.0, False), (h, True)]
+            if c0 != 0.0 and 0.0 < -c1 / (3.0 * c0) < h:
+                points.append((-c1 / (3.0 * c0), False))
+            for s, at_end in points:
+                speed = abs((3.0 * c0 * s + 2.0 * c1) * s + c2)
+                if speed > best[0]:
+                    best = (speed, j, s, at_end)
+        _, j, s, at_end = best
+        c0, c1, c2 = coefficients[j, :3, i]
+        sign = np.sign((3.0 * c0 * s + 2.0 * c1) * s + c2) * gain
+        coefficient_bar[j, :3, i] += sign * np.array([3.0 * s**2, 2.0 * s, 1.0])
+        if at_end:  # the end moves with the segment's length
+            slope = sign * (6.0 * c0 * s + 2.0 * c1)
+            time_bar[j + 1] += slope
+            time_bar[j] -= slope
+
+
+def design_gradient(problem, batch, weights=None, goal: np.ndarray | None = None) -> np.ndarray:
+    """Gradient of candidate 0 of ``batch`` (a ``Problem.evaluate_batch`` of one design) with respect
+    to its evaluated design vector ``batch.x[0]`` (after any on-goal projection)."""
+    raw = batch.raw
+    times, positions = (a[0] for a in problem.layout.knots_batch(batch.x[:1], problem.start))
+    coefficients = raw.coefficients[0]
+    c_obstacle, c_time, c_power, c_position = problem.coefficients(weights)
+    samples, n = raw.q.shape[1], problem.dof
+    stride = (raw.distances.shape[1] - 1) // (samples - 1)
+    duration = times[-1]
+    clearances, *_, lowest, highest, top_speed = (
+        value[0] for value in kernels.summarize(
+            raw.t[:1], raw.torque[:1], raw.qd[:1], np.ascontiguousarray(raw.distances[:1]), raw.coefficients[:1],
+            times[None], np.ascontiguousarray(positions[None])))
+    time_bar, position_bar = np.zeros_like(times), np.zeros_like(positions)
+    coefficient_bar = np.zeros_like(coefficients)
+    tau_bar, qd_bar = np.zeros((samples, n)), np.zeros((samples, n))
+    time_bar[-1] += c_time * 2.0 * duration
+    if c_power:
+        spacing = np.diff(np.linspace(0.0, 1.0, samples)) * duration
+        trapezoid = np.zeros(samples)
+        trapezoid[1:] += 0.5 * spacing
+        trapezoid[:-1] += 0.5 * spacing
+        torque, velocity = raw.torque[0], raw.qd[0]
+        power = torque * velocity
+        tau_bar += c_power * 2.0 * trapezoid[:, None] * power * velocity
+        qd_bar += c_power * 2.0 * trapezoid[:, None] * power * torque
+        time_bar[-1] += c_power * batch.criteria["power"][0] / duration
+    torque_limit = problem.actuator_limits["torque"]
+    if torque_limit is not None:
+        peaks = np.abs(raw.torque[0])
+        excess = np.maximum(peaks.max(axis=0) - torque_limit, 0.0) / torque_limit
+        for i in np.flatnonzero(excess > 0):
+            s = int(np.argmax(peaks[:, i]))
+            tau_bar[s, i] += 2.0 * C.LIMIT_PENALTY * excess[i] / torque_limit[i] * np.sign(raw.torque[0, s, i])
+    rows, row_obstacle, row_weight = [], [], []
+    if c_obstacle and problem.scene.obstacles:
+        slopes = c_obstacle * _obstacle_slope(clearances, problem.scenario.safety_distance)
+        rows, row_obstacle, row_weight = _obstacle_rows(raw.distances[0], slopes)
+    if c_position:
+        error = raw.end_effector[0] - (problem.goal if goal is None else goal)
+        position_bar[-1] += problem.evaluator.end_effector_vjp(positions[-1], c_position * 2.0 * error)
+    sample_bar, sample_time_bar = problem.evaluator.trajectory_vjp(
+        times, coefficients, samples, stride, tau_bar, qd_bar, rows, row_obstacle, row_weight,
+        problem.obstacle_centres(),
+    )
+    coefficient_bar += sample_bar
+    time_bar += sample_time_bar
+    lo, hi = problem.limits[:, 0], problem.limits[:, 1]
+    joint_excess = np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)
+    if joint_excess.any():
+        _joint_range_bar(coefficients, times, positions, joint_excess, lo, hi, coefficient_bar, position_bar)
+    velocity_limit = problem.actuator_limits["velocity"]
+    if velocity_limit is not None:
+        speed_excess = np.maximum(top_speed - velocity_limit, 0.0) / velocity_limit
+        if speed_excess.any():
+            _speed_bar(coefficients, times, speed_excess, velocity_limit, coefficient_bar, time_bar)
+    spline_time_bar, spline_position_bar = spline_vjp(times, positions, coefficients, coefficient_bar)
+    time_bar += spline_time_bar
+    position_bar += spline_position_bar
+    return problem.layout.join(time_bar[1:-1], position_bar[1:-1], time_bar[-1], position_bar[-1])

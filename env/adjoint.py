@@ -24,9 +24,9 @@ import math
 import numpy as np
 from numba import njit
 
-from viapoint.env.kernels import BOX, SPHERE, _frames
+from viapoint.env.kernels import SPHERE, _frames
 
-__all__ = ["point_vjp", "trajectory_vjp"]
+__all__ = ["point_vjp", "spline_vjp", "trajectory_vjp"]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -48,27 +48,32 @@ def _add_cross(a, b, out, scale=1.0):
 @njit(cache=True, nogil=True)
 def _inertia_world(R, inertia, v, out):
     """out = R I R^T v."""
-    local = np.empty(3)
-    spun = np.empty(3)
+    l0 = R[0, 0] * v[0] + R[1, 0] * v[1] + R[2, 0] * v[2]
+    l1 = R[0, 1] * v[0] + R[1, 1] * v[1] + R[2, 1] * v[2]
+    l2 = R[0, 2] * v[0] + R[1, 2] * v[1] + R[2, 2] * v[2]
+    s0 = inertia[0, 0] * l0 + inertia[0, 1] * l1 + inertia[0, 2] * l2
+    s1 = inertia[1, 0] * l0 + inertia[1, 1] * l1 + inertia[1, 2] * l2
+    s2 = inertia[2, 0] * l0 + inertia[2, 1] * l1 + inertia[2, 2] * l2
     for i in range(3):
-        local[i] = R[0, i] * v[0] + R[1, i] * v[1] + R[2, i] * v[2]
-    for i in range(3):
-        spun[i] = inertia[i, 0] * local[0] + inertia[i, 1] * local[1] + inertia[i, 2] * local[2]
-    for i in range(3):
-        out[i] = R[i, 0] * spun[0] + R[i, 1] * spun[1] + R[i, 2] * spun[2]
+        out[i] = R[i, 0] * s0 + R[i, 1] * s1 + R[i, 2] * s2
 
 
 @njit(cache=True, nogil=True)
 def _rnea_vjp(qd, qdd, tau_bar, R, p, parent, slot, axis, mass, com, inertia, gravity, rotor,
-              point_bar, moment_bar, qd_bar, qdd_bar):
+              point_bar, moment_bar, qd_bar, qdd_bar, work):
     """Adjoint of the torques tau_bar (n,) pulled back onto qd_bar, qdd_bar (n,) and onto each
-    link's origin (point_bar, (L, 3)) and orientation (moment_bar, (L, 3)); all accumulated."""
+    link's origin (point_bar, (L, 3)) and orientation (moment_bar, (L, 3)); all accumulated.
+
+    ``work`` is scratch space of shape (21, L, 3)."""
     links = parent.shape[0]
-    omega, alpha, accel = np.zeros((links, 3)), np.zeros((links, 3)), np.zeros((links, 3))
-    zaxis, arm, lever = np.zeros((links, 3)), np.zeros((links, 3)), np.zeros((links, 3))
-    force, moment = np.zeros((links, 3)), np.zeros((links, 3))
-    i_alpha, i_omega = np.zeros((links, 3)), np.zeros((links, 3))
-    t1, t2, spin = np.empty(3), np.empty(3), np.empty(3)
+    work[:] = 0.0
+    omega, alpha, accel, zaxis, arm, lever = work[0], work[1], work[2], work[3], work[4], work[5]
+    force, moment, i_alpha, i_omega = work[6], work[7], work[8], work[9]
+    total_force, total_moment = work[10], work[11]
+    force_bar, moment_bar_n, lever_bar, z_bar = work[12], work[13], work[14], work[15]
+    omega_bar, alpha_bar, accel_bar = work[16], work[17], work[18]
+    t1, t2, spin = work[19, 0], work[19, 1], work[19, 2]
+    arm_bar, g, w, w_bar = work[20, 0], work[20, 1], work[20, 2], work[20, 3]
     # forward sweep, as in kernels._rnea, keeping every intermediate
     for link in range(links):
         up = parent[link]
@@ -108,7 +113,8 @@ def _rnea_vjp(qd, qdd, tau_bar, R, p, parent, slot, axis, mass, com, inertia, gr
         _cross(arm[link], force[link], t2)
         for i in range(3):
             moment[link, i] = i_alpha[link, i] + t1[i] + t2[i]
-    total_force, total_moment = force.copy(), moment.copy()
+    total_force[:] = force
+    total_moment[:] = moment
     for link in range(links - 1, -1, -1):
         up = parent[link]
         if up >= 0:
@@ -117,8 +123,6 @@ def _rnea_vjp(qd, qdd, tau_bar, R, p, parent, slot, axis, mass, com, inertia, gr
                 total_force[up, i] += total_force[link, i]
                 total_moment[up, i] += total_moment[link, i] + t1[i]
     # reverse of the inward sweep, root first: what each link's force and moment owe
-    force_bar, moment_bar_n = np.zeros((links, 3)), np.zeros((links, 3))
-    lever_bar, z_bar = np.zeros((links, 3)), np.zeros((links, 3))
     for i in range(tau_bar.shape[0]):
         qdd_bar[i] += rotor[i] * tau_bar[i]
     for link in range(links):
@@ -135,8 +139,6 @@ def _rnea_vjp(qd, qdd, tau_bar, R, p, parent, slot, axis, mass, com, inertia, gr
                 moment_bar_n[link, i] += tau_bar[j] * zaxis[link, i]
                 z_bar[link, i] += tau_bar[j] * total_moment[link, i]
     # reverse of the outward sweep, leaves first
-    omega_bar, alpha_bar, accel_bar = np.zeros((links, 3)), np.zeros((links, 3)), np.zeros((links, 3))
-    arm_bar, g, w, w_bar = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     for link in range(links - 1, -1, -1):
         up = parent[link]
         j = slot[link]
@@ -430,15 +432,89 @@ def _spline_state(knot_times, coefficients, t, q, qd, qdd):
 
 
 @njit(cache=True, nogil=True)
+def _tridiagonal_solve(lower, diag, upper, rhs):
+    """x with lower[r] x[r-1] + diag[r] x[r] + upper[r] x[r+1] = rhs[r] (one column per joint)."""
+    size = diag.shape[0]
+    d, r = diag.copy(), rhs.copy()
+    for k in range(1, size):
+        factor = lower[k] / d[k - 1]
+        d[k] -= factor * upper[k - 1]
+        r[k] -= factor * r[k - 1]
+    x = np.empty_like(rhs)
+    x[size - 1] = r[size - 1] / d[size - 1]
+    for k in range(size - 2, -1, -1):
+        x[k] = (r[k] - upper[k] * x[k + 1]) / d[k]
+    return x
+
+
+@njit(cache=True, nogil=True)
+def spline_vjp(times, positions, coefficients, coefficient_bar, time_bar, position_bar):
+    """Add the knot times' (K,) and positions' (K, n) adjoints from those of the clamped spline's
+    coefficients (K - 1, 4, n) (``kernels._clamped_coefficients`` in reverse)."""
+    count, n = positions.shape
+    segments = count - 1
+    h = times[1:] - times[:-1]
+    slope = np.empty((segments, n))
+    velocity = np.zeros((count, n))
+    for j in range(segments):
+        for i in range(n):
+            slope[j, i] = (positions[j + 1, i] - positions[j, i]) / h[j]
+            velocity[j, i] = coefficients[j, 2, i]
+    velocity[0, :] = 0.0
+    velocity_bar = np.zeros((count, n))
+    slope_bar = np.empty((segments, n))
+    h_bar = np.zeros(segments)
+    for j in range(segments):
+        hj = h[j]
+        for i in range(n):
+            c0, c1 = coefficient_bar[j, 0, i], coefficient_bar[j, 1, i]
+            velocity_bar[j, i] += c0 / hj**2 - 2.0 * c1 / hj + coefficient_bar[j, 2, i]
+            velocity_bar[j + 1, i] += c0 / hj**2 - c1 / hj
+            slope_bar[j, i] = -2.0 * c0 / hj**2 + 3.0 * c1 / hj
+            v0, v1, sl = velocity[j, i], velocity[j + 1, i], slope[j, i]
+            h_bar[j] += -2.0 * c0 * (v0 + v1 - 2.0 * sl) / hj**3 - c1 * (3.0 * sl - 2.0 * v0 - v1) / hj**2
+            position_bar[j, i] += coefficient_bar[j, 3, i]
+    inner = count - 2
+    if inner > 0:
+        # the interior velocities solve A(h) v = rhs(h, slopes), A's row r reading
+        # h[r+1] v_r + 2 (h[r] + h[r+1]) v_{r+1} + h[r] v_{r+2}: here A^T lam = v_bar
+        lower, diag, upper = np.zeros(inner), np.empty(inner), np.zeros(inner)
+        for r in range(inner):
+            diag[r] = 2.0 * (h[r] + h[r + 1])
+            if r > 0:
+                lower[r] = h[r - 1]  # A[r - 1, r]
+            if r < inner - 1:
+                upper[r] = h[r + 2]  # A[r + 1, r]
+        lam = _tridiagonal_solve(lower, diag, upper, velocity_bar[1:-1])
+        for r in range(inner):
+            for i in range(n):
+                v0, v1, v2 = velocity[r, i], velocity[r + 1, i], velocity[r + 2, i]
+                h_bar[r] += -lam[r, i] * (2.0 * v1 + v2) + 3.0 * lam[r, i] * slope[r + 1, i]
+                h_bar[r + 1] += -lam[r, i] * (v0 + 2.0 * v1) + 3.0 * lam[r, i] * slope[r, i]
+                slope_bar[r, i] += 3.0 * h[r + 1] * lam[r, i]
+                slope_bar[r + 1, i] += 3.0 * h[r] * lam[r, i]
+    for j in range(segments):
+        for i in range(n):
+            position_bar[j + 1, i] += slope_bar[j, i] / h[j]
+            position_bar[j, i] -= slope_bar[j, i] / h[j]
+            h_bar[j] -= slope_bar[j, i] * slope[j, i] / h[j]
+        time_bar[j + 1] += h_bar[j]
+        time_bar[j] -= h_bar[j]
+
+
+@njit(cache=True, nogil=True)
 def trajectory_vjp(
-    knot_times, coefficients, samples, stride, tau_bar, qd_bar, rows, row_obstacle, row_weight,
+    knot_times, knot_positions, coefficients, samples, stride, tau_bar, qd_bar, rows, row_obstacle, row_weight,
+    coefficient_bar, time_bar, position_bar,
     parent, slot, rot, trans, axis, mass, com, inertia, gravity, rotor,
     cap_link, cap_a, cap_b, cap_r, kinds, centres, sizes,
 ):
-    """Adjoints of one candidate's spline coefficients (K - 1, 4, n) and knot times (K,).
+    """Add to one candidate's knot adjoints (times (K,), positions (K, n)) what the cost's
+    sensitivities to its samples and to its coefficients (``coefficient_bar``, (K - 1, 4, n),
+    overwritten) imply.
 
     Args:
-        knot_times, coefficients: The candidate's knots (K,) and spline (K - 1, 4, n).
+        knot_times, knot_positions, coefficients: The candidate's knots and spline (K - 1, 4, n).
         samples, stride: The cost grid N and the distance grid's refinement, as evaluated.
         tau_bar, qd_bar: (N, n) adjoints of the torques and (directly) of the velocities
             on the cost grid.
@@ -448,14 +524,13 @@ def trajectory_vjp(
     """
     segments, _, n = coefficients.shape
     links = parent.shape[0]
-    coefficient_bar = np.zeros((segments, 4, n))
-    time_bar = np.zeros(segments + 1)
     duration = knot_times[segments]
     R, p = np.empty((links, 3, 3)), np.empty((links, 3))
     scratch_a, scratch_b = np.empty((3, 3)), np.empty((3, 3))
     q, qd, qdd = np.empty(n), np.empty(n), np.empty(n)
     q_bar, v_bar, a_bar = np.empty(n), np.empty(n), np.empty(n)
     point_bar, moment_bar = np.empty((links, 3)), np.empty((links, 3))
+    work = np.empty((21, max(links, 4), 3))
     for sample in range(samples):
         fraction = sample / (samples - 1)
         t = duration * fraction
@@ -464,7 +539,7 @@ def trajectory_vjp(
         q_bar[:], a_bar[:], point_bar[:], moment_bar[:] = 0.0, 0.0, 0.0, 0.0
         v_bar[:] = qd_bar[sample]
         _rnea_vjp(qd, qdd, tau_bar[sample], R, p, parent, slot, axis, mass, com, inertia, gravity, rotor,
-                  point_bar, moment_bar, v_bar, a_bar)
+                  point_bar, moment_bar, v_bar, a_bar, work)
         _kinematics_vjp(R, p, parent, slot, axis, point_bar, moment_bar, q_bar)
         _sample_vjp(knot_times, coefficients, t, fraction, q_bar, v_bar, a_bar, coefficient_bar, time_bar)
     fine = (samples - 1) * stride + 1
@@ -479,10 +554,7 @@ def trajectory_vjp(
                       point_bar, moment_bar)
         _kinematics_vjp(R, p, parent, slot, axis, point_bar, moment_bar, q_bar)
         _sample_vjp(knot_times, coefficients, t, fraction, q_bar, v_bar, a_bar, coefficient_bar, time_bar)
-    return coefficient_bar, time_bar
-
-
-_ = BOX  # the obstacle kinds are the kernel's
+    spline_vjp(knot_times, knot_positions, coefficients, coefficient_bar, time_bar, position_bar)
 
 
 @njit(cache=True, nogil=True)

@@ -118,15 +118,18 @@ class TrajectoryEvaluator:
             np.ascontiguousarray(centres, dtype=float), self.sizes, float(below),
         )
 
-    def trajectory_vjp(self, knot_times: np.ndarray, coefficients: np.ndarray, samples: int, stride: int,
-                       tau_bar: np.ndarray, qd_bar: np.ndarray, rows: np.ndarray, row_obstacle: np.ndarray,
-                       row_weight: np.ndarray, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One candidate's coefficient (K - 1, 4, n) and knot-time (K,) adjoints (see ``adjoint.trajectory_vjp``)."""
-        return adjoint.trajectory_vjp(
-            np.ascontiguousarray(knot_times, dtype=float), np.ascontiguousarray(coefficients), int(samples),
-            int(stride), np.ascontiguousarray(tau_bar), np.ascontiguousarray(qd_bar),
-            np.asarray(rows, dtype=np.int64), np.asarray(row_obstacle, dtype=np.int64),
-            np.asarray(row_weight, dtype=float), *self._tree, *self._inertial, *self._capsules, self.kinds,
+    def trajectory_vjp(self, knot_times: np.ndarray, knot_positions: np.ndarray, coefficients: np.ndarray,
+                       samples: int, stride: int, tau_bar: np.ndarray, qd_bar: np.ndarray, rows, row_obstacle,
+                       row_weight, coefficient_bar: np.ndarray, time_bar: np.ndarray, position_bar: np.ndarray,
+                       centres: np.ndarray) -> None:
+        """Accumulate one candidate's knot adjoints into time_bar and position_bar
+        (see ``adjoint.trajectory_vjp``)."""
+        adjoint.trajectory_vjp(
+            np.ascontiguousarray(knot_times, dtype=float), np.ascontiguousarray(knot_positions, dtype=float),
+            np.ascontiguousarray(coefficients), int(samples), int(stride), np.ascontiguousarray(tau_bar),
+            np.ascontiguousarray(qd_bar), np.asarray(rows, dtype=np.int64), np.asarray(row_obstacle, dtype=np.int64),
+            np.asarray(row_weight, dtype=float), coefficient_bar, time_bar, position_bar,
+            *self._tree, *self._inertial, *self._capsules, self.kinds,
             np.ascontiguousarray(centres, dtype=float).reshape(-1, 3), self.sizes,
         )
 

@@ -4,9 +4,9 @@ The cost reads a handful of things from an evaluated candidate: the duration, th
 torques and velocities on the cost grid (power), the refined minimum distance per
 obstacle (three fine-grid rows each), the end-effector position at T, and the
 extremes that set the limit excesses.  Their adjoints are formed here in numpy,
-pulled back through the samples' dynamics, distances and kinematics by
-``adjoint.trajectory_vjp`` (compiled), then through the clamped spline's
-construction (``spline_vjp``) onto the knots, the design vector's own entries.
+pulled back through the samples' dynamics, distances and kinematics, then
+through the clamped spline's construction onto the knots (the design vector's
+own entries) by ``adjoint.trajectory_vjp`` (compiled).
 
 The cost is piecewise smooth: where the closest sample, capsule or face changes,
 or a limit starts to be exceeded, this is the gradient of the active piece (what
@@ -20,48 +20,7 @@ import numpy as np
 from viapoint.env import criteria as C
 from viapoint.env import kernels
 
-__all__ = ["design_gradient", "spline_vjp"]
-
-
-def spline_vjp(times: np.ndarray, positions: np.ndarray, coefficients: np.ndarray,
-               coefficient_bar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Adjoints of the knot times (K,) and positions (K, n) from those of the clamped spline's
-    coefficients (K - 1, 4, n) (see ``kernels._clamped_coefficients``)."""
-    h = np.diff(times)[:, None]
-    slope = np.diff(positions, axis=0) / h
-    velocity = np.vstack([coefficients[:, 2, :], np.zeros((1, positions.shape[1]))])
-    c0, c1, c2, c3 = (coefficient_bar[:, k, :] for k in range(4))
-    velocity_bar = np.zeros_like(velocity)
-    velocity_bar[:-1] += c0 / h**2 - 2.0 * c1 / h + c2
-    velocity_bar[1:] += c0 / h**2 - c1 / h
-    slope_bar = -2.0 * c0 / h**2 + 3.0 * c1 / h
-    h_bar = np.sum(-2.0 * c0 * (velocity[:-1] + velocity[1:] - 2.0 * slope) / h**3
-                   - c1 * (3.0 * slope - 2.0 * velocity[:-1] - velocity[1:]) / h**2, axis=1)
-    position_bar = np.zeros_like(positions)
-    position_bar[:-1] += c3
-    inner = len(times) - 2
-    if inner > 0:
-        # the interior velocities solve A(h) v = rhs(h, slopes); A's row r reads
-        # h[r+1] v_r + 2 (h[r] + h[r+1]) v_{r+1} + h[r] v_{r+2}
-        hs = h[:, 0]
-        A = np.diag(2.0 * (hs[:-1] + hs[1:]))
-        A[np.arange(1, inner), np.arange(inner - 1)] = hs[2:]
-        A[np.arange(inner - 1), np.arange(1, inner)] = hs[:-2]
-        lam = np.linalg.solve(A.T, velocity_bar[1:-1])
-        v = velocity
-        h_bar[:-1] -= np.sum(lam * (2.0 * v[1:-1] + v[2:]), axis=1)
-        h_bar[1:] -= np.sum(lam * (v[:-2] + 2.0 * v[1:-1]), axis=1)
-        slope_bar[:-1] += 3.0 * hs[1:, None] * lam
-        slope_bar[1:] += 3.0 * hs[:-1, None] * lam
-        h_bar[1:] += 3.0 * np.sum(lam * slope[:-1], axis=1)
-        h_bar[:-1] += 3.0 * np.sum(lam * slope[1:], axis=1)
-    position_bar[1:] += slope_bar / h
-    position_bar[:-1] -= slope_bar / h
-    h_bar -= np.sum(slope_bar * slope, axis=1) / h[:, 0]
-    time_bar = np.zeros_like(times)
-    time_bar[1:] += h_bar
-    time_bar[:-1] -= h_bar
-    return time_bar, position_bar
+__all__ = ["design_gradient"]
 
 
 def _obstacle_rows(distances: np.ndarray, weights: np.ndarray) -> tuple[list, list, list]:
@@ -109,7 +68,7 @@ def _joint_range_bar(coefficients, times, positions, excess, lo, hi, coefficient
                     candidates.append((((c0 * s + c1) * s + c2) * s + c3, j, s))
         high = max(candidates, key=lambda c: c[0])
         low = min(candidates, key=lambda c: c[0])
-        value, j, s, sign = (high + (1.0,)) if high[0] - hi[i] >= lo[i] - low[0] else (low + (-1.0,))
+        _, j, s, sign = (*high, 1.0) if high[0] - hi[i] >= lo[i] - low[0] else (*low, -1.0)
         if s is None:
             position_bar[j, i] += sign * gain
         else:
@@ -183,12 +142,6 @@ def design_gradient(problem, batch, weights=None, goal: np.ndarray | None = None
     if c_position:
         error = raw.end_effector[0] - (problem.goal if goal is None else goal)
         position_bar[-1] += problem.evaluator.end_effector_vjp(positions[-1], c_position * 2.0 * error)
-    sample_bar, sample_time_bar = problem.evaluator.trajectory_vjp(
-        times, coefficients, samples, stride, tau_bar, qd_bar, rows, row_obstacle, row_weight,
-        problem.obstacle_centres(),
-    )
-    coefficient_bar += sample_bar
-    time_bar += sample_time_bar
     lo, hi = problem.limits[:, 0], problem.limits[:, 1]
     joint_excess = np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)
     if joint_excess.any():
@@ -198,7 +151,8 @@ def design_gradient(problem, batch, weights=None, goal: np.ndarray | None = None
         speed_excess = np.maximum(top_speed - velocity_limit, 0.0) / velocity_limit
         if speed_excess.any():
             _speed_bar(coefficients, times, speed_excess, velocity_limit, coefficient_bar, time_bar)
-    spline_time_bar, spline_position_bar = spline_vjp(times, positions, coefficients, coefficient_bar)
-    time_bar += spline_time_bar
-    position_bar += spline_position_bar
+    problem.evaluator.trajectory_vjp(
+        times, positions, coefficients, samples, stride, tau_bar, qd_bar, rows, row_obstacle, row_weight,
+        coefficient_bar, time_bar, position_bar, problem.obstacle_centres(),
+    )
     return problem.layout.join(time_bar[1:-1], position_bar[1:-1], time_bar[-1], position_bar[-1])

@@ -102,6 +102,32 @@ class DesignLayout:
         x = np.hstack([fractions * duration[:, None], vias.reshape(rows.shape[0], m * n), duration[:, None], final])
         return x if z.ndim == 2 else x[0]
 
+    def decode_jacobian(self, z: np.ndarray) -> np.ndarray:
+        """d decode(z, clip=False) / dz, (D, D): the map is linear in T and the joints, and each
+        via time is its fraction times T, the fraction depending on the earlier ones."""
+        z = np.asarray(z, dtype=float)
+        s = (z + 1.0) / 2.0
+        m, n = self.via_points, self.dof
+        lo_t, hi_t = self.duration_range
+        size, t_index = self.size, m + m * n
+        duration = lo_t + s[t_index] * (hi_t - lo_t)
+        jac = np.zeros((size, size))
+        span = self.limits[:, 1] - self.limits[:, 0]
+        joints = np.r_[m : m + m * n, t_index + 1 : size]
+        jac[joints, joints] = 0.5 * np.concatenate([np.tile(span, m), span])
+        jac[t_index, t_index] = 0.5 * (hi_t - lo_t)
+        fractions = np.zeros((m, m))  # d fraction_j / d s_k
+        previous = 0.0
+        for j in range(1, m + 1):
+            lo, hi = self._time_room(j, previous)
+            fractions[j - 1, j - 1] = hi - lo
+            if j > 1:
+                fractions[j - 1, : j - 1] = (1.0 - s[j - 1]) * fractions[j - 2, : j - 1]
+            previous = lo + s[j - 1] * (hi - lo)
+            jac[j - 1, t_index] = previous * jac[t_index, t_index]
+        jac[:m, :m] = 0.5 * duration * fractions
+        return jac
+
     def knots_batch(self, X: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Knot times (B, m + 2) and positions (B, m + 2, n) of design vectors X (B, D)."""
         m, n = self.via_points, self.dof

@@ -16,6 +16,7 @@ import numpy as np
 from viapoint.env import criteria as C
 from viapoint.env import kernels
 from viapoint.env.evaluator import RawBatch, TrajectoryEvaluator
+from viapoint.env.gradient import design_gradient
 from viapoint.env.kinematics import ik_solutions
 from viapoint.env.layout import DesignLayout
 from viapoint.env.robots import DHRobot
@@ -558,25 +559,61 @@ class Problem:
 
 
     # -- gradients --------------------------------------------------------------------
-    def gradient(self, x: np.ndarray, *, weights: Mapping[str, float] | None = None) -> tuple[float, np.ndarray]:
-        """Objective and gradient at physical design ``x``: central differences, one batched call.
+    def gradient(self, x: np.ndarray, *, weights: Mapping[str, float] | None = None,
+                 method: str = "adjoint") -> tuple[float, np.ndarray]:
+        """Objective and gradient at physical design ``x``.
 
-        Each variable's step is ``FD_STEP`` times its range (``layout.scales``).
+        ``method="adjoint"`` (default) is the exact gradient in reverse mode
+        (``gradient.design_gradient``: one evaluation plus its adjoint sweep, whatever
+        the number of variables); with ``final="on-goal"`` the projection's Jacobian is
+        a central difference of the projection alone (2 n cheap IK solves).
+        ``method="central"`` differences the whole cost instead: 2 D + 1 candidates in one
+        batch, each variable's step ``FD_STEP`` times its range (``layout.scales``).
+        At a design that is not a trajectory the gradient is zero.
         """
         x = np.asarray(x, dtype=float)
-        steps = FD_STEP * self.layout.scales()
-        values = self.evaluate_batch(_central_points(x, steps), weights=weights).objective
-        return float(values[0]), _central_gradient(values, steps)
+        if method == "central":
+            steps = FD_STEP * self.layout.scales()
+            values = self.evaluate_batch(_central_points(x, steps), weights=weights).objective
+            return float(values[0]), _central_gradient(values, steps)
+        if method != "adjoint":
+            raise ValueError(f"method: must be 'adjoint' or 'central', got {method!r}")
+        batch = self.evaluate_batch(x[None], weights=weights)
+        return float(batch.objective[0]), self.gradient_at(batch, x, weights=weights)
+
+    def gradient_at(self, batch: BatchEvaluation, x: np.ndarray, *,
+                    weights: Mapping[str, float] | None = None) -> np.ndarray:
+        """The adjoint gradient at physical design ``x`` given ``batch = evaluate_batch(x[None],
+        weights=weights)`` (so an optimiser that has evaluated x pays only for the adjoint sweep)."""
+        if not batch.valid[0] or batch.objective[0] >= C.INFEASIBLE_COST:
+            return np.zeros_like(x)
+        grad = design_gradient(self, batch, weights)
+        if self.final == "on-goal":
+            n = self.dof
+            grad[-n:] = self._projection_jacobian(x[-n:]).T @ grad[-n:]
+        return grad
+
+    def _projection_jacobian(self, final: np.ndarray) -> np.ndarray:
+        """d(on-goal projection)/d(final configuration), (n, n), by central differences."""
+        n = self.dof
+        steps = FD_STEP * (self.limits[:, 1] - self.limits[:, 0])
+        points = np.vstack([final + np.diag(steps), final - np.diag(steps)])
+        moved = self.evaluator.project_on_goal(points, self.goal, self.limits)
+        return ((moved[:n] - moved[n:]) / (2.0 * steps[:, None])).T
 
     def gradient_normalized(self, z: np.ndarray, **kwargs) -> tuple[float, np.ndarray]:
-        """Objective and gradient with respect to the normalised variables, at box point ``z``.
-
-        Steps may leave the box by ``FD_STEP``: the encoding is extended linearly there.
-        """
+        """Objective and gradient with respect to the normalised variables, at box point ``z``
+        (the encoding extended linearly beyond the box, as ``evaluate_batch_normalized(clip=False)``)."""
         z = np.asarray(z, dtype=float)
-        steps = np.full(z.size, FD_STEP)
-        values = self.evaluate_batch_normalized(_central_points(z, steps), clip=False, **kwargs).objective
-        return float(values[0]), _central_gradient(values, steps)
+        value, grad = self.gradient(self.layout.decode(z, clip=False), **kwargs)
+        return value, self.layout.decode_jacobian(z).T @ grad
+
+    def gradient_at_normalized(self, batch: BatchEvaluation, z: np.ndarray, *,
+                               weights: Mapping[str, float] | None = None) -> np.ndarray:
+        """``gradient_at`` for box point ``z`` (``batch = evaluate_batch_normalized(z[None], clip=False)``)."""
+        z = np.asarray(z, dtype=float)
+        grad = self.gradient_at(batch, self.layout.decode(z, clip=False), weights=weights)
+        return self.layout.decode_jacobian(z).T @ grad
 
     def close(self) -> None:
         """Release the PyBullet client."""

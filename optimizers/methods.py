@@ -6,6 +6,8 @@ cancellation end it through ``Stop`` (raised by the objective).
 
 from __future__ import annotations
 
+from typing import Literal
+
 import cma
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -46,17 +48,22 @@ class _WarmStart(_Options):
 
 
 class LBFGSBOptions(_WarmStart):
-    """Quasi-Newton options; the gradient is a central difference on the normalised
-    variables, all 2 D + 1 points in one batched evaluation.
+    """Quasi-Newton options.  The gradient is exact by default: reverse mode through the
+    spline, the dynamics, the distances and the on-goal projection, counted as three
+    evaluations (the point and about two more of arithmetic).  ``gradient="central"``
+    differences the cost instead, all 2 D + 1 points in one batched evaluation (the
+    way before the adjoint existed; kept to compare).
 
     Central differences are exact for the quadratic position and limit terms
     (a forward difference adds ``c J^2 eps`` there, which with the position
-    term's (1 mm)^-2 scale swamps the true gradient).  The default step 1e-6 (in
-    box units, 5e-7 of each variable's range) suits this cost: distances and
-    dynamics are exact double-precision values with no contact solver noise, so
-    truncation, not rounding, limits the gradient.
+    term's (1 mm)^-2 scale swamps the true gradient).  Their step ``eps`` (in box
+    units, also the step of the curvature estimate that scales each BFGS start)
+    suits this cost: distances and dynamics are exact double-precision values with
+    no contact solver noise, so truncation, not rounding, limits it.
     """
 
+    gradient: Literal["adjoint", "central"] = Field("adjoint", description="exact reverse-mode gradient, or "
+                                                    "central differences of the cost")
     eps: float = Field(1e-6, gt=0, le=0.1, description="central-difference step in box units")
     gtol: float = Field(1e-5, gt=0, description="gradient-norm stopping tolerance")
     restarts: int = Field(20, ge=0, le=1000, description="fresh starts from the best point while it improves")
@@ -103,7 +110,7 @@ def _scipy_callback(objective: Objective):
 
 
 def _quasi_newton(objective: Objective, z0: np.ndarray, options: LBFGSBOptions, bounded: bool) -> str:
-    """BFGS or L-BFGS-B on the batched central-difference gradient, restarted from the
+    """BFGS or L-BFGS-B on the exact (or central-difference) gradient, restarted from the
     best point while that improves.
 
     The cost is only piecewise smooth (the sample and link closest to an obstacle
@@ -115,10 +122,12 @@ def _quasi_newton(objective: Objective, z0: np.ndarray, options: LBFGSBOptions, 
     """
 
     def fun(z: np.ndarray) -> tuple[float, np.ndarray]:
-        return objective.value_and_gradient(z, options.eps)
+        if options.gradient == "central":
+            return objective.central_value_and_gradient(z, options.eps)
+        return objective.value_and_gradient(z)
 
     def fun_angles(u: np.ndarray) -> tuple[float, np.ndarray]:
-        value, gradient = objective.value_and_gradient(np.sin(u), options.eps)
+        value, gradient = fun(np.sin(u))
         return value, gradient * np.cos(u)
 
     message, start = "", z0

@@ -27,6 +27,8 @@ BOX_PENALTY = 1e3
 #: Central-difference step in box units (the cost is exact double precision:
 #: no solver noise, so truncation, not rounding, limits it).
 GRADIENT_STEP = 1e-6
+#: Evaluations an exact (reverse-mode) gradient is counted as, beyond its point's own.
+GRADIENT_EVALUATIONS = 2
 
 
 @dataclass(frozen=True)
@@ -133,8 +135,9 @@ class Objective:
         self.weights = weights
         self.started = time.perf_counter()
 
-    def _evaluate(self, Z: np.ndarray) -> np.ndarray:
-        """Scores of Z (inside the extended box), recording every in-box point."""
+    def _evaluate(self, Z: np.ndarray) -> tuple[np.ndarray, list]:
+        """Scores of Z (inside the extended box), recording every in-box point, with each
+        candidate's ``(batch, row)`` (see ``safe_costs``; a worker's batch is its metrics)."""
         limit = 1.0 + BOX_EXTENSION
         held = np.clip(Z, -limit, limit)
         if self.executor is None or len(Z) == 1:
@@ -164,7 +167,7 @@ class Objective:
             self.first_feasible = (improved_at, self.wall_time)
         if self.box_penalty:
             values = values + BOX_PENALTY * np.sum((Z - np.clip(Z, -1.0, 1.0)) ** 2, axis=1)
-        return values
+        return values, batches
 
     def _feasible(self, z: np.ndarray, source, row: int) -> bool:
         """The env's dense-grid verdict (``Problem.violations``) on box point z, from its row of
@@ -193,12 +196,52 @@ class Objective:
             raise Stop("budget")
         Z = np.atleast_2d(np.asarray(candidates, dtype=float))
         spent = len(Z) > remaining
-        scores = self._evaluate(Z[:remaining]).tolist()
+        scores = self._evaluate(Z[:remaining])[0].tolist()
         if spent:
             raise Stop("budget")
         return scores
 
-    def value_and_gradient(self, z: Sequence[float], step: float = GRADIENT_STEP) -> tuple[float, np.ndarray]:
+    def value_and_gradient(self, z: Sequence[float]) -> tuple[float, np.ndarray]:
+        """Score and its exact gradient at ``z`` (``Problem.gradient_at_normalized``, reverse mode).
+
+        It counts as ``1 + GRADIENT_EVALUATIONS`` evaluations: the point, and the
+        adjoint sweep at about the time of two more (``make bench`` measures it).  Where
+        the point's evaluation failed there is no adjoint: central differences stand in.
+        """
+        z = np.asarray(z, dtype=float)
+        if self.budget - self.evaluations < 1 + GRADIENT_EVALUATIONS:
+            raise Stop("budget")
+        values, batches = self._evaluate(z[None])
+        limit = 1.0 + BOX_EXTENSION
+        held = np.clip(z, -limit, limit)
+        source, row = batches[0]
+        gradient = None
+        if isinstance(source, BatchEvaluation) and values[0] < INFEASIBLE_COST:
+            try:
+                gradient = self.problem.gradient_at_normalized(source.take([row]), held, weights=self.weights)
+            except Exception as error:  # a broken gradient must never end the run
+                log.warning("gradient failed at z=%s (%s)", np.array2string(z), error)
+        if gradient is None:  # a point that failed has no adjoint; its neighbours may still tell the way out
+            gradient = self._neighbour_gradient(z, GRADIENT_STEP)
+        else:
+            self.evaluations += GRADIENT_EVALUATIONS
+            self.gradients += 1
+        gradient[held != z] = 0.0  # the map is held beyond the extension
+        if self.box_penalty:
+            gradient += 2.0 * BOX_PENALTY * (z - np.clip(z, -1.0, 1.0))
+        return float(values[0]), gradient
+
+    def _neighbour_gradient(self, z: np.ndarray, step: float) -> np.ndarray:
+        """Central differences from the 2 D neighbours of z alone (z itself is evaluated)."""
+        size = z.size
+        if self.budget - self.evaluations < 2 * size:
+            raise Stop("budget")
+        shifts = step * np.eye(size)
+        values = self._evaluate(np.vstack([z + shifts, z - shifts]))[0]
+        self.gradients += 1
+        return (values[:size] - values[size:]) / (2.0 * step)
+
+    def central_value_and_gradient(self, z: Sequence[float], step: float = GRADIENT_STEP) -> tuple[float, np.ndarray]:
         """Score and its central-difference gradient at ``z``: 2 D + 1 evaluations in one batch."""
         value, gradient, _ = self.derivatives(z, step)
         return value, gradient
@@ -210,10 +253,11 @@ class Objective:
         if self.budget - self.evaluations < 2 * size + 1:
             raise Stop("budget")
         shifts = step * np.eye(size)
-        values = self._evaluate(np.vstack([z, z + shifts, z - shifts]))
+        values = self._evaluate(np.vstack([z, z + shifts, z - shifts]))[0]
         self.gradients += 1
         ahead, behind = values[1 : size + 1], values[size + 1 :]
         return float(values[0]), (ahead - behind) / (2.0 * step), (ahead - 2.0 * values[0] + behind) / step**2
+
     def iteration_done(self, stage_evaluations: int = 0) -> None:
         """Tell the callback; raises ``Stop("cancelled")`` if it asks to stop.
 

@@ -46,7 +46,7 @@ def test_nan_candidates_are_infeasible_and_logged(two_link, caplog):
 @pytest.mark.parametrize("name", ["bfgs", "cmaes", "nelder-mead", "random", "lbfgsb"])
 def test_faulty_evaluations_never_end_a_run(flaky, name):
     result = minimize(flaky, name, budget=150, seed=1)
-    # it ends by the budget (a gradient needs 2 D + 1 evaluations: a method stops when fewer
+    # it ends by the budget (a gradient where the point failed needs 2 D central differences: a method stops when fewer
     # are left) or by its own test, never by a fault
     spent = 150 - (2 * flaky.layout.size + 1) < result.evaluations <= 150
     assert (result.status == "budget" and spent) or (result.status == "converged" and result.evaluations <= 150)

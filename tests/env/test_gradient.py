@@ -1,0 +1,163 @@
+"""The reverse-mode gradient held against extrapolated central differences of the cost itself.
+
+Each piece is checked where it is used (the whole cost of every scenario's robot,
+each criterion alone, the limit penalties, the box distance inside and out) and
+the pieces the tests would otherwise only see together (the spline's adjoint, the
+design map's Jacobian) on their own.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from viapoint.env import Problem, kernels
+from viapoint.env.adjoint import _segment_box_gradient, spline_vjp
+
+SCENARIOS = {"paper-two-link": "test3", "paper-elbow": "test3", "iiwa-reach": None, "panda-shelf": None,
+             "panda-table": None}
+
+
+def _richardson(f, z: np.ndarray, h: float) -> np.ndarray:
+    """Central differences at h and h/2, extrapolated (error O(h^4))."""
+    out = np.empty_like(z)
+    for i in range(z.size):
+        e = np.zeros_like(z)
+        e[i] = 1.0
+
+        def central(step, e=e):
+            return (f(z + step * e) - f(z - step * e)) / (2.0 * step)
+
+        out[i] = (4.0 * central(h / 2) - central(h)) / 3.0
+    return out
+
+
+def _assert_gradient(problem: Problem, x: np.ndarray, weights=None, h: float = 1e-5, atol: float = 1e-6):
+    value, gradient = problem.gradient(x, weights=weights)
+    assert value == problem.evaluate_batch(x[None], weights=weights).objective[0]
+    scales = problem.layout.scales()
+    reference = _richardson(lambda u: problem.evaluate_batch((x + u * scales)[None], weights=weights).objective[0],
+                            np.zeros_like(x), h) / scales
+    np.testing.assert_allclose(gradient, reference, rtol=0, atol=atol * np.abs(reference).max())
+
+
+def _points(problem: Problem, count: int, spread: float, seed: int) -> list[np.ndarray]:
+    z0 = problem.layout.encode(problem.initial_x)
+    rng = np.random.default_rng(seed)
+    return [problem.initial_x] + [problem.layout.decode(np.clip(z0 + spread * rng.normal(size=z0.size), -0.95, 0.95))
+                                  for _ in range(count)]
+
+
+@pytest.mark.parametrize("final", ["free", "on-goal"])
+@pytest.mark.parametrize("scenario", sorted(SCENARIOS))
+def test_the_adjoint_is_the_derivative_of_the_cost(scenario, final):
+    """Every robot of the scenarios (DH arms, iiwa, Panda), at the initial design (in
+    collision) and near it, free or projected onto the goal."""
+    with Problem(scenario, variant=SCENARIOS[scenario], final=final, via_points=2) as problem:
+        for x in _points(problem, 2, 0.1 if final == "free" else 0.03, seed=len(scenario)):
+            _assert_gradient(problem, x)
+
+
+@pytest.mark.parametrize("criterion", ["obstacle", "time", "power", "position"])
+def test_each_criterion_alone(iiwa, criterion):
+    weights = {name: float(name == criterion) for name in ("obstacle", "time", "power", "position")}
+    with Problem("iiwa-reach", variant="balanced", final="free") as problem:
+        points = _points(problem, 2, 0.2, seed=4)
+        for x in points[1:] if criterion == "position" else points:  # the initial design is on the goal
+            _assert_gradient(problem, x, weights)
+
+
+def test_limit_penalties():
+    """Joint limits (a via point beyond them), velocity and torque limits (a short duration)."""
+    with Problem("panda-shelf", final="free") as problem:
+        assert problem.actuator_limits["velocity"] is not None and problem.actuator_limits["torque"] is not None
+        layout = problem.layout
+        z = layout.encode(problem.initial_x)
+        # a swing with no symmetry (symmetric segments tie for the fastest point: a kink)
+        z = np.clip(z + 0.5 * np.random.default_rng(0).normal(size=z.size), -1, 1)
+        z[layout.via_points] = 1.004  # q1[0] just past its upper limit (the map extends linearly)
+        z[layout.size - layout.dof - 1] = -1.0  # in the shortest duration
+        x = layout.decode(z, clip=False)
+        metrics = problem.evaluate_batch(x[None]).metrics
+        for name in ("joint_limit_violation_rad", "velocity_limit_violation", "torque_limit_violation"):
+            assert metrics[name][0] > 0, name
+        _assert_gradient(problem, x, h=1e-6)
+
+
+def test_decode_jacobian_is_the_derivative_of_the_encoding(elbow):
+    with Problem("paper-elbow", via_points=3) as problem:
+        z = np.random.default_rng(2).uniform(-0.9, 0.9, problem.layout.size)
+        jac = problem.layout.decode_jacobian(z)
+        for i in range(z.size):
+            e = np.zeros_like(z)
+            e[i] = 1e-6
+            column = (problem.layout.decode(z + e, clip=False) - problem.layout.decode(z - e, clip=False)) / 2e-6
+            np.testing.assert_allclose(jac[:, i], column, rtol=1e-7, atol=1e-9)
+
+
+def test_spline_adjoint_is_the_transpose_of_its_derivative():
+    """<coefficient_bar, dC> = <time_bar, dt> + <position_bar, dP> for random directions."""
+    rng = np.random.default_rng(5)
+    for count in (2, 3, 6):
+        times = np.concatenate([[0.0], np.sort(rng.uniform(0.2, 3.0, count - 1))])
+        positions = rng.uniform(-2, 2, (count, 3))
+        dt = np.concatenate([[0.0], rng.normal(size=count - 1)])
+        dP = rng.normal(size=positions.shape)
+        bar = rng.normal(size=(count - 1, 4, 3))
+        step = 1e-6
+
+        def coefficients(s, times=times, dt=dt, positions=positions, dP=dP):
+            return kernels.spline_coefficients((times + s * dt)[None], (positions + s * dP)[None])[0]
+
+        directional = (coefficients(step) - coefficients(-step)) / (2 * step)
+        time_bar, position_bar = np.zeros(count), np.zeros((count, 3))
+        spline_vjp(times, positions, coefficients(0.0), bar, time_bar, position_bar)
+        assert np.sum(bar * directional) == pytest.approx(time_bar @ dt + np.sum(position_bar * dP), rel=1e-7)
+
+
+def _brute_box(o, d, h, count=200001):
+    """Signed distance by brute force: the segment sampled densely (inside: minus the depth)."""
+    s = np.linspace(0.0, 1.0, count)[:, None]
+    points = o + s * d
+    excess = np.abs(points) - h
+    outside = np.sqrt(np.sum(np.maximum(excess, 0.0) ** 2, axis=1))
+    return float(np.min(np.where(outside > 0, outside, excess.max(axis=1))))
+
+
+def test_a_segment_through_two_faces_of_a_box_is_a_penetration():
+    """Entering through one face and leaving through another, its ends on the faces: the
+    depth, not the 1e-17 'gap' rounding left at the faces (a bug this caught)."""
+    h = np.array([0.05, 0.05, 0.1])
+    o = np.array([0.05, 0.02, 0.0])  # on the +x face
+    d = np.array([-0.08, 0.03, 0.0])  # to the +y face
+    depth = kernels._segment_box(o, d, h, np.empty(8))
+    assert depth < 0
+    assert depth == pytest.approx(_brute_box(o, d, h), abs=1e-6)
+
+
+def test_box_distance_gradient_inside_and_out():
+    """Random segments, half extents equal (a cube's symmetric crossings) or not."""
+    rng = np.random.default_rng(11)
+    checked = {"inside": 0, "outside": 0}
+    for trial in range(3000):
+        h = np.full(3, 0.1) if trial % 2 else rng.uniform(0.05, 0.4, 3)
+        o, d = rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.6, 0.6, 3)
+        grad_o, grad_d = np.empty(3), np.empty(3)
+        value = _segment_box_gradient(o, d, h, grad_o, grad_d)
+        assert value == kernels._segment_box(o, d, h, np.empty(8))
+        step = 1e-7
+
+        def f(oo, dd, h=h):
+            return kernels._segment_box(oo, dd, h, np.empty(8))
+
+        for grad, which in ((grad_o, 0), (grad_d, 1)):
+            for i in range(3):
+                e = np.zeros(3)
+                e[i] = step
+                ahead = f(o + e, d) if which == 0 else f(o, d + e)
+                behind = f(o - e, d) if which == 0 else f(o, d - e)
+                if abs(ahead - 2 * value + behind) > 1e-9:
+                    continue  # a kink between the two sides: no derivative to compare
+                assert grad[i] == pytest.approx((ahead - behind) / (2 * step), abs=1e-6)
+        checked["inside" if value < 0 else "outside"] += 1
+    assert min(checked.values()) > 300

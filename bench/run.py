@@ -93,10 +93,18 @@ def batch_throughput(repeats: int) -> list[dict]:
                 row["by_batch"].append({"batch": size, "candidates_per_s": size / t["median_s"], **t})
             single = timed(lambda p=problem, z=z0: p.evaluate_normalized(z), repeats)["median_s"]
             gradient = timed(lambda p=problem, z=z0: p.gradient_normalized(z), repeats)["median_s"]
+            central = timed(lambda p=problem, z=z0: p.gradient_normalized(z, method="central"), repeats)["median_s"]
             row.update(dimension=int(z0.size), evaluation_s=single, gradient_s=gradient,
-                       gradient_in_evaluations=gradient / single, gradient_points=2 * int(z0.size) + 1)
+                       gradient_in_evaluations=gradient / single, central_gradient_s=central,
+                       central_gradient_in_evaluations=central / single, central_points=2 * int(z0.size) + 1)
             rows.append(row)
     return rows
+
+
+#: The optimisers timed per study variant; the quasi-Newton methods also on central
+#: differences, the gradient they had before the adjoint (before/after in one run).
+TIMED = (("bfgs", {}), ("bfgs", {"gradient": "central"}), ("lbfgsb", {}), ("lbfgsb", {"gradient": "central"}),
+         ("cmaes", {}))
 
 
 def time_to_solution(repeats: int) -> list[dict]:
@@ -106,17 +114,19 @@ def time_to_solution(repeats: int) -> list[dict]:
         for variant in ("test1", "test2", "test3"):
             for final in ("on-goal", "free"):
                 with Problem(scenario, variant=variant, final=final) as problem:
-                    for optimizer in ("bfgs", "lbfgsb", "cmaes"):
+                    for name, options in TIMED:
+                        optimizer = name + (f" ({options['gradient']})" if options else "")
                         outcomes: list = []
 
-                        def run(p=problem, o=optimizer, out=outcomes):
-                            out.append(minimize(p, o, seed=0))
+                        def run(p=problem, o=name, options=options, out=outcomes):
+                            out.append(minimize(p, o, seed=0, options=options))
 
                         wall = timed(run, repeats)
                         result = outcomes[-1]
                         report = problem.report(result.x).metrics
                         rows.append({"scenario": scenario, "variant": variant, "final": final,
                                      "optimizer": optimizer, "wall": wall, "evaluations": result.evaluations,
+                                     "wall_time_s": result.wall_time_s,
                                      "status": result.status, "objective": result.objective,
                                      "dense_objective": report["objective"], "collision_free": not report["collision"],
                                      "study_cpu_s": STUDY_CPU_S[scenario][variant]})
@@ -391,15 +401,17 @@ def table(results: dict) -> str:
     for r in results["evaluation_cost"]:
         lines.append(f"  {r['scenario']:16s} {r['samples']:6d} {1e3 * r['evaluation']['median_s']:10.3f} "
                      f"{1e3 * r['raw_pybullet']['median_s']:19.3f} {r['speedup_over_pybullet']:9.1f}")
-    lines += ["", "evaluate_batch (candidates/s)  PyBullet  B=1     B=16    B=64    B=256   gradient (evals, D)"]
+    lines += ["", "evaluate_batch (candidates/s)  PyBullet  B=1     B=16    B=64    B=256   "
+              "gradient in evaluations: adjoint / central (D)"]
     for r in results["batch_throughput"]:
         rates = "".join(f"{b['candidates_per_s']:8.0f}" for b in r["by_batch"])
         lines.append(f"  {r['scenario']:16s} {r['pybullet_candidates_per_s']:12.0f} {rates}   "
-                     f"{r['gradient_in_evaluations']:.2f} ({r['dimension']})")
-    lines += ["", "time to solution            final    optimizer  wall (s)  evals  status     cost     dense   "
-              "study CPU (s)"]
+                     f"{r['gradient_in_evaluations']:.2f} / {r['central_gradient_in_evaluations']:.2f} "
+                     f"({r['dimension']})")
+    lines += ["", "time to solution            final    optimizer          wall (s)  evals  status     cost     "
+              "dense   study CPU (s)"]
     for r in results["time_to_solution"]:
-        lines.append(f"  {r['scenario']:15s} {r['variant']} {r['final']:8s} {r['optimizer']:9s} "
+        lines.append(f"  {r['scenario']:15s} {r['variant']} {r['final']:8s} {r['optimizer']:18s} "
                      f"{r['wall']['median_s']:8.3f} {r['evaluations']:6d}  {r['status']:9s} {r['objective']:7.4f} "
                      f"{r['dense_objective']:7.4f} {r['study_cpu_s']:8d}")
     lines += ["", "no stall (obstacle weight 0): % above the best of bfgs / lbfgsb / cmaes"]

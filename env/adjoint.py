@@ -2,9 +2,11 @@
 
 ``trajectory_vjp`` takes, for one candidate, the adjoint of every quantity the cost
 reads from the kernel of ``kernels.evaluate_trajectories`` — the torques and
-velocities on the cost grid, and the distances at the few fine-grid rows where a
-refined minimum sits — and returns the adjoints of the spline's coefficients and
-of its knot times.  Each sample is differentiated by hand in reverse:
+velocities on the cost grid, the distances at the few fine-grid rows where a
+refined minimum sits, and the spline's coefficients directly (the limit extremes) —
+and adds what they imply to the adjoints of its knot times and positions (the
+clamped spline's tridiagonal solve in reverse, ``spline_vjp``).  Each sample is
+differentiated by hand in reverse:
 
 * recursive Newton–Euler (world frame, the kernel's ``_rnea`` line by line);
 * the capsule-to-obstacle distance at its closest pair (envelope theorem: the
@@ -14,7 +16,8 @@ of its knot times.  Each sample is differentiated by hand in reverse:
   and a rotation adjoint contributes its "moment" ``sum_k R_k x R̄_k`` likewise.
 
 Its cost is a few times one sample's primal work, whatever the number of design
-variables.  The tests hold it against central differences of the kernel itself.
+variables.  The tests (tests/env/test_gradient.py) hold it against extrapolated
+central differences of the cost itself.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
-from viapoint.env.kernels import SPHERE, _frames
+from viapoint.env.kernels import SPHERE, _box_closest, _box_deepest, _frames
 
 __all__ = ["point_vjp", "spline_vjp", "trajectory_vjp"]
 
@@ -235,71 +238,21 @@ def _kinematics_vjp(R, p, parent, slot, axis, point_bar, moment_bar, q_bar):
 def _segment_box_gradient(o, d, h, grad_o, grad_d):
     """Signed distance from the segment o + s d (s in [0, 1], box-centred) to the box of half
     sizes h, as ``kernels._segment_box`` finds it, and its gradient with respect to o and d."""
-    breaks = np.empty(8)
-    count = 2
-    breaks[0], breaks[1] = 0.0, 1.0
-    for a in range(3):
-        if d[a] != 0.0:
-            for sign in (-1.0, 1.0):
-                s = (sign * h[a] - o[a]) / d[a]
-                if 0.0 < s < 1.0:
-                    breaks[count] = s
-                    count += 1
-    breaks[:count] = np.sort(breaks[:count])
-    best, best_s = np.inf, 0.0
-    for k in range(count - 1):
-        lo, hi = breaks[k], breaks[k + 1]
-        middle = 0.5 * (lo + hi)
-        quadratic, linear = 0.0, 0.0
-        for a in range(3):
-            v = o[a] + middle * d[a]
-            if v > h[a]:
-                quadratic += d[a] * d[a]
-                linear += (o[a] - h[a]) * d[a]
-            elif v < -h[a]:
-                quadratic += d[a] * d[a]
-                linear += (o[a] + h[a]) * d[a]
-        vertex = lo
-        if quadratic > 0.0:
-            vertex = min(max(-linear / quadratic, lo), hi)
-        for s in (vertex, lo, hi, middle):
-            gap = 0.0
-            for a in range(3):
-                excess = abs(o[a] + s * d[a]) - h[a]
-                if excess > 0.0:
-                    gap += excess * excess
-            if gap < best:
-                best, best_s = gap, s
     for a in range(3):
         grad_o[a], grad_d[a] = 0.0, 0.0
-    if best > 0.0:
-        distance = math.sqrt(best)
+    gap_sq, closest = _box_closest(o, d, h, np.empty(8))
+    if gap_sq > 0.0:  # outside: the closest point's s is optimal, so it is held
+        distance = math.sqrt(gap_sq)
         for a in range(3):
-            v = o[a] + best_s * d[a]
+            v = o[a] + closest * d[a]
             excess = abs(v) - h[a]
             if excess > 0.0:
                 slope = math.copysign(excess, v) / distance
-                grad_o[a], grad_d[a] = slope, best_s * slope
+                grad_o[a], grad_d[a] = slope, closest * slope
         return distance
-    # inside: the least over s of the convex max_a (|o_a + s d_a| - h_a), found at an end or
-    # where two of its lines cross (kernels._segment_box)
-    depth, where = _deepest(o, d, h, 0.0), 0.0
-    if _deepest(o, d, h, 1.0) < depth:
-        depth, where = _deepest(o, d, h, 1.0), 1.0
-    for a in range(3):
-        for sa in (-1.0, 1.0):
-            for b in range(a, 3):
-                for sb in (-1.0, 1.0):
-                    slope = sa * d[a] - sb * d[b]
-                    if (b == a and sa == sb) or slope == 0.0:
-                        continue
-                    s = (h[a] - h[b] - sa * o[a] + sb * o[b]) / slope
-                    if 0.0 < s < 1.0:
-                        value = _deepest(o, d, h, s)
-                        if value < depth:
-                            depth, where = value, s
-    # the two highest lines sa (o_a + s d_a) - h_a at that s: tied inside the segment, it is
-    # where they cross, and that point moves with o and d; otherwise s is held
+    depth, where = _box_deepest(o, d, h)
+    # the two highest lines sa (o_a + s d_a) - h_a there: tied inside the segment, it is where
+    # they cross, and that point moves with o and d; otherwise s is held
     first, first_sign, second, second_sign = -1, 1.0, -1, 1.0
     top, runner_up = -np.inf, -np.inf
     for a in range(3):
@@ -319,14 +272,6 @@ def _segment_box_gradient(o, d, h, grad_o, grad_d):
     grad_o[second] += second_sign * share
     grad_d[second] += second_sign * where * share
     return depth
-
-
-@njit(cache=True, nogil=True)
-def _deepest(o, d, h, s):
-    worst = -np.inf
-    for a in range(3):
-        worst = max(worst, abs(o[a] + s * d[a]) - h[a])
-    return worst
 
 
 @njit(cache=True, nogil=True)

@@ -164,14 +164,12 @@ def _box_depth(o, d, h, s):
 
 
 @njit(cache=True, nogil=True)
-def _segment_box(o, d, h, breaks):
-    """Signed distance from the segment o + s d (box-centred coordinates) to the box of half sizes h.
+def _box_closest(o, d, h, breaks):
+    """Squared gap and parameter s of the closest point of the segment o + s d (s in [0, 1],
+    box-centred coordinates) to the box of half sizes h; the gap is 0 where they meet.
 
-    Outside, the squared distance is a convex piecewise quadratic in s whose pieces
-    end where a coordinate crosses a face plane: each piece's vertex is exact.
-    When the segment meets the box, the depth is the least over s of the convex
-    piecewise-linear max_a(|o_a + s d_a| - h_a): at an end or where two of its
-    lines cross.
+    The squared distance is a convex piecewise quadratic in s whose pieces end where a
+    coordinate crosses a face plane: each piece's vertex (clamped to it) is exact.
     """
     count = 0
     breaks[count] = 0.0
@@ -191,7 +189,7 @@ def _segment_box(o, d, h, breaks):
             breaks[j + 1] = breaks[j]
             j -= 1
         breaks[j + 1] = value
-    best = np.inf
+    best, best_s = np.inf, 0.0
     for k in range(count - 1):
         lo, hi = breaks[k], breaks[k + 1]
         middle = 0.5 * (lo + hi)
@@ -204,16 +202,26 @@ def _segment_box(o, d, h, breaks):
             elif v < -h[a]:
                 quadratic += d[a] * d[a]
                 linear += (o[a] + h[a]) * d[a]
-        s = lo
+        vertex = lo
         if quadratic > 0.0:
-            s = min(max(-linear / quadratic, lo), hi)
+            vertex = min(max(-linear / quadratic, lo), hi)
         # the middle too: a piece inside the box has gap 0 there, while its ends lie on faces
         # where rounding can leave a gap of 1e-17 (and hide the penetration)
-        best = min(best, _box_gap_sq(o, d, h, s), _box_gap_sq(o, d, h, lo), _box_gap_sq(o, d, h, hi),
-                   _box_gap_sq(o, d, h, middle))
-    if best > 0.0:
-        return math.sqrt(best)
-    depth = min(_box_depth(o, d, h, 0.0), _box_depth(o, d, h, 1.0))
+        for s in (vertex, lo, hi, middle):
+            gap = _box_gap_sq(o, d, h, s)
+            if gap < best:
+                best, best_s = gap, s
+    return best, best_s
+
+
+@njit(cache=True, nogil=True)
+def _box_deepest(o, d, h):
+    """Depth and parameter s of the segment's deepest point in the box it meets: the least over
+    s of the convex piecewise-linear max_a(|o_a + s d_a| - h_a), at an end or where two of its
+    lines cross."""
+    depth, where = _box_depth(o, d, h, 0.0), 0.0
+    if _box_depth(o, d, h, 1.0) < depth:
+        depth, where = _box_depth(o, d, h, 1.0), 1.0
     for a in range(3):
         for sa in (-1.0, 1.0):
             for b in range(a, 3):
@@ -223,8 +231,20 @@ def _segment_box(o, d, h, breaks):
                         continue
                     s = (h[a] - h[b] - sa * o[a] + sb * o[b]) / slope
                     if 0.0 < s < 1.0:
-                        depth = min(depth, _box_depth(o, d, h, s))
-    return depth
+                        value = _box_depth(o, d, h, s)
+                        if value < depth:
+                            depth, where = value, s
+    return depth, where
+
+
+@njit(cache=True, nogil=True)
+def _segment_box(o, d, h, breaks):
+    """Signed distance from the segment o + s d (box-centred coordinates) to the box of half
+    sizes h: the gap outside (``_box_closest``), minus the depth inside (``_box_deepest``)."""
+    gap_sq, _ = _box_closest(o, d, h, breaks)
+    if gap_sq > 0.0:
+        return math.sqrt(gap_sq)
+    return _box_deepest(o, d, h)[0]
 
 
 @njit(cache=True, nogil=True)

@@ -22,8 +22,8 @@ __all__ = ["DEFAULT_BUDGET", "OPTIMIZERS", "OptimizeResult", "OptimizerSpec", "m
            "validate_options"]
 
 DEFAULT_BUDGET = 3000
-#: Gradient methods count every point of a central difference (2 D + 1 a gradient),
-#: so they get a larger budget; they end by their own tests well before it.
+#: Gradient methods count each gradient as evaluations (3 an exact one, 2 D + 1 by
+#: central differences), so they get a larger budget; they end by their own tests well before it.
 GRADIENT_BUDGET = 10000
 
 

@@ -41,6 +41,21 @@ def _assert_gradient(problem: Problem, x: np.ndarray, weights=None, h: float = 1
     np.testing.assert_allclose(gradient, reference, rtol=0, atol=atol * np.abs(reference).max())
 
 
+@pytest.mark.parametrize("scenario", ["paper-two-link", "paper-elbow"])
+def test_the_normalised_gradient_is_the_derivative_in_the_box(scenario):
+    """At the study's initial trajectory (in collision) and at collision-free points, in box units."""
+    with Problem(scenario, variant="test3") as problem:
+        z0 = problem.layout.encode(problem.initial_x)
+        rng = np.random.default_rng(1)
+        for z in [z0] + [np.clip(z0 + 0.05 * rng.normal(size=z0.size), -0.95, 0.95) for _ in range(3)]:
+            value, gradient = problem.gradient_normalized(z)
+            assert value == pytest.approx(problem.evaluate_normalized(z).objective, rel=1e-13)
+            reference = _richardson(lambda v: problem.evaluate_batch_normalized(v[None]).objective[0], z, 1e-4)
+            np.testing.assert_allclose(gradient, reference, rtol=0, atol=1e-5 * np.abs(reference).max())
+            _, central = problem.gradient_normalized(z, method="central")
+            np.testing.assert_allclose(central, reference, rtol=0, atol=1e-5 * np.abs(reference).max())
+
+
 def _points(problem: Problem, count: int, spread: float, seed: int) -> list[np.ndarray]:
     z0 = problem.layout.encode(problem.initial_x)
     rng = np.random.default_rng(seed)

@@ -210,40 +210,6 @@ def test_invalid_rows_score_infeasible_without_spoiling_the_batch(two_link):
     assert batch.objective[0] == batch.objective[2] < INFEASIBLE_COST
 
 
-def _richardson_gradient(f, z: np.ndarray, h: float = 1e-4) -> np.ndarray:
-    """Central differences at h and h/2, extrapolated (error O(h^4)): an independent reference."""
-    out = np.empty_like(z)
-    for i in range(z.size):
-        e = np.zeros_like(z)
-        e[i] = 1.0
-
-        def central(step, e=e):
-            return (f(z + step * e) - f(z - step * e)) / (2 * step)
-
-        out[i] = (4 * central(h / 2) - central(h)) / 3
-    return out
-
-
-@pytest.mark.parametrize("scenario", ["paper-two-link", "paper-elbow"])
-def test_gradient_matches_an_extrapolated_difference(scenario):
-    """At the study's initial trajectory (in collision) and at collision-free points."""
-    with Problem(scenario, variant="test3") as problem:
-        z0 = problem.layout.encode(problem.initial_x)
-        rng = np.random.default_rng(1)
-        points = [z0] + [np.clip(z0 + 0.05 * rng.normal(size=z0.size), -0.95, 0.95) for _ in range(3)]
-        for z in points:
-            value, gradient = problem.gradient_normalized(z)
-            assert value == pytest.approx(problem.evaluate_normalized(z).objective, rel=1e-13)
-            reference = _richardson_gradient(lambda v: problem.evaluate_batch_normalized(v[None]).objective[0], z)
-            np.testing.assert_allclose(gradient, reference, rtol=0, atol=1e-5 * np.abs(reference).max())
-        x = problem.initial_x
-        value, gradient = problem.gradient(x)
-        scales = problem.layout.scales()
-        reference = _richardson_gradient(lambda u: problem.evaluate_batch(x + u * scales).objective[0],
-                                         np.zeros_like(x), h=5e-5) / scales
-        np.testing.assert_allclose(gradient, reference, rtol=0, atol=1e-5 * np.abs(reference).max())
-
-
 def test_goal_projection_lands_on_the_goal_and_keeps_what_is_there(iiwa):
     rng = np.random.default_rng(2)
     start = iiwa.initial_x[-iiwa.dof :] + 0.1 * rng.normal(size=(5, iiwa.dof))

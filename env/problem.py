@@ -108,6 +108,8 @@ class BatchEvaluation:
 
     def take(self, rows) -> BatchEvaluation:
         """The candidates ``rows`` (indices or a mask) as a batch of their own."""
+        if len(self) == 1 and isinstance(rows, list) and rows == [0]:
+            return self
         def pick(arrays: dict) -> dict:
             return {k: v[rows] for k, v in arrays.items()}
 
@@ -614,6 +616,15 @@ class Problem:
         z = np.asarray(z, dtype=float)
         grad = self.gradient_at(batch, self.layout.decode(z, clip=False), weights=weights)
         return self.layout.decode_jacobian(z).T @ grad
+
+    def warm_up(self) -> None:
+        """Run every compiled kernel once (evaluation, gradient, verdict) on the initial design:
+        a fresh process loads their machine code from numba's cache on first use (about 50 ms),
+        which belongs to a job's set-up, not to its first optimisation's clock."""
+        z = self.layout.encode(self.initial_x)
+        batch = self.evaluate_batch_normalized(z[None], clip=False)
+        self.gradient_at_normalized(batch, z)
+        self.violations(batch)
 
     def close(self) -> None:
         """Release the PyBullet client."""

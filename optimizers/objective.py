@@ -126,7 +126,7 @@ class Objective:
         self.iterations = 0
         self.best_z: np.ndarray | None = None
         self.best_objective = np.inf
-        self.best_metrics: dict = {}
+        self._best_source: tuple = (None, 0)  # (batch or metrics, row) of the best point
         self.history: list[list[float]] = []
         self.history_seconds: list[float] = []
         self.first_feasible: tuple[int, float] | None = None
@@ -158,7 +158,7 @@ class Objective:
             if value >= INFEASIBLE_COST:
                 self.failures += 1
             if inside[row] and value < self.best_objective:
-                self.best_objective, self.best_z, self.best_metrics = value, np.array(Z[row]), _metrics(*batches[row])
+                self.best_objective, self.best_z, self._best_source = value, np.array(Z[row]), batches[row]
                 self.history.append([self.evaluations, value])
                 self.history_seconds.append(self.wall_time)
                 improved_at, best_row = self.evaluations, row
@@ -287,6 +287,12 @@ class Objective:
         self.evaluations += stage.evaluations
         self.gradients += stage.gradients
         self.failures += stage.failures
+
+    @property
+    def best_metrics(self) -> dict:
+        """Cost-grid metrics of the best point so far (formed when asked: most improvements
+        of a quasi-Newton run are never reported)."""
+        return _metrics(*self._best_source)
 
     @property
     def wall_time(self) -> float:

@@ -79,7 +79,8 @@ class SolveRequest(BaseModel):
         return parse_scenario(self.scenario, "scenario")
 
     def problem(self) -> Problem:
-        return Problem(
+        """The job's problem, its kernels warmed up (``Problem.warm_up``: part of the set-up)."""
+        problem = Problem(
             self.load_scenario(),
             variant=self.variant,
             weights=self.weights,
@@ -87,6 +88,8 @@ class SolveRequest(BaseModel):
             samples=self.samples,
             final=self.final,
         )
+        problem.warm_up()
+        return problem
 
 
 def machine_info() -> dict:

@@ -115,3 +115,16 @@ def test_a_quasi_newton_start_that_meets_its_gradient_test_is_not_restarted():
         assert default.evaluations == once.evaluations and default.objective == once.objective
         # the budget is not what ended it, and the obstacle-free warm start did not polish
         assert default.status == "converged" and default.evaluations < 0.5 * 10000
+
+
+def test_an_exact_gradient_is_the_problems_and_counts_three_evaluations(two_link):
+    objective = Objective(two_link, budget=100)
+    z = 0.5 * two_link.layout.encode(two_link.initial_x)
+    value, gradient = objective.value_and_gradient(z)
+    assert (objective.evaluations, objective.gradients) == (3, 1)
+    expected_value, expected = two_link.gradient_normalized(z)
+    assert value == expected_value
+    np.testing.assert_allclose(gradient, expected, rtol=1e-12, atol=0)
+    beyond = z.copy()
+    beyond[0] = 1.5  # past the extension the design map is held: no slope there
+    assert objective.value_and_gradient(beyond)[1][0] == 0.0

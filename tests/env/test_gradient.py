@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from viapoint.env import Problem, kernels
-from viapoint.env.adjoint import _segment_box_gradient, spline_vjp
+from viapoint.env.adjoint import spline_vjp
+from viapoint.env.adjoint_distance import _segment_box_gradient
 
 SCENARIOS = {"paper-two-link": "test3", "paper-elbow": "test3", "iiwa-reach": None, "panda-shelf": None,
              "panda-table": None}

@@ -100,15 +100,39 @@ def _speed_bar(coefficients, times, excess, limit, coefficient_bar, time_bar) ->
             time_bar[j] -= slope
 
 
-def design_gradient(problem, batch, weights=None, goal: np.ndarray | None = None) -> np.ndarray:
-    """Gradient of candidate 0 of ``batch`` (a ``Problem.evaluate_batch`` of one design) with respect
-    to its evaluated design vector ``batch.x[0]`` (after any on-goal projection)."""
+def _power_bar(raw, duration: float, power_criterion: float, c_power: float, tau_bar, qd_bar) -> float:
+    """Add the power term's torque and velocity adjoints (trapezoid rule on the cost grid, as
+    ``kernels.summarize``); returns its adjoint of T (the instants scale with it)."""
+    samples = raw.q.shape[1]
+    spacing = np.diff(np.linspace(0.0, 1.0, samples)) * duration
+    trapezoid = np.zeros(samples)
+    trapezoid[1:] += 0.5 * spacing
+    trapezoid[:-1] += 0.5 * spacing
+    torque, velocity = raw.torque[0], raw.qd[0]
+    power = torque * velocity
+    tau_bar += c_power * 2.0 * trapezoid[:, None] * power * velocity
+    qd_bar += c_power * 2.0 * trapezoid[:, None] * power * torque
+    return c_power * power_criterion / duration
+
+
+def _torque_limit_bar(torque: np.ndarray, limit: np.ndarray, tau_bar: np.ndarray) -> None:
+    """Add the torque-limit penalty's adjoint at each joint's largest sampled |torque|."""
+    peaks = np.abs(torque)
+    excess = np.maximum(peaks.max(axis=0) - limit, 0.0) / limit
+    for i in np.flatnonzero(excess > 0):
+        s = int(np.argmax(peaks[:, i]))
+        tau_bar[s, i] += 2.0 * C.LIMIT_PENALTY * excess[i] / limit[i] * np.sign(torque[s, i])
+
+
+def design_gradient(problem, batch, weights=None) -> np.ndarray:
+    """Gradient of candidate 0 of ``batch`` (a ``Problem.evaluate_batch`` of one design, with these
+    ``weights``) with respect to its evaluated design vector ``batch.x[0]`` (after any on-goal
+    projection)."""
     raw = batch.raw
     times, positions = (a[0] for a in problem.layout.knots_batch(batch.x[:1], problem.start))
     coefficients = raw.coefficients[0]
     c_obstacle, c_time, c_power, c_position = problem.coefficients(weights)
     samples, n = raw.q.shape[1], problem.dof
-    stride = (raw.distances.shape[1] - 1) // (samples - 1)
     duration = times[-1]
     clearances, *_, lowest, highest, top_speed = (
         value[0] for value in kernels.summarize(
@@ -119,28 +143,15 @@ def design_gradient(problem, batch, weights=None, goal: np.ndarray | None = None
     tau_bar, qd_bar = np.zeros((samples, n)), np.zeros((samples, n))
     time_bar[-1] += c_time * 2.0 * duration
     if c_power:
-        spacing = np.diff(np.linspace(0.0, 1.0, samples)) * duration
-        trapezoid = np.zeros(samples)
-        trapezoid[1:] += 0.5 * spacing
-        trapezoid[:-1] += 0.5 * spacing
-        torque, velocity = raw.torque[0], raw.qd[0]
-        power = torque * velocity
-        tau_bar += c_power * 2.0 * trapezoid[:, None] * power * velocity
-        qd_bar += c_power * 2.0 * trapezoid[:, None] * power * torque
-        time_bar[-1] += c_power * batch.criteria["power"][0] / duration
-    torque_limit = problem.actuator_limits["torque"]
-    if torque_limit is not None:
-        peaks = np.abs(raw.torque[0])
-        excess = np.maximum(peaks.max(axis=0) - torque_limit, 0.0) / torque_limit
-        for i in np.flatnonzero(excess > 0):
-            s = int(np.argmax(peaks[:, i]))
-            tau_bar[s, i] += 2.0 * C.LIMIT_PENALTY * excess[i] / torque_limit[i] * np.sign(raw.torque[0, s, i])
+        time_bar[-1] += _power_bar(raw, duration, batch.criteria["power"][0], c_power, tau_bar, qd_bar)
+    if problem.actuator_limits["torque"] is not None:
+        _torque_limit_bar(raw.torque[0], problem.actuator_limits["torque"], tau_bar)
     rows, row_obstacle, row_weight = [], [], []
     if c_obstacle and problem.scene.obstacles:
         slopes = c_obstacle * _obstacle_slope(clearances, problem.scenario.safety_distance)
         rows, row_obstacle, row_weight = _obstacle_rows(raw.distances[0], slopes)
     if c_position:
-        error = raw.end_effector[0] - (problem.goal if goal is None else goal)
+        error = raw.end_effector[0] - problem.goal
         position_bar[-1] += problem.evaluator.end_effector_vjp(positions[-1], c_position * 2.0 * error)
     lo, hi = problem.limits[:, 0], problem.limits[:, 1]
     joint_excess = np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)
@@ -151,6 +162,7 @@ def design_gradient(problem, batch, weights=None, goal: np.ndarray | None = None
         speed_excess = np.maximum(top_speed - velocity_limit, 0.0) / velocity_limit
         if speed_excess.any():
             _speed_bar(coefficients, times, speed_excess, velocity_limit, coefficient_bar, time_bar)
+    stride = (raw.distances.shape[1] - 1) // (samples - 1)
     problem.evaluator.trajectory_vjp(
         times, positions, coefficients, samples, stride, tau_bar, qd_bar, rows, row_obstacle, row_weight,
         coefficient_bar, time_bar, position_bar, problem.obstacle_centres(),

@@ -153,6 +153,27 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         """The action of the episode's initial trajectory (the study's starting point)."""
         return self.task.initial_action.copy()
 
+    def reward_gradient(self, action: np.ndarray) -> np.ndarray:
+        """d reward / d action at ``action`` on the current episode's task: minus the exact
+        gradient of its cost (reverse mode, ``Problem.gradient_at_normalized``), zero along
+        components clipped to the action box.  It does not step the env.
+
+        Raises:
+            ValueError: If the action has the wrong shape or is not finite.
+        """
+        action = as_actions(action, self.action_space.shape)
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action: {INFEASIBLE_ACTION}")
+        z = np.clip(action, -1.0, 1.0)
+        task = {"goal": self.task.goal, "centres": self.task.centres.reshape(-1, 3),
+                "references": self.task.references}
+        batch = self.problem.evaluate_batch_normalized(
+            z[None], clip=False, goals=task["goal"][None], centres=task["centres"][None],
+            references=task["references"][None])
+        gradient = -self.problem.gradient_at_normalized(batch, z, **task)
+        gradient[z != action] = 0.0
+        return gradient
+
     def _observation(self) -> np.ndarray:
         return self.task.observation.copy()
 

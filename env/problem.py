@@ -583,24 +583,27 @@ class Problem:
         batch = self.evaluate_batch(x[None], weights=weights)
         return float(batch.objective[0]), self.gradient_at(batch, x, weights=weights)
 
-    def gradient_at(self, batch: BatchEvaluation, x: np.ndarray, *,
-                    weights: Mapping[str, float] | None = None) -> np.ndarray:
-        """The adjoint gradient at physical design ``x`` given ``batch = evaluate_batch(x[None],
-        weights=weights)`` (so an optimiser that has evaluated x pays only for the adjoint sweep)."""
+    def gradient_at(self, batch: BatchEvaluation, x: np.ndarray, *, weights: Mapping[str, float] | None = None,
+                    goal: np.ndarray | None = None, centres: np.ndarray | None = None,
+                    references: np.ndarray | None = None) -> np.ndarray:
+        """The adjoint gradient at physical design ``x`` given ``batch = evaluate_batch(x[None], ...)``
+        with the same ``weights``, ``goal`` (3,), ``centres`` (K, 3) and ``references`` (4,) (so an
+        optimiser that has evaluated x pays only for the adjoint sweep)."""
         if not batch.valid[0] or batch.objective[0] >= C.INFEASIBLE_COST:
             return np.zeros_like(x)
-        grad = design_gradient(self, batch, weights)
+        goal = self.goal if goal is None else np.asarray(goal, dtype=float)
+        grad = design_gradient(self, batch, weights, goal=goal, centres=centres, references=references)
         if self.final == "on-goal":
             n = self.dof
-            grad[-n:] = self._projection_jacobian(x[-n:]).T @ grad[-n:]
+            grad[-n:] = self._projection_jacobian(x[-n:], goal).T @ grad[-n:]
         return grad
 
-    def _projection_jacobian(self, final: np.ndarray) -> np.ndarray:
+    def _projection_jacobian(self, final: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """d(on-goal projection)/d(final configuration), (n, n), by central differences."""
         n = self.dof
         steps = FD_STEP * (self.limits[:, 1] - self.limits[:, 0])
         points = np.vstack([final + np.diag(steps), final - np.diag(steps)])
-        moved = self.evaluator.project_on_goal(points, self.goal, self.limits)
+        moved = self.evaluator.project_on_goal(points, goal, self.limits)
         return ((moved[:n] - moved[n:]) / (2.0 * steps[:, None])).T
 
     def gradient_normalized(self, z: np.ndarray, **kwargs) -> tuple[float, np.ndarray]:
@@ -610,11 +613,11 @@ class Problem:
         value, grad = self.gradient(self.layout.decode(z, clip=False), **kwargs)
         return value, self.layout.decode_jacobian(z).T @ grad
 
-    def gradient_at_normalized(self, batch: BatchEvaluation, z: np.ndarray, *,
-                               weights: Mapping[str, float] | None = None) -> np.ndarray:
-        """``gradient_at`` for box point ``z`` (``batch = evaluate_batch_normalized(z[None], clip=False)``)."""
+    def gradient_at_normalized(self, batch: BatchEvaluation, z: np.ndarray, **task) -> np.ndarray:
+        """``gradient_at`` for box point ``z`` (``batch = evaluate_batch_normalized(z[None], clip=False,
+        ...)``); ``task`` as there (weights, goal, centres, references)."""
         z = np.asarray(z, dtype=float)
-        grad = self.gradient_at(batch, self.layout.decode(z, clip=False), weights=weights)
+        grad = self.gradient_at(batch, self.layout.decode(z, clip=False), **task)
         return self.layout.decode_jacobian(z).T @ grad
 
     def warm_up(self) -> None:

@@ -180,3 +180,35 @@ def test_readme_example_runs():
     namespace = runpy.run_path(str(example))
     assert namespace["reward"] > -10.0  # from an initial cost of ~790: collision-free and on target
     assert namespace["info"]["metrics"]["clearance_m"] > 0
+
+
+@pytest.mark.parametrize("scenario", ["paper-two-link", "iiwa-reach"])
+def test_reward_gradient_is_the_derivative_of_the_reward(scenario):
+    """On an episode whose goal and obstacles were drawn (the task's own references too)."""
+    environment = gym.make("viapoint/PathPlanning-v0", scenario=scenario, obstacle_spread=0.05, goal_spread=0.05)
+    env = environment.unwrapped
+    try:
+        env.reset(seed=3)
+        assert not np.allclose(env.task.goal, env.problem.goal)  # the episode's own task, not the nominal
+        assert not np.allclose(env.task.centres, env.problem.obstacle_centres())
+        rng = np.random.default_rng(0)
+        action = np.clip(env.initial_action() + 0.05 * rng.normal(size=env.action_space.shape), -0.95, 0.95)
+        gradient = env.reward_gradient(action)
+        h = 1e-5
+        reference = np.empty_like(gradient)
+        for i in range(action.size):
+            e = np.zeros_like(action)
+            e[i] = 1.0
+
+            def central(step, e=e):
+                return (env.step(action + step * e)[1] - env.step(action - step * e)[1]) / (2 * step)
+
+            reference[i] = (4 * central(h / 2) - central(h)) / 3
+        np.testing.assert_allclose(gradient, reference, rtol=0, atol=1e-5 * np.abs(reference).max())
+        beyond = action.copy()
+        beyond[0] = 1.5  # clipped to the box: the reward does not move with it
+        assert env.reward_gradient(beyond)[0] == 0.0
+        with pytest.raises(ValueError, match="action"):
+            env.reward_gradient(np.full(action.size, np.nan))
+    finally:
+        environment.close()

@@ -14,25 +14,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from viapoint.env.kernels import _frames
+from viapoint.env.kernels import _cross_into, _frames
 
 __all__ = ["point_vjp"]
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _cross(a, b, out):
-    x = a[1] * b[2] - a[2] * b[1]
-    y = a[2] * b[0] - a[0] * b[2]
-    z = a[0] * b[1] - a[1] * b[0]
-    out[0], out[1], out[2] = x, y, z
-
-
 @njit(cache=True, nogil=True)
-def _add_cross(a, b, out, scale=1.0):
-    """out += scale * (a x b)."""
-    out[0] += scale * (a[1] * b[2] - a[2] * b[1])
-    out[1] += scale * (a[2] * b[0] - a[0] * b[2])
-    out[2] += scale * (a[0] * b[1] - a[1] * b[0])
+def _add_cross(a, b, out):
+    """out += a x b."""
+    out[0] += a[1] * b[2] - a[2] * b[1]
+    out[1] += a[2] * b[0] - a[0] * b[2]
+    out[2] += a[0] * b[1] - a[1] * b[0]
 
 
 @njit(cache=True, nogil=True)
@@ -73,9 +65,9 @@ def _rnea_vjp(qd, qdd, tau_bar, R, p, parent, slot, axis, mass, com, inertia, gr
             for i in range(3):
                 omega[link, i], alpha[link, i] = omega[up, i], alpha[up, i]
                 lever[link, i] = p[link, i] - p[up, i]
-            _cross(alpha[up], lever[link], t1)
-            _cross(omega[up], lever[link], t2)
-            _cross(omega[up], t2, spin)
+            _cross_into(alpha[up], lever[link], t1)
+            _cross_into(omega[up], lever[link], t2)
+            _cross_into(omega[up], t2, spin)
             for i in range(3):
                 accel[link, i] = accel[up, i] + t1[i] + spin[i]
         j = slot[link]
@@ -85,21 +77,21 @@ def _rnea_vjp(qd, qdd, tau_bar, R, p, parent, slot, axis, mass, com, inertia, gr
         if j >= 0:
             for i in range(3):
                 spin[i] = zaxis[link, i] * qd[j]
-            _cross(omega[link], spin, t1)
+            _cross_into(omega[link], spin, t1)
             for i in range(3):
                 alpha[link, i] += zaxis[link, i] * qdd[j] + t1[i]
                 omega[link, i] += spin[i]
         for i in range(3):
             arm[link, i] = R[link, i, 0] * com[link, 0] + R[link, i, 1] * com[link, 1] + R[link, i, 2] * com[link, 2]
-        _cross(alpha[link], arm[link], t1)
-        _cross(omega[link], arm[link], t2)
-        _cross(omega[link], t2, spin)
+        _cross_into(alpha[link], arm[link], t1)
+        _cross_into(omega[link], arm[link], t2)
+        _cross_into(omega[link], t2, spin)
         for i in range(3):
             force[link, i] = mass[link] * (accel[link, i] + t1[i] + spin[i])
         _inertia_world(R[link], inertia[link], alpha[link], i_alpha[link])
         _inertia_world(R[link], inertia[link], omega[link], i_omega[link])
-        _cross(omega[link], i_omega[link], t1)
-        _cross(arm[link], force[link], t2)
+        _cross_into(omega[link], i_omega[link], t1)
+        _cross_into(arm[link], force[link], t2)
         for i in range(3):
             moment[link, i] = i_alpha[link, i] + t1[i] + t2[i]
     total_force[:] = force
@@ -107,7 +99,7 @@ def _rnea_vjp(qd, qdd, tau_bar, R, p, parent, slot, axis, mass, com, inertia, gr
     for link in range(links - 1, -1, -1):
         up = parent[link]
         if up >= 0:
-            _cross(lever[link], total_force[link], t1)
+            _cross_into(lever[link], total_force[link], t1)
             for i in range(3):
                 total_force[up, i] += total_force[link, i]
                 total_moment[up, i] += total_moment[link, i] + t1[i]
@@ -134,7 +126,7 @@ def _rnea_vjp(qd, qdd, tau_bar, R, p, parent, slot, axis, mass, com, inertia, gr
         nb = moment_bar_n[link]
         # moment = I alpha + omega x (I omega) + arm x force
         _add_cross(i_omega[link], nb, omega_bar[link])
-        _cross(nb, omega[link], t1)  # adjoint of I omega
+        _cross_into(nb, omega[link], t1)  # adjoint of I omega
         for i in range(3):
             arm_bar[i] = 0.0
         _add_cross(force[link], nb, arm_bar)
@@ -155,9 +147,9 @@ def _rnea_vjp(qd, qdd, tau_bar, R, p, parent, slot, axis, mass, com, inertia, gr
             accel_bar[link, i] += g[i]
         _add_cross(arm[link], g, alpha_bar[link])
         _add_cross(g, alpha[link], arm_bar)
-        _cross(omega[link], arm[link], w)
+        _cross_into(omega[link], arm[link], w)
         _add_cross(w, g, omega_bar[link])
-        _cross(g, omega[link], w_bar)
+        _cross_into(g, omega[link], w_bar)
         _add_cross(arm[link], w_bar, omega_bar[link])
         _add_cross(w_bar, omega[link], arm_bar)
         _add_cross(arm[link], arm_bar, moment_bar[link])
@@ -172,7 +164,7 @@ def _rnea_vjp(qd, qdd, tau_bar, R, p, parent, slot, axis, mass, com, inertia, gr
                 for i in range(3):
                     spin[i] = zaxis[link, i] * qd[j]
                 _add_cross(spin, ab, omega_bar[up])
-                _cross(ab, omega[up], t1)  # adjoint of z qd
+                _cross_into(ab, omega[up], t1)  # adjoint of z qd
                 for i in range(3):
                     z_bar[link, i] += qd[j] * t1[i]
                     qd_bar[j] += zaxis[link, i] * t1[i]
@@ -187,9 +179,9 @@ def _rnea_vjp(qd, qdd, tau_bar, R, p, parent, slot, axis, mass, com, inertia, gr
             alpha_bar[up, i] += alpha_bar[link, i]
         _add_cross(lever[link], ab, alpha_bar[up])
         _add_cross(ab, alpha[up], lever_bar[link])
-        _cross(omega[up], lever[link], w)
+        _cross_into(omega[up], lever[link], w)
         _add_cross(w, ab, omega_bar[up])
-        _cross(ab, omega[up], w_bar)
+        _cross_into(ab, omega[up], w_bar)
         _add_cross(lever[link], w_bar, omega_bar[up])
         _add_cross(w_bar, omega[up], lever_bar[link])
         for i in range(3):

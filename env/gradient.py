@@ -124,11 +124,11 @@ def _torque_limit_bar(torque: np.ndarray, limit: np.ndarray, tau_bar: np.ndarray
         tau_bar[s, i] += 2.0 * C.LIMIT_PENALTY * excess[i] / limit[i] * np.sign(torque[s, i])
 
 
-def design_gradient(problem, batch, weights=None, *, goal=None, centres=None, references=None) -> np.ndarray:
+def design_gradient(problem, batch, weights, *, goal, centres=None, references=None) -> np.ndarray:
     """Gradient of candidate 0 of ``batch`` (a ``Problem.evaluate_batch`` of one design, with these
     ``weights``, ``goal`` (3,), obstacle ``centres`` (K, 3) and scale ``references`` (4,); None:
-    the problem's) with respect to its evaluated design vector ``batch.x[0]`` (after any on-goal
-    projection)."""
+    the problem's weights, centres and references) with respect to its evaluated design vector
+    ``batch.x[0]`` (after any on-goal projection)."""
     raw = batch.raw
     times, positions = (a[0] for a in problem.layout.knots_batch(batch.x[:1], problem.start))
     coefficients = raw.coefficients[0]
@@ -152,7 +152,7 @@ def design_gradient(problem, batch, weights=None, *, goal=None, centres=None, re
         slopes = c_obstacle * _obstacle_slope(clearances, problem.scenario.safety_distance)
         rows, row_obstacle, row_weight = _obstacle_rows(raw.distances[0], slopes)
     if c_position:
-        error = raw.end_effector[0] - (problem.goal if goal is None else goal)
+        error = raw.end_effector[0] - goal
         position_bar[-1] += problem.evaluator.end_effector_vjp(positions[-1], c_position * 2.0 * error)
     lo, hi = problem.limits[:, 0], problem.limits[:, 1]
     joint_excess = np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)

@@ -110,6 +110,7 @@ class BatchEvaluation:
         """The candidates ``rows`` (indices or a mask) as a batch of their own."""
         if len(self) == 1 and isinstance(rows, list) and rows == [0]:
             return self
+
         def pick(arrays: dict) -> dict:
             return {k: v[rows] for k, v in arrays.items()}
 

@@ -15,8 +15,8 @@ import time
 import numpy as np
 
 from viapoint.env import Problem
-from viapoint.env.retime import retime
-from viapoint.env.simulate import simulate
+from viapoint.env.motion.retime import retime
+from viapoint.env.motion.simulate import simulate
 from viapoint.optimizers.registry import minimize
 
 CASES = [(s, v, "bfgs") for s in ("paper-two-link", "paper-elbow") for v in ("test1", "test2", "test3")]

@@ -190,7 +190,7 @@ def population_speedup(scenario: str, generations: int, popsize: int = 24) -> di
 def scaling_figure(result: dict, path: Path) -> None:
     from matplotlib.figure import Figure
 
-    from viapoint.env.figures import save_figure
+    from viapoint.env.motion.figures import save_figure
 
     figure = Figure(figsize=(10, 4))
     ax = figure.add_subplot(1, 2, 1)

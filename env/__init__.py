@@ -1,13 +1,21 @@
-"""The viapoint problem: robots, scene, spline, criteria, scenarios and the environment."""
+"""The viapoint problem: robots, scene, spline, criteria, scenarios and the environment.
 
-from viapoint.env.criteria import CRITERIA, INFEASIBLE_COST
-from viapoint.env.layout import DesignLayout
-from viapoint.env.problem import DEFAULT_WEIGHTS, Evaluation, Problem
-from viapoint.env.registration import ENV_IDS, make_vec, register_envs
-from viapoint.env.robots import CATALOGUE, DHRobot, URDFRobot, get_robot
-from viapoint.env.scenario import Scenario, ScenarioError, list_scenarios, load_scenario, parse_scenario
-from viapoint.env.scene import Obstacle, Scene
-from viapoint.env.spline import JointSpline, SampledMotion
+Sub-packages, each importing only those before it: ``robot`` (descriptions, the
+rigid-body tree, capsules, the PyBullet scene), ``core`` (the compiled evaluation
+and its adjoint), ``problem`` (scenarios, design layout, criteria, verdict,
+``Problem``), ``envs`` (the gymnasium face) and ``motion`` (retime, simulate,
+render, animate, figures).  The names below are the public surface.
+"""
+
+from viapoint.env.envs.registration import ENV_IDS, make_vec, register_envs
+from viapoint.env.problem.criteria import CRITERIA, INFEASIBLE_COST
+from viapoint.env.problem.evaluation import Evaluation
+from viapoint.env.problem.layout import DesignLayout
+from viapoint.env.problem.problem import DEFAULT_WEIGHTS, Problem
+from viapoint.env.problem.scenario import Scenario, ScenarioError, list_scenarios, load_scenario, parse_scenario
+from viapoint.env.problem.spline import JointSpline, SampledMotion
+from viapoint.env.robot.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot, get_robot
+from viapoint.env.robot.scene import Obstacle, Scene
 
 register_envs()
 
@@ -23,6 +31,7 @@ __all__ = [
     "JointSpline",
     "Obstacle",
     "Problem",
+    "RobotSpec",
     "SampledMotion",
     "Scenario",
     "ScenarioError",

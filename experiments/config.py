@@ -17,7 +17,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from viapoint.env import CRITERIA, ScenarioError, list_scenarios, load_scenario
-from viapoint.env.validation import read_yaml, validate_mapping
+from viapoint.env.problem.validation import read_yaml, validate_mapping
 from viapoint.optimizers import optimizer_spec
 from viapoint.optimizers.front import FrontRequest, duration_grid
 from viapoint.optimizers.solve import OptimizerChoice, SolveRequest

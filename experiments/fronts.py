@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from viapoint.env.figures import save_figure
+from viapoint.env.motion.figures import save_figure
 from viapoint.optimizers.front import non_dominated
 
 __all__ = ["Front", "draw_bound", "front_section", "fronts_of", "hypervolume"]

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from viapoint.env import load_scenario
-from viapoint.env.figures import draw_workspace, save_figure, workspace_axes
+from viapoint.env.motion.figures import draw_workspace, save_figure, workspace_axes
 from viapoint.experiments.config import SweepConfig
 from viapoint.experiments.fronts import draw_bound, front_section
 from viapoint.optimizers.front import non_dominated
@@ -192,7 +192,7 @@ def _animation(scenario: str, variants: list[str], optimizers: list[str], groups
                path: Path) -> tuple[Path, str] | None:
     """A GIF of the first optimiser's median-cost plan of the study's fullest variant (test3),
     or of the last variant."""
-    from viapoint.env.animate import write_gif
+    from viapoint.env.motion.animate import write_gif
 
     variant = "test3" if "test3" in variants else variants[-1]
     runs = groups.get((scenario, variant, optimizers[0]))

@@ -19,8 +19,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from viapoint.env import Problem, load_scenario, parse_scenario
-from viapoint.env.tasks import TaskSampler
-from viapoint.env.validation import read_yaml, validate_mapping
+from viapoint.env.envs.tasks import TaskSampler
+from viapoint.env.problem.validation import read_yaml, validate_mapping
 
 __all__ = ["Instance", "SuiteConfig", "SuiteError", "instances", "load_suite"]
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from viapoint.env import INFEASIBLE_COST, Problem
-from viapoint.env.problem import BatchEvaluation
+from viapoint.env.problem.evaluation import BatchEvaluation
 
 __all__ = ["Objective", "Progress", "Stop", "safe_costs"]
 

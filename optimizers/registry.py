@@ -13,8 +13,20 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from viapoint.env import Problem
-from viapoint.optimizers import external as E
-from viapoint.optimizers import methods as M
+from viapoint.optimizers.external import PREFIX, NevergradOptions, check_name, run_nevergrad
+from viapoint.optimizers.methods import (
+    BFGSOptions,
+    CMAESOptions,
+    LBFGSBOptions,
+    NelderMeadOptions,
+    RandomSearchOptions,
+    default_popsize,
+    run_bfgs,
+    run_cmaes,
+    run_lbfgsb,
+    run_nelder_mead,
+    run_random_search,
+)
 from viapoint.optimizers.objective import Objective, Progress, Stop, safe_costs
 from viapoint.optimizers.pool import problem_pool
 
@@ -42,11 +54,11 @@ class OptimizerSpec:
 
 
 _SPECS = (
-    ("bfgs", "scipy BFGS quasi-Newton (the study's method)", M.BFGSOptions, M.run_bfgs, False, GRADIENT_BUDGET),
-    ("lbfgsb", "scipy L-BFGS-B with the box as bounds", M.LBFGSBOptions, M.run_lbfgsb, False, GRADIENT_BUDGET),
-    ("cmaes", "pycma CMA-ES, IPOP restarts, worker processes", M.CMAESOptions, M.run_cmaes, False, 6000, True),
-    ("nelder-mead", "scipy Nelder-Mead simplex", M.NelderMeadOptions, M.run_nelder_mead, True),
-    ("random", "uniform random search (baseline)", M.RandomSearchOptions, M.run_random_search, False, 3000, True),
+    ("bfgs", "scipy BFGS quasi-Newton (the study's method)", BFGSOptions, run_bfgs, False, GRADIENT_BUDGET),
+    ("lbfgsb", "scipy L-BFGS-B with the box as bounds", LBFGSBOptions, run_lbfgsb, False, GRADIENT_BUDGET),
+    ("cmaes", "pycma CMA-ES, IPOP restarts, worker processes", CMAESOptions, run_cmaes, False, 6000, True),
+    ("nelder-mead", "scipy Nelder-Mead simplex", NelderMeadOptions, run_nelder_mead, True),
+    ("random", "uniform random search (baseline)", RandomSearchOptions, run_random_search, False, 3000, True),
 )
 OPTIMIZERS: dict[str, OptimizerSpec] = {s[0]: OptimizerSpec(*s) for s in _SPECS}
 
@@ -56,7 +68,7 @@ def optimizer_spec(name: str) -> OptimizerSpec:
     ValueError names the choices."""
     if name in OPTIMIZERS:
         return OPTIMIZERS[name]
-    if isinstance(name, str) and name.startswith(E.PREFIX):
+    if isinstance(name, str) and name.startswith(PREFIX):
         return _external_spec(name)
     raise ValueError(f"unknown optimizer {name!r}; choose from {sorted(OPTIMIZERS)} or ng:NAME (Nevergrad)")
 
@@ -64,9 +76,9 @@ def optimizer_spec(name: str) -> OptimizerSpec:
 @functools.cache
 def _external_spec(name: str) -> OptimizerSpec:
     """One spec per ``ng:`` name, checked against Nevergrad's registry once (a failed check is not cached)."""
-    E.check_name(name)
-    return OptimizerSpec(name, f"Nevergrad {name[len(E.PREFIX):]} on the env's action box", E.NevergradOptions,
-                         functools.partial(E.run_nevergrad, name), False, DEFAULT_BUDGET, True)
+    check_name(name)
+    return OptimizerSpec(name, f"Nevergrad {name[len(PREFIX):]} on the env's action box", NevergradOptions,
+                         functools.partial(run_nevergrad, name), False, DEFAULT_BUDGET, True)
 
 
 @dataclass(frozen=True)
@@ -122,7 +134,7 @@ def _warm_start(spec: OptimizerSpec, objective: Objective, z0: np.ndarray, setti
     if not objective.problem.scene.obstacles:
         return z0
     stage = objective.stage(int(settings.warm_share * objective.budget), {**weights, "obstacle": 0.0})
-    if isinstance(settings, M.LBFGSBOptions):  # the stage finds a route; polishing it is the main run's job
+    if isinstance(settings, LBFGSBOptions):  # the stage finds a route; polishing it is the main run's job
         settings = settings.model_copy(update={"restarts": 0})
     try:
         stage(z0)
@@ -154,7 +166,7 @@ def _workers(problem: Problem, settings: BaseModel, z0: np.ndarray, budget: int)
     cores = os.cpu_count() or 1
     if cores < 2:
         return 1
-    size = getattr(settings, "batch", None) or getattr(settings, "popsize", None) or M.default_popsize(z0.size)
+    size = getattr(settings, "batch", None) or getattr(settings, "popsize", None) or default_popsize(z0.size)
     started = time.perf_counter()
     safe_costs(problem, np.tile(z0, (size, 1)))
     expected = (time.perf_counter() - started) * budget / size

@@ -136,7 +136,7 @@ def _warnings(cost_grid: Evaluation, dense: Evaluation, samples: int) -> list[st
 def _time_optimal(problem: Problem, x: np.ndarray) -> dict:
     """T_toppra, the fastest traversal of the plan's path under its actuator limits, and
     T / T_toppra (both None without limits, or where no timing of the path meets them)."""
-    from viapoint.env.retime import retime_plan
+    from viapoint.env.motion.retime import retime_plan
 
     try:
         retiming = retime_plan(problem, x)

@@ -13,7 +13,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+local"
 
-from viapoint.env.registration import register_envs
+from viapoint.env.envs.registration import register_envs
 
 register_envs()
 

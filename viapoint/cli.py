@@ -163,13 +163,13 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     if out:
         out.write_text(json.dumps(result, indent=1))
     if plot:
-        from viapoint.env.figures import save_figure, trajectory_figure
+        from viapoint.env.motion.figures import save_figure, trajectory_figure
 
         x = np.asarray(result["design_vector"])
         save_figure(trajectory_figure(problem, x, " ".join(filter(None, [result["scenario"], result["variant"]]))),
                     plot)
     if animation:
-        from viapoint.env.animate import write_gif
+        from viapoint.env.motion.animate import write_gif
 
         write_gif(problem, np.asarray(result["design_vector"]), animation)
     problem.close()
@@ -215,7 +215,7 @@ def _planned(request, x: np.ndarray):
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from viapoint.env.simulate import simulate
+    from viapoint.env.motion.simulate import simulate
 
     document, request, x = _load_result(args.result)
     out = _writable_file("--out", args.out)
@@ -228,7 +228,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if out:
         out.write_text(json.dumps(summary, indent=1))
     if figure:
-        from viapoint.env.figures import save_figure
+        from viapoint.env.motion.figures import save_figure
 
         save_figure(simulation.figure(f"{document['scenario']} {document.get('variant') or ''}: replayed at "
                                       f"{args.rate:g} Hz"), figure)
@@ -240,7 +240,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_retime(args: argparse.Namespace) -> int:
-    from viapoint.env.retime import limit_use, retime_plan
+    from viapoint.env.motion.retime import limit_use, retime_plan
 
     _, request, x = _load_result(args.result)
     out = _writable_file("--out", args.out)
@@ -285,7 +285,7 @@ def _frames(value: int) -> int:
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
-    from viapoint.env.animate import write_gif
+    from viapoint.env.motion.animate import write_gif
 
     _, request, x = _load_result(args.result)
     out = _writable_file("--out", args.out, ".gif")
@@ -334,14 +334,22 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
-    from viapoint.experiments import benchmark as B
+    from viapoint.experiments.benchmark import (
+        EPSILONS,
+        benchmark_jobs,
+        best_known,
+        load_references,
+        references_path,
+        runs_of,
+        update_references,
+    )
     from viapoint.experiments.benchmark_report import write_benchmark_report
     from viapoint.experiments.runner import run_jobs
     from viapoint.experiments.suite import load_suite
 
     suite = load_suite(args.suite)
     optimizers = list(dict.fromkeys(o.strip() for o in args.optimizers.split(",") if o.strip()))
-    planned = B.benchmark_jobs(suite, optimizers, args.budget, args.seeds, args.quick)
+    planned = benchmark_jobs(suite, optimizers, args.budget, args.seeds, args.quick)
     out = Path(args.out or Path("results") / f"benchmark-{suite.name}{'-quick' if args.quick else ''}")
     jobs = [p.job for p in planned]
     if args.service:
@@ -350,11 +358,11 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         results, failures = run_remote_jobs(args.service, jobs, out, api_key=args.api_key)
     else:
         results, failures = run_jobs(jobs, out, workers=args.workers)
-    references = B.references_path(args.suite)
+    references = references_path(args.suite)
     if args.update_references:
-        print(f"references: {B.update_references(references, suite, results)} instance(s) improved in {references}")
-    known = B.load_references(references)
-    runs = B.runs_of(results, {p.instance.name: p.instance.family for p in planned}, B.best_known(known, results))
+        print(f"references: {update_references(references, suite, results)} instance(s) improved in {references}")
+    known = load_references(references)
+    runs = runs_of(results, {p.instance.name: p.instance.family for p in planned}, best_known(known, results))
     from viapoint.optimizers.solve import machine_info
 
     machine = machine_info()
@@ -363,7 +371,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
               f"{len({p.instance.name for p in planned})} instances; optimisers {', '.join(optimizers)}; "
               f"budget {args.budget} evaluations; "
               f"{args.seeds} seed(s) per stochastic optimiser; {len(results)} of {len(jobs)} runs finished.",
-              f"Targets f_best (1 + eps), eps = {', '.join(f'{e:g}' for e in B.EPSILONS)}; f_best from "
+              f"Targets f_best (1 + eps), eps = {', '.join(f'{e:g}' for e in EPSILONS)}; f_best from "
               f"`{references.name}` ({len(known)} instances) or these runs, the lower.",
               f"Machine: {machine.pop('cpu')}, {machine.pop('cores')} cores, {machine.pop('platform')}; versions: "
               + ", ".join(f"{k} {v}" for k, v in machine.items()) + "."]

@@ -16,7 +16,7 @@ from fastapi.responses import JSONResponse, StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from viapoint.env import ScenarioError, list_scenarios, load_scenario
-from viapoint.env.scenario import URDFRobotModel
+from viapoint.env.problem.scenario import URDFRobotModel
 from viapoint.optimizers.solve import SolveRequest
 from viapoint.service.deps import (
     ERRORS,
@@ -292,8 +292,8 @@ def _render(job: dict, kind: str) -> bytes:
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from viapoint.env.animate import write_gif
-    from viapoint.env.figures import trajectory_figure
+    from viapoint.env.motion.animate import write_gif
+    from viapoint.env.motion.figures import trajectory_figure
 
     request = SolveRequest.model_validate(job["request"])
     result = job["result"]
@@ -302,7 +302,7 @@ def _render(job: dict, kind: str) -> bytes:
         if kind == "gif":
             return write_gif(problem, x)
         if kind == "simulation":
-            from viapoint.env.simulate import simulate
+            from viapoint.env.motion.simulate import simulate
 
             return json.dumps(simulate(problem, x).summary()).encode()
         figure = trajectory_figure(problem, x, " ".join(filter(None, [result["scenario"], result["variant"]])))

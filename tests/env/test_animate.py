@@ -7,7 +7,7 @@ import numpy as np
 
 from tests.test_cli import run_cli
 from viapoint.env import Problem
-from viapoint.env.animate import animation_frames, write_gif
+from viapoint.env.motion.animate import animation_frames, write_gif
 
 
 def _red(image: np.ndarray) -> np.ndarray:

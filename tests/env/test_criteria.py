@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from viapoint.env.criteria import (
+from viapoint.env.problem.criteria import (
     Scaling,
     energy,
     limit_excess,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from viapoint.env import JointSpline, Scene, get_robot
-from viapoint.env.kinematics import dh_frames
+from viapoint.env.robot.kinematics import dh_frames
 
 G = 9.81
 

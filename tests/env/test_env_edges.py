@@ -101,7 +101,7 @@ def test_batched_verdict_equals_the_reports_verdict():
     """The env's per-step verdict (collision grid refined where it matters) names exactly the
     violations that the result verdict (the whole dense grid) names."""
     from viapoint.env import Problem
-    from viapoint.env.tasks import TaskSampler, score
+    from viapoint.env.envs.tasks import TaskSampler, score
 
     with Problem("paper-two-link", variant="test2") as problem:
         rng = np.random.default_rng(3)

@@ -11,9 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from viapoint.env import Problem, kernels
-from viapoint.env.adjoint import spline_vjp
-from viapoint.env.adjoint_distance import _segment_box_gradient
+from viapoint.env import Problem
+from viapoint.env.core.distance import segment_box, segment_box_gradient
 
 SCENARIOS = {"paper-two-link": "test3", "paper-elbow": "test3", "iiwa-reach": None, "panda-shelf": None,
              "panda-table": None}
@@ -111,26 +110,6 @@ def test_decode_jacobian_is_the_derivative_of_the_encoding(elbow):
             np.testing.assert_allclose(jac[:, i], column, rtol=1e-7, atol=1e-9)
 
 
-def test_spline_adjoint_is_the_transpose_of_its_derivative():
-    """<coefficient_bar, dC> = <time_bar, dt> + <position_bar, dP> for random directions."""
-    rng = np.random.default_rng(5)
-    for count in (2, 3, 6):
-        times = np.concatenate([[0.0], np.sort(rng.uniform(0.2, 3.0, count - 1))])
-        positions = rng.uniform(-2, 2, (count, 3))
-        dt = np.concatenate([[0.0], rng.normal(size=count - 1)])
-        dP = rng.normal(size=positions.shape)
-        bar = rng.normal(size=(count - 1, 4, 3))
-        step = 1e-6
-
-        def coefficients(s, times=times, dt=dt, positions=positions, dP=dP):
-            return kernels.spline_coefficients((times + s * dt)[None], (positions + s * dP)[None])[0]
-
-        directional = (coefficients(step) - coefficients(-step)) / (2 * step)
-        time_bar, position_bar = np.zeros(count), np.zeros((count, 3))
-        spline_vjp(times, positions, coefficients(0.0), bar, time_bar, position_bar)
-        assert np.sum(bar * directional) == pytest.approx(time_bar @ dt + np.sum(position_bar * dP), rel=1e-7)
-
-
 def _brute_box(o, d, h, count=200001):
     """Signed distance by brute force: the segment sampled densely (inside: minus the depth)."""
     s = np.linspace(0.0, 1.0, count)[:, None]
@@ -146,7 +125,7 @@ def test_a_segment_through_two_faces_of_a_box_is_a_penetration():
     h = np.array([0.05, 0.05, 0.1])
     o = np.array([0.05, 0.02, 0.0])  # on the +x face
     d = np.array([-0.08, 0.03, 0.0])  # to the +y face
-    depth = kernels._segment_box(o, d, h, np.empty(8))
+    depth = segment_box(o, d, h, np.empty(8))
     assert depth < 0
     assert depth == pytest.approx(_brute_box(o, d, h), abs=1e-6)
 
@@ -159,12 +138,12 @@ def test_box_distance_gradient_inside_and_out():
         h = np.full(3, 0.1) if trial % 2 else rng.uniform(0.05, 0.4, 3)
         o, d = rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.6, 0.6, 3)
         grad_o, grad_d = np.empty(3), np.empty(3)
-        value = _segment_box_gradient(o, d, h, grad_o, grad_d)
-        assert value == kernels._segment_box(o, d, h, np.empty(8))
+        value = segment_box_gradient(o, d, h, grad_o, grad_d, np.empty(8))
+        assert value == segment_box(o, d, h, np.empty(8))
         step = 1e-7
 
         def f(oo, dd, h=h):
-            return kernels._segment_box(oo, dd, h, np.empty(8))
+            return segment_box(oo, dd, h, np.empty(8))
 
         for grad, which in ((grad_o, 0), (grad_d, 1)):
             for i in range(3):

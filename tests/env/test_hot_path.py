@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from viapoint.env import CATALOGUE, DHRobot, Obstacle, Problem, Scene
-from viapoint.env.evaluator import TrajectoryEvaluator
-from viapoint.env.kinematics import dh_frames
+from viapoint.env.core.evaluator import TrajectoryEvaluator
+from viapoint.env.robot.kinematics import dh_frames
 
 ROBOTS = sorted(CATALOGUE)
 MESH_ROBOTS = [name for name in ROBOTS if not isinstance(CATALOGUE[name], DHRobot)]
@@ -156,7 +156,7 @@ def test_mesh_robot_capsules_are_conservative(name):
 def test_pruned_fine_grid_equals_the_full_one(scenario):
     """Skipping fine samples that cannot hold a closer approach changes neither the minimum
     nor its neighbours: f1 and the clearance equal those of the full fine grid."""
-    from viapoint.env.criteria import refined_minimum
+    from viapoint.env.problem.criteria import refined_minimum
 
     with Problem(scenario) as problem:
         times, positions, centres = _study_splines(problem, seed=4, count=6)
@@ -178,11 +178,11 @@ def test_refined_clearance_is_the_dense_grids_minimum(scenario):
         times, positions, centres = _study_splines(problem, seed=8, count=8)
         k = problem.scenario.collision_oversampling
         coarse = problem.evaluator.run(times, positions, 50, k, centres)
-        refined = problem.evaluator.refine_clearance(coarse, times, 10, centres)
+        refined = problem.evaluator.refine_clearance(coarse, times, positions, 10, centres)
         full = problem.evaluator.run(times, positions, 49 * k * 10 + 1, 1, centres).distances
         np.testing.assert_array_equal(refined, full.min(axis=1))
         # what the verdict asks: below 0 exact, otherwise only "not below 0"
-        signed = problem.evaluator.refine_clearance(coarse, times, 10, centres, below=0.0)
+        signed = problem.evaluator.refine_clearance(coarse, times, positions, 10, centres, below=0.0)
         lowest = full.min(axis=1)
         assert (lowest < 0).any() and (lowest >= 0).any()
         np.testing.assert_array_equal(signed < 0, lowest < 0)
@@ -223,20 +223,22 @@ def test_goal_projection_lands_on_the_goal_and_keeps_what_is_there(iiwa):
 def test_compiled_reductions_equal_the_numpy_references():
     """The kernel's refined minima and exact joint ranges against criteria.refined_minimum and
     spline.position_range / peak_speed (the readable references)."""
-    from viapoint.env import kernels
-    from viapoint.env.criteria import refined_minimum
-    from viapoint.env.spline import peak_speed, position_range
+    from viapoint.env.core.reductions import summarize
+    from viapoint.env.core.spline import spline_coefficients
+    from viapoint.env.core.structures import Splines
+    from viapoint.env.problem.criteria import refined_minimum
+    from viapoint.env.problem.spline import peak_speed, position_range
 
     rng = np.random.default_rng(9)
     times = np.sort(rng.uniform(0.1, 4.0, (6, 4)), axis=1)
     times[:, 0] = 0.0
     positions = rng.uniform(-2, 2, (6, 4, 3))
-    coefficients = kernels.spline_coefficients(times, positions)
+    coefficients = spline_coefficients(times, positions)
     distances = rng.uniform(-0.1, 1.0, (6, 40, 2))
     t = np.tile(np.linspace(0, 1, 5), (6, 1))
     zeros = np.zeros((6, 5, 3))
-    clearances, _, _, _, _, _, _, lowest, highest, top_speed = kernels.summarize(
-        t, zeros, zeros, distances, coefficients, times, positions)
+    summary = summarize(Splines(times, positions, coefficients), t, zeros, zeros, distances)
+    clearances, lowest, highest, top_speed = summary.clearances, summary.lowest, summary.highest, summary.top_speed
     np.testing.assert_allclose(clearances, refined_minimum(distances), atol=1e-15)
     reference_low, reference_high = position_range(coefficients, np.diff(times, axis=1), positions)
     np.testing.assert_allclose(lowest, reference_low, atol=1e-12)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from viapoint.env import Obstacle, Scene, get_robot
-from viapoint.env.kinematics import dh_frames, dh_transform
-from viapoint.env.robots import cylinder_inertia
+from viapoint.env.robot.kinematics import dh_frames, dh_transform
+from viapoint.env.robot.robots import cylinder_inertia
 
 DH_ROBOTS = ["two-link-planar", "elbow-3r"]
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from viapoint.env import Problem
-from viapoint.env.retime import limit_use, retime_plan
-from viapoint.env.simulate import simulate
+from viapoint.env.motion.retime import limit_use, retime_plan
+from viapoint.env.motion.simulate import simulate
 from viapoint.optimizers.registry import minimize
 
 

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from viapoint.env import Problem
-from viapoint.env.kinematics import dh_frames
+from viapoint.env.robot.kinematics import dh_frames
 
 G = 9.81
 

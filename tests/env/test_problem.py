@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from viapoint.env import INFEASIBLE_COST, Problem, ScenarioError
-from viapoint.env.kinematics import dh_end_effector
+from viapoint.env.robot.kinematics import dh_end_effector
 
 
 def test_two_link_start_is_the_published_branch(two_link):

@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from viapoint.env import ScenarioError, list_scenarios, load_scenario, parse_scenario
-from viapoint.env.scenario import SCENARIO_DIR
+from viapoint.env.problem.scenario import SCENARIO_DIR
 
 
 def _paper() -> dict:

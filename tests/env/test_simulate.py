@@ -9,7 +9,7 @@ import pytest
 
 from tests.test_cli import run_cli
 from viapoint.env import Problem
-from viapoint.env.simulate import replay, simulate
+from viapoint.env.motion.simulate import replay, simulate
 from viapoint.optimizers.registry import minimize
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from viapoint.env import make_vec
-from viapoint.env.vector_env import PathPlanningVectorEnv
+from viapoint.env.envs.vector_env import PathPlanningVectorEnv
 
 
 def assert_same(a, b, path="info"):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from viapoint.env.verdict import JOINT_TOLERANCE, judge
+from viapoint.env.problem.verdict import JOINT_TOLERANCE, judge
 
 CLEAN = {"clearance_m": 0.2, "ee_error_m": 2e-4, "joint_limit_violation_rad": 0.0}
 

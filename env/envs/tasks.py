@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from viapoint.env.criteria import CRITERIA, INFEASIBLE_COST
-from viapoint.env.problem import Problem
-from viapoint.env.scenario import ScenarioError
+from viapoint.env.problem.criteria import CRITERIA, INFEASIBLE_COST
+from viapoint.env.problem.problem import Problem
+from viapoint.env.problem.scenario import ScenarioError
 
 __all__ = [
     "MAX_OBSTACLES",

@@ -16,13 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from viapoint.env._quiet import quiet_native_output
+from viapoint.env.robot.quiet import quiet_native_output
 
 with quiet_native_output():
     import pybullet
 
-from viapoint.env.problem import Problem
-from viapoint.env.scene import Scene
+from viapoint.env.problem.problem import Problem
+from viapoint.env.robot.scene import Scene
 
 __all__ = ["Replay", "Simulation", "replay", "simulate"]
 

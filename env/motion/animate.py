@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from viapoint.env.problem import Problem
-from viapoint.env.render import SceneRenderer
-from viapoint.env.scene import Scene, pybullet
+from viapoint.env.motion.render import SceneRenderer
+from viapoint.env.problem.problem import Problem
+from viapoint.env.robot.scene import Scene, pybullet
 
 __all__ = ["animation_frames", "write_gif"]
 

@@ -9,7 +9,12 @@ and PyBullet's link ``i`` is exactly the moving body of joint ``i``.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import tempfile
+from abc import ABC, abstractmethod
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,11 +29,63 @@ __all__ = [
     "cylinder_inertia",
     "dh_to_urdf",
     "get_robot",
+    "robot_urdf",
 ]
 
 
+class RobotSpec(ABC):
+    """What every robot description gives the scene and the compiled model.
+
+    Both kinds, ``DHRobot`` and ``URDFRobot``, implement it; nothing else asks which
+    kind a robot is.
+    """
+
+    name: str
+    actuator_inertia: tuple[float, ...]
+
+    @abstractmethod
+    def urdf(self) -> tuple[str, Path]:
+        """The URDF text PyBullet loads and the folder its meshes are relative to."""
+
+    @abstractmethod
+    @contextlib.contextmanager
+    def urdf_file(self) -> Iterator[str]:
+        """A path of a URDF file PyBullet can load while the block runs."""
+
+    @abstractmethod
+    def controlled_joints(self, movable: Sequence[str], revolute: Sequence[str]) -> list[str]:
+        """The planned joints, in configuration order, of the file's movable and revolute joints.
+
+        Raises:
+            ValueError: If a joint it names is not movable.
+        """
+
+    @abstractmethod
+    def end_effector(self, link_names: Sequence[str]) -> tuple[int, np.ndarray]:
+        """The end effector's link index (of the file's links) and its point in that link.
+
+        Raises:
+            ValueError: If the file has no such link.
+        """
+
+    @property
+    @abstractmethod
+    def limits_in_file(self) -> bool:
+        """Whether the URDF's effort and velocity limits are the actuators' (a generated one has none)."""
+
+    @property
+    @abstractmethod
+    def base_at_origin(self) -> bool:
+        """Whether the first joint sits at the world origin (else the chain starts there)."""
+
+    @property
+    def planar(self) -> bool:
+        """True for arms that move in the x-y plane (every axis z, no offsets along it)."""
+        return False
+
+
 @dataclass(frozen=True)
-class DHRobot:
+class DHRobot(RobotSpec):
     """A serial chain of revolute joints given by a standard Denavit–Hartenberg table.
 
     Attributes:
@@ -67,9 +124,41 @@ class DHRobot:
     def limits(self) -> np.ndarray:
         return np.asarray(self.joint_limits, dtype=float)
 
+    def urdf(self) -> tuple[str, Path]:
+        return dh_to_urdf(self), Path(".")
+
+    @contextlib.contextmanager
+    def urdf_file(self) -> Iterator[str]:
+        fd, path = tempfile.mkstemp(suffix=".urdf", prefix=f"viapoint-{self.name}-")
+        try:
+            with os.fdopen(fd, "w") as handle:
+                handle.write(dh_to_urdf(self))
+            yield path
+        finally:
+            os.unlink(path)
+
+    def controlled_joints(self, movable: Sequence[str], revolute: Sequence[str]) -> list[str]:
+        return list(movable)
+
+    def end_effector(self, link_names: Sequence[str]) -> tuple[int, np.ndarray]:
+        a, _, d = self.dh[-1]
+        return len(link_names) - 1, np.array([a, 0.0, d])
+
+    @property
+    def limits_in_file(self) -> bool:
+        return False
+
+    @property
+    def base_at_origin(self) -> bool:
+        return True
+
+    @property
+    def planar(self) -> bool:
+        return all(alpha == 0 and d == 0 for _, alpha, d in self.dh)
+
 
 @dataclass(frozen=True)
-class URDFRobot:
+class URDFRobot(RobotSpec):
     """A robot read from a URDF file; masses and inertias come from the file.
 
     Attributes:
@@ -95,8 +184,38 @@ class URDFRobot:
             raise FileNotFoundError(f"URDF file not found: {path}")
         return str(path)
 
+    def urdf(self) -> tuple[str, Path]:
+        path = Path(self.resolved_path())
+        return path.read_text(), path.parent
 
-RobotSpec = DHRobot | URDFRobot
+    @contextlib.contextmanager
+    def urdf_file(self) -> Iterator[str]:
+        yield self.resolved_path()
+
+    def controlled_joints(self, movable: Sequence[str], revolute: Sequence[str]) -> list[str]:
+        wanted = list(self.joints) or list(revolute)
+        missing = sorted(set(wanted) - set(movable))
+        if missing:
+            raise ValueError(f"robot {self.name!r}: no movable joints named {missing}")
+        return wanted
+
+    def end_effector(self, link_names: Sequence[str]) -> tuple[int, np.ndarray]:
+        if self.ee_link not in link_names:
+            raise ValueError(f"robot {self.name!r}: no link named {self.ee_link!r}")
+        return list(link_names).index(self.ee_link), np.zeros(3)
+
+    @property
+    def limits_in_file(self) -> bool:
+        return True
+
+    @property
+    def base_at_origin(self) -> bool:
+        return False
+
+
+def robot_urdf(robot: RobotSpec) -> tuple[str, Path]:
+    """The URDF text PyBullet loads for ``robot`` and the folder its meshes are relative to."""
+    return robot.urdf()
 
 
 def cylinder_inertia(mass: float, radius: float, length: float) -> tuple[float, float]:

@@ -6,7 +6,7 @@ obstacle (three fine-grid rows each), the end-effector position at T, and the
 extremes that set the limit excesses.  Their adjoints are formed here in numpy,
 pulled back through the samples' dynamics, distances and kinematics, then
 through the clamped spline's construction onto the knots (the design vector's
-own entries) by ``adjoint.trajectory_vjp`` (compiled).
+own entries) by ``core.adjoint.trajectory_vjp`` (compiled).
 
 The cost is piecewise smooth: where the closest sample, capsule or face changes,
 or a limit starts to be exceeded, this is the gradient of the active piece (what
@@ -15,16 +15,34 @@ a one-sided difference sees from inside it).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from viapoint.env import criteria as C
-from viapoint.env import kernels
+from viapoint.env.core.evaluator import TrajectoryEvaluator
+from viapoint.env.core.structures import KnotAdjoint, Seeds, Spline
+from viapoint.env.problem.criteria import LIMIT_PENALTY
+from viapoint.env.problem.evaluation import BatchEvaluation
+from viapoint.env.problem.layout import DesignLayout
 
-__all__ = ["design_gradient"]
+__all__ = ["CostTerms", "design_gradient"]
+
+
+@dataclass(frozen=True)
+class CostTerms:
+    """What the cost's adjoint reads of a problem besides the evaluated batch."""
+
+    evaluator: TrajectoryEvaluator
+    layout: DesignLayout
+    start: np.ndarray  # (n,) the start configuration
+    limits: np.ndarray  # (n, 2) joint limits
+    velocity_limit: np.ndarray | None  # (n,) or unlimited
+    torque_limit: np.ndarray | None
+    safety_distance: float
 
 
 def _obstacle_rows(distances: np.ndarray, weights: np.ndarray) -> tuple[list, list, list]:
-    """Fine-grid rows, obstacles and adjoints of the refined minima (``kernels._refined_minimum``)
+    """Fine-grid rows, obstacles and adjoints of the refined minima (``core.reductions.refined_minimum``)
     given each minimum's adjoint ``weights`` (K,)."""
     rows, obstacles, bars = [], [], []
     count = distances.shape[0]
@@ -58,7 +76,7 @@ def _obstacle_slope(clearances: np.ndarray, safety: float) -> np.ndarray:
 def _joint_range_bar(coefficients, times, positions, excess, lo, hi, coefficient_bar, position_bar) -> None:
     """Adjoint of the joint-limit penalty, onto the extreme that sets each joint's excess."""
     for i in np.flatnonzero(excess > 0):
-        gain = 2.0 * C.LIMIT_PENALTY * excess[i]
+        gain = 2.0 * LIMIT_PENALTY * excess[i]
         candidates = [(positions[j, i], j, None) for j in range(len(times))]
         for j in range(len(times) - 1):
             c0, c1, c2, c3 = coefficients[j, :, i]
@@ -78,7 +96,7 @@ def _joint_range_bar(coefficients, times, positions, excess, lo, hi, coefficient
 def _speed_bar(coefficients, times, excess, limit, coefficient_bar, time_bar) -> None:
     """Adjoint of the velocity-limit penalty, onto the fastest point of each joint (``summarize``)."""
     for i in np.flatnonzero(excess > 0):
-        gain = 2.0 * C.LIMIT_PENALTY * excess[i] / limit[i]
+        gain = 2.0 * LIMIT_PENALTY * excess[i] / limit[i]
         best = (-1.0, 0, 0.0, False)
         for j in range(len(times) - 1):
             c0, c1, c2 = coefficients[j, :3, i]
@@ -102,7 +120,7 @@ def _speed_bar(coefficients, times, excess, limit, coefficient_bar, time_bar) ->
 
 def _power_bar(raw, duration: float, power_criterion: float, c_power: float, tau_bar, qd_bar) -> float:
     """Add the power term's torque and velocity adjoints (trapezoid rule on the cost grid, as
-    ``kernels.summarize``); returns its adjoint of T (the instants scale with it)."""
+    ``core.reductions.summarize``); returns its adjoint of T (the instants scale with it)."""
     samples = raw.q.shape[1]
     spacing = np.diff(np.linspace(0.0, 1.0, samples)) * duration
     trapezoid = np.zeros(samples)
@@ -121,51 +139,48 @@ def _torque_limit_bar(torque: np.ndarray, limit: np.ndarray, tau_bar: np.ndarray
     excess = np.maximum(peaks.max(axis=0) - limit, 0.0) / limit
     for i in np.flatnonzero(excess > 0):
         s = int(np.argmax(peaks[:, i]))
-        tau_bar[s, i] += 2.0 * C.LIMIT_PENALTY * excess[i] / limit[i] * np.sign(torque[s, i])
+        tau_bar[s, i] += 2.0 * LIMIT_PENALTY * excess[i] / limit[i] * np.sign(torque[s, i])
 
 
-def design_gradient(problem, batch, weights, *, goal, centres=None, references=None) -> np.ndarray:
-    """Gradient of candidate 0 of ``batch`` (a ``Problem.evaluate_batch`` of one design, with these
-    ``weights``, ``goal`` (3,), obstacle ``centres`` (K, 3) and scale ``references`` (4,); None:
-    the problem's weights, centres and references) with respect to its evaluated design vector
-    ``batch.x[0]`` (after any on-goal projection)."""
-    raw = batch.raw
-    times, positions = (a[0] for a in problem.layout.knots_batch(batch.x[:1], problem.start))
-    coefficients = raw.coefficients[0]
-    c_obstacle, c_time, c_power, c_position = np.ravel(problem.coefficients(weights, references))
-    samples, n = raw.q.shape[1], problem.dof
+def design_gradient(terms: CostTerms, batch: BatchEvaluation, coefficients: np.ndarray, goal: np.ndarray,
+                    centres: np.ndarray) -> np.ndarray:
+    """Gradient of candidate 0 of ``batch`` (an evaluation of one design with scale
+    ``coefficients`` (4,), ``goal`` (3,) and obstacle ``centres`` (K, 3)) with respect to its
+    evaluated design vector ``batch.x[0]`` (after any on-goal projection)."""
+    raw, evaluator = batch.raw, terms.evaluator
+    times, positions = (a[0] for a in terms.layout.knots_batch(batch.x[:1], terms.start))
+    coefficients_0 = raw.coefficients[0]
+    c_obstacle, c_time, c_power, c_position = np.ravel(coefficients)
+    samples, n = raw.q.shape[1], terms.start.shape[0]
     duration = times[-1]
-    clearances, *_, lowest, highest, top_speed = (
-        value[0] for value in kernels.summarize(
-            raw.t[:1], raw.torque[:1], raw.qd[:1], np.ascontiguousarray(raw.distances[:1]), raw.coefficients[:1],
-            times[None], np.ascontiguousarray(positions[None])))
-    time_bar, position_bar = np.zeros_like(times), np.zeros_like(positions)
-    coefficient_bar = np.zeros_like(coefficients)
+    summary = evaluator.summarize(batch.take([0]).raw, times[None], positions[None])
+    clearances, lowest, highest, top_speed = (
+        value[0] for value in (summary.clearances, summary.lowest, summary.highest, summary.top_speed))
+    knot = KnotAdjoint(np.zeros_like(coefficients_0), np.zeros_like(times), np.zeros_like(positions))
     tau_bar, qd_bar = np.zeros((samples, n)), np.zeros((samples, n))
-    time_bar[-1] += c_time * 2.0 * duration
+    knot.times[-1] += c_time * 2.0 * duration
     if c_power:
-        time_bar[-1] += _power_bar(raw, duration, batch.criteria["power"][0], c_power, tau_bar, qd_bar)
-    if problem.actuator_limits["torque"] is not None:
-        _torque_limit_bar(raw.torque[0], problem.actuator_limits["torque"], tau_bar)
+        knot.times[-1] += _power_bar(raw, duration, batch.criteria["power"][0], c_power, tau_bar, qd_bar)
+    if terms.torque_limit is not None:
+        _torque_limit_bar(raw.torque[0], terms.torque_limit, tau_bar)
     rows, row_obstacle, row_weight = [], [], []
-    if c_obstacle and problem.scene.obstacles:
-        slopes = c_obstacle * _obstacle_slope(clearances, problem.scenario.safety_distance)
+    if c_obstacle and len(evaluator.obstacles.kind):
+        slopes = c_obstacle * _obstacle_slope(clearances, terms.safety_distance)
         rows, row_obstacle, row_weight = _obstacle_rows(raw.distances[0], slopes)
     if c_position:
         error = raw.end_effector[0] - goal
-        position_bar[-1] += problem.evaluator.end_effector_vjp(positions[-1], c_position * 2.0 * error)
-    lo, hi = problem.limits[:, 0], problem.limits[:, 1]
+        knot.positions[-1] += evaluator.end_effector_vjp(positions[-1], c_position * 2.0 * error)
+    lo, hi = terms.limits[:, 0], terms.limits[:, 1]
     joint_excess = np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)
     if joint_excess.any():
-        _joint_range_bar(coefficients, times, positions, joint_excess, lo, hi, coefficient_bar, position_bar)
-    velocity_limit = problem.actuator_limits["velocity"]
-    if velocity_limit is not None:
-        speed_excess = np.maximum(top_speed - velocity_limit, 0.0) / velocity_limit
+        _joint_range_bar(coefficients_0, times, positions, joint_excess, lo, hi, knot.coefficients, knot.positions)
+    if terms.velocity_limit is not None:
+        speed_excess = np.maximum(top_speed - terms.velocity_limit, 0.0) / terms.velocity_limit
         if speed_excess.any():
-            _speed_bar(coefficients, times, speed_excess, velocity_limit, coefficient_bar, time_bar)
-    stride = (raw.distances.shape[1] - 1) // (samples - 1)
-    problem.evaluator.trajectory_vjp(
-        times, positions, coefficients, samples, stride, tau_bar, qd_bar, rows, row_obstacle, row_weight,
-        coefficient_bar, time_bar, position_bar, problem.obstacle_centres() if centres is None else centres,
-    )
-    return problem.layout.join(time_bar[1:-1], position_bar[1:-1], time_bar[-1], position_bar[-1])
+            _speed_bar(coefficients_0, times, speed_excess, terms.velocity_limit, knot.coefficients, knot.times)
+    fine = raw.distances.shape[1]
+    seeds = Seeds(tau_bar, qd_bar, np.asarray(rows, dtype=float) / (fine - 1), np.asarray(row_obstacle, dtype=np.int64),
+                  np.asarray(row_weight, dtype=float))
+    spline = Spline(np.ascontiguousarray(times), np.ascontiguousarray(positions), np.ascontiguousarray(coefficients_0))
+    evaluator.trajectory_vjp(spline, seeds, knot, centres)
+    return terms.layout.join(knot.times[1:-1], knot.positions[1:-1], knot.times[-1], knot.positions[-1])

@@ -8,21 +8,19 @@ distances, and it gives the exact mesh distances of a mesh robot's final report.
 from __future__ import annotations
 
 import contextlib
-import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import partial
 
 import numpy as np
 
-from viapoint.env._quiet import quiet_native_output
+from viapoint.env.robot.quiet import quiet_native_output
 
 with quiet_native_output():  # pybullet prints its build time on import
     import pybullet
     from pybullet_utils.bullet_client import BulletClient
 
-from viapoint.env.robots import RobotSpec, URDFRobot, dh_to_urdf
+from viapoint.env.robot.robots import RobotSpec
 
 __all__ = ["MAX_DISTANCE", "Obstacle", "Scene"]
 
@@ -83,38 +81,17 @@ class Scene:
 
     # -- construction -----------------------------------------------------------------
     def _load_robot(self, robot: RobotSpec) -> int:
-        flags = pybullet.URDF_USE_INERTIA_FROM_FILE
-        if isinstance(robot, URDFRobot):
-            return self.client.loadURDF(robot.resolved_path(), useFixedBase=True, flags=flags)
-        fd, path = tempfile.mkstemp(suffix=".urdf", prefix=f"viapoint-{robot.name}-")
-        try:
-            with os.fdopen(fd, "w") as handle:
-                handle.write(dh_to_urdf(robot))
-            return self.client.loadURDF(path, useFixedBase=True, flags=flags)
-        finally:
-            os.unlink(path)
+        with robot.urdf_file() as path:
+            return self.client.loadURDF(path, useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
 
     def _index_joints(self, robot: RobotSpec) -> None:
         count = self.client.getNumJoints(self.body)
         infos = [self.client.getJointInfo(self.body, j) for j in range(count)]
         movable = [info for info in infos if info[2] != pybullet.JOINT_FIXED]
         names = [info[1].decode() for info in movable]
-        if isinstance(robot, URDFRobot):
-            revolute = [info[1].decode() for info in movable if info[2] == pybullet.JOINT_REVOLUTE]
-            wanted = list(robot.joints) or revolute
-            missing = sorted(set(wanted) - set(names))
-            if missing:
-                raise ValueError(f"robot {robot.name!r}: no movable joints named {missing}")
-            link_names = [info[12].decode() for info in infos]
-            if robot.ee_link not in link_names:
-                raise ValueError(f"robot {robot.name!r}: no link named {robot.ee_link!r}")
-            self.ee_link = link_names.index(robot.ee_link)
-            self.ee_offset = np.zeros(3)
-        else:
-            wanted = names
-            self.ee_link = len(infos) - 1
-            a, _, d = robot.dh[-1]
-            self.ee_offset = np.array([a, 0.0, d])
+        revolute = [info[1].decode() for info in movable if info[2] == pybullet.JOINT_REVOLUTE]
+        wanted = robot.controlled_joints(names, revolute)
+        self.ee_link, self.ee_offset = robot.end_effector([info[12].decode() for info in infos])
         self.joint_names = wanted
         self.ee_link_name = infos[self.ee_link][12].decode()
         self.joint_indices = [movable[names.index(n)][0] for n in wanted]
@@ -125,7 +102,7 @@ class Scene:
         #: The URDF's effort and velocity limits per controlled joint (None for a DH robot,
         #: whose generated URDF has none); PyBullet reports a missing limit as 0.
         self.urdf_limits: dict[str, np.ndarray | None] = {"torque": None, "velocity": None}
-        if isinstance(robot, URDFRobot):
+        if robot.limits_in_file:
             for name, column in (("torque", 10), ("velocity", 11)):
                 values = np.array([infos[j][column] for j in self.joint_indices], dtype=float)
                 self.urdf_limits[name] = values if np.all(values > 0) else None
@@ -193,7 +170,7 @@ class Scene:
             states = self._frames(self.chain_links)
             # DH link 1 starts at the base origin; a URDF's first joint may not.
             points = [np.asarray(s[4]) for s in states]
-            if isinstance(self.robot, URDFRobot):
+            if not self.robot.base_at_origin:
                 points.insert(0, np.zeros(3))
             rotation = np.reshape(self.client.getMatrixFromQuaternion(states[-1][5]), (3, 3))
             if np.any(self.ee_offset):

@@ -8,26 +8,33 @@ scaled terms, penalties and the metrics of docs/problem.md.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import replace
 from itertools import product
+from typing import NamedTuple
 
 import numpy as np
 
-from viapoint.env import criteria as C
-from viapoint.env import kernels
-from viapoint.env.evaluator import RawBatch, TrajectoryEvaluator
-from viapoint.env.gradient import design_gradient
-from viapoint.env.kinematics import ik_solutions
-from viapoint.env.layout import DesignLayout
-from viapoint.env.robots import DHRobot
-from viapoint.env.scenario import Scenario, ScenarioError, load_scenario
-from viapoint.env.scene import Scene
-from viapoint.env.spline import JointSpline, SampledMotion
-from viapoint.env.verdict import Verdict, judge, violation_masks
+from viapoint.env.core.evaluator import RawBatch, TrajectoryEvaluator
+from viapoint.env.problem.criteria import (
+    CRITERIA,
+    INFEASIBLE_COST,
+    Scaling,
+    limit_penalty,
+    obstacle_criterion,
+    validate_weights,
+)
+from viapoint.env.problem.evaluation import BatchEvaluation, Evaluation
+from viapoint.env.problem.gradient import CostTerms, design_gradient
+from viapoint.env.problem.layout import DesignLayout
+from viapoint.env.problem.scenario import Scenario, ScenarioError, load_scenario
+from viapoint.env.problem.spline import JointSpline
+from viapoint.env.problem.verdict import Verdict, judge, violation_masks
+from viapoint.env.robot.kinematics import ik_solutions
+from viapoint.env.robot.scene import Scene
 
-__all__ = ["DEFAULT_WEIGHTS", "BatchEvaluation", "Evaluation", "Problem", "column_row"]
+__all__ = ["DEFAULT_WEIGHTS", "FINAL_MODES", "Problem"]
 
-DEFAULT_WEIGHTS = {name: 1.0 for name in C.CRITERIA}
+DEFAULT_WEIGHTS = {name: 1.0 for name in CRITERIA}
 #: Most IK solutions of the goal kept as candidate final configurations.
 _MAX_CANDIDATES = 8
 #: How the final configuration enters (see ``Problem``).
@@ -36,108 +43,14 @@ FINAL_MODES = ("free", "on-goal")
 FD_STEP = 1e-6
 
 
-@dataclass(frozen=True)
-class Evaluation:
-    """Everything one evaluation of a design vector produced."""
+class KernelRun(NamedTuple):
+    """One kernel call on a batch of design vectors."""
 
-    objective: float
-    criteria: dict[str, float]
-    scaled: dict[str, float]
-    penalty: float
-    metrics: dict
-    motion: SampledMotion
-    torque: np.ndarray
-    distances: np.ndarray
-
-
-@dataclass(frozen=True)
-class BatchEvaluation:
-    """B evaluations at once: arrays with one row per candidate.
-
-    Attributes:
-        objective: (B,) cost; ``INFEASIBLE_COST`` where a candidate is not a valid design.
-        criteria, scaled: Per criterion name, (B,).
-        penalty: (B,) limit penalty.
-        metrics: Per metric name, (B,) or (B, n) arrays (see ``Problem``).
-        valid: (B,) whether each row was a valid design vector.
-        raw: The kernel's output (cost-grid motion and torques, fine-grid distances).
-        x: (B, D) the design vectors as evaluated (see ``Problem.design``).
-    """
-
-    objective: np.ndarray
-    criteria: dict[str, np.ndarray]
-    scaled: dict[str, np.ndarray]
-    penalty: np.ndarray
-    metrics: dict[str, np.ndarray]
-    valid: np.ndarray
     raw: RawBatch
-    x: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.objective.shape[0])
-
-    def columns(self) -> dict:
-        """The metrics of every candidate as columns: name -> (B,) array (float or bool), an
-        object array of per-joint lists, or a nested dict of columns (criteria, scaled).
-
-        ``item(i).metrics`` is row i of these; the vector environment's infos are these.
-        """
-        out: dict = {}
-        for name, values in self.metrics.items():
-            if values.ndim > 1:
-                column = np.empty(len(self), dtype=object)
-                column[:] = values.tolist()
-                out[name] = column
-            else:
-                out[name] = values.astype(bool if values.dtype == bool else float)
-        if not self.raw.distances.shape[-1]:  # no obstacles: no clearance
-            out["clearance_m"] = np.full(len(self), None, dtype=object)
-        unbounded = ~(self.metrics["f3_lower_bound"] > 0)
-        if unbounded.any():  # no lift, no bound: the ratio has no value
-            ratio = out["f3_over_bound"].astype(object)
-            ratio[unbounded] = None
-            out["f3_over_bound"] = ratio
-        out.update(
-            power_sq_integral=self.criteria["power"].astype(float),
-            criteria={k: v.astype(float) for k, v in self.criteria.items()},
-            scaled={k: v.astype(float) for k, v in self.scaled.items()},
-            penalty=self.penalty.astype(float),
-            objective=self.objective.astype(float),
-        )
-        return out
-
-    def take(self, rows) -> BatchEvaluation:
-        """The candidates ``rows`` (indices or a mask) as a batch of their own."""
-        if len(self) == 1 and isinstance(rows, list) and rows == [0]:
-            return self
-
-        def pick(arrays: dict) -> dict:
-            return {k: v[rows] for k, v in arrays.items()}
-
-        raw = RawBatch(*(getattr(self.raw, f.name)[rows] for f in fields(RawBatch)))
-        return BatchEvaluation(self.objective[rows], pick(self.criteria), pick(self.scaled), self.penalty[rows],
-                               pick(self.metrics), self.valid[rows], raw, self.x[rows])
-
-    def item(self, i: int) -> Evaluation:
-        """Candidate ``i`` as an ``Evaluation`` with plain Python metrics."""
-        metrics = column_row(self.columns(), i)
-        criteria, scaled = metrics["criteria"], metrics["scaled"]
-        objective, penalty = metrics["objective"], metrics["penalty"]
-        raw = self.raw
-        motion = SampledMotion(raw.t[i], raw.q[i], raw.qd[i], raw.qdd[i])
-        return Evaluation(objective, criteria, scaled, penalty, metrics, motion, raw.torque[i], raw.distances[i])
-
-
-def column_row(columns: dict, i: int) -> dict:
-    """Row i of ``BatchEvaluation.columns()`` as plain Python values."""
-    out = {}
-    for name, column in columns.items():
-        if isinstance(column, dict):
-            out[name] = column_row(column, i)
-        else:
-            value = column[i]
-            out[name] = value.item() if isinstance(value, np.generic) else value
-    return out
+    times: np.ndarray  # (B, K) knot times
+    positions: np.ndarray  # (B, K, n) knot positions
+    valid: np.ndarray  # (B,) rows that are trajectories at all
+    x: np.ndarray  # (B, D) the design vectors run (invalid rows: a stand-in)
 
 
 class Problem:
@@ -174,6 +87,7 @@ class Problem:
         if final not in FINAL_MODES:
             raise ValueError(f"final: must be one of {list(FINAL_MODES)}, got {final!r}")
         self.final = final
+        self.initial_x: np.ndarray | None = None  # planned below; until then no stand-in exists
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         self.variant = variant
         self.weights, m = self._resolve_variant(variant, weights, via_points)
@@ -212,7 +126,7 @@ class Problem:
                 )
             chosen = self.scenario.variants[variant]
             base_weights, base_m = dict(chosen.weights), chosen.via_points
-        merged = C.validate_weights({**base_weights, **(weights or {})})
+        merged = validate_weights({**base_weights, **(weights or {})})
         m = base_m if via_points is None else int(via_points)
         if not 0 <= m <= 20:
             raise ValueError(f"via_points: must be between 0 and 20, got {via_points}")
@@ -241,7 +155,7 @@ class Problem:
     @property
     def planar(self) -> bool:
         """True for DH arms whose axes are all z (alpha = d = 0): they move in the x-y plane."""
-        return isinstance(self.robot, DHRobot) and all(alpha == 0 and d == 0 for _, alpha, d in self.robot.dh)
+        return self.robot.planar
 
     def retarget(self, goal: np.ndarray) -> None:
         """Move the goal and plan the initial trajectory and scale references anew.
@@ -314,7 +228,7 @@ class Problem:
         vias = spline.sample(times).q.reshape(m, self.dof)
         return self.layout.join(times, vias, reference, final)
 
-    def plan(self, goal: np.ndarray) -> tuple[C.Scaling, np.ndarray]:
+    def plan(self, goal: np.ndarray) -> tuple[Scaling, np.ndarray]:
         """Scale references and the initial design for ``goal``, as the study plans them.
 
         The study plans its initial trajectory in the unrestricted (obstacle-free)
@@ -335,7 +249,7 @@ class Problem:
             "power": float(powers[best]) or 1.0,
             "position": self.scenario.position_tolerance**2,
         }
-        return C.Scaling(self.weights, references), designs[best]
+        return Scaling(self.weights, references), designs[best]
 
     # -- evaluation -------------------------------------------------------------------
     def spline(self, x: np.ndarray) -> JointSpline:
@@ -362,7 +276,7 @@ class Problem:
         return rows.reshape(X.shape)
 
     def _run(self, X: np.ndarray, samples: int, oversampling: int, centres: np.ndarray | None = None,
-             goals: np.ndarray | None = None, designed: bool = False) -> tuple:
+             goals: np.ndarray | None = None, designed: bool = False) -> KernelRun:
         """The kernel on the valid rows of X (invalid rows run the initial design instead);
         ``designed`` says X already went through ``design``."""
         X = X if designed else self.design(X, goals)
@@ -371,21 +285,21 @@ class Problem:
         # rows that are trajectories at all: finite, knot times increasing, T > 0
         valid = finite & np.all(np.diff(times, axis=1) > 0, axis=1)
         if not valid.all():
-            stand_in = self.initial_x if hasattr(self, "initial_x") else X[np.argmax(valid)]
+            stand_in = self.initial_x if self.initial_x is not None else X[np.argmax(valid)]
             X = np.where(valid[:, None], X, stand_in)
             times, positions = self.layout.knots_batch(X, self.start)
         centres = np.broadcast_to(self.obstacle_centres() if centres is None else centres,
                                   (X.shape[0], len(self.scene.obstacles), 3))
         raw = self.evaluator.run(times, positions, samples, oversampling, centres)
-        return raw, times, positions, valid, X
+        return KernelRun(raw, times, positions, valid, X)
 
-    def _measure(self, run: tuple, goals: np.ndarray | None = None, distances: np.ndarray | None = None):
+    def _measure(self, run: KernelRun, goals: np.ndarray | None = None, distances: np.ndarray | None = None):
         """Criteria, limit excesses and metric arrays of a kernel run."""
-        raw, times, positions, *_ = run
-        distances = raw.distances if distances is None else distances
-        (clearances, clearance, power_sq, work, peak_power, peak_torque, peak_velocity, lowest, highest,
-         top_speed) = kernels.summarize(raw.t, raw.torque, raw.qd, np.ascontiguousarray(distances),
-                                        raw.coefficients, times, np.ascontiguousarray(positions))
+        raw, times, positions = run.raw, run.times, run.positions
+        summary = self.evaluator.summarize(raw, times, positions, distances)
+        clearances, clearance, power_sq, work = summary.clearances, summary.clearance, summary.power_sq, summary.energy
+        peak_power, peak_torque, peak_velocity = summary.peak_power, summary.peak_torque, summary.peak_velocity
+        lowest, highest, top_speed = summary.lowest, summary.highest, summary.top_speed
         ee_error = np.linalg.norm(raw.end_effector - (self.goal if goals is None else goals), axis=-1)
         duration = times[:, -1]
         # rest to rest, the work is the potential-energy change: by Cauchy-Schwarz
@@ -393,7 +307,7 @@ class Problem:
         lift = self.evaluator.potential_energy(positions[:, -1]) - self._start_energy
         bound = lift**2 / (self.dof * duration)
         criteria = {
-            "obstacle": C.obstacle_criterion(clearances, self.scenario.safety_distance),
+            "obstacle": obstacle_criterion(clearances, self.scenario.safety_distance),
             "time": duration**2,
             "power": power_sq,
             "position": ee_error**2,
@@ -426,11 +340,11 @@ class Problem:
 
     def coefficients(self, weights: Mapping[str, float] | None = None, references=None) -> np.ndarray:
         """Scale coefficients c_i = a_i / f_i^0 in criterion order, (4,) or (B, 4) for per-row references."""
-        weights = self.weights if weights is None else C.validate_weights(weights)
-        a = np.array([weights[k] for k in C.CRITERIA])
+        weights = self.weights if weights is None else validate_weights(weights)
+        a = np.array([weights[k] for k in CRITERIA])
         if references is None:
             references = self.scaling.references
-        f0 = np.array([references[k] for k in C.CRITERIA]) if isinstance(references, Mapping) else references
+        f0 = np.array([references[k] for k in CRITERIA]) if isinstance(references, Mapping) else references
         return a / f0
 
     def evaluate_batch(
@@ -462,18 +376,18 @@ class Problem:
                         goals)
         distances = None
         if exact_distances and not self.evaluator.exact and self.scene.obstacles:
-            distances = np.stack([self.scene.distances(q) for q in run[0].q])
+            distances = np.stack([self.scene.distances(q) for q in run.raw.q])
         criteria, excess, metrics = self._measure(run, goals, distances)
-        coefficients = np.broadcast_to(self.coefficients(weights, references), (X.shape[0], len(C.CRITERIA)))
+        coefficients = np.broadcast_to(self.coefficients(weights, references), (X.shape[0], len(CRITERIA)))
         scaled = {
             k: np.where(coefficients[:, i] != 0.0, coefficients[:, i] * criteria[k], 0.0)
-            for i, k in enumerate(C.CRITERIA)
+            for i, k in enumerate(CRITERIA)
         }
-        penalty = C.limit_penalty(excess.values())
+        penalty = limit_penalty(excess.values())
         objective = sum(scaled.values()) + penalty
-        objective = np.where(np.isfinite(objective) & run[3], objective, C.INFEASIBLE_COST)
-        raw = run[0] if distances is None else replace(run[0], distances=distances)
-        return BatchEvaluation(objective, criteria, scaled, penalty, metrics, run[3], raw, run[4])
+        objective = np.where(np.isfinite(objective) & run.valid, objective, INFEASIBLE_COST)
+        raw = run.raw if distances is None else replace(run.raw, distances=distances)
+        return BatchEvaluation(objective, criteria, scaled, penalty, metrics, run.valid, raw, run.x)
 
     def evaluate_batch_normalized(self, Z: np.ndarray, *, clip: bool = True, **kwargs) -> BatchEvaluation:
         """``evaluate_batch`` for points of the normalised [-1, 1] box (rows that are not finite score infeasible)."""
@@ -549,12 +463,12 @@ class Problem:
             # the dense grid nests the collision grid: refine only where the minimum can be
             open_rows = ~(metrics["clearance_m"] < 0)
             if open_rows.any():
-                times, _ = self.layout.knots_batch(batch.x[open_rows], self.start)
+                times, positions = self.layout.knots_batch(batch.x[open_rows], self.start)
                 raw = batch.raw
                 # the verdict asks only whether it is negative: rows that cannot be are not computed
                 refined = self.evaluator.refine_clearance(
                     replace(raw, coefficients=raw.coefficients[open_rows], distances=raw.distances[open_rows]),
-                    times, span // grid, row_centres[open_rows], below=0.0)
+                    times, positions, span // grid, row_centres[open_rows], below=0.0)
                 metrics["clearance_m"][open_rows] = refined.min(axis=1)
         if not obstacles:
             metrics["clearance_m"] = np.full(len(batch), np.nan)
@@ -590,10 +504,13 @@ class Problem:
         """The adjoint gradient at physical design ``x`` given ``batch = evaluate_batch(x[None], ...)``
         with the same ``weights``, ``goal`` (3,), ``centres`` (K, 3) and ``references`` (4,) (so an
         optimiser that has evaluated x pays only for the adjoint sweep)."""
-        if not batch.valid[0] or batch.objective[0] >= C.INFEASIBLE_COST:
+        if not batch.valid[0] or batch.objective[0] >= INFEASIBLE_COST:
             return np.zeros_like(x)
         goal = self.goal if goal is None else np.asarray(goal, dtype=float)
-        grad = design_gradient(self, batch, weights, goal=goal, centres=centres, references=references)
+        terms = CostTerms(self.evaluator, self.layout, self.start, self.limits, self.actuator_limits["velocity"],
+                          self.actuator_limits["torque"], self.scenario.safety_distance)
+        grad = design_gradient(terms, batch, self.coefficients(weights, references), goal,
+                               self.obstacle_centres() if centres is None else centres)
         if self.final == "on-goal":
             n = self.dof
             grad[-n:] = self._projection_jacobian(x[-n:], goal).T @ grad[-n:]

@@ -19,8 +19,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from viapoint.env.path_env import INFEASIBLE_ACTION, build_problem, info_row
-from viapoint.env.tasks import OBSERVATION_BOUND, RENDER_MODES, as_actions, check_arguments, score
+from viapoint.env.envs.path_env import INFEASIBLE_ACTION, build_problem, info_row
+from viapoint.env.envs.tasks import OBSERVATION_BOUND, RENDER_MODES, as_actions, check_arguments, score
 
 __all__ = ["PathPlanningVectorEnv", "make_vector_env"]
 

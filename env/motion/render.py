@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from viapoint.env.scene import Scene, pybullet
+from viapoint.env.robot.scene import Scene, pybullet
 
 __all__ = ["SceneRenderer"]
 

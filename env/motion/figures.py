@@ -13,7 +13,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
-from viapoint.env.problem import Problem
+from viapoint.env.problem.problem import Problem
 
 __all__ = ["draw_workspace", "save_figure", "trajectory_figure", "workspace_axes"]
 

@@ -15,10 +15,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 
-from viapoint.env.criteria import INFEASIBLE_COST
-from viapoint.env.problem import Problem, column_row
-from viapoint.env.scenario import ScenarioError, load_scenario
-from viapoint.env.tasks import (
+from viapoint.env.envs.tasks import (
     MAX_OBSTACLES,
     OBSERVATION_BOUND,
     OBSTACLE_FEATURES,
@@ -29,6 +26,10 @@ from viapoint.env.tasks import (
     check_arguments,
     score,
 )
+from viapoint.env.problem.criteria import INFEASIBLE_COST
+from viapoint.env.problem.evaluation import column_row
+from viapoint.env.problem.problem import Problem
+from viapoint.env.problem.scenario import ScenarioError, load_scenario
 
 __all__ = ["MAX_OBSTACLES", "OBSTACLE_FEATURES", "PathPlanningEnv", "build_problem", "make_env"]
 
@@ -130,7 +131,7 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
-            from viapoint.env.render import SceneRenderer
+            from viapoint.env.motion.render import SceneRenderer
 
             self._renderer = SceneRenderer(self.problem.scene, top_view=self.problem.planar)
         for k, centre in enumerate(self.task.centres):

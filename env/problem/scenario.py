@@ -13,10 +13,10 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
 
-from viapoint.env.criteria import CRITERIA
-from viapoint.env.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot
-from viapoint.env.scene import Obstacle
-from viapoint.env.validation import read_yaml, validate_mapping
+from viapoint.env.problem.criteria import CRITERIA
+from viapoint.env.problem.validation import read_yaml, validate_mapping
+from viapoint.env.robot.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot
+from viapoint.env.robot.scene import Obstacle
 
 __all__ = [
     "SCENARIO_DIR",
@@ -28,7 +28,7 @@ __all__ = [
     "parse_scenario",
 ]
 
-SCENARIO_DIR = Path(__file__).with_name("scenarios")
+SCENARIO_DIR = Path(__file__).parents[1] / "scenarios"
 
 Vector3 = tuple[float, float, float]
 #: Every length, mass and time in a scenario is bounded: a robot arm is not 1e308 m long.

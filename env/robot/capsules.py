@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from viapoint.env.model import rpy_matrix
+from viapoint.env.robot.model import rpy_matrix
 
 __all__ = ["HULL_PAD", "Capsule", "enclosing_capsule", "link_capsules", "mesh_vertices"]
 

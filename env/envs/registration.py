@@ -13,8 +13,8 @@ from gymnasium.vector import AutoresetMode
 
 __all__ = ["ENV_IDS", "make_vec", "register_envs"]
 
-ENTRY_POINT = "viapoint.env.path_env:make_env"
-VECTOR_ENTRY_POINT = "viapoint.env.vector_env:make_vector_env"
+ENTRY_POINT = "viapoint.env.envs.path_env:make_env"
+VECTOR_ENTRY_POINT = "viapoint.env.envs.vector_env:make_vector_env"
 
 #: id -> default keyword arguments (any of them can be overridden in ``gym.make``).
 ENV_IDS: dict[str, dict] = {

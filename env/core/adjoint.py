@@ -1,0 +1,79 @@
+"""Reverse mode of one candidate's evaluation: from the cost's sensitivities to its samples
+back to its knots.
+
+``trajectory_vjp`` takes the adjoint of every quantity the cost reads from
+``evaluate.evaluate_trajectories`` — the torques and velocities on the cost grid,
+the distances at the few fine-grid rows where a refined minimum sits, and the
+spline's coefficients directly (the limit extremes) — and adds what they imply
+to the adjoints of the knot times and positions.  Each sample runs the forward
+pass once (``frames``, ``rnea`` into ``Data``) and the reverse pass reads it:
+
+* recursive Newton–Euler (``dynamics.rnea_vjp``) and forward kinematics
+  (``kinematics.kinematics_vjp``);
+* the capsule-to-obstacle distance at its closest pair (``distance.distance_vjp``);
+* the sample's instant, T s / (N - 1) in a segment that starts at a knot time
+  (``spline.sample_vjp``), then the clamped spline's solve (``spline.spline_vjp``).
+
+Its cost is a few times one sample's primal work, whatever the number of design
+variables.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from viapoint.env.core.distance import distance_vjp
+from viapoint.env.core.dynamics import rnea, rnea_vjp
+from viapoint.env.core.kinematics import frames, kinematics_vjp
+from viapoint.env.core.spline import sample_vjp, segment_of, spline_state, spline_vjp
+from viapoint.env.core.structures import new_adjoint, new_data
+
+__all__ = ["trajectory_vjp"]
+
+
+@njit(cache=True, nogil=True)
+def _forward(model, spline, t, data, q, qd, qdd):
+    """The candidate's state at instant t, and its link frames into ``data``."""
+    spline_state(spline, t, segment_of(spline.times, t, 0), q, qd, qdd)
+    frames(model, data, q)
+
+
+@njit(cache=True, nogil=True)
+def trajectory_vjp(model, obstacles, centres, spline, seeds, knot):
+    """Add to ``knot`` (a ``KnotAdjoint``: its coefficients' adjoints are read, then overwritten)
+    what the seeds on one candidate's samples imply for its knot times and positions.
+
+    Args:
+        model, obstacles: The robot and the obstacles' shapes.
+        centres: (K, 3) this candidate's obstacle centres.
+        spline: The candidate's knots and coefficients, as evaluated.
+        seeds: Adjoints of its cost-grid torques and velocities (N samples, both ends) and
+            of its distances at fine-grid rows, placed at fractions of T.
+        knot: Where the knot adjoints accumulate.
+    """
+    n = model.rotor.shape[0]
+    samples = seeds.torque.shape[0]
+    duration = spline.times[spline.coefficients.shape[0]]
+    data, bar = new_data(model), new_adjoint(model)
+    q, qd, qdd, tau = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    for sample in range(samples):
+        fraction = sample / (samples - 1)
+        t = duration * fraction
+        _forward(model, spline, t, data, q, qd, qdd)
+        rnea(model, data, qd, qdd, tau)
+        bar.q[:], bar.qdd[:], bar.point[:], bar.rotation[:] = 0.0, 0.0, 0.0, 0.0
+        bar.qd[:] = seeds.velocity[sample]
+        rnea_vjp(model, data, qd, qdd, seeds.torque[sample], bar)
+        kinematics_vjp(model, data, bar)
+        sample_vjp(spline, t, fraction, bar, knot)
+    bar.qdd[:], bar.qd[:] = 0.0, 0.0
+    for r in range(seeds.row_fraction.shape[0]):
+        fraction = seeds.row_fraction[r]
+        t = duration * fraction
+        _forward(model, spline, t, data, q, qd, qdd)
+        bar.q[:], bar.point[:], bar.rotation[:] = 0.0, 0.0, 0.0
+        distance_vjp(model, obstacles, centres, data, seeds.row_obstacle[r], seeds.row_weight[r], bar)
+        kinematics_vjp(model, data, bar)
+        sample_vjp(spline, t, fraction, bar, knot)
+    spline_vjp(spline, knot)

@@ -1,0 +1,193 @@
+"""The robot, its capsules and the obstacles packed once for the compiled kernels.
+
+``TrajectoryEvaluator`` builds the ``Model`` and ``Obstacles`` of a scene and
+calls the kernels with them; ``run`` evaluates a batch of knot sets in one
+compiled call (``evaluate.evaluate_trajectories``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from viapoint.env.core.adjoint import trajectory_vjp
+from viapoint.env.core.evaluate import evaluate_trajectories, refine_clearance
+from viapoint.env.core.goal import project_on_goal
+from viapoint.env.core.kinematics import link_points, point_vjp
+from viapoint.env.core.reductions import Summary, summarize
+from viapoint.env.core.spline import spline_coefficients
+from viapoint.env.core.structures import (
+    BOX,
+    SPHERE,
+    Grid,
+    KnotAdjoint,
+    Model,
+    Obstacles,
+    Refinement,
+    Seeds,
+    Spline,
+    Splines,
+)
+from viapoint.env.robot.capsules import Capsule, link_capsules
+from viapoint.env.robot.model import RigidBodyModel
+from viapoint.env.robot.robots import RobotSpec, robot_urdf
+from viapoint.env.robot.scene import Obstacle
+
+__all__ = ["RawBatch", "TrajectoryEvaluator"]
+
+
+def _floats(values, shape=None) -> np.ndarray:
+    out = np.ascontiguousarray(values, dtype=float)
+    return out if shape is None else out.reshape(shape)
+
+
+@dataclass(frozen=True)
+class RawBatch:
+    """What one kernel call returns: cost-grid motion and torques, fine-grid distances."""
+
+    t: np.ndarray  # (B, N)
+    q: np.ndarray  # (B, N, n)
+    qd: np.ndarray
+    qdd: np.ndarray
+    torque: np.ndarray
+    distances: np.ndarray  # (B, F, obstacles)
+    end_effector: np.ndarray  # (B, 3) at t = T
+    coefficients: np.ndarray  # (B, K - 1, 4, n)
+
+
+class TrajectoryEvaluator:
+    """A scene's robot and obstacles as the compiled kernels read them.
+
+    Args:
+        robot: The robot.
+        joints: Names of the controlled joints, in configuration order.
+        ee_link: Name of the end-effector link.
+        ee_offset: End-effector point in that link's frame.
+        obstacles: The scene's obstacles (their centres can be overridden per call).
+        gravity: Gravity vector (m/s^2).
+        actuator_inertia: Rotor inertia per controlled joint.
+    """
+
+    def __init__(self, robot: RobotSpec, joints: Sequence[str], ee_link: str, ee_offset: np.ndarray,
+                 obstacles: Sequence[Obstacle], gravity: Sequence[float], actuator_inertia: np.ndarray) -> None:
+        text, base = robot_urdf(robot)
+        self.model = RigidBodyModel(text, list(joints), actuator_inertia)
+        self.capsules: list[Capsule] = link_capsules(text, base)
+        self.exact = all(c.exact for c in self.capsules)
+        links = self.model.links
+        capsule_link = np.array([self.model.index.get(c.link, -1) for c in self.capsules], dtype=np.int64)
+        self.kernel_model = Model(
+            parent=np.array([link.parent for link in links], dtype=np.int64),
+            slot=np.array([link.slot for link in links], dtype=np.int64),
+            rotation=_floats([link.rotation for link in links]),
+            translation=_floats([link.translation for link in links]),
+            axis=_floats([link.axis for link in links]),
+            mass=_floats([link.mass for link in links]),
+            com=_floats([link.com for link in links]),
+            inertia=_floats([link.inertia for link in links]),
+            gravity=_floats(gravity),
+            rotor=_floats(self.model.actuator_inertia),
+            capsule_link=capsule_link,
+            capsule_a=_floats([c.a for c in self.capsules], (-1, 3)),
+            capsule_b=_floats([c.b for c in self.capsules], (-1, 3)),
+            capsule_radius=_floats([c.radius for c in self.capsules]),
+            reach=self._reach(capsule_link),
+            ee_link=int(self.model.index[ee_link]),
+            ee_offset=_floats(ee_offset),
+        )
+        self.obstacles = Obstacles(
+            kind=np.array([BOX if o.kind == "box" else SPHERE for o in obstacles], dtype=np.int64),
+            size=_floats([o.half_extents if o.kind == "box" else (o.radius, 0.0, 0.0) for o in obstacles], (-1, 3)),
+        )
+
+    @property
+    def dof(self) -> int:
+        return self.model.dof
+
+    @property
+    def reach(self) -> np.ndarray:
+        return self.kernel_model.reach
+
+    def run(self, knot_times: np.ndarray, knot_positions: np.ndarray, samples: int, stride: int,
+            centres: np.ndarray) -> RawBatch:
+        """Evaluate B candidates' splines: knot_times (B, K), knot_positions (B, K, n), centres (B, obstacles, 3)."""
+        splines = self.splines(knot_times, knot_positions)
+        out = evaluate_trajectories(self.kernel_model, self.obstacles, _floats(centres), splines,
+                                    Grid(int(samples), int(stride)))
+        t = splines.times[:, -1:] * np.linspace(0.0, 1.0, samples)
+        return RawBatch(t, out.q, out.qd, out.qdd, out.torque, out.distances, out.end_effector,
+                        splines.coefficients)
+
+    @staticmethod
+    def splines(knot_times: np.ndarray, knot_positions: np.ndarray, coefficients: np.ndarray | None = None) -> Splines:
+        """B candidates' knots and clamped-spline coefficients (computed unless given)."""
+        times, positions = _floats(knot_times), _floats(knot_positions)
+        if coefficients is None:
+            coefficients = spline_coefficients(times, positions)
+        return Splines(times, positions, _floats(coefficients))
+
+    def summarize(self, raw: RawBatch, knot_times: np.ndarray, knot_positions: np.ndarray,
+                  distances: np.ndarray | None = None) -> Summary:
+        """The per-candidate reductions of ``raw`` (``reductions.summarize``), with other
+        fine-grid ``distances`` where given."""
+        splines = self.splines(knot_times, knot_positions, raw.coefficients)
+        return summarize(splines, raw.t, raw.torque, raw.qd, _floats(raw.distances if distances is None else distances))
+
+    def refine_clearance(self, raw: RawBatch, knot_times: np.ndarray, knot_positions: np.ndarray, factor: int,
+                         centres: np.ndarray, below: float = np.inf) -> np.ndarray:
+        """Smallest distance per obstacle (B, obstacles) on a grid ``factor`` times finer than the
+        fine grid of ``raw`` (a ``run`` of the same knot times), exact where it is under ``below``;
+        see ``evaluate.refine_clearance``."""
+        splines = self.splines(knot_times, knot_positions, raw.coefficients)
+        return refine_clearance(self.kernel_model, self.obstacles, _floats(centres), splines,
+                                Refinement(_floats(raw.distances), int(factor), float(below)))
+
+    def trajectory_vjp(self, spline: Spline, seeds: Seeds, knot: KnotAdjoint, centres: np.ndarray) -> None:
+        """Accumulate one candidate's knot adjoints into ``knot`` (see ``adjoint.trajectory_vjp``)."""
+        trajectory_vjp(self.kernel_model, self.obstacles, _floats(centres, (-1, 3)), spline, seeds, knot)
+
+    def end_effector_vjp(self, q: np.ndarray, point_bar: np.ndarray) -> np.ndarray:
+        """J(q)^T point_bar for the end-effector point (n,)."""
+        model = self.kernel_model
+        return point_vjp(model, _floats(q), _floats(point_bar), model.ee_link, model.ee_offset)
+
+    def _reach(self, capsule_link: np.ndarray) -> np.ndarray:
+        """Per controlled joint, a bound on how far any capsule point can be from its axis:
+        the distance from the joint's origin along the chain, plus the capsule's extent."""
+        links = self.model.links
+        reach = np.zeros(self.dof)
+        for capsule, link in zip(self.capsules, capsule_link, strict=True):
+            length = max(np.linalg.norm(capsule.a), np.linalg.norm(capsule.b)) + capsule.radius
+            while link >= 0:
+                if links[link].slot >= 0:
+                    reach[links[link].slot] = max(reach[links[link].slot], length)
+                length += float(np.linalg.norm(links[link].translation))
+                link = links[link].parent
+        return reach
+
+    def points(self, qs: np.ndarray, links: Sequence[int], offsets: np.ndarray) -> np.ndarray:
+        """World positions (S, P, 3) of points fixed in the given links."""
+        return link_points(self.kernel_model, _floats(np.atleast_2d(qs)), np.asarray(links, dtype=np.int64),
+                           _floats(offsets, (-1, 3)))
+
+    def potential_energy(self, qs: np.ndarray) -> np.ndarray:
+        """Gravitational potential energy (S,) of configurations ``qs`` (S, n), zero with every
+        centre of mass at the world origin: -sum over links of m g . c (J)."""
+        model = self.kernel_model
+        centres = self.points(qs, np.arange(len(model.mass)), model.com)
+        # row by row, not a matrix product: a candidate's value must not depend on its batch
+        return -np.sum(np.sum(centres * model.gravity, axis=-1) * model.mass, axis=-1)
+
+    def project_on_goal(self, qs: np.ndarray, goals: np.ndarray, limits: np.ndarray,
+                        iterations: int = 30) -> np.ndarray:
+        """Configurations (B, n) moved onto the goal's IK set (see ``goal.project_on_goal``)."""
+        qs = _floats(np.atleast_2d(qs))
+        goals = _floats(np.broadcast_to(goals, (qs.shape[0], 3)))
+        return project_on_goal(self.kernel_model, qs, goals, _floats(limits), int(iterations))
+
+    def end_effector(self, qs: np.ndarray) -> np.ndarray:
+        """End-effector positions (S, 3) (a single configuration gives (1, 3))."""
+        model = self.kernel_model
+        return self.points(qs, [model.ee_link], model.ee_offset)[:, 0]

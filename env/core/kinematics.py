@@ -1,0 +1,146 @@
+"""Forward kinematics of the tree and its reverse mode.
+
+``frames`` writes every link's world orientation and origin into ``Data``;
+``kinematics_vjp`` pulls adjoints of those poses back onto the joint angles as a
+force-like sweep to the root: a world point x with adjoint x̄ on a link below
+joint j adds ``z_j . ((x - p_j) x x̄)`` to q̄_j, and an orientation adjoint adds
+its "moment" ``sum_k R_k x R̄_k`` (a vector v carried by the link contributes
+``v x v̄``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from viapoint.env.core.structures import new_adjoint, new_data
+from viapoint.env.core.vector import add_cross, rotate
+
+__all__ = ["frames", "kinematics_vjp", "link_point", "link_points", "point_vjp"]
+
+
+@njit(cache=True, nogil=True)
+def _rodrigues(axis, theta, out):
+    c, s = math.cos(theta), math.sin(theta)
+    v = 1.0 - c
+    x, y, z = axis[0], axis[1], axis[2]
+    out[0, 0] = c + x * x * v
+    out[0, 1] = x * y * v - z * s
+    out[0, 2] = x * z * v + y * s
+    out[1, 0] = y * x * v + z * s
+    out[1, 1] = c + y * y * v
+    out[1, 2] = y * z * v - x * s
+    out[2, 0] = z * x * v - y * s
+    out[2, 1] = z * y * v + x * s
+    out[2, 2] = c + z * z * v
+
+
+@njit(cache=True, nogil=True)
+def _joint_frame(model, data, link):
+    """The link's joint frame in world coordinates (before its turn) into ``data.joint_frame``;
+    its origin into ``data.p[link]``."""
+    up, R, p, frame = model.parent[link], data.R, data.p, data.joint_frame
+    rot, trans = model.rotation, model.translation
+    if up < 0:
+        for i in range(3):
+            p[link, i] = trans[link, i]
+            for j in range(3):
+                frame[i, j] = rot[link, i, j]
+        return
+    for i in range(3):
+        acc = p[up, i]
+        for j in range(3):
+            acc += R[up, i, j] * trans[link, j]
+            total = 0.0
+            for m in range(3):
+                total += R[up, i, m] * rot[link, m, j]
+            frame[i, j] = total
+        p[link, i] = acc
+
+
+@njit(cache=True, nogil=True)
+def frames(model, data, q):
+    """World rotation ``data.R[l]`` and origin ``data.p[l]`` of every link at configuration q."""
+    R, frame, axis = data.R, data.joint_frame, model.axis
+    for link in range(model.parent.shape[0]):
+        _joint_frame(model, data, link)
+        j = model.slot[link]
+        if j >= 0 and axis[link, 0] == 0.0 and axis[link, 1] == 0.0 and axis[link, 2] == 1.0:
+            # the common case, a turn about the joint frame's z: R = R_joint Rz(theta)
+            c, s = math.cos(q[j]), math.sin(q[j])
+            for i in range(3):
+                R[link, i, 0] = c * frame[i, 0] + s * frame[i, 1]
+                R[link, i, 1] = c * frame[i, 1] - s * frame[i, 0]
+                R[link, i, 2] = frame[i, 2]
+        elif j >= 0:
+            _rodrigues(axis[link], q[j], data.turn)
+            for i in range(3):
+                for k in range(3):
+                    total = 0.0
+                    for m in range(3):
+                        total += frame[i, m] * data.turn[m, k]
+                    R[link, i, k] = total
+        else:
+            for i in range(3):
+                for k in range(3):
+                    R[link, i, k] = frame[i, k]
+
+
+@njit(cache=True, nogil=True)
+def link_point(data, link, offset, out):
+    """out = the world position of the point ``offset`` fixed in ``link`` (after ``frames``)."""
+    for i in range(3):
+        out[i] = data.p[link, i] + data.R[link, i, 0] * offset[0] + data.R[link, i, 1] * offset[1] + data.R[
+            link, i, 2] * offset[2]
+
+
+@njit(cache=True, nogil=True)
+def link_points(model, qs, point_link, point_offset):
+    """World positions (S, P, 3) of points fixed in links, for each configuration row of qs."""
+    out = np.empty((qs.shape[0], point_link.shape[0], 3))
+    data = new_data(model)
+    for r in range(qs.shape[0]):
+        frames(model, data, qs[r])
+        for k in range(point_link.shape[0]):
+            link_point(data, point_link[k], point_offset[k], out[r, k])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def kinematics_vjp(model, data, bar):
+    """bar.q += the pull-back of ``bar.point`` and ``bar.rotation`` through forward kinematics."""
+    force, torque, p = bar.kin_force, bar.kin_moment, data.p
+    force[:] = bar.point
+    torque[:] = bar.rotation
+    for link in range(model.parent.shape[0]):
+        add_cross(p[link], bar.point[link], torque[link])
+    for link in range(model.parent.shape[0] - 1, -1, -1):
+        j = model.slot[link]
+        if j >= 0:
+            total = 0.0
+            for i in range(3):
+                z_i = data.R[link, i, 0] * model.axis[link, 0] + data.R[link, i, 1] * model.axis[link, 1] + data.R[
+                    link, i, 2] * model.axis[link, 2]
+                c = p[link, (i + 1) % 3] * force[link, (i + 2) % 3] - p[link, (i + 2) % 3] * force[link, (i + 1) % 3]
+                total += z_i * (torque[link, i] - c)
+            bar.q[j] += total
+        up = model.parent[link]
+        if up >= 0:
+            for i in range(3):
+                force[up, i] += force[link, i]
+                torque[up, i] += torque[link, i]
+
+
+@njit(cache=True, nogil=True)
+def point_vjp(model, q, point_bar, link, offset):
+    """q_bar (n,) = J(q)^T point_bar for the world point ``offset`` fixed in ``link``."""
+    data, bar = new_data(model), new_adjoint(model)
+    frames(model, data, q)
+    arm = np.empty(3)
+    rotate(data.R[link], offset, arm)
+    bar.point[link] = point_bar
+    add_cross(arm, point_bar, bar.rotation[link])
+    kinematics_vjp(model, data, bar)
+    return bar.q

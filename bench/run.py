@@ -20,8 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from viapoint.env import Problem
-from viapoint.optimizers import minimize
-from viapoint.optimizers.solve import machine_info
+from viapoint.optimizers import machine_info, minimize
 
 OUT = Path(__file__).resolve().parent
 STUDY_CPU_S = {"paper-two-link": {"test1": 81, "test2": 83, "test3": 129},

@@ -20,8 +20,7 @@ import numpy as np
 
 from viapoint.experiments.config import Job
 from viapoint.experiments.suite import SUITES, Instance, SuiteConfig, instances
-from viapoint.optimizers import optimizer_spec
-from viapoint.optimizers.solve import OptimizerChoice, SolveRequest
+from viapoint.optimizers import OptimizerChoice, SolveRequest, optimizer_spec
 
 __all__ = [
     "EPSILONS",

@@ -18,9 +18,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validat
 
 from viapoint.env import CRITERIA, ScenarioError, list_scenarios, load_scenario
 from viapoint.env.problem.validation import read_yaml, validate_mapping
-from viapoint.optimizers import optimizer_spec
+from viapoint.optimizers import OptimizerChoice, SolveRequest, optimizer_spec
 from viapoint.optimizers.front import FrontRequest, duration_grid
-from viapoint.optimizers.solve import OptimizerChoice, SolveRequest
 
 __all__ = ["ConfigError", "FrontSpec", "Job", "SweepConfig", "SweepVariant", "load_config", "parse_config"]
 

@@ -19,10 +19,10 @@ from viapoint.env import load_scenario
 from viapoint.env.motion.figures import draw_workspace, save_figure, workspace_axes
 from viapoint.experiments.config import SweepConfig
 from viapoint.experiments.fronts import draw_bound, front_section
+from viapoint.optimizers import SolveRequest, software_versions
 from viapoint.optimizers.front import non_dominated
-from viapoint.optimizers.solve import SolveRequest, software_versions
 
-__all__ = ["STUDY_CHANGES", "STUDY_CPU_S", "success", "write_report"]
+__all__ = ["STUDY_CHANGES", "STUDY_CPU_S", "comparison_rows", "success", "write_report"]
 
 #: Changes relative to the initial trajectory that the study reports: (time %, power %).
 STUDY_CHANGES = {

@@ -16,11 +16,11 @@ from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
 from viapoint.experiments.config import Job, SweepConfig
+from viapoint.optimizers import SolveRequest, solve
 from viapoint.optimizers.front import FrontRequest, solve_front
 from viapoint.optimizers.pool import spawned_pool
-from viapoint.optimizers.solve import SolveRequest, solve
 
-__all__ = ["SCALAR_METRICS", "load_results", "result_path", "run_jobs", "run_sweep", "write_tables"]
+__all__ = ["SCALAR_METRICS", "load_results", "result_path", "run_jobs", "run_sweep", "write_json", "write_tables"]
 
 SCALAR_METRICS = (
     "duration_s", "energy_J", "mean_power_W", "power_sq_integral", "peak_power_W",
@@ -34,7 +34,7 @@ def result_path(out_dir: Path, job: Job) -> Path:
     return out_dir / "jobs" / f"{job.key}.json"
 
 
-def _write_json(path: Path, document: dict) -> None:
+def write_json(path: Path, document: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_suffix(".tmp")
     temporary.write_text(json.dumps(document))
@@ -110,7 +110,7 @@ def run_jobs(
         if result is None:
             failures.append((job, error))
         else:
-            _write_json(result_path(out_dir, job), result)
+            write_json(result_path(out_dir, job), result)
             if on_result is not None:
                 on_result(job, result)
         progress.update(job, result, seconds)

@@ -22,7 +22,7 @@ from viapoint.env import Problem, load_scenario, parse_scenario
 from viapoint.env.envs.tasks import TaskSampler
 from viapoint.env.problem.validation import read_yaml, validate_mapping
 
-__all__ = ["Instance", "SuiteConfig", "SuiteError", "instances", "load_suite"]
+__all__ = ["SUITES", "Instance", "SuiteConfig", "SuiteError", "instances", "load_suite"]
 
 SUITES = Path(__file__).resolve().parent / "suite"
 Spread = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]

@@ -27,7 +27,8 @@ from pydantic import Field
 from viapoint.env import Problem, Scenario
 from viapoint.optimizers.objective import Progress
 from viapoint.optimizers.registry import minimize, optimizer_spec
-from viapoint.optimizers.solve import SolveRequest, software_versions
+from viapoint.optimizers.request import SolveRequest
+from viapoint.optimizers.solve import software_versions
 
 __all__ = ["FrontRequest", "duration_grid", "embedded", "non_dominated", "solve_front"]
 

@@ -21,6 +21,7 @@ __all__ = [
     "LBFGSBOptions",
     "NelderMeadOptions",
     "RandomSearchOptions",
+    "default_popsize",
     "run_bfgs",
     "run_cmaes",
     "run_lbfgsb",

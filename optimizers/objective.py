@@ -17,8 +17,10 @@ import numpy as np
 
 from viapoint.env import INFEASIBLE_COST, Problem
 from viapoint.env.problem.evaluation import BatchEvaluation
+from viapoint.optimizers.pool import evaluate_in_worker
+from viapoint.optimizers.scoring import safe_costs
 
-__all__ = ["Objective", "Progress", "Stop", "safe_costs"]
+__all__ = ["Objective", "Progress", "Stop"]
 
 log = logging.getLogger("viapoint.optimizers")
 
@@ -53,30 +55,6 @@ class Stop(Exception):
 #: outside it: far enough for any finite-difference step, close enough that every
 #: extended point is still a trajectory (knot gaps stay above half the minimum).
 BOX_EXTENSION = 0.01
-
-
-def safe_costs(problem: Problem, Z: np.ndarray, weights: dict | None = None) -> tuple[np.ndarray, list]:
-    """Objectives of box points Z (B, D) in one batch, with ``(batch, row)`` per candidate
-    (``batch.item(row).metrics`` are its metrics; ``None`` where its evaluation failed).
-
-    A candidate that is not finite, or whose evaluation fails, scores
-    ``INFEASIBLE_COST`` and is logged; a failing batch is retried one by one, so
-    one broken candidate never costs the others their scores.
-    """
-    Z = np.atleast_2d(Z)
-    try:
-        batch = problem.evaluate_batch_normalized(Z, clip=False, weights=weights)
-    except Exception as error:  # a broken candidate must never end the run
-        if len(Z) > 1:
-            parts = [safe_costs(problem, z[None], weights) for z in Z]
-            return np.concatenate([p[0] for p in parts]), [p[1][0] for p in parts]
-        log.warning("evaluation failed at z=%s (%s); scored infeasible", np.array2string(Z[0]), error)
-        return np.array([INFEASIBLE_COST]), [(None, 0)]
-    bad = ~batch.valid | ~np.isfinite(batch.objective)
-    for row in np.flatnonzero(bad):
-        log.warning("candidate z=%s is not a trajectory or its cost is not finite; scored infeasible",
-                    np.array2string(Z[row]))
-    return np.where(bad, INFEASIBLE_COST, batch.objective), [(batch, row) for row in range(len(Z))]
 
 
 def _metrics(source, index: int) -> dict:
@@ -143,8 +121,6 @@ class Objective:
         if self.executor is None or len(Z) == 1:
             values, batches = safe_costs(self.problem, held, self.weights)
         else:
-            from viapoint.optimizers.pool import evaluate_in_worker
-
             workers = getattr(self.executor, "_max_workers", 1)
             chunks = np.array_split(held, min(workers, len(held)))
             parts = list(self.executor.map(evaluate_in_worker, chunks, [self.weights] * len(chunks)))

@@ -14,7 +14,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from viapoint.env import Problem
-from viapoint.optimizers.objective import safe_costs
+from viapoint.optimizers.scoring import safe_costs
 
 __all__ = ["die_with_parent", "evaluate_in_worker", "lower_priority", "problem_pool", "spawned_pool"]
 

@@ -27,8 +27,9 @@ from viapoint.optimizers.methods import (
     run_nelder_mead,
     run_random_search,
 )
-from viapoint.optimizers.objective import Objective, Progress, Stop, safe_costs
+from viapoint.optimizers.objective import Objective, Progress, Stop
 from viapoint.optimizers.pool import problem_pool
+from viapoint.optimizers.scoring import safe_costs
 
 __all__ = ["DEFAULT_BUDGET", "OPTIMIZERS", "OptimizeResult", "OptimizerSpec", "minimize", "optimizer_spec",
            "validate_options"]

@@ -10,7 +10,7 @@ from pathlib import Path
 import httpx
 
 from viapoint.experiments.config import Job, SweepConfig
-from viapoint.experiments.runner import _write_json, load_results, result_path
+from viapoint.experiments.runner import load_results, result_path, write_json
 
 __all__ = ["run_remote_jobs", "run_remote_sweep"]
 
@@ -53,7 +53,7 @@ def run_remote_sweep(url: str, config: SweepConfig, out_dir: str | Path, api_key
         for job, row in zip(jobs, batch["jobs"], strict=True):
             if row["status"] == "succeeded":
                 document = client.get(f"/jobs/{row['id']}").raise_for_status().json()
-                _write_json(result_path(out_dir, job), document["result"])
+                write_json(result_path(out_dir, job), document["result"])
             else:
                 failures.append((job, f"{row['status']}: {row['error']}"))
     return load_results(out_dir, jobs), failures
@@ -81,7 +81,7 @@ def run_remote_jobs(url: str, jobs: list[Job], out_dir: str | Path, api_key: str
             for job_id, job in list(pending.items()):
                 document = client.get(f"/jobs/{job_id}").raise_for_status().json()
                 if document["status"] == "succeeded":
-                    _write_json(result_path(out_dir, job), document["result"])
+                    write_json(result_path(out_dir, job), document["result"])
                 elif document["status"] in ("failed", "cancelled"):
                     failures.append((job, f"{document['status']}: {document.get('error')}"))
                 else:

@@ -19,7 +19,7 @@ from concurrent.futures import CancelledError, Executor, Future, ProcessPoolExec
 from concurrent.futures.process import BrokenProcessPool
 
 from viapoint import __version__
-from viapoint.optimizers.pool import lower_priority, spawned_pool
+from viapoint.optimizers import lower_priority, spawned_pool
 from viapoint.service.channels import DaskChannel, DaskRelay, StoreChannel
 from viapoint.service.settings import Settings
 from viapoint.service.store import JobStore

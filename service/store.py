@@ -18,7 +18,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["STATES", "TERMINAL", "IdempotencyConflict", "JobStore"]
+__all__ = ["STATES", "TERMINAL", "IdempotencyConflict", "JobStore", "connect", "write_overrun", "write_progress"]
 
 STATES = ("queued", "running", "succeeded", "failed", "cancelled")
 TERMINAL = ("succeeded", "failed", "cancelled")

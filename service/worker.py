@@ -8,10 +8,10 @@ import socket
 import threading
 import time
 
-from viapoint.optimizers.solve import SolveRequest, solve
+from viapoint.optimizers import SolveRequest, solve
 from viapoint.service.channels import DaskChannel, StoreChannel
 
-__all__ = ["run_job"]
+__all__ = ["HARD_GRACE_S", "run_job"]
 
 #: Seconds between progress writes (and cancellation checks).
 PROGRESS_INTERVAL = 0.25

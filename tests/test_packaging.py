@@ -23,8 +23,9 @@ def test_the_wheel_installs_one_top_level_package(tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     top = {name.split("/")[0] for name in names if not name.split("/")[0].endswith(".dist-info")}
     assert top == {"viapoint"}
-    for module in ("viapoint/env/problem.py", "viapoint/env/scenarios/paper-elbow.yaml",
-                   "viapoint/optimizers/registry.py", "viapoint/service/app.py", "viapoint/experiments/paper.yaml"):
+    for module in ("viapoint/env/problem/problem.py", "viapoint/env/core/evaluate.py",
+                   "viapoint/env/scenarios/paper-elbow.yaml", "viapoint/optimizers/registry.py",
+                   "viapoint/service/app.py", "viapoint/experiments/paper.yaml"):
         assert module in names, module
 
 

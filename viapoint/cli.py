@@ -9,9 +9,12 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # the commands import what they run, so that `viapoint --help` starts fast
+    from viapoint.optimizers import SolveRequest
 import yaml
 
 __all__ = ["UsageError", "main"]
@@ -131,7 +134,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
     from pydantic import ValidationError
 
-    from viapoint.optimizers.solve import SolveRequest, solve
+    from viapoint.optimizers import SolveRequest, solve
 
     started = time.perf_counter()
     out = _writable_file("--out", args.out)
@@ -184,7 +187,7 @@ def _load_result(path: str):
     """The request and design vector of a result JSON, checked before any work."""
     from pydantic import ValidationError
 
-    from viapoint.optimizers.solve import SolveRequest
+    from viapoint.optimizers import SolveRequest
 
     source = Path(path)
     if not source.is_file():
@@ -204,7 +207,7 @@ def _load_result(path: str):
 
 
 @contextlib.contextmanager
-def _planned(request, x: np.ndarray):
+def _planned(request: SolveRequest, x: np.ndarray):
     """The result's problem, rebuilt from its request with the design checked against it; closed after."""
     problem = request.problem()
     try:
@@ -363,7 +366,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         print(f"references: {update_references(references, suite, results)} instance(s) improved in {references}")
     known = load_references(references)
     runs = runs_of(results, {p.instance.name: p.instance.family for p in planned}, best_known(known, results))
-    from viapoint.optimizers.solve import machine_info
+    from viapoint.optimizers import machine_info
 
     machine = machine_info()
     header = [f"`viapoint benchmark {' '.join(sys.argv[2:])}`" if sys.argv[1:2] == ["benchmark"] else "",

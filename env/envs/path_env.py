@@ -31,7 +31,15 @@ from viapoint.env.problem.evaluation import column_row
 from viapoint.env.problem.problem import Problem
 from viapoint.env.problem.scenario import ScenarioError, load_scenario
 
-__all__ = ["MAX_OBSTACLES", "OBSTACLE_FEATURES", "PathPlanningEnv", "build_problem", "make_env"]
+__all__ = [
+    "INFEASIBLE_ACTION",
+    "MAX_OBSTACLES",
+    "OBSTACLE_FEATURES",
+    "PathPlanningEnv",
+    "build_problem",
+    "info_row",
+    "make_env",
+]
 
 INFEASIBLE_ACTION = "action is not finite"
 

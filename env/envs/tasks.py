@@ -21,6 +21,7 @@ from viapoint.env.problem.scenario import ScenarioError
 
 __all__ = [
     "MAX_OBSTACLES",
+    "OBSERVATION_BOUND",
     "OBSTACLE_FEATURES",
     "RENDER_MODES",
     "Task",

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from viapoint.env.problem.problem import Problem
+
 __all__ = ["Retiming", "limit_use", "retime", "retime_plan"]
 
 #: Relative change of the duration between two grids at which the grid is fine enough.
@@ -101,7 +103,7 @@ def retime(knot_times: np.ndarray, knot_positions: np.ndarray, *, velocity: np.n
     return Retiming(durations[-1], grids[-1], durations, trajectory, converged)
 
 
-def limit_use(problem, retiming: Retiming, acceleration: np.ndarray | None = None, count: int = 2001) -> dict:
+def limit_use(problem: Problem, retiming: Retiming, acceleration: np.ndarray | None = None, count: int = 2001) -> dict:
     """How much of each limit the time-optimal trajectory uses, replayed on ``count`` samples:
     the largest |value| / limit per joint (1 where a limit binds; None without that limit)."""
     _, q, qd, qdd = retiming.sample(count)
@@ -117,7 +119,7 @@ def _symmetric(limit: np.ndarray) -> np.ndarray:
     return np.column_stack([-limit, limit])
 
 
-def retime_plan(problem, x: np.ndarray, acceleration: np.ndarray | None = None) -> Retiming | None:
+def retime_plan(problem: Problem, x: np.ndarray, acceleration: np.ndarray | None = None) -> Retiming | None:
     """``retime`` of design ``x`` of ``problem`` under its actuator limits (and ``acceleration``)."""
     times, positions = problem.layout.knots(np.asarray(x, dtype=float), problem.start)
     limits = problem.actuator_limits

@@ -22,6 +22,7 @@ __all__ = [
     "SCENARIO_DIR",
     "Scenario",
     "ScenarioError",
+    "URDFRobotModel",
     "Variant",
     "list_scenarios",
     "load_scenario",

@@ -22,7 +22,7 @@ with quiet_native_output():  # pybullet prints its build time on import
 
 from viapoint.env.robot.robots import RobotSpec
 
-__all__ = ["MAX_DISTANCE", "Obstacle", "Scene"]
+__all__ = ["MAX_DISTANCE", "Obstacle", "Scene", "pybullet"]
 
 #: Distances beyond this (m) are not resolved; they are reported as this value.
 MAX_DISTANCE = 10.0

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request
 from starlette.concurrency import run_in_threadpool
@@ -11,7 +11,11 @@ from viapoint.experiments.config import ConfigError, parse_config
 from viapoint.experiments.report import comparison_rows
 from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, SettingsDep, StoreDep, WriteAccess, unprocessable
 from viapoint.service.routes.jobs import check_request
-from viapoint.service.store import STATES
+from viapoint.service.runner import JobRunner
+from viapoint.service.settings import Settings
+from viapoint.service.store import STATES, JobStore
+
+__all__ = ["router"]
 
 router = APIRouter(prefix="/batches", tags=["batches"], responses=ERRORS)
 
@@ -31,7 +35,7 @@ async def submit_batch(request: Request, store: StoreDep, runner: RunnerDep, set
     return await run_in_threadpool(_accept, data, store, runner, settings)
 
 
-def _accept(data, store, runner, settings) -> dict:
+def _accept(data: Any, store: JobStore, runner: JobRunner, settings: Settings) -> dict:
     if isinstance(data, dict):
         for i, variant in enumerate(data.get("variants") or []):
             weights = variant.get("weights") if isinstance(variant, dict) else None

@@ -9,6 +9,8 @@ from viapoint.env import CATALOGUE, list_scenarios, load_scenario
 from viapoint.optimizers import OPTIMIZERS
 from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, SettingsDep, StoreDep
 
+__all__ = ["router"]
+
 router = APIRouter(tags=["catalogue"])
 GUARDED = {401: ERRORS[401]}
 

@@ -17,7 +17,7 @@ from starlette.concurrency import run_in_threadpool
 
 from viapoint.env import ScenarioError, list_scenarios, load_scenario
 from viapoint.env.problem.scenario import URDFRobotModel
-from viapoint.optimizers.solve import SolveRequest
+from viapoint.optimizers import SolveRequest
 from viapoint.service.deps import (
     ERRORS,
     ReadAccess,

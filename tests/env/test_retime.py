@@ -10,8 +10,8 @@ import pytest
 from tests.test_cli import run_cli
 from viapoint.env import Problem
 from viapoint.env.motion.retime import limit_use, retime, retime_plan
+from viapoint.optimizers import SolveRequest, solve
 from viapoint.optimizers.registry import minimize
-from viapoint.optimizers.solve import SolveRequest, solve
 
 
 @pytest.mark.parametrize(("distance", "expected"), [

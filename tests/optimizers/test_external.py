@@ -8,8 +8,7 @@ import pytest
 
 import viapoint  # noqa: F401  (registers the viapoint/* ids)
 from viapoint.env import Problem, load_scenario, parse_scenario
-from viapoint.optimizers import minimize, optimizer_spec
-from viapoint.optimizers.solve import SolveRequest
+from viapoint.optimizers import SolveRequest, minimize, optimizer_spec
 
 
 def test_a_nevergrad_optimiser_scores_what_the_env_rewards(two_link):

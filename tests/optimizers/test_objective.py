@@ -97,7 +97,7 @@ def test_bad_options_name_the_option(name, options, message):
 def test_a_cost_grid_too_coarse_for_its_optimum_is_said_so():
     """With 4 samples the optimiser's cost is far from the dense grid's: the result warns and
     names both numbers; on the scenario's own 50 samples it does not."""
-    from viapoint.optimizers.solve import SolveRequest, solve
+    from viapoint.optimizers import SolveRequest, solve
 
     coarse = solve(SolveRequest(scenario="paper-two-link", variant="test2", samples=4, budget=400))
     gap = abs(coarse["metrics"]["dense_objective"] - coarse["objective"]) / coarse["metrics"]["dense_objective"]

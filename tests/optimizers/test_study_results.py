@@ -12,7 +12,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 
-from viapoint.optimizers.solve import SolveRequest, solve
+from viapoint.optimizers import SolveRequest, solve
 
 SCENARIOS = ["paper-two-link", "paper-elbow"]
 VARIANTS = ["test1", "test2", "test3"]

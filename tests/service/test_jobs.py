@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tests.service.conftest import follow_events, wait_for
-from viapoint.optimizers.solve import SolveRequest, solve
+from viapoint.optimizers import SolveRequest, solve
 
 
 @pytest.fixture

@@ -7,7 +7,6 @@ cannot overwrite a newer one); the service writes states and results.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import sqlite3
@@ -18,12 +17,26 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["STATES", "TERMINAL", "IdempotencyConflict", "JobStore", "connect", "write_overrun", "write_progress"]
+__all__ = [
+    "MIGRATIONS",
+    "SCHEMA_VERSION",
+    "STATES",
+    "TERMINAL",
+    "IdempotencyConflict",
+    "JobStore",
+    "SchemaTooNew",
+    "connect",
+    "migrate",
+    "request_digest",
+    "write_overrun",
+    "write_progress",
+]
 
 STATES = ("queued", "running", "succeeded", "failed", "cancelled")
 TERMINAL = ("succeeded", "failed", "cancelled")
 
-_SCHEMA = """
+#: The first schema (release 0.1's first stores).  Later steps change it; none edits this text.
+_TABLES = """
 CREATE TABLE IF NOT EXISTS batches (
     id TEXT PRIMARY KEY, config TEXT NOT NULL, created REAL NOT NULL
 );
@@ -53,6 +66,60 @@ CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status, created);
 CREATE INDEX IF NOT EXISTS jobs_finished ON jobs(finished);
 CREATE INDEX IF NOT EXISTS jobs_batch ON jobs(batch_id, position);
 """
+
+
+def _create_tables(db: sqlite3.Connection) -> None:
+    """Version 1: the tables (already there in a store written before versions were kept)."""
+    for statement in _TABLES.split(";"):
+        if statement.strip():
+            db.execute(statement)
+
+
+def _add_digest_and_deletion(db: sqlite3.Connection) -> None:
+    """Version 2: a request's digest (for idempotency keys, filled in for the jobs already stored)
+    and the flag of a deletion asked while the job runs.  A store written before versions were
+    kept may have them already."""
+    columns = {row[1] for row in db.execute("PRAGMA table_info(jobs)")}
+    if "request_digest" not in columns:
+        db.execute("ALTER TABLE jobs ADD COLUMN request_digest TEXT")
+    if "delete_requested" not in columns:
+        db.execute("ALTER TABLE jobs ADD COLUMN delete_requested INTEGER NOT NULL DEFAULT 0")
+    missing = db.execute("SELECT id, request FROM jobs WHERE request_digest IS NULL").fetchall()
+    db.executemany("UPDATE jobs SET request_digest = ? WHERE id = ?",
+                   [(request_digest(json.loads(row[1])), row[0]) for row in missing])
+
+
+#: Step k takes a store from schema version k - 1 (SQLite's ``user_version``) to k.
+MIGRATIONS = (_create_tables, _add_digest_and_deletion)
+SCHEMA_VERSION = len(MIGRATIONS)
+
+
+class SchemaTooNew(ValueError):
+    """A store written by a later release than this one."""
+
+
+def migrate(db: sqlite3.Connection, path: str) -> int:
+    """Bring the store to ``SCHEMA_VERSION``, each step in its own transaction; returns the version
+    it had.
+
+    Raises:
+        SchemaTooNew: If a later release wrote it (nothing is changed).
+    """
+    version = db.execute("PRAGMA user_version").fetchone()[0]
+    if version > SCHEMA_VERSION:
+        raise SchemaTooNew(f"{path}: job store schema {version} is newer than this release's "
+                           f"({SCHEMA_VERSION}); use the viapoint release that wrote it")
+    for step in range(version, SCHEMA_VERSION):
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            MIGRATIONS[step](db)
+            db.execute(f"PRAGMA user_version = {step + 1}")
+            db.execute("COMMIT")
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+    return version
+
 
 _SUMMARY = ("id, idempotency_key, batch_id, status, scenario, optimizer, progress, error, attempts, "
             "worker_deaths, completions, cancel_requested, worker, created, started, finished")
@@ -110,10 +177,8 @@ class JobStore:
         self.idempotency_ttl_s = idempotency_ttl_s
         self._lock = threading.RLock()
         self._db = connect(path)
-        self._db.executescript(_SCHEMA)
-        for column in ("request_digest TEXT", "delete_requested INTEGER NOT NULL DEFAULT 0"):
-            with contextlib.suppress(sqlite3.OperationalError):  # a store from an earlier version
-                self._db.execute(f"ALTER TABLE jobs ADD COLUMN {column}")
+        #: The schema version the file had when it was opened (0: new, or from before versions).
+        self.opened_version = migrate(self._db, path)
 
     @contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:

@@ -392,11 +392,13 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     from viapoint.service.app import create_app
     from viapoint.service.settings import Settings
+    from viapoint.service.store import JobStore
 
     if not 0 < args.port < 65536:
         raise UsageError(f"--port: must be between 1 and 65535, got {args.port}")
     settings = Settings.from_env(host=args.host, port=args.port, workers=args.workers, db_path=args.db,
                                  dask_address=args.dask, api_key=args.api_key, api_key_file=args.api_key_file)
+    JobStore(settings.db_path).close()  # migrated, or refused with the reason, before serving
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     engine = f"dask at {settings.dask_address}" if settings.dask_address else f"{settings.workers} local workers"
     print(f"viapoint service on http://{settings.host}:{settings.port} (docs at /docs), store {settings.db_path}, "

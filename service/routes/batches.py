@@ -12,6 +12,7 @@ from viapoint.experiments.report import comparison_rows
 from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, SettingsDep, StoreDep, WriteAccess, unprocessable
 from viapoint.service.routes.jobs import check_request
 from viapoint.service.runner import JobRunner
+from viapoint.service.schemas import BatchAccepted, BatchDeleted, BatchDetail, BatchPage
 from viapoint.service.settings import Settings
 from viapoint.service.store import STATES, JobStore
 
@@ -22,7 +23,7 @@ router = APIRouter(prefix="/batches", tags=["batches"], responses=ERRORS)
 
 @router.post("", status_code=202, dependencies=[WriteAccess], openapi_extra={"requestBody": {
     "required": True, "content": {"application/json": {"schema": {"$ref": "#/components/schemas/SweepConfig"}}}}})
-async def submit_batch(request: Request, store: StoreDep, runner: RunnerDep, settings: SettingsDep) -> dict:
+async def submit_batch(request: Request, store: StoreDep, runner: RunnerDep, settings: SettingsDep) -> BatchAccepted:
     """A sweep config as JSON: every scenario × variant × optimiser × seed becomes one job.
 
     Sizes are checked by counting before anything is expanded, and the work runs off the
@@ -35,7 +36,7 @@ async def submit_batch(request: Request, store: StoreDep, runner: RunnerDep, set
     return await run_in_threadpool(_accept, data, store, runner, settings)
 
 
-def _accept(data: Any, store: JobStore, runner: JobRunner, settings: Settings) -> dict:
+def _accept(data: Any, store: JobStore, runner: JobRunner, settings: Settings) -> BatchAccepted:
     if isinstance(data, dict):
         for i, variant in enumerate(data.get("variants") or []):
             weights = variant.get("weights") if isinstance(variant, dict) else None
@@ -55,15 +56,15 @@ def _accept(data: Any, store: JobStore, runner: JobRunner, settings: Settings) -
         check_request(job.request)
     batch_id = store.add_batch(config.model_dump(), [job.request.model_dump() for job in jobs])
     runner.notify()
-    return {"id": batch_id, "jobs": len(jobs), "status": "queued"}
+    return BatchAccepted(id=batch_id, jobs=len(jobs), status="queued")
 
 
 @router.get("", dependencies=[ReadAccess])
 def list_batches(store: StoreDep, limit: Annotated[int, Query(ge=1, le=200)] = 50,
-                 offset: Annotated[int, Query(ge=0, le=2**31)] = 0) -> dict:
+                 offset: Annotated[int, Query(ge=0, le=2**31)] = 0) -> BatchPage:
     """Batches, newest first, with their jobs counted by state."""
     items, total = store.batches(limit, offset)
-    return {"items": items, "total": total, "limit": limit, "offset": offset}
+    return BatchPage(items=items, total=total, limit=limit, offset=offset)
 
 
 #: Points of a convergence history kept in a batch's rows (the first, the last, and evenly between).
@@ -78,16 +79,16 @@ def _thinned(history: list) -> list:
 
 
 @router.delete("/{batch_id}", dependencies=[WriteAccess])
-def delete_batch(batch_id: str, store: StoreDep) -> dict:
+def delete_batch(batch_id: str, store: StoreDep) -> BatchDeleted:
     """Remove a batch and its jobs (running ones are cancelled first and go when they stop)."""
     outcome = store.delete_batch(batch_id)
     if outcome is None:
         raise HTTPException(404, f"no batch {batch_id}")
-    return {"id": batch_id, **outcome}
+    return BatchDeleted(id=batch_id, **outcome)
 
 
 @router.get("/{batch_id}", dependencies=[ReadAccess])
-def get_batch(batch_id: str, store: StoreDep, request: Request) -> dict:
+def get_batch(batch_id: str, store: StoreDep, request: Request) -> BatchDetail:
     batch = store.batch(batch_id)
     if batch is None:
         raise HTTPException(404, f"no batch {batch_id}")
@@ -111,8 +112,6 @@ def get_batch(batch_id: str, store: StoreDep, request: Request) -> dict:
             "history": _thinned(result.get("history") or []) if result else None,
         })
     done = counts["succeeded"] + counts["failed"] + counts["cancelled"]
-    return {
-        "id": batch_id, "config": batch["config"], "counts": counts,
-        "status": "finished" if done == len(rows) else "running",
-        "jobs": rows, "comparison": comparison_rows(results) if results else [],
-    }
+    return BatchDetail(id=batch_id, config=batch["config"], counts=counts,
+                       status="finished" if done == len(rows) else "running",
+                       jobs=rows, comparison=comparison_rows(results) if results else [])

@@ -26,6 +26,7 @@ from viapoint.service.deps import (
     WriteAccess,
     unprocessable,
 )
+from viapoint.service.schemas import JobAccepted, JobCancel, JobDeleted, JobDetail, JobPage, SimulationSummary
 from viapoint.service.store import TERMINAL, IdempotencyConflict
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], responses=ERRORS)
@@ -87,8 +88,9 @@ def _public(job: dict) -> dict:
     return job
 
 
-@router.post("", status_code=202, dependencies=[WriteAccess],
-             responses={200: {"description": "an Idempotency-Key seen with this body: its job"}})
+@router.post("", status_code=202, dependencies=[WriteAccess], response_model=JobAccepted,
+             responses={200: {"description": "an Idempotency-Key seen with this body: its job",
+                              "model": JobAccepted}})
 async def submit(body: SolveRequest, submitter: SubmitterDep,
                  idempotency_key: Annotated[str | None, Header(max_length=200)] = None) -> Response:
     """Queue one optimisation job. An ``Idempotency-Key`` seen with the same body returns that
@@ -104,17 +106,18 @@ async def submit(body: SolveRequest, submitter: SubmitterDep,
         job, created = await submitter.add(body.model_dump(), idempotency_key)
     except IdempotencyConflict:
         raise HTTPException(409, "Idempotency-Key already used with a different request") from None
-    return JSONResponse({"id": job["id"], "status": job["status"]}, status_code=202 if created else 200)
+    accepted = JobAccepted(id=job["id"], status=job["status"])
+    return JSONResponse(accepted.model_dump(), status_code=202 if created else 200)
 
 
-@router.get("", dependencies=[ReadAccess])
+@router.get("", dependencies=[ReadAccess], response_model=JobPage)
 def list_jobs(store: StoreDep, status: Status | None = None, scenario: str | None = None,
               optimizer: str | None = None, batch: str | None = None,
               limit: Annotated[int, Query(ge=1, le=200)] = 50,
-              offset: Annotated[int, Query(ge=0, le=2**31)] = 0) -> dict:
+              offset: Annotated[int, Query(ge=0, le=2**31)] = 0) -> JobPage:
     items, total = store.jobs(status=status, scenario=scenario, optimizer=optimizer, batch_id=batch,
                               limit=limit, offset=offset)
-    return {"items": [_public(j) for j in items], "total": total, "limit": limit, "offset": offset}
+    return JobPage(items=[_public(j) for j in items], total=total, limit=limit, offset=offset)
 
 
 #: Most jobs one stream of ``GET /events`` may follow.
@@ -167,26 +170,26 @@ async def many_events(request: Request, jobs: Annotated[str, Query(pattern=_IDS,
 
 
 @router.get("/{job_id}", dependencies=[ReadAccess])
-def get_job(job_id: str, store: StoreDep) -> dict:
-    return _public(_found(store.job(job_id, with_request=True, with_result=True), job_id))
+def get_job(job_id: str, store: StoreDep) -> JobDetail:
+    return JobDetail.model_validate(_public(_found(store.job(job_id, with_request=True, with_result=True), job_id)))
 
 
 @router.post("/{job_id}/cancel", status_code=202, dependencies=[WriteAccess])
-def cancel(job_id: str, store: StoreDep) -> dict:
+def cancel(job_id: str, store: StoreDep) -> JobCancel:
     job = _found(store.job(job_id), job_id)
     if job["status"] in TERMINAL:
-        return {"id": job_id, "status": job["status"]}
+        return JobCancel(id=job_id, status=job["status"])
     job = store.request_cancel(job_id)
-    return {"id": job_id, "status": job["status"], "cancel_requested": True}
+    return JobCancel(id=job_id, status=job["status"], cancel_requested=True)
 
 
 @router.delete("/{job_id}", dependencies=[WriteAccess])
-def delete(job_id: str, store: StoreDep) -> dict:
+def delete(job_id: str, store: StoreDep) -> JobDeleted:
     """Remove a job; a running one is cancelled first and removed when its worker lets go."""
     outcome = store.delete_job(job_id)
     if outcome is None:
         raise HTTPException(404, f"no job {job_id}")
-    return {"id": job_id, "status": outcome}
+    return JobDeleted(id=job_id, status=outcome)
 
 
 @router.get("/{job_id}/events", dependencies=[ReadAccess], response_class=StreamingResponse, responses=SSE)
@@ -267,10 +270,10 @@ async def animation_gif(job_id: str, store: StoreDep) -> Response:
 
 
 @router.post("/{job_id}/simulate", dependencies=[WriteAccess])
-async def simulate_job(job_id: str, store: StoreDep) -> dict:
+async def simulate_job(job_id: str, store: StoreDep) -> SimulationSummary:
     """The result replayed in PyBullet's forward dynamics at 1 kHz, with feed-forward plus PD and
     with feed-forward only (as ``viapoint simulate``); computed once per result, like the figure."""
-    return json.loads(await _rendered(_result(store, job_id), "simulation"))
+    return SimulationSummary.model_validate(json.loads(await _rendered(_result(store, job_id), "simulation")))
 
 
 _RENDERER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viapoint-figures")

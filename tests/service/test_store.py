@@ -1,0 +1,114 @@
+"""The job store's schema versions: SQLite's ``user_version`` and explicit migrations.
+
+Stores as earlier releases wrote them are built here from their own DDL (not the
+current code's), filled with jobs, then opened by the current ``JobStore``: every
+job, result and batch must be there, and the schema current.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import subprocess
+import sys
+
+import pytest
+
+from viapoint.service.store import _TABLES, SCHEMA_VERSION, JobStore, SchemaTooNew, request_digest
+
+REQUEST = {"scenario": "paper-two-link", "optimizer": {"name": "cmaes", "options": {}}, "seed": 3}
+RESULT = {"objective": 1.25, "feasible": True, "wall_time_s": 0.5, "status": "succeeded"}
+
+
+def _columns(path) -> set[str]:
+    with sqlite3.connect(path) as db:
+        return {row[1] for row in db.execute("PRAGMA table_info(jobs)")}
+
+
+def _version(path) -> int:
+    with sqlite3.connect(path) as db:
+        return db.execute("PRAGMA user_version").fetchone()[0]
+
+
+def _old_store(path, *, with_later_columns: bool) -> None:
+    """A store of release 0.1 before versions: the first tables, and (as its last version
+    wrote them) the two columns it added by ALTER TABLE; user_version 0."""
+    db = sqlite3.connect(path)
+    db.executescript(_TABLES)
+    if with_later_columns:
+        db.execute("ALTER TABLE jobs ADD COLUMN request_digest TEXT")
+        db.execute("ALTER TABLE jobs ADD COLUMN delete_requested INTEGER NOT NULL DEFAULT 0")
+    db.execute("INSERT INTO batches (id, config, created) VALUES ('b1', ?, 1.0)", (json.dumps({"name": "old"}),))
+    for i, status in enumerate(("succeeded", "queued", "failed")):
+        db.execute("INSERT INTO jobs (id, idempotency_key, batch_id, position, status, request, scenario, optimizer,"
+                   " result, created, updated) VALUES (?, ?, 'b1', ?, ?, ?, 'paper-two-link', 'cmaes', ?, ?, ?)",
+                   (f"job{i}", f"key{i}", i, status, json.dumps(REQUEST),
+                    json.dumps(RESULT) if status == "succeeded" else None, 1e12 + i, 1e12 + i))
+    db.commit()
+    db.close()
+
+
+def test_a_new_store_is_current(tmp_path):
+    store = JobStore(str(tmp_path / "new.db"))
+    assert store.opened_version == 0
+    store.close()
+    assert _version(tmp_path / "new.db") == SCHEMA_VERSION
+    assert {"request_digest", "delete_requested"} <= _columns(tmp_path / "new.db")
+
+
+@pytest.mark.parametrize("with_later_columns", [False, True], ids=["first-schema", "last-unversioned"])
+def test_an_earlier_releases_store_opens_and_keeps_every_job(tmp_path, with_later_columns):
+    path = tmp_path / "old.db"
+    _old_store(path, with_later_columns=with_later_columns)
+    store = JobStore(str(path), idempotency_ttl_s=1e13)
+    try:
+        assert store.opened_version == 0
+        jobs, total = store.jobs(limit=10)
+        assert total == 3 and sorted(j["id"] for j in jobs) == ["job0", "job1", "job2"]
+        assert store.job("job0", with_result=True)["result"] == RESULT
+        assert [j["id"] for j in store.batch("b1")["jobs"]] == ["job0", "job1", "job2"]
+        # the digests were filled in: the old idempotency key finds its job, another request conflicts
+        job, created = store.add_job(REQUEST, idempotency_key="key0")
+        assert (job["id"], created) == ("job0", False)
+        with pytest.raises(Exception, match="key0"):
+            store.add_job({**REQUEST, "seed": 4}, idempotency_key="key0")
+        assert store.delete_job("job2") == "deleted"
+    finally:
+        store.close()
+    assert _version(path) == SCHEMA_VERSION
+    with sqlite3.connect(path) as db:
+        digests = dict(db.execute("SELECT id, request_digest FROM jobs").fetchall())
+    assert digests == {"job0": request_digest(REQUEST), "job1": request_digest(REQUEST)}
+
+
+def test_a_current_store_reopens_with_every_job(tmp_path):
+    path = str(tmp_path / "current.db")
+    store = JobStore(path)
+    ids = [store.add_job({**REQUEST, "seed": seed})[0]["id"] for seed in range(5)]
+    batch = store.add_batch({"name": "b"}, [REQUEST, {**REQUEST, "seed": 9}])
+    claimed = store.claim(1)[0]
+    store.finish(claimed["id"], claimed["attempts"], "succeeded", RESULT)
+    store.close()
+    again = JobStore(path)
+    try:
+        assert again.opened_version == SCHEMA_VERSION
+        jobs, total = again.jobs(limit=50)
+        assert total == 7 and set(ids) <= {j["id"] for j in jobs}
+        assert again.job(claimed["id"], with_result=True)["result"] == RESULT
+        assert len(again.batch(batch)["jobs"]) == 2
+    finally:
+        again.close()
+
+
+def test_a_store_from_a_later_release_is_refused_untouched(tmp_path):
+    path = tmp_path / "future.db"
+    with sqlite3.connect(path) as db:
+        db.execute("CREATE TABLE jobs (id TEXT)")
+        db.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
+    with pytest.raises(SchemaTooNew, match="newer than this release"):
+        JobStore(str(path))
+    assert _version(path) == SCHEMA_VERSION + 1 and _columns(path) == {"id"}
+    # and `viapoint serve` says so before it serves anything
+    run = subprocess.run([sys.executable, "-m", "viapoint.cli", "serve", "--port", "1", "--db", str(path)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode != 0 and "newer than this release" in run.stderr

@@ -26,6 +26,7 @@ __all__ = [
     "JobPage",
     "JobSummary",
     "OptimizerInfo",
+    "ReplaySummary",
     "RobotInfo",
     "ScenarioInfo",
     "SimulationSummary",
@@ -183,5 +184,25 @@ class Health(BaseModel):
     api_key_required: bool
 
 
-class SimulationSummary(_Row):
-    """The replay's summary: the JSON of ``viapoint simulate --out``."""
+class ReplaySummary(_Row):
+    """One replay: tracking errors per joint, peak torques against the limits, saturation, contact."""
+
+    rms_error_rad: list[float]
+    max_error_rad: list[float]
+    final_error_rad: list[float]
+    ee_error_m: float
+    peak_torque_Nm: list[float]
+    torque_over_limit: list[float] | None
+    saturated: bool
+    saturated_share: float
+    first_contact_s: float | None
+
+
+class SimulationSummary(BaseModel):
+    """The result replayed in PyBullet: the JSON of ``viapoint simulate --out``."""
+
+    rate_hz: float
+    pd_frequency_hz: float
+    torque_limits_Nm: list[float] | None
+    feed_forward_and_pd: ReplaySummary
+    open_loop: ReplaySummary

@@ -27,16 +27,51 @@ from viapoint.env.core.distance import distance_vjp
 from viapoint.env.core.dynamics import rnea, rnea_vjp
 from viapoint.env.core.kinematics import frames, kinematics_vjp
 from viapoint.env.core.spline import sample_vjp, segment_of, spline_state, spline_vjp
-from viapoint.env.core.structures import new_adjoint, new_data
+from viapoint.env.core.structures import LEAF, new_adjoint, new_data
 
 __all__ = ["trajectory_vjp"]
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _forward(model, spline, t, data, q, qd, qdd):
     """The candidate's state at instant t, and its link frames into ``data``."""
     spline_state(spline, t, segment_of(spline.times, t, 0), q, qd, qdd)
     frames(model, data, q)
+
+
+@njit(**LEAF)
+def _samples_vjp(model, spline, seeds, knot, data, bar, state):
+    """The cost grid's samples in reverse: torques and velocities onto the knots."""
+    q, qd, qdd, tau = state[0], state[1], state[2], state[3]
+    samples, velocity_seeds, torque_seeds = seeds.torque.shape[0], seeds.velocity, seeds.torque
+    duration = spline.times[spline.coefficients.shape[0]]
+    for sample in range(samples):
+        fraction = sample / (samples - 1)
+        t = duration * fraction
+        _forward(model, spline, t, data, q, qd, qdd)
+        rnea(model, data, qd, qdd, tau)
+        bar.q[:], bar.qdd[:], bar.point[:], bar.rotation[:] = 0.0, 0.0, 0.0, 0.0
+        for i in range(q.shape[0]):
+            bar.qd[i] = velocity_seeds[sample, i]
+        rnea_vjp(model, data, qd, qdd, torque_seeds[sample], bar)
+        kinematics_vjp(model, data, bar)
+        sample_vjp(spline, t, fraction, bar, knot)
+
+
+@njit(**LEAF)
+def _rows_vjp(model, obstacles, centres, spline, seeds, knot, data, bar, state):
+    """The fine-grid rows the cost reads distances of, in reverse, onto the knots."""
+    q, qd, qdd = state[0], state[1], state[2]
+    duration = spline.times[spline.coefficients.shape[0]]
+    bar.qdd[:], bar.qd[:] = 0.0, 0.0
+    for r in range(seeds.row_fraction.shape[0]):
+        fraction = seeds.row_fraction[r]
+        t = duration * fraction
+        _forward(model, spline, t, data, q, qd, qdd)
+        bar.q[:], bar.point[:], bar.rotation[:] = 0.0, 0.0, 0.0
+        distance_vjp(model, obstacles, centres, data, seeds.row_obstacle[r], seeds.row_weight[r], bar)
+        kinematics_vjp(model, data, bar)
+        sample_vjp(spline, t, fraction, bar, knot)
 
 
 @njit(cache=True, nogil=True)
@@ -52,28 +87,7 @@ def trajectory_vjp(model, obstacles, centres, spline, seeds, knot):
             of its distances at fine-grid rows, placed at fractions of T.
         knot: Where the knot adjoints accumulate.
     """
-    n = model.rotor.shape[0]
-    samples = seeds.torque.shape[0]
-    duration = spline.times[spline.coefficients.shape[0]]
-    data, bar = new_data(model), new_adjoint(model)
-    q, qd, qdd, tau = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    for sample in range(samples):
-        fraction = sample / (samples - 1)
-        t = duration * fraction
-        _forward(model, spline, t, data, q, qd, qdd)
-        rnea(model, data, qd, qdd, tau)
-        bar.q[:], bar.qdd[:], bar.point[:], bar.rotation[:] = 0.0, 0.0, 0.0, 0.0
-        bar.qd[:] = seeds.velocity[sample]
-        rnea_vjp(model, data, qd, qdd, seeds.torque[sample], bar)
-        kinematics_vjp(model, data, bar)
-        sample_vjp(spline, t, fraction, bar, knot)
-    bar.qdd[:], bar.qd[:] = 0.0, 0.0
-    for r in range(seeds.row_fraction.shape[0]):
-        fraction = seeds.row_fraction[r]
-        t = duration * fraction
-        _forward(model, spline, t, data, q, qd, qdd)
-        bar.q[:], bar.point[:], bar.rotation[:] = 0.0, 0.0, 0.0
-        distance_vjp(model, obstacles, centres, data, seeds.row_obstacle[r], seeds.row_weight[r], bar)
-        kinematics_vjp(model, data, bar)
-        sample_vjp(spline, t, fraction, bar, knot)
+    data, bar, state = new_data(model), new_adjoint(model), np.empty((4, model.rotor.shape[0]))
+    _samples_vjp(model, spline, seeds, knot, data, bar, state)
+    _rows_vjp(model, obstacles, centres, spline, seeds, knot, data, bar, state)
     spline_vjp(spline, knot)

@@ -17,13 +17,13 @@ import math
 import numpy as np
 from numba import njit
 
-from viapoint.env.core.structures import SPHERE
+from viapoint.env.core.structures import LEAF, SPHERE
 from viapoint.env.core.vector import add_cross
 
 __all__ = ["capsule_ends", "distance_vjp", "distances", "segment_box", "segment_box_gradient"]
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _segment_point(ax, ay, az, dx, dy, dz, cx, cy, cz):
     """Distance from the segment a + s d (s in [0, 1]) to point c."""
     ox, oy, oz = cx - ax, cy - ay, cz - az
@@ -35,7 +35,7 @@ def _segment_point(ax, ay, az, dx, dy, dz, cx, cy, cz):
     return math.sqrt(ex * ex + ey * ey + ez * ez)
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _box_gap_sq(o, d, h, s):
     total = 0.0
     for a in range(3):
@@ -45,7 +45,7 @@ def _box_gap_sq(o, d, h, s):
     return total
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _box_depth(o, d, h, s):
     worst = -np.inf
     for a in range(3):
@@ -53,7 +53,7 @@ def _box_depth(o, d, h, s):
     return worst
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _face_crossings(o, d, h, breaks):
     """0, 1 and every s in (0, 1) where o + s d crosses a face plane, sorted into breaks; their count."""
     count = 0
@@ -77,7 +77,7 @@ def _face_crossings(o, d, h, breaks):
     return count
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _box_closest(o, d, h, breaks):
     """Squared gap and parameter s of the closest point of the segment o + s d (s in [0, 1],
     box-centred coordinates) to the box of half sizes h; the gap is 0 where they meet.
@@ -110,7 +110,7 @@ def _box_closest(o, d, h, breaks):
     return best, best_s
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _box_deepest(o, d, h):
     """Depth and parameter s of the segment's deepest point in the box it meets: the least over
     s of the convex piecewise-linear max_a(|o_a + s d_a| - h_a), at an end or where two of its
@@ -133,7 +133,7 @@ def _box_deepest(o, d, h):
     return depth, where
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def segment_box(o, d, h, breaks):
     """Signed distance from the segment o + s d (box-centred coordinates) to the box of half
     sizes h: the gap outside, minus the depth inside."""
@@ -143,7 +143,7 @@ def segment_box(o, d, h, breaks):
     return _box_deepest(o, d, h)[0]
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def capsule_ends(model, data):
     """World ends of every capsule's segment into ``data.ends`` (after ``frames``)."""
     R, p, ends = data.R, data.p, data.ends
@@ -162,16 +162,15 @@ def capsule_ends(model, data):
             ends[c, 1, i] = b_i
 
 
-@njit(cache=True, nogil=True)
-def _segment_from(data, capsule, centre, o, d):
+@njit(**LEAF)
+def _segment_from(ends, capsule, centre, o, d):
     """The capsule's segment as o (its start, from ``centre``) and d (start to end)."""
-    ends = data.ends
     for i in range(3):
         o[i] = ends[capsule, 0, i] - centre[i]
         d[i] = ends[capsule, 1, i] - ends[capsule, 0, i]
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def distances(model, obstacles, centres, data, out):
     """Smallest signed distance from any capsule to each obstacle (centres (K, 3)) into out (K,)."""
     capsule_ends(model, data)
@@ -186,13 +185,13 @@ def distances(model, obstacles, centres, data, out):
                     centres[k, 0], centres[k, 1], centres[k, 2],
                 ) - obstacles.size[k, 0]
             else:
-                _segment_from(data, c, centres[k], o, d)
+                _segment_from(ends, c, centres[k], o, d)
                 gap = segment_box(o, d, obstacles.size[k], data.breaks)
             best = min(best, gap - model.capsule_radius[c])
         out[k] = best
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def segment_box_gradient(o, d, h, grad_o, grad_d, breaks):
     """``segment_box`` and its gradient with respect to o and d (into grad_o, grad_d)."""
     for a in range(3):
@@ -231,7 +230,7 @@ def segment_box_gradient(o, d, h, grad_o, grad_d, breaks):
     return depth
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _segment_sphere_gradient(o, d, grad_o, grad_d):
     """Distance from the segment o + s d to the origin and its gradient (the closest s held)."""
     length_sq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
@@ -247,7 +246,7 @@ def _segment_sphere_gradient(o, d, grad_o, grad_d):
     return distance
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def distance_vjp(model, obstacles, centres, data, obstacle, weight, bar):
     """Add weight * d(distance to ``obstacle``)/d(link poses) into ``bar.point`` and
     ``bar.rotation``: the closest capsule's share (after ``frames``); returns the distance."""
@@ -256,14 +255,15 @@ def distance_vjp(model, obstacles, centres, data, obstacle, weight, bar):
     best_o, best_d, end_a, end_b = bar.vectors[4], bar.vectors[5], bar.vectors[6], bar.vectors[7]
     best, best_capsule = np.inf, -1
     for c in range(model.capsule_link.shape[0]):
-        _segment_from(data, c, centres[obstacle], o, d)
+        _segment_from(data.ends, c, centres[obstacle], o, d)
         if obstacles.kind[obstacle] == SPHERE:
             gap = _segment_sphere_gradient(o, d, grad_o, grad_d) - obstacles.size[obstacle, 0]
         else:
             gap = segment_box_gradient(o, d, obstacles.size[obstacle], grad_o, grad_d, data.breaks)
         if gap - model.capsule_radius[c] < best:
             best, best_capsule = gap - model.capsule_radius[c], c
-            best_o[:], best_d[:] = grad_o, grad_d
+            for i in range(3):
+                best_o[i], best_d[i] = grad_o[i], grad_d[i]
     link = model.capsule_link[best_capsule]
     if link < 0:
         return best

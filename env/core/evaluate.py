@@ -22,7 +22,7 @@ from viapoint.env.core.distance import distances
 from viapoint.env.core.dynamics import rnea
 from viapoint.env.core.kinematics import frames, link_point
 from viapoint.env.core.spline import reach_speed, segment_of, spline_state
-from viapoint.env.core.structures import Spline, new_data
+from viapoint.env.core.structures import LEAF, Spline, new_data
 
 __all__ = ["Samples", "evaluate_trajectories", "refine_clearance"]
 
@@ -38,55 +38,55 @@ class Samples(NamedTuple):
     end_effector: np.ndarray  # (B, 3) at t = T
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _distances_at(model, obstacles, centres, data, q, out):
     frames(model, data, q)
     distances(model, obstacles, centres, data, out)
 
 
-@njit(cache=True, nogil=True)
-def _walk(model, obstacles, centres, spline, grid, data, q_fine, out, b):
+@njit(**LEAF)
+def _walk(model, obstacles, centres, spline, grid, data, q_fine, rates, out, b):
     """Candidate b's fine grid of positions into q_fine, and on its cost grid the motion, the
-    torques and the distances into ``out`` (a ``Samples``)."""
-    segments = spline.coefficients.shape[0]
+    torques and the distances into ``out`` (a ``Samples``); rates (2, n) is scratch."""
+    times, segments = spline.times, spline.coefficients.shape[0]
     samples, stride = grid.samples, grid.stride
+    q_out, qd_out, qdd_out, torque, distance_rows = out.q[b], out.qd[b], out.qdd[b], out.torque[b], out.distances[b]
     fine = (samples - 1) * stride + 1
-    n = q_fine.shape[1]
-    qd, qdd = np.empty(n), np.empty(n)
-    duration = spline.times[segments]
+    n, obstacles_count = q_fine.shape[1], obstacles.kind.shape[0]
+    qd, qdd = rates[0], rates[1]
+    duration = times[segments]
     segment = 0
     for row in range(fine):
         t = duration * row / (fine - 1)
-        segment = segment_of(spline.times, t, segment)
+        segment = segment_of(times, t, segment)
         spline_state(spline, t, segment, q_fine[row], qd, qdd)
         if row % stride:
             continue
         k = row // stride
         frames(model, data, q_fine[row])
-        if obstacles.kind.shape[0]:
-            distances(model, obstacles, centres, data, out.distances[b, row])
-        rnea(model, data, qd, qdd, out.torque[b, k])
+        if obstacles_count:
+            distances(model, obstacles, centres, data, distance_rows[row])
+        rnea(model, data, qd, qdd, torque[k])
         for i in range(n):
-            out.q[b, k, i] = q_fine[row, i]
-            out.qd[b, k, i] = qd[i]
-            out.qdd[b, k, i] = qdd[i]
+            q_out[k, i] = q_fine[row, i]
+            qd_out[k, i] = qd[i]
+            qdd_out[k, i] = qdd[i]
         if row == fine - 1:
             link_point(data, model.ee_link, model.ee_offset, out.end_effector[b])
 
 
-@njit(cache=True, nogil=True)
-def _fill_between(model, obstacles, centres, data, q_fine, stride, column):
+@njit(**LEAF)
+def _fill_between(model, obstacles, centres, data, q_fine, stride, column, best, done):
     """Fill the fine rows of ``column`` (F, K) between cost samples that could be closer to some
-    obstacle than the closest found so far; returns which rows are computed."""
+    obstacle than the closest found so far; ``done`` (F,) says which rows are computed."""
     fine, obstacles_count = column.shape
-    best = np.empty(obstacles_count)
+    reach = model.reach
     for k in range(obstacles_count):
         best[k] = np.inf
         for row in range(0, fine, stride):
             best[k] = min(best[k], column[row, k])
-    done = np.zeros(fine, dtype=np.bool_)
-    for row in range(0, fine, stride):
-        done[row] = True
+    for row in range(fine):
+        done[row] = row % stride == 0
     for row in range(fine):
         if done[row]:
             continue
@@ -94,8 +94,8 @@ def _fill_between(model, obstacles, centres, data, q_fine, stride, column):
         right = left + stride
         move_left, move_right = 0.0, 0.0
         for i in range(q_fine.shape[1]):
-            move_left += model.reach[i] * abs(q_fine[row, i] - q_fine[left, i])
-            move_right += model.reach[i] * abs(q_fine[row, i] - q_fine[right, i])
+            move_left += reach[i] * abs(q_fine[row, i] - q_fine[left, i])
+            move_right += reach[i] * abs(q_fine[row, i] - q_fine[right, i])
         wanted = False
         for k in range(obstacles_count):
             if max(column[left, k] - move_left, column[right, k] - move_right) < best[k]:
@@ -105,7 +105,21 @@ def _fill_between(model, obstacles, centres, data, q_fine, stride, column):
             done[row] = True
             for k in range(obstacles_count):
                 best[k] = min(best[k], column[row, k])
-    return done
+
+
+@njit(**LEAF)
+def _neighbours(model, obstacles, centres, data, q_fine, column, done):
+    """The rows beside each obstacle's minimum computed too, so that its refinement is exact."""
+    fine, obstacles_count = column.shape
+    for k in range(obstacles_count):
+        lowest = 0
+        for row in range(fine):
+            if column[row, k] < column[lowest, k]:
+                lowest = row
+        for row in (lowest - 1, lowest + 1):
+            if 0 <= row < fine and not done[row]:
+                _distances_at(model, obstacles, centres, data, q_fine[row], column[row])
+                done[row] = True
 
 
 @njit(cache=True, nogil=True)
@@ -139,43 +153,40 @@ def evaluate_trajectories(model, obstacles, centres, splines, grid):
                   np.empty((batch, samples, n)), np.full((batch, fine, obstacles_count), np.inf),
                   np.empty((batch, 3)))
     data = new_data(model)
-    q_fine = np.empty((fine, n))
+    q_fine, rates = np.empty((fine, n)), np.empty((2, n))
+    best, done = np.empty(obstacles_count), np.zeros(fine, dtype=np.bool_)
     for b in range(batch):
         spline = Spline(splines.times[b], splines.positions[b], splines.coefficients[b])
-        _walk(model, obstacles, centres[b], spline, grid, data, q_fine, out, b)
+        _walk(model, obstacles, centres[b], spline, grid, data, q_fine, rates, out, b)
         if obstacles_count == 0 or stride == 1:
             continue
-        column = out.distances[b]
-        done = _fill_between(model, obstacles, centres[b], data, q_fine, stride, column)
-        for k in range(obstacles_count):  # the neighbours of each minimum are real samples
-            lowest = 0
-            for row in range(fine):
-                if column[row, k] < column[lowest, k]:
-                    lowest = row
-            for row in (lowest - 1, lowest + 1):
-                if 0 <= row < fine and not done[row]:
-                    _distances_at(model, obstacles, centres[b], data, q_fine[row], column[row])
-                    done[row] = True
+        _fill_between(model, obstacles, centres[b], data, q_fine, stride, out.distances[b], best, done)
+        _neighbours(model, obstacles, centres[b], data, q_fine, out.distances[b], done)
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _position(spline, t, q, scratch):
     spline_state(spline, t, segment_of(spline.times, t, 0), q, scratch[0], scratch[1])
 
 
-@njit(cache=True, nogil=True)
-def _refine_candidate(model, obstacles, centres, spline, refinement, b, data, out):
-    """``refine_clearance`` of candidate b into out (K,)."""
-    known = refinement.known[b]
+@njit(**LEAF)
+def _refine_candidate(model, obstacles, centres, spline, refinement, b, data, joints, row_distances, out):
+    """``refine_clearance`` of candidate b into out (K,); joints (5, n) and row_distances (K,)
+    are scratch."""
+    known, reach = refinement.known[b], model.reach
     rows, obstacles_count = known.shape
-    n, factor, below = model.rotor.shape[0], refinement.factor, refinement.below
+    n, factor, below = reach.shape[0], refinement.factor, refinement.below
     dense = (rows - 1) * factor + 1
-    q_left, q_right, q, scratch = np.empty(n), np.empty(n), np.empty(n), np.empty((2, n))
-    row_distances = np.empty(obstacles_count)
+    q_left, q_right, q, scratch = joints[0], joints[1], joints[2], joints[3:]
     duration = spline.times[spline.coefficients.shape[0]]
-    for k in range(obstacles_count):
-        out[k] = np.min(known[:, k])
+    for k in range(obstacles_count):  # np.min of the column (nan if any is), without allocating
+        out[k] = known[0, k]
+        for row in range(1, rows):
+            if known[row, k] < out[k] or math.isnan(known[row, k]):
+                out[k] = known[row, k]
+            if math.isnan(out[k]):
+                break
     left = 0
     _position(spline, 0.0, q_left, scratch)
     while left < rows - 1:
@@ -184,7 +195,7 @@ def _refine_candidate(model, obstacles, centres, spline, refinement, b, data, ou
             right += 1
         _position(spline, duration * right / (rows - 1), q_right, scratch)
         t_left, t_right = duration * left / (rows - 1), duration * right / (rows - 1)
-        sweep = reach_speed(spline, t_left, t_right, model.reach) * (t_right - t_left)
+        sweep = reach_speed(spline, t_left, t_right, reach) * (t_right - t_left)
         last = left * factor + 1  # no row between is wanted unless one could be closer:
         for k in range(obstacles_count):  # none is closer than the ends' mean less the sweep
             if 0.5 * (known[left, k] + known[right, k] - sweep) < min(out[k], below):
@@ -193,8 +204,8 @@ def _refine_candidate(model, obstacles, centres, spline, refinement, b, data, ou
             _position(spline, duration * row / (dense - 1), q, scratch)
             move_left, move_right = 0.0, 0.0
             for i in range(n):
-                move_left += model.reach[i] * abs(q[i] - q_left[i])
-                move_right += model.reach[i] * abs(q[i] - q_right[i])
+                move_left += reach[i] * abs(q[i] - q_left[i])
+                move_right += reach[i] * abs(q[i] - q_right[i])
             wanted = False
             for k in range(obstacles_count):
                 if max(known[left, k] - move_left, known[right, k] - move_right) < min(out[k], below):
@@ -231,8 +242,8 @@ def refine_clearance(model, obstacles, centres, splines, refinement):
     """
     batch, _, obstacles_count = refinement.known.shape
     out = np.empty((batch, obstacles_count))
-    data = new_data(model)
+    data, joints, row_distances = new_data(model), np.empty((5, model.reach.shape[0])), np.empty(obstacles_count)
     for b in range(batch):
         spline = Spline(splines.times[b], splines.positions[b], splines.coefficients[b])
-        _refine_candidate(model, obstacles, centres[b], spline, refinement, b, data, out[b])
+        _refine_candidate(model, obstacles, centres[b], spline, refinement, b, data, joints, row_distances, out[b])
     return out

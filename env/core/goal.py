@@ -6,35 +6,34 @@ import numpy as np
 from numba import njit
 
 from viapoint.env.core.kinematics import frames, link_point
-from viapoint.env.core.structures import new_data
+from viapoint.env.core.structures import LEAF, new_data
 
 __all__ = ["project_on_goal"]
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _det3(m):
     return (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]) - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
             + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _position_jacobian(model, data, ee, jac):
     """The end effector's position Jacobian (3, n) at the configuration ``data`` holds."""
-    z = data.vectors[0]
-    for link in range(model.parent.shape[0]):
-        j = model.slot[link]
+    z, slot, axis, R, p = data.vectors[0], model.slot, model.axis, data.R, data.p
+    for link in range(slot.shape[0]):
+        j = slot[link]
         if j < 0:
             continue
-        R, axis = data.R[link], model.axis[link]
         for i in range(3):
-            z[i] = R[i, 0] * axis[0] + R[i, 1] * axis[1] + R[i, 2] * axis[2]
-        dx, dy, dz = ee[0] - data.p[link, 0], ee[1] - data.p[link, 1], ee[2] - data.p[link, 2]
+            z[i] = R[link, i, 0] * axis[link, 0] + R[link, i, 1] * axis[link, 1] + R[link, i, 2] * axis[link, 2]
+        dx, dy, dz = ee[0] - p[link, 0], ee[1] - p[link, 1], ee[2] - p[link, 2]
         jac[0, j] = z[1] * dz - z[2] * dy
         jac[1, j] = z[2] * dx - z[0] * dz
         jac[2, j] = z[0] * dy - z[1] * dx
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _damped_step(jac, error, normal, cramer, solution):
     """solution of (J J^T + mu I) solution = error by Cramer's rule; False if singular."""
     n = jac.shape[1]
@@ -59,6 +58,26 @@ def _damped_step(jac, error, normal, cramer, solution):
     return True
 
 
+@njit(**LEAF)
+def _project(model, data, q, goal, limits, iterations, jac, scratch):
+    """q moved onto goal's IK set in place (see ``project_on_goal``); jac (3, n), scratch (9, 3)."""
+    normal, cramer, ee, error, solution = scratch[0:3], scratch[3:6], scratch[6], scratch[7], scratch[8]
+    n = q.shape[0]
+    for _ in range(iterations):
+        frames(model, data, q)
+        link_point(data, model.ee_link, model.ee_offset, ee)
+        for i in range(3):
+            error[i] = goal[i] - ee[i]
+        if error[0] ** 2 + error[1] ** 2 + error[2] ** 2 < 1e-26:
+            break
+        _position_jacobian(model, data, ee, jac)
+        if not _damped_step(jac, error, normal, cramer, solution):
+            break
+        for j in range(n):
+            step = jac[0, j] * solution[0] + jac[1, j] * solution[1] + jac[2, j] * solution[2]
+            q[j] = min(max(q[j] + step, limits[j, 0]), limits[j, 1])
+
+
 @njit(cache=True, nogil=True)
 def project_on_goal(model, configurations, goals, limits, iterations):
     """Each row moved onto the goal's inverse-kinematics set by damped Gauss–Newton steps.
@@ -69,24 +88,8 @@ def project_on_goal(model, configurations, goals, limits, iterations):
     non-redundant one the IK solution of w's basin.  Rows that cannot reach the
     goal end where the steps stall (the position term then prices the miss).
     """
-    rows, n = configurations.shape
     out = configurations.copy()
-    data = new_data(model)
-    jac, normal, cramer = np.empty((3, n)), np.empty((3, 3)), np.empty((3, 3))
-    ee, error, solution = np.empty(3), np.empty(3), np.empty(3)
-    for r in range(rows):
-        q = out[r]
-        for _ in range(iterations):
-            frames(model, data, q)
-            link_point(data, model.ee_link, model.ee_offset, ee)
-            for i in range(3):
-                error[i] = goals[r, i] - ee[i]
-            if error[0] ** 2 + error[1] ** 2 + error[2] ** 2 < 1e-26:
-                break
-            _position_jacobian(model, data, ee, jac)
-            if not _damped_step(jac, error, normal, cramer, solution):
-                break
-            for j in range(n):
-                step = jac[0, j] * solution[0] + jac[1, j] * solution[1] + jac[2, j] * solution[2]
-                q[j] = min(max(q[j] + step, limits[j, 0]), limits[j, 1])
+    data, jac, scratch = new_data(model), np.empty((3, out.shape[1])), np.empty((9, 3))
+    for r in range(out.shape[0]):
+        _project(model, data, out[r], goals[r], limits, iterations, jac, scratch)
     return out

@@ -15,13 +15,13 @@ import math
 import numpy as np
 from numba import njit
 
-from viapoint.env.core.structures import new_adjoint, new_data
+from viapoint.env.core.structures import LEAF, new_adjoint, new_data
 from viapoint.env.core.vector import add_cross, rotate
 
 __all__ = ["frames", "kinematics_vjp", "link_point", "link_points", "point_vjp"]
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _rodrigues(axis, theta, out):
     c, s = math.cos(theta), math.sin(theta)
     v = 1.0 - c
@@ -37,36 +37,50 @@ def _rodrigues(axis, theta, out):
     out[2, 2] = c + z * z * v
 
 
-@njit(cache=True, nogil=True)
-def _joint_frame(model, data, link):
-    """The link's joint frame in world coordinates (before its turn) into ``data.joint_frame``;
-    its origin into ``data.p[link]``."""
-    up, R, p, frame = model.parent[link], data.R, data.p, data.joint_frame
-    rot, trans = model.rotation, model.translation
-    if up < 0:
+@njit(**LEAF)
+def _turn(R, link, frame, axis, theta, turn):
+    """R[link] = frame turned by theta about the joint axis (frame: parent times joint frame)."""
+    if axis[0] == 0.0 and axis[1] == 0.0 and axis[2] == 1.0:
+        # the common case, a turn about the joint frame's z: R = R_joint Rz(theta)
+        c, s = math.cos(theta), math.sin(theta)
         for i in range(3):
-            p[link, i] = trans[link, i]
-            for j in range(3):
-                frame[i, j] = rot[link, i, j]
+            R[link, i, 0] = c * frame[i, 0] + s * frame[i, 1]
+            R[link, i, 1] = c * frame[i, 1] - s * frame[i, 0]
+            R[link, i, 2] = frame[i, 2]
         return
+    _rodrigues(axis, theta, turn)
     for i in range(3):
-        acc = p[up, i]
-        for j in range(3):
-            acc += R[up, i, j] * trans[link, j]
+        for k in range(3):
             total = 0.0
             for m in range(3):
-                total += R[up, i, m] * rot[link, m, j]
-            frame[i, j] = total
-        p[link, i] = acc
+                total += frame[i, m] * turn[m, k]
+            R[link, i, k] = total
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def frames(model, data, q):
     """World rotation ``data.R[l]`` and origin ``data.p[l]`` of every link at configuration q."""
-    R, frame, axis = data.R, data.joint_frame, model.axis
-    for link in range(model.parent.shape[0]):
-        _joint_frame(model, data, link)
-        j = model.slot[link]
+    # fields are read once, outside the loops: numba counts references at each read of a tuple's field
+    parent, slot, rot, trans, axis = model.parent, model.slot, model.rotation, model.translation, model.axis
+    R, p, frame, turn = data.R, data.p, data.joint_frame, data.turn
+    for link in range(parent.shape[0]):
+        up = parent[link]
+        if up < 0:
+            for i in range(3):
+                p[link, i] = trans[link, i]
+                for j in range(3):
+                    frame[i, j] = rot[link, i, j]
+        else:
+            for i in range(3):
+                acc = p[up, i]
+                for j in range(3):
+                    acc += R[up, i, j] * trans[link, j]
+                    total = 0.0
+                    for m in range(3):
+                        total += R[up, i, m] * rot[link, m, j]
+                    frame[i, j] = total
+                p[link, i] = acc
+        j = slot[link]
         if j >= 0 and axis[link, 0] == 0.0 and axis[link, 1] == 0.0 and axis[link, 2] == 1.0:
             # the common case, a turn about the joint frame's z: R = R_joint Rz(theta)
             c, s = math.cos(q[j]), math.sin(q[j])
@@ -75,58 +89,58 @@ def frames(model, data, q):
                 R[link, i, 1] = c * frame[i, 1] - s * frame[i, 0]
                 R[link, i, 2] = frame[i, 2]
         elif j >= 0:
-            _rodrigues(axis[link], q[j], data.turn)
-            for i in range(3):
-                for k in range(3):
-                    total = 0.0
-                    for m in range(3):
-                        total += frame[i, m] * data.turn[m, k]
-                    R[link, i, k] = total
+            _turn(R, link, frame, axis[link], q[j], turn)
         else:
             for i in range(3):
                 for k in range(3):
                     R[link, i, k] = frame[i, k]
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def link_point(data, link, offset, out):
     """out = the world position of the point ``offset`` fixed in ``link`` (after ``frames``)."""
+    R, p = data.R, data.p
     for i in range(3):
-        out[i] = data.p[link, i] + data.R[link, i, 0] * offset[0] + data.R[link, i, 1] * offset[1] + data.R[
-            link, i, 2] * offset[2]
+        out[i] = p[link, i] + R[link, i, 0] * offset[0] + R[link, i, 1] * offset[1] + R[link, i, 2] * offset[2]
 
 
 @njit(cache=True, nogil=True)
 def link_points(model, qs, point_link, point_offset):
     """World positions (S, P, 3) of points fixed in links, for each configuration row of qs."""
     out = np.empty((qs.shape[0], point_link.shape[0], 3))
-    data = new_data(model)
+    _points_into(model, new_data(model), qs, point_link, point_offset, out)
+    return out
+
+
+@njit(**LEAF)
+def _points_into(model, data, qs, point_link, point_offset, out):
     for r in range(qs.shape[0]):
         frames(model, data, qs[r])
         for k in range(point_link.shape[0]):
             link_point(data, point_link[k], point_offset[k], out[r, k])
-    return out
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def kinematics_vjp(model, data, bar):
     """bar.q += the pull-back of ``bar.point`` and ``bar.rotation`` through forward kinematics."""
-    force, torque, p = bar.kin_force, bar.kin_moment, data.p
-    force[:] = bar.point
-    torque[:] = bar.rotation
-    for link in range(model.parent.shape[0]):
-        add_cross(p[link], bar.point[link], torque[link])
-    for link in range(model.parent.shape[0] - 1, -1, -1):
-        j = model.slot[link]
+    parent, slot, axis, R, p = model.parent, model.slot, model.axis, data.R, data.p
+    force, torque, point, q_bar = bar.kin_force, bar.kin_moment, bar.point, bar.q
+    rotation = bar.rotation
+    for link in range(parent.shape[0]):
+        for i in range(3):
+            force[link, i] = point[link, i]
+            torque[link, i] = rotation[link, i]
+        add_cross(p[link], point[link], torque[link])
+    for link in range(parent.shape[0] - 1, -1, -1):
+        j = slot[link]
         if j >= 0:
             total = 0.0
             for i in range(3):
-                z_i = data.R[link, i, 0] * model.axis[link, 0] + data.R[link, i, 1] * model.axis[link, 1] + data.R[
-                    link, i, 2] * model.axis[link, 2]
+                z_i = R[link, i, 0] * axis[link, 0] + R[link, i, 1] * axis[link, 1] + R[link, i, 2] * axis[link, 2]
                 c = p[link, (i + 1) % 3] * force[link, (i + 2) % 3] - p[link, (i + 2) % 3] * force[link, (i + 1) % 3]
                 total += z_i * (torque[link, i] - c)
-            bar.q[j] += total
-        up = model.parent[link]
+            q_bar[j] += total
+        up = parent[link]
         if up >= 0:
             for i in range(3):
                 force[up, i] += force[link, i]

@@ -8,6 +8,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from viapoint.env.core.structures import LEAF
+
 __all__ = ["Summary", "refined_minimum", "summarize"]
 
 
@@ -26,7 +28,7 @@ class Summary(NamedTuple):
     top_speed: np.ndarray  # (B, n) exact largest |qd_i| over the spline
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def refined_minimum(column):
     """Vertex of the parabola through the smallest sample and its neighbours (never above it)."""
     rows = column.shape[0]
@@ -43,9 +45,11 @@ def refined_minimum(column):
     return lowest
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _power(t, torque, qd, out, b):
     """Candidate b's power integrals and sampled peaks."""
+    peak_torque, peak_velocity, peak_power = out.peak_torque[b], out.peak_velocity[b], out.peak_power
+    power_sq, energy = out.power_sq, out.energy
     previous_sq, previous_abs = 0.0, 0.0
     for s in range(torque.shape[0]):
         total_sq, total_abs = 0.0, 0.0
@@ -53,20 +57,20 @@ def _power(t, torque, qd, out, b):
             power = torque[s, i] * qd[s, i]
             total_sq += power * power
             total_abs += abs(power)
-            out.peak_torque[b, i] = max(out.peak_torque[b, i], abs(torque[s, i]))
-            out.peak_velocity[b, i] = max(out.peak_velocity[b, i], abs(qd[s, i]))
-        out.peak_power[b] = max(out.peak_power[b], total_abs)
+            peak_torque[i] = max(peak_torque[i], abs(torque[s, i]))
+            peak_velocity[i] = max(peak_velocity[i], abs(qd[s, i]))
+        peak_power[b] = max(peak_power[b], total_abs)
         if s:
             dt = t[s] - t[s - 1]
-            out.power_sq[b] += 0.5 * dt * (total_sq + previous_sq)
-            out.energy[b] += 0.5 * dt * (total_abs + previous_abs)
+            power_sq[b] += 0.5 * dt * (total_sq + previous_sq)
+            energy[b] += 0.5 * dt * (total_abs + previous_abs)
         previous_sq, previous_abs = total_sq, total_abs
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def _extremes(times, positions, coefficients, i, out, b):
     """Joint i's exact range and top speed over candidate b's spline."""
-    lowest, highest = positions[0, i], positions[0, i]
+    lowest, highest, top_speed = positions[0, i], positions[0, i], out.top_speed[b]
     for j in range(coefficients.shape[0]):
         c0, c1, c2, c3 = coefficients[j, 0, i], coefficients[j, 1, i], coefficients[j, 2, i], coefficients[j, 3, i]
         h = times[j + 1] - times[j]
@@ -93,7 +97,7 @@ def _extremes(times, positions, coefficients, i, out, b):
             s = -c1 / (3.0 * c0)
             if 0.0 < s < h:
                 speed = max(speed, abs((3.0 * c0 * s + 2.0 * c1) * s + c2))
-        out.top_speed[b, i] = max(out.top_speed[b, i], speed)
+        top_speed[i] = max(top_speed[i], speed)
     out.lowest[b, i], out.highest[b, i] = lowest, highest
 
 

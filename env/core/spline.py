@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from viapoint.env.core.structures import LEAF
+
 __all__ = [
     "clamped_coefficients",
     "reach_speed",
@@ -79,7 +81,7 @@ def spline_coefficients(knot_times, knot_positions):
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def segment_of(times, t, first):
     """The segment holding instant t, searching forward from segment ``first``."""
     segment, segments = first, times.shape[0] - 1
@@ -88,7 +90,7 @@ def segment_of(times, t, first):
     return segment
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def spline_state(spline, t, segment, q, qd, qdd):
     """q, qd, qdd (n,) at instant t of segment ``segment`` (see ``segment_of``)."""
     s = t - spline.times[segment]
@@ -100,7 +102,7 @@ def spline_state(spline, t, segment, q, qd, qdd):
         qdd[i] = 6.0 * c0 * s + 2.0 * c1
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def reach_speed(spline, t0, t1, reach):
     """A bound on how fast any capsule point moves on [t0, t1]: the sum over joints of
     reach_i * max |qd_i| there (each segment's qd is a quadratic, largest in magnitude at an
@@ -124,7 +126,7 @@ def reach_speed(spline, t0, t1, reach):
     return total
 
 
-@njit(cache=True, nogil=True)
+@njit(**LEAF)
 def sample_vjp(spline, t, fraction, bar, knot):
     """Pull the adjoints of (q, qd, qdd)(t) in ``bar`` (an ``Adjoint``) back onto the coefficients
     and knot times of ``knot`` (a ``KnotAdjoint``), t = T * fraction."""

@@ -21,6 +21,7 @@ from numba import njit
 
 __all__ = [
     "BOX",
+    "LEAF",
     "SPHERE",
     "Adjoint",
     "Data",
@@ -37,6 +38,12 @@ __all__ = [
 ]
 
 SPHERE, BOX = 0, 1
+
+#: The options of a compiled function that allocates nothing (it reads and writes the arrays it is
+#: given): without reference counting, a read of a Model or Data field is a load.  With it, numba
+#: counts a reference at every such read and around every call it does not inline, which made
+#: the per-link sweeps ten times slower than their arithmetic.
+LEAF = {"cache": True, "nogil": True, "_nrt": False}
 
 
 class Model(NamedTuple):

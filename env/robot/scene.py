@@ -1,6 +1,6 @@
 """One PyBullet world (DIRECT client) holding a robot and its obstacles.
 
-The scene is built once.  It is the source of truth the hot path (``kernels``) is
+The scene is built once.  It is the source of truth the hot path (``viapoint.env.core``) is
 tested against: forward kinematics, inverse dynamics and signed robot–obstacle
 distances, and it gives the exact mesh distances of a mesh robot's final report.
 """

@@ -27,7 +27,7 @@ from viapoint.env.core.distance import distance_vjp
 from viapoint.env.core.dynamics import rnea, rnea_vjp
 from viapoint.env.core.kinematics import frames, kinematics_vjp
 from viapoint.env.core.spline import sample_vjp, segment_of, spline_state, spline_vjp
-from viapoint.env.core.structures import LEAF, new_adjoint, new_data
+from viapoint.env.core.structures import LEAF, KnotAdjoint, Model, Obstacles, Seeds, Spline, new_adjoint, new_data
 
 __all__ = ["trajectory_vjp"]
 
@@ -87,6 +87,8 @@ def trajectory_vjp(model, obstacles, centres, spline, seeds, knot):
             of its distances at fine-grid rows, placed at fractions of T.
         knot: Where the knot adjoints accumulate.
     """
+    model, obstacles, spline = Model(*model), Obstacles(*obstacles), Spline(*spline)
+    seeds, knot = Seeds(*seeds), KnotAdjoint(*knot)
     data, bar, state = new_data(model), new_adjoint(model), np.empty((4, model.rotor.shape[0]))
     _samples_vjp(model, spline, seeds, knot, data, bar, state)
     _rows_vjp(model, obstacles, centres, spline, seeds, knot, data, bar, state)

@@ -22,7 +22,7 @@ from viapoint.env.core.distance import distances
 from viapoint.env.core.dynamics import rnea
 from viapoint.env.core.kinematics import frames, link_point
 from viapoint.env.core.spline import reach_speed, segment_of, spline_state
-from viapoint.env.core.structures import LEAF, Spline, new_data
+from viapoint.env.core.structures import LEAF, Grid, Model, Obstacles, Refinement, Spline, Splines, new_data
 
 __all__ = ["Samples", "evaluate_trajectories", "refine_clearance"]
 
@@ -145,6 +145,7 @@ def evaluate_trajectories(model, obstacles, centres, splines, grid):
         ``Samples``: the motion and torques on the cost grid, the fine grid's distances,
         the end effector at T.
     """
+    model, obstacles, splines, grid = Model(*model), Obstacles(*obstacles), Splines(*splines), Grid(*grid)
     batch, _, _, n = splines.coefficients.shape
     samples, stride = grid.samples, grid.stride
     fine = (samples - 1) * stride + 1
@@ -240,6 +241,8 @@ def refine_clearance(model, obstacles, centres, splines, refinement):
     Returns:
         (B, K) smallest distance per obstacle on the refined grid.
     """
+    model, obstacles, splines = Model(*model), Obstacles(*obstacles), Splines(*splines)
+    refinement = Refinement(*refinement)
     batch, _, obstacles_count = refinement.known.shape
     out = np.empty((batch, obstacles_count))
     data, joints, row_distances = new_data(model), np.empty((5, model.reach.shape[0])), np.empty(obstacles_count)

@@ -21,11 +21,9 @@ from viapoint.env.core.spline import spline_coefficients
 from viapoint.env.core.structures import (
     BOX,
     SPHERE,
-    Grid,
     KnotAdjoint,
     Model,
     Obstacles,
-    Refinement,
     Seeds,
     Spline,
     Splines,
@@ -101,6 +99,8 @@ class TrajectoryEvaluator:
             kind=np.array([BOX if o.kind == "box" else SPHERE for o in obstacles], dtype=np.int64),
             size=_floats([o.half_extents if o.kind == "box" else (o.radius, 0.0, 0.0) for o in obstacles], (-1, 3)),
         )
+        # what the kernels are given: plain tuples, which numba's dispatcher types in C (structures)
+        self._model, self._obstacles = tuple(self.kernel_model), tuple(self.obstacles)
 
     @property
     def dof(self) -> int:
@@ -114,8 +114,8 @@ class TrajectoryEvaluator:
             centres: np.ndarray) -> RawBatch:
         """Evaluate B candidates' splines: knot_times (B, K), knot_positions (B, K, n), centres (B, obstacles, 3)."""
         splines = self.splines(knot_times, knot_positions)
-        out = evaluate_trajectories(self.kernel_model, self.obstacles, _floats(centres), splines,
-                                    Grid(int(samples), int(stride)))
+        out = evaluate_trajectories(self._model, self._obstacles, _floats(centres), tuple(splines),
+                                    (int(samples), int(stride)))
         t = splines.times[:, -1:] * np.linspace(0.0, 1.0, samples)
         return RawBatch(t, out.q, out.qd, out.qdd, out.torque, out.distances, out.end_effector,
                         splines.coefficients)
@@ -133,7 +133,8 @@ class TrajectoryEvaluator:
         """The per-candidate reductions of ``raw`` (``reductions.summarize``), with other
         fine-grid ``distances`` where given."""
         splines = self.splines(knot_times, knot_positions, raw.coefficients)
-        return summarize(splines, raw.t, raw.torque, raw.qd, _floats(raw.distances if distances is None else distances))
+        rows = _floats(raw.distances if distances is None else distances)
+        return summarize(tuple(splines), raw.t, raw.torque, raw.qd, rows)
 
     def refine_clearance(self, raw: RawBatch, knot_times: np.ndarray, knot_positions: np.ndarray, factor: int,
                          centres: np.ndarray, below: float = np.inf) -> np.ndarray:
@@ -141,17 +142,18 @@ class TrajectoryEvaluator:
         fine grid of ``raw`` (a ``run`` of the same knot times), exact where it is under ``below``;
         see ``evaluate.refine_clearance``."""
         splines = self.splines(knot_times, knot_positions, raw.coefficients)
-        return refine_clearance(self.kernel_model, self.obstacles, _floats(centres), splines,
-                                Refinement(_floats(raw.distances), int(factor), float(below)))
+        return refine_clearance(self._model, self._obstacles, _floats(centres), tuple(splines),
+                                (_floats(raw.distances), int(factor), float(below)))
 
     def trajectory_vjp(self, spline: Spline, seeds: Seeds, knot: KnotAdjoint, centres: np.ndarray) -> None:
         """Accumulate one candidate's knot adjoints into ``knot`` (see ``adjoint.trajectory_vjp``)."""
-        trajectory_vjp(self.kernel_model, self.obstacles, _floats(centres, (-1, 3)), spline, seeds, knot)
+        trajectory_vjp(self._model, self._obstacles, _floats(centres, (-1, 3)), tuple(spline), tuple(seeds),
+                       tuple(knot))
 
     def end_effector_vjp(self, q: np.ndarray, point_bar: np.ndarray) -> np.ndarray:
         """J(q)^T point_bar for the end-effector point (n,)."""
         model = self.kernel_model
-        return point_vjp(model, _floats(q), _floats(point_bar), model.ee_link, model.ee_offset)
+        return point_vjp(self._model, _floats(q), _floats(point_bar), model.ee_link, model.ee_offset)
 
     def _reach(self, capsule_link: np.ndarray) -> np.ndarray:
         """Per controlled joint, a bound on how far any capsule point can be from its axis:
@@ -169,7 +171,7 @@ class TrajectoryEvaluator:
 
     def points(self, qs: np.ndarray, links: Sequence[int], offsets: np.ndarray) -> np.ndarray:
         """World positions (S, P, 3) of points fixed in the given links."""
-        return link_points(self.kernel_model, _floats(np.atleast_2d(qs)), np.asarray(links, dtype=np.int64),
+        return link_points(self._model, _floats(np.atleast_2d(qs)), np.asarray(links, dtype=np.int64),
                            _floats(offsets, (-1, 3)))
 
     def potential_energy(self, qs: np.ndarray) -> np.ndarray:
@@ -185,7 +187,7 @@ class TrajectoryEvaluator:
         """Configurations (B, n) moved onto the goal's IK set (see ``goal.project_on_goal``)."""
         qs = _floats(np.atleast_2d(qs))
         goals = _floats(np.broadcast_to(goals, (qs.shape[0], 3)))
-        return project_on_goal(self.kernel_model, qs, goals, _floats(limits), int(iterations))
+        return project_on_goal(self._model, qs, goals, _floats(limits), int(iterations))
 
     def end_effector(self, qs: np.ndarray) -> np.ndarray:
         """End-effector positions (S, 3) (a single configuration gives (1, 3))."""

@@ -6,7 +6,7 @@ import numpy as np
 from numba import njit
 
 from viapoint.env.core.kinematics import frames, link_point
-from viapoint.env.core.structures import LEAF, new_data
+from viapoint.env.core.structures import LEAF, Model, new_data
 
 __all__ = ["project_on_goal"]
 
@@ -88,6 +88,7 @@ def project_on_goal(model, configurations, goals, limits, iterations):
     non-redundant one the IK solution of w's basin.  Rows that cannot reach the
     goal end where the steps stall (the position term then prices the miss).
     """
+    model = Model(*model)
     out = configurations.copy()
     data, jac, scratch = new_data(model), np.empty((3, out.shape[1])), np.empty((9, 3))
     for r in range(out.shape[0]):

@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from viapoint.env.core.structures import LEAF, new_adjoint, new_data
+from viapoint.env.core.structures import LEAF, Model, new_adjoint, new_data
 from viapoint.env.core.vector import add_cross, rotate
 
 __all__ = ["frames", "kinematics_vjp", "link_point", "link_points", "point_vjp"]
@@ -107,6 +107,7 @@ def link_point(data, link, offset, out):
 @njit(cache=True, nogil=True)
 def link_points(model, qs, point_link, point_offset):
     """World positions (S, P, 3) of points fixed in links, for each configuration row of qs."""
+    model = Model(*model)
     out = np.empty((qs.shape[0], point_link.shape[0], 3))
     _points_into(model, new_data(model), qs, point_link, point_offset, out)
     return out
@@ -150,6 +151,7 @@ def kinematics_vjp(model, data, bar):
 @njit(cache=True, nogil=True)
 def point_vjp(model, q, point_bar, link, offset):
     """q_bar (n,) = J(q)^T point_bar for the world point ``offset`` fixed in ``link``."""
+    model = Model(*model)
     data, bar = new_data(model), new_adjoint(model)
     frames(model, data, q)
     arm = np.empty(3)

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from viapoint.env.core.structures import LEAF
+from viapoint.env.core.structures import LEAF, Splines
 
 __all__ = ["Summary", "refined_minimum", "summarize"]
 
@@ -105,6 +105,7 @@ def _extremes(times, positions, coefficients, i, out, b):
 def summarize(splines, t, torque, qd, distances):
     """Per-candidate reductions (``Summary``) of a batch: its splines, the cost grid's instants
     t (B, N), torques and velocities (B, N, n) and the fine grid's distances (B, F, K)."""
+    splines = Splines(*splines)
     batch, _, n = torque.shape
     obstacles = distances.shape[2]
     out = Summary(np.empty((batch, obstacles)), np.full(batch, np.nan), np.zeros(batch), np.zeros(batch),

@@ -9,7 +9,10 @@ is computed twice.  ``Adjoint`` is the reverse pass's own per-link state.
 
 All are ``NamedTuple``s of C-contiguous float64 / int64 arrays: numba passes them
 as plain tuples (field access is free, machine code caches as before) and Python
-reads them by name.
+reads them by name.  A kernel (a function Python calls) takes each as a NamedTuple or
+as the plain tuple of its fields (``tuple(model)``) and names the fields again on
+entry: numba's dispatcher types a plain tuple in C, a NamedTuple in Python (2.6 against
+5.5 µs a call for a ``Model``), and ``TrajectoryEvaluator`` passes plain ones.
 """
 
 from __future__ import annotations

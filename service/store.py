@@ -164,6 +164,12 @@ def request_digest(request: dict) -> str:
     return hashlib.sha256(json.dumps(request, sort_keys=True).encode()).hexdigest()
 
 
+def _strict(value: Any) -> str:
+    """JSON text of a request or config; a non-finite number is refused (ValueError), never stored:
+    SQLite's JSON functions reject the ``Infinity`` json.dumps would write, and every listing with it."""
+    return json.dumps(value, allow_nan=False)
+
+
 class JobStore:
     """Thread-safe access to the store (one connection, one lock).
 
@@ -228,7 +234,7 @@ class JobStore:
         db.execute(
             "INSERT INTO jobs (id, idempotency_key, position, status, request, scenario, optimizer,"
             " created, updated, request_digest) VALUES (?, ?, 0, 'queued', ?, ?, ?, ?, ?, ?)",
-            (job_id, idempotency_key, json.dumps(request), scenario, request["optimizer"]["name"], now, now, digest),
+            (job_id, idempotency_key, _strict(request), scenario, request["optimizer"]["name"], now, now, digest),
         )
         return {"id": job_id, "status": "queued", "scenario": scenario, "optimizer": request["optimizer"]["name"],
                 "created": now}, True
@@ -236,12 +242,12 @@ class JobStore:
     def add_batch(self, config: dict, requests: list[dict]) -> str:
         """A batch and its jobs, in one transaction."""
         batch_id, now = uuid.uuid4().hex, time.time()
-        rows = [(uuid.uuid4().hex, batch_id, position, json.dumps(r), r["scenario"] if isinstance(r["scenario"], str)
+        rows = [(uuid.uuid4().hex, batch_id, position, _strict(r), r["scenario"] if isinstance(r["scenario"], str)
                  else r["scenario"].get("name", "inline"), r["optimizer"]["name"], now, now, request_digest(r))
                 for position, r in enumerate(requests)]
         with self._transaction() as db:
             db.execute("INSERT INTO batches (id, config, created) VALUES (?, ?, ?)",
-                       (batch_id, json.dumps(config), now))
+                       (batch_id, _strict(config), now))
             db.executemany("INSERT INTO jobs (id, batch_id, position, status, request, scenario, optimizer, created,"
                            " updated, request_digest) VALUES (?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?)", rows)
         return batch_id

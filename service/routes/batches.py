@@ -10,7 +10,7 @@ from starlette.concurrency import run_in_threadpool
 from viapoint.experiments.config import ConfigError, parse_config
 from viapoint.experiments.report import comparison_rows
 from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, SettingsDep, StoreDep, WriteAccess, unprocessable
-from viapoint.service.routes.jobs import check_request
+from viapoint.service.routes.jobs import check_request, non_finite
 from viapoint.service.runner import JobRunner
 from viapoint.service.schemas import BatchAccepted, BatchDeleted, BatchDetail, BatchPage
 from viapoint.service.settings import Settings
@@ -48,6 +48,9 @@ def _accept(data: Any, store: JobStore, runner: JobRunner, settings: Settings) -
         config = parse_config(data, "body", shipped_only=True)
     except ConfigError as error:
         raise unprocessable("", str(error).splitlines()[0].removeprefix("body: ")) from None
+    where = non_finite(config.model_dump())
+    if where is not None:
+        raise unprocessable(where, "must be a finite number")
     count = config.job_count()
     if count > settings.max_batch_jobs:
         raise unprocessable("", f"the batch expands into {count} jobs; at most {settings.max_batch_jobs}")

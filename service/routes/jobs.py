@@ -7,9 +7,10 @@ import csv
 import functools
 import io
 import json
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
 from fastapi.responses import JSONResponse, StreamingResponse
@@ -44,11 +45,26 @@ def _shipped(name: str):
     return load_scenario(name)
 
 
+def non_finite(value: Any, path: str = "") -> str | None:
+    """The path (``a.b.0``) of the first number in ``value`` that is not finite, or None."""
+    if isinstance(value, float):
+        return None if math.isfinite(value) else path
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list | tuple) else ()
+    for key, item in items:
+        found = non_finite(item, f"{path}.{key}" if path else str(key))
+        if found is not None:
+            return found
+    return None
+
+
 def check_request(request: SolveRequest, field: str = "") -> None:
     """What the schema cannot see, before a job is queued: the scenario and variant exist, no
     server files are read, an inline scenario can be planned (start, goal, limits), and an
     optimiser asks for no more processes than the machine has cores."""
     prefix = f"{field}." if field else ""
+    where = non_finite(request.model_dump())
+    if where is not None:  # JSON has no infinity: the store, SQLite's JSON and every client would choke
+        raise unprocessable(prefix + where, "must be a finite number")
     if isinstance(request.scenario, str):
         if request.scenario not in _shipped_names():
             raise unprocessable(f"{prefix}scenario", f"unknown scenario {request.scenario!r}; choose from "
@@ -315,4 +331,4 @@ def _render(job: dict, kind: str) -> bytes:
     return buffer.getvalue()
 
 
-__all__ = ["check_request", "router"]
+__all__ = ["check_request", "non_finite", "router"]

@@ -8,8 +8,6 @@ import sys
 import zipfile
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -38,7 +36,8 @@ def test_gym_make_works_from_a_bare_interpreter(tmp_path):
 
 
 def test_nevergrad_through_the_gym_api_ends_feasible():
-    pytest.importorskip("nevergrad", reason="the nevergrad extra is not installed")
+    import nevergrad  # noqa: F401  (part of the dev extra `make test` installs: absent is a failure, not a skip)
+
     result = subprocess.run([sys.executable, str(ROOT / "examples" / "env_nevergrad.py")], capture_output=True,
                             text=True, timeout=300)
     assert result.returncode == 0, result.stderr

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from tests.service.conftest import batch_finished, follow_events, free_port, wait_for
+from viapoint.service.worker import HARD_GRACE_S
 
 DASK = str(Path(sys.executable).with_name("dask"))
 #: Each job runs a few seconds on one core (N = 1000 samples per evaluation).
@@ -204,11 +205,11 @@ def test_the_time_limit_holds_on_a_worker_that_stops_answering(server_factory, t
         pid = wait_for(lambda: (client.get(f"/jobs/{slow}").json()["worker"] or {}).get("pid"), timeout=120)
         frozen = next(w for w in workers if w.pid == pid)
         os.kill(frozen.pid, signal.SIGSTOP)
-        stopped = time.monotonic()
         try:
+            # the claim: the service ends it at its limit plus the hard grace, whatever the worker does;
+            # 10 s more for the runner's rounds and the store on a loaded machine, not 60
             row = wait_for(lambda: (r := client.get(f"/jobs/{slow}").json())["status"] != "running" and r,
-                           timeout=60, interval=0.2)
-            waited = time.monotonic() - stopped
+                           timeout=limit + HARD_GRACE_S + 10, interval=0.2)
             quick = client.post("/jobs", json={"scenario": "paper-two-link", "variant": "test2",
                                                "optimizer": {"name": "random"}, "budget": 200}).json()["id"]
             after = wait_for(lambda: (r := client.get(f"/jobs/{quick}").json())["status"] not in
@@ -216,5 +217,4 @@ def test_the_time_limit_holds_on_a_worker_that_stops_answering(server_factory, t
         finally:
             os.kill(frozen.pid, signal.SIGCONT)
     assert row["status"] == "failed" and row["error"].startswith(f"time limit of {limit:g} s exceeded"), row
-    assert waited < 60
     assert after["status"] == "succeeded" and after["worker"]["pid"] != frozen.pid

@@ -42,7 +42,12 @@ def test_batches_are_listed_newest_first_with_their_counts(server):
     assert [b["id"] for b in listing["items"]] == [second, first] and listing["total"] >= 2
     assert listing["items"][0]["name"] == "second" and listing["items"][0]["counts"]["succeeded"] == 2
     row = batch["jobs"][0]
-    assert row["feasible"] in (True, False) and row["duration_s"] > 0 and row["power_sq_integral"] > 0
+    with server.client() as client:
+        result = client.get(f"/jobs/{row['id']}").json()["result"]
+    # the batch's row is its job's result, read back independently
+    assert row["feasible"] is result["feasible"] and row["objective"] == result["objective"]
+    assert row["duration_s"] == result["metrics"]["duration_s"] > 0
+    assert row["power_sq_integral"] == result["metrics"]["power_sq_integral"] > 0
     assert row["history"] and row["history"][-1][0] <= row["evaluations"]
 
 

@@ -147,10 +147,22 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
     wait_for(lambda: _css(browser, "#figure") and _css(browser, "#figure")[0].get_attribute("naturalWidth") not in
              (None, "0"), timeout=60)
     assert _css(browser, "#convergence polyline") and len(_css(browser, "#joints polyline")) == 2
+    result = httpx.get(f"{server.url}/jobs/{job_id}").json()["result"]
     verdict = _css(browser, "#verdict")[0].text
-    assert verdict == ("feasible" if batch["jobs"][0]["feasible"] else verdict) and verdict.split(":")[0] in (
-        "feasible", "infeasible")
+    # what the page shows is the job's own verdict, and says feasible exactly when the result does
+    assert verdict == result["verdict"]["summary"]
+    assert verdict.split(":")[0] == ("feasible" if result["feasible"] else "infeasible")
     _shot(browser, "job")
+    # and a plan known to fail: two random points from the study's initial trajectory, which collides
+    failing = httpx.post(f"{server.url}/jobs", json={"scenario": "paper-two-link", "variant": "test1",
+                                                     "optimizer": {"name": "random"}, "budget": 2}).json()["id"]
+    wait_for(lambda: httpx.get(f"{server.url}/jobs/{failing}").json()["status"] == "succeeded", timeout=120)
+    result = httpx.get(f"{server.url}/jobs/{failing}").json()["result"]
+    assert result["feasible"] is False
+    browser.get(f"{server.url}/ui#/jobs/{failing}")
+    wait_for(lambda: _css(browser, "#verdict"), timeout=60)
+    verdict = _css(browser, "#verdict")[0].text
+    assert verdict == result["verdict"]["summary"] and verdict.startswith("infeasible")
     _no_console_errors(browser)
 
 

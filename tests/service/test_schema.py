@@ -38,7 +38,10 @@ def test_schemathesis_all_checks_pass(server_factory, tmp_path, keyed):
     result = subprocess.run(
         [str(schemathesis), "--config-file", str(tmp_path / "schemathesis.toml"), "run", f"{server.url}/openapi.json",
          *(["-H", f"X-API-Key: {key}"] if keyed else []),
-         "--checks", "all", "--max-examples", "100", "--request-timeout", "30", "--seed", "1"],
+         # no response-time limit beyond the request timeout: a figure or GIF renders for seconds on a
+         # loaded machine, and speed is measured by `make bench`, not asserted in a test
+         "--checks", "all", "--max-response-time", "30", "--max-examples", "100", "--request-timeout", "30",
+         "--seed", "1"],
         capture_output=True, text=True, timeout=600, cwd=tmp_path,
     )
     assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]

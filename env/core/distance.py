@@ -1,13 +1,19 @@
-"""Signed distances from the robot's capsules to spheres and boxes, and their reverse mode.
+"""Signed distances from the robot's capsules to spheres, boxes and cylinders, and their reverse mode.
 
 A capsule is a segment with a radius; its distance to an obstacle is the
-segment's less the radius.  The segment-to-box distance is a convex piecewise
-quadratic (outside) or piecewise linear (inside, the depth) in the segment's
-parameter; the searches below find its exact minimum.  The reverse mode uses
-the same searches, so the point differentiated is the point evaluated: by the
-envelope theorem only the segment's ends move a minimum while the closest
-parameter stays optimal; inside a box, where the depth sits at the crossing of
-two faces' lines, that crossing moves with the segment and is differentiated too.
+segment's less the radius.  Boxes and cylinders have a pose: the segment is
+taken into the obstacle's frame, where the box is axis-aligned and the cylinder's
+axis is z.  The segment-to-box distance is a convex piecewise quadratic (outside)
+or piecewise linear (inside, the depth) in the segment's parameter; the searches
+below find its exact minimum.  A cylinder's signed distance function is convex, so
+along the segment it is a convex function of the parameter: a golden-section search
+of 64 steps brackets its minimiser to 1e-13.  Inside either shape the distance is
+minus the depth of the segment's deepest point (a penetration measure; PyBullet's
+EPA depth is defined differently).  The reverse mode uses the same searches, so the
+point differentiated is the point evaluated: by the envelope theorem only the
+segment's ends move a minimum while the closest parameter stays optimal; inside a
+box, where the depth sits at the crossing of two faces' lines, that crossing moves
+with the segment and is differentiated too.
 """
 
 from __future__ import annotations
@@ -17,10 +23,23 @@ import math
 import numpy as np
 from numba import njit
 
-from viapoint.env.core.structures import LEAF, SPHERE
+from viapoint.env.core.structures import BOX, LEAF, SPHERE
 from viapoint.env.core.vector import add_cross
 
-__all__ = ["capsule_ends", "distance_vjp", "distances", "segment_box", "segment_box_gradient"]
+__all__ = [
+    "capsule_ends",
+    "cylinder_sdf",
+    "distance_vjp",
+    "distances",
+    "segment_box",
+    "segment_box_gradient",
+    "segment_cylinder",
+    "segment_cylinder_gradient",
+]
+
+#: The golden section's steps: 0.618^64 < 1e-13 of the segment.
+_GOLDEN_STEPS = 64
+_GOLDEN = 0.6180339887498949
 
 
 @njit(**LEAF)
@@ -144,6 +163,83 @@ def segment_box(o, d, h, breaks):
 
 
 @njit(**LEAF)
+def cylinder_sdf(x, y, z, radius, half):
+    """Signed distance from the point (x, y, z) to the cylinder of ``radius`` and half length
+    ``half`` about the z axis (negative inside)."""
+    radial, axial = math.sqrt(x * x + y * y) - radius, abs(z) - half
+    out_r, out_z = max(radial, 0.0), max(axial, 0.0)
+    return min(max(radial, axial), 0.0) + math.sqrt(out_r * out_r + out_z * out_z)
+
+
+@njit(**LEAF)
+def _cylinder_at(o, d, radius, half, s):
+    return cylinder_sdf(o[0] + s * d[0], o[1] + s * d[1], o[2] + s * d[2], radius, half)
+
+
+@njit(**LEAF)
+def _cylinder_closest(o, d, radius, half):
+    """Least signed distance along the segment o + s d (s in [0, 1], cylinder frame) and its s."""
+    lo, hi = 0.0, 1.0
+    left, right = hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo)
+    f_left, f_right = _cylinder_at(o, d, radius, half, left), _cylinder_at(o, d, radius, half, right)
+    for _ in range(_GOLDEN_STEPS):
+        if f_left <= f_right:
+            hi, right, f_right = right, left, f_left
+            left = hi - _GOLDEN * (hi - lo)
+            f_left = _cylinder_at(o, d, radius, half, left)
+        else:
+            lo, left, f_left = left, right, f_right
+            right = lo + _GOLDEN * (hi - lo)
+            f_right = _cylinder_at(o, d, radius, half, right)
+    best, where = _cylinder_at(o, d, radius, half, 0.0), 0.0
+    for s in (1.0, 0.5 * (lo + hi)):
+        value = _cylinder_at(o, d, radius, half, s)
+        if value < best:
+            best, where = value, s
+    return best, where
+
+
+@njit(**LEAF)
+def segment_cylinder(o, d, radius, half):
+    """Signed distance from the segment o + s d (cylinder frame) to the cylinder."""
+    return _cylinder_closest(o, d, radius, half)[0]
+
+
+@njit(**LEAF)
+def segment_cylinder_gradient(o, d, radius, half, grad_o, grad_d):
+    """``segment_cylinder`` and its gradient with respect to o and d (the closest s held)."""
+    distance, s = _cylinder_closest(o, d, radius, half)
+    x, y, z = o[0] + s * d[0], o[1] + s * d[1], o[2] + s * d[2]
+    rho = math.sqrt(x * x + y * y)
+    ux, uy = (x / rho, y / rho) if rho > 0.0 else (1.0, 0.0)
+    sz = 1.0 if z >= 0.0 else -1.0
+    radial, axial = rho - radius, abs(z) - half
+    if radial > 0.0 and axial > 0.0:  # beyond the rim: towards the circle's nearest point
+        norm = math.sqrt(radial * radial + axial * axial)
+        gx, gy, gz = radial * ux / norm, radial * uy / norm, axial * sz / norm
+    elif radial >= axial:
+        gx, gy, gz = ux, uy, 0.0
+    else:
+        gx, gy, gz = 0.0, 0.0, sz
+    deepest_inside = radial <= 0.0 and axial <= 0.0 and 0.0 < s < 1.0
+    if deepest_inside and radial < axial and abs(z) <= 1e-12:
+        gz = 0.0  # on the mid-plane, the deepest the end's depth gets: it holds as the segment moves
+    if deepest_inside and radial > axial and rho <= 1e-12:
+        gx, gy = 0.0, 0.0  # on the axis, likewise for the side's depth
+    if deepest_inside and abs(radial - axial) <= 1e-10 and rho > 0.0:
+        # inside, the deepest point where the side's and the end's depths cross: that crossing
+        # moves with the segment, and the depth's change is their slopes' weighted mean
+        slope_r, slope_z = (x * d[0] + y * d[1]) / rho, sz * d[2]
+        if slope_r != slope_z:
+            share_r = -slope_z / (slope_r - slope_z)
+            if 0.0 <= share_r <= 1.0:
+                gx, gy, gz = share_r * ux, share_r * uy, (1.0 - share_r) * sz
+    grad_o[0], grad_o[1], grad_o[2] = gx, gy, gz
+    grad_d[0], grad_d[1], grad_d[2] = s * gx, s * gy, s * gz
+    return distance
+
+
+@njit(**LEAF)
 def capsule_ends(model, data):
     """World ends of every capsule's segment into ``data.ends`` (after ``frames``)."""
     R, p, ends = data.R, data.p, data.ends
@@ -163,11 +259,23 @@ def capsule_ends(model, data):
 
 
 @njit(**LEAF)
-def _segment_from(ends, capsule, centre, o, d):
-    """The capsule's segment as o (its start, from ``centre``) and d (start to end)."""
+def _segment_from(ends, capsule, centre, rotation, o, d):
+    """The capsule's segment in an obstacle's frame (``centre``, ``rotation`` world from it):
+    o its start, d start to end."""
     for i in range(3):
-        o[i] = ends[capsule, 0, i] - centre[i]
-        d[i] = ends[capsule, 1, i] - ends[capsule, 0, i]
+        o_i, d_i = 0.0, 0.0
+        for j in range(3):
+            o_i += rotation[j, i] * (ends[capsule, 0, j] - centre[j])
+            d_i += rotation[j, i] * (ends[capsule, 1, j] - ends[capsule, 0, j])
+        o[i], d[i] = o_i, d_i
+
+
+@njit(**LEAF)
+def _to_world(rotation, v):
+    """v, a vector of an obstacle's frame, in world coordinates (in place)."""
+    x, y, z = v[0], v[1], v[2]
+    for i in range(3):
+        v[i] = rotation[i, 0] * x + rotation[i, 1] * y + rotation[i, 2] * z
 
 
 @njit(**LEAF)
@@ -176,17 +284,17 @@ def distances(model, obstacles, centres, data, out):
     capsule_ends(model, data)
     ends, o, d = data.ends, data.vectors[0], data.vectors[1]
     for k in range(obstacles.kind.shape[0]):
-        best = np.inf
+        best, kind, size = np.inf, obstacles.kind[k], obstacles.size[k]
         for c in range(model.capsule_link.shape[0]):
-            if obstacles.kind[k] == SPHERE:
+            if kind == SPHERE:
                 gap = _segment_point(
                     ends[c, 0, 0], ends[c, 0, 1], ends[c, 0, 2],
                     ends[c, 1, 0] - ends[c, 0, 0], ends[c, 1, 1] - ends[c, 0, 1], ends[c, 1, 2] - ends[c, 0, 2],
                     centres[k, 0], centres[k, 1], centres[k, 2],
-                ) - obstacles.size[k, 0]
+                ) - size[0]
             else:
-                _segment_from(ends, c, centres[k], o, d)
-                gap = segment_box(o, d, obstacles.size[k], data.breaks)
+                _segment_from(ends, c, centres[k], obstacles.rotation[k], o, d)
+                gap = segment_box(o, d, size, data.breaks) if kind == BOX else segment_cylinder(o, d, size[0], size[1])
             best = min(best, gap - model.capsule_radius[c])
         out[k] = best
 
@@ -254,12 +362,18 @@ def distance_vjp(model, obstacles, centres, data, obstacle, weight, bar):
     o, d, grad_o, grad_d = bar.vectors[0], bar.vectors[1], bar.vectors[2], bar.vectors[3]
     best_o, best_d, end_a, end_b = bar.vectors[4], bar.vectors[5], bar.vectors[6], bar.vectors[7]
     best, best_capsule = np.inf, -1
+    kind, size, rotation = obstacles.kind[obstacle], obstacles.size[obstacle], obstacles.rotation[obstacle]
     for c in range(model.capsule_link.shape[0]):
-        _segment_from(data.ends, c, centres[obstacle], o, d)
-        if obstacles.kind[obstacle] == SPHERE:
-            gap = _segment_sphere_gradient(o, d, grad_o, grad_d) - obstacles.size[obstacle, 0]
+        _segment_from(data.ends, c, centres[obstacle], rotation, o, d)
+        if kind == SPHERE:  # rotation-invariant: its frame's gradient is the world's
+            gap = _segment_sphere_gradient(o, d, grad_o, grad_d) - size[0]
         else:
-            gap = segment_box_gradient(o, d, obstacles.size[obstacle], grad_o, grad_d, data.breaks)
+            if kind == BOX:
+                gap = segment_box_gradient(o, d, size, grad_o, grad_d, data.breaks)
+            else:
+                gap = segment_cylinder_gradient(o, d, size[0], size[1], grad_o, grad_d)
+            _to_world(rotation, grad_o)
+            _to_world(rotation, grad_d)
         if gap - model.capsule_radius[c] < best:
             best, best_capsule = gap - model.capsule_radius[c], c
             for i in range(3):

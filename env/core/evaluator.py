@@ -20,6 +20,7 @@ from viapoint.env.core.reductions import Summary, summarize
 from viapoint.env.core.spline import spline_coefficients
 from viapoint.env.core.structures import (
     BOX,
+    CYLINDER,
     SPHERE,
     KnotAdjoint,
     Model,
@@ -29,11 +30,23 @@ from viapoint.env.core.structures import (
     Splines,
 )
 from viapoint.env.robot.capsules import Capsule, link_capsules
-from viapoint.env.robot.model import RigidBodyModel
+from viapoint.env.robot.model import RigidBodyModel, quaternion_matrix
 from viapoint.env.robot.robots import RobotSpec, robot_urdf
 from viapoint.env.robot.scene import Obstacle
 
 __all__ = ["RawBatch", "TrajectoryEvaluator"]
+
+
+_KINDS = {"box": BOX, "cylinder": CYLINDER}
+
+
+def _size(obstacle: Obstacle) -> tuple[float, float, float]:
+    """An obstacle's ``Obstacles.size`` row."""
+    if obstacle.kind == "box":
+        return tuple(obstacle.half_extents)
+    if obstacle.kind == "cylinder":
+        return (obstacle.radius, obstacle.length / 2.0, 0.0)
+    return (obstacle.radius, 0.0, 0.0)
 
 
 def _floats(values, shape=None) -> np.ndarray:
@@ -96,8 +109,9 @@ class TrajectoryEvaluator:
             ee_offset=_floats(ee_offset),
         )
         self.obstacles = Obstacles(
-            kind=np.array([BOX if o.kind == "box" else SPHERE for o in obstacles], dtype=np.int64),
-            size=_floats([o.half_extents if o.kind == "box" else (o.radius, 0.0, 0.0) for o in obstacles], (-1, 3)),
+            kind=np.array([_KINDS.get(o.kind, SPHERE) for o in obstacles], dtype=np.int64),
+            size=_floats([_size(o) for o in obstacles], (-1, 3)),
+            rotation=_floats([quaternion_matrix(o.orientation) for o in obstacles], (-1, 3, 3)),
         )
         # what the kernels are given: plain tuples, which numba's dispatcher types in C (structures)
         self._model, self._obstacles = tuple(self.kernel_model), tuple(self.obstacles)

@@ -24,6 +24,7 @@ from numba import njit
 
 __all__ = [
     "BOX",
+    "CYLINDER",
     "LEAF",
     "SPHERE",
     "Adjoint",
@@ -40,7 +41,7 @@ __all__ = [
     "new_data",
 ]
 
-SPHERE, BOX = 0, 1
+SPHERE, BOX, CYLINDER = 0, 1, 2
 
 #: The options of a compiled function that allocates nothing (it reads and writes the arrays it is
 #: given): without reference counting, a read of a Model or Data field is a load.  With it, numba
@@ -80,8 +81,9 @@ class Model(NamedTuple):
 class Obstacles(NamedTuple):
     """The obstacles' shapes (their centres vary per candidate and are passed apart)."""
 
-    kind: np.ndarray  # (K,) int64: SPHERE or BOX
-    size: np.ndarray  # (K, 3): radius (sphere, then zeros) or half extents (box)
+    kind: np.ndarray  # (K,) int64: SPHERE, BOX or CYLINDER
+    size: np.ndarray  # (K, 3): radius (sphere, then zeros), half extents (box), or radius, half length, 0 (cylinder)
+    rotation: np.ndarray  # (K, 3, 3) world from obstacle frame (a cylinder's axis is its z)
 
 
 class Spline(NamedTuple):

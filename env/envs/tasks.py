@@ -37,7 +37,7 @@ MAX_OBSTACLES = 8
 OBSERVATION_BOUND = 100.0
 #: Per obstacle: kind (0 none, 1 point or sphere, 2 box), centre x y z, size x y z
 #: (a sphere's radius in each of the three, a box's half extents).
-OBSTACLE_FEATURES = 7
+OBSTACLE_FEATURES = 11
 RENDER_MODES = ("rgb_array",)
 #: Goals drawn before a reset falls back to the nominal goal (counted in ``info``).
 GOAL_DRAWS = 20
@@ -163,12 +163,10 @@ class TaskSampler:
         return self._task(goal, centres, _references(scaling), initial_x, redraws, fallback)
 
     def _observation(self, goal: np.ndarray, centres: np.ndarray) -> np.ndarray:
-        """``[q0 (n), goal (3), MAX_OBSTACLES x (kind, x, y, z, sx, sy, sz)]`` as float32."""
+        """``[q0 (n), goal (3), MAX_OBSTACLES x (kind, x, y, z, sx, sy, sz, qx, qy, qz, qw)]`` as float32."""
         features = np.zeros((MAX_OBSTACLES, OBSTACLE_FEATURES))
         for row, obstacle, centre in zip(features, self.problem.scene.obstacles, centres, strict=False):
-            box = obstacle.kind == "box"
-            size = obstacle.half_extents if box else (obstacle.radius,) * 3
-            row[:] = [2.0 if box else 1.0, *centre, *size]
+            row[:] = [_KIND_CODES[obstacle.kind], *centre, *_observed_size(obstacle), *obstacle.orientation]
         return np.concatenate([self.problem.start, goal, features.ravel()]).astype(np.float32)
 
     def reset_info(self, task: Task) -> dict[str, Any]:
@@ -177,6 +175,19 @@ class TaskSampler:
         if self.goal_spread > 0:
             info.update(goal_redraws=task.goal_redraws, goal_fallback=task.goal_fallback)
         return info
+
+
+#: An observation's obstacle kind: 0 is an empty slot.
+_KIND_CODES = {"point": 1.0, "sphere": 1.0, "box": 2.0, "cylinder": 3.0}
+
+
+def _observed_size(obstacle) -> tuple[float, float, float]:
+    """Half sizes along the obstacle's own axes (a sphere's radius three times)."""
+    if obstacle.kind == "box":
+        return tuple(obstacle.half_extents)
+    if obstacle.kind == "cylinder":
+        return (obstacle.radius, obstacle.radius, obstacle.length / 2)
+    return (obstacle.radius,) * 3
 
 
 def _vectors(what: str, values: Any, count: int) -> np.ndarray:

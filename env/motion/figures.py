@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, Rectangle
+from matplotlib.patches import Circle
 
 from viapoint.env.problem.problem import Problem
+from viapoint.env.robot.model import quaternion_matrix
 
 __all__ = ["draw_workspace", "save_figure", "trajectory_figure", "workspace_axes"]
 
@@ -58,14 +59,25 @@ def _draw_obstacles(ax, problem: Problem, planar: bool) -> None:
                 ax.plot_wireframe(c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v),
                                   c[2] + r * np.cos(v), color="crimson", linewidth=0.5)
         else:
-            h = np.asarray(obstacle.half_extents)
-            if planar:
-                ax.add_patch(Rectangle(c[:2] - h[:2], 2 * h[0], 2 * h[1], color="crimson", alpha=0.35))
-            else:
-                corners = np.array(list(product(*[(-1, 1)] * 3))) * h + c
-                for a, b in product(range(8), range(8)):
-                    if a < b and np.sum(np.abs(corners[a] - corners[b]) > 1e-12) == 1:
-                        ax.plot(*zip(corners[a], corners[b], strict=True), color="crimson", linewidth=1)
+            for a, b in _outline(obstacle):
+                points = np.array([a, b])[:, :2] if planar else np.array([a, b])
+                ax.plot(*points.T, color="crimson", linewidth=1)
+
+
+def _outline(obstacle) -> list[tuple[np.ndarray, np.ndarray]]:
+    """World segments that draw a box's edges or a cylinder's rims and sides."""
+    rotation, centre = quaternion_matrix(obstacle.orientation), np.asarray(obstacle.position)
+    if obstacle.kind == "box":
+        corners = np.array(list(product(*[(-1, 1)] * 3))) * np.asarray(obstacle.half_extents)
+        pairs = [(corners[a], corners[b]) for a, b in product(range(8), range(8))
+                 if a < b and np.sum(np.abs(corners[a] - corners[b]) > 1e-12) == 1]
+    else:
+        angles = np.linspace(0.0, 2 * np.pi, 25)
+        rims = [np.column_stack([obstacle.radius * np.cos(angles), obstacle.radius * np.sin(angles),
+                                 np.full(25, z)]) for z in (-obstacle.length / 2, obstacle.length / 2)]
+        pairs = [(rim[i], rim[i + 1]) for rim in rims for i in range(24)]
+        pairs += [(rims[0][i], rims[1][i]) for i in range(0, 24, 6)]
+    return [(centre + rotation @ a, centre + rotation @ b) for a, b in pairs]
 
 
 def draw_workspace(ax, problem: Problem, x: np.ndarray, colour: str, label: str, poses: int = POSES) -> None:

@@ -8,13 +8,16 @@ the goal position, the reference duration, the obstacles and named variants
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
 
 from viapoint.env.problem.criteria import CRITERIA
 from viapoint.env.problem.validation import read_yaml, validate_mapping
+from viapoint.env.robot.model import matrix_quaternion, rpy_matrix
 from viapoint.env.robot.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot
 from viapoint.env.robot.scene import Obstacle
 
@@ -47,10 +50,15 @@ class _Strict(BaseModel):
 
 
 class ObstacleModel(_Strict):
-    type: Literal["point", "sphere", "box"]
+    type: Literal["point", "sphere", "box", "cylinder"]
     position: tuple[Finite, Finite, Finite]
     radius: NonNegative = 0.0
     half_extents: tuple[Positive, Positive, Positive] | None = None
+    length: Positive | None = None
+    #: A unit quaternion (x, y, z, w), PyBullet's order; or ``rpy``, never both.
+    orientation: tuple[Finite, Finite, Finite, Finite] | None = None
+    #: Fixed-axis roll, pitch, yaw (rad), as a URDF ``<origin rpy>``.
+    rpy: tuple[Finite, Finite, Finite] | None = None
 
     @model_validator(mode="after")
     def _shape_fields(self) -> ObstacleModel:
@@ -58,14 +66,36 @@ class ObstacleModel(_Strict):
             raise ValueError("a box needs half_extents")
         if self.type != "box" and self.half_extents is not None:
             raise ValueError(f"half_extents only apply to boxes, not to a {self.type}")
+        if self.type == "cylinder" and (self.length is None or self.radius <= 0):
+            raise ValueError("a cylinder needs a radius > 0 and a length > 0 (along its own z axis)")
+        if self.type != "cylinder" and self.length is not None:
+            raise ValueError(f"length only applies to cylinders, not to a {self.type}")
         if self.type == "point" and self.radius != 0:
             raise ValueError("a point has no radius; use type: sphere")
         if self.type == "sphere" and self.radius <= 0:
             raise ValueError("a sphere needs a radius > 0")
+        posed = self.orientation is not None or self.rpy is not None
+        if posed and self.type in ("point", "sphere"):
+            raise ValueError(f"orientation and rpy only apply to boxes and cylinders, not to a {self.type}")
+        if self.orientation is not None and self.rpy is not None:
+            raise ValueError("give orientation (a quaternion) or rpy, not both")
+        if self.orientation is not None and abs(math.hypot(*self.orientation) - 1.0) > 1e-3:
+            raise ValueError(f"orientation: {list(self.orientation)} is not a unit quaternion (x, y, z, w); "
+                             f"its norm is {math.hypot(*self.orientation):.6g}")
         return self
 
+    def quaternion(self) -> tuple[float, float, float, float]:
+        """The obstacle's orientation as a unit quaternion (x, y, z, w)."""
+        if self.rpy is not None:
+            return matrix_quaternion(rpy_matrix(np.array(self.rpy)))
+        if self.orientation is not None:
+            norm = math.hypot(*self.orientation)
+            return tuple(v / norm for v in self.orientation)
+        return (0.0, 0.0, 0.0, 1.0)
+
     def to_obstacle(self) -> Obstacle:
-        return Obstacle(self.type, self.position, self.radius, self.half_extents or (0.0, 0.0, 0.0))
+        return Obstacle(self.type, self.position, self.radius, self.half_extents or (0.0, 0.0, 0.0),
+                        self.length or 0.0, self.quaternion())
 
 
 class DHRobotModel(_Strict):

@@ -32,19 +32,23 @@ _POINT_RADIUS = 1e-3
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A static obstacle: a point, a sphere or an axis-aligned box.
+    """A static obstacle: a point, a sphere, a box or a cylinder.
 
     Attributes:
-        kind: ``"point"``, ``"sphere"`` or ``"box"``.
+        kind: ``"point"``, ``"sphere"``, ``"box"`` or ``"cylinder"``.
         position: Centre in world coordinates (m).
-        radius: Sphere radius (m); 0 for points.
-        half_extents: Box half sizes along x, y, z (m).
+        radius: Sphere or cylinder radius (m); 0 for points.
+        half_extents: Box half sizes along its own x, y, z (m).
+        length: Cylinder length along its own z (m).
+        orientation: Unit quaternion ``(x, y, z, w)`` of a box's or cylinder's frame in the world.
     """
 
     kind: str
     position: tuple[float, float, float]
     radius: float = 0.0
     half_extents: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    length: float = 0.0
+    orientation: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
 
 
 class Scene:
@@ -123,6 +127,11 @@ class Scene:
             extents = list(obstacle.half_extents)
             shape = self.client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=extents)
             visual = self.client.createVisualShape(pybullet.GEOM_BOX, halfExtents=extents, rgbaColor=colour)
+        elif obstacle.kind == "cylinder":
+            shape = self.client.createCollisionShape(pybullet.GEOM_CYLINDER, radius=obstacle.radius,
+                                                     height=obstacle.length)
+            visual = self.client.createVisualShape(pybullet.GEOM_CYLINDER, radius=obstacle.radius,
+                                                   length=obstacle.length, rgbaColor=colour)
         else:
             radius = obstacle.radius if obstacle.kind == "sphere" else _POINT_RADIUS
             shape = self.client.createCollisionShape(pybullet.GEOM_SPHERE, radius=radius)
@@ -134,15 +143,17 @@ class Scene:
             baseCollisionShapeIndex=shape,
             baseVisualShapeIndex=visual,
             basePosition=list(obstacle.position),
+            baseOrientation=list(obstacle.orientation),
         )
 
     def move_obstacle(self, index: int, position: Sequence[float]) -> None:
-        """Put obstacle ``index`` at ``position`` (shape unchanged): no rebuild needed."""
+        """Put obstacle ``index`` at ``position`` (shape and orientation unchanged): no rebuild needed."""
         position = tuple(float(v) for v in position)
         self.obstacles = tuple(
             replace(o, position=position) if k == index else o for k, o in enumerate(self.obstacles)
         )
-        self.client.resetBasePositionAndOrientation(self._obstacle_bodies[index], position, (0, 0, 0, 1))
+        self.client.resetBasePositionAndOrientation(self._obstacle_bodies[index], position,
+                                                    self.obstacles[index].orientation)
 
     # -- queries ----------------------------------------------------------------------
     @property

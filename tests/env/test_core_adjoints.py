@@ -13,6 +13,8 @@ as R' = exp([ω]×) R, which is what the moment-form orientation adjoint pairs w
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -23,6 +25,7 @@ from viapoint.env.core.dynamics import rnea, rnea_vjp
 from viapoint.env.core.kinematics import frames, kinematics_vjp
 from viapoint.env.core.spline import clamped_coefficients, sample_vjp, segment_of, spline_state, spline_vjp
 from viapoint.env.core.structures import Adjoint, KnotAdjoint, Spline, new_adjoint, new_data
+from viapoint.env.problem.scenario import load_scenario
 
 
 def _extrapolated(f, h: float = 1e-4) -> np.ndarray:
@@ -48,11 +51,15 @@ def _check(forward, adjoint, inputs: int, outputs: int, rng, rtol=1e-7):
     np.testing.assert_allclose(transpose, jacobian, rtol=0, atol=rtol * scale)
 
 
-@pytest.fixture(scope="module", params=["paper-elbow", "iiwa-reach", "panda-shelf", "general"])
+POSED = Path(__file__).parent / "scenarios" / "panda-posed.yaml"
+
+
+@pytest.fixture(scope="module", params=["paper-elbow", "iiwa-reach", "panda-shelf", "general", "posed"])
 def model(request):
     """Each robot kind's kernel model; "general": the iiwa with random axes, centres of mass and
-    full inertia tensors (every term of the sweeps non-zero)."""
-    scenario = "iiwa-reach" if request.param == "general" else request.param
+    full inertia tensors (every term of the sweeps non-zero); "posed": the Panda among a rotated
+    box and a cylinder."""
+    scenario = {"general": "iiwa-reach", "posed": load_scenario(POSED)}.get(request.param, request.param)
     with Problem(scenario) as problem:
         model, obstacles = problem.evaluator.kernel_model, problem.evaluator.obstacles
         centres = problem.obstacle_centres()

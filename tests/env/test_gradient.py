@@ -8,11 +8,14 @@ design map's Jacobian) on their own.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from viapoint.env import Problem
-from viapoint.env.core.distance import segment_box, segment_box_gradient
+from viapoint.env.core.distance import segment_box, segment_box_gradient, segment_cylinder, segment_cylinder_gradient
+from viapoint.env.problem.scenario import load_scenario
 
 SCENARIOS = {"paper-two-link": "test3", "paper-elbow": "test3", "iiwa-reach": None, "panda-shelf": None,
              "panda-table": None}
@@ -70,6 +73,15 @@ def test_the_adjoint_is_the_derivative_of_the_cost(scenario, final):
     collision) and near it, free or projected onto the goal."""
     with Problem(scenario, variant=SCENARIOS[scenario], final=final, via_points=2) as problem:
         for x in _points(problem, 2, 0.1 if final == "free" else 0.03, seed=len(scenario)):
+            _assert_gradient(problem, x)
+
+
+def test_the_adjoint_among_a_rotated_box_and_a_cylinder():
+    """The Panda among posed obstacles (tests/env/scenarios/panda-posed.yaml)."""
+    with Problem(load_scenario(Path(__file__).parent / "scenarios" / "panda-posed.yaml"), final="free",
+                 via_points=2) as problem:
+        assert problem.weights["obstacle"] > 0
+        for x in _points(problem, 2, 0.1, seed=9):
             _assert_gradient(problem, x)
 
 
@@ -154,5 +166,34 @@ def test_box_distance_gradient_inside_and_out():
                 if abs(ahead - 2 * value + behind) > 1e-9:
                     continue  # a kink between the two sides: no derivative to compare
                 assert grad[i] == pytest.approx((ahead - behind) / (2 * step), abs=1e-6)
+        checked["inside" if value < 0 else "outside"] += 1
+    assert min(checked.values()) > 300
+
+
+def test_cylinder_distance_gradient_inside_and_out():
+    """Random segments against a cylinder about z: the golden-section minimum's gradient
+    (the closest parameter held) is the derivative of the distance."""
+    rng = np.random.default_rng(12)
+    checked = {"inside": 0, "outside": 0}
+    for _ in range(3000):
+        radius, half = rng.uniform(0.03, 0.3), rng.uniform(0.03, 0.4)
+        o, d = rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.6, 0.6, 3)
+        grad_o, grad_d = np.empty(3), np.empty(3)
+        value = segment_cylinder_gradient(o, d, radius, half, grad_o, grad_d)
+        assert value == segment_cylinder(o, d, radius, half)
+        step = 1e-6
+
+        def f(oo, dd, radius=radius, half=half):
+            return segment_cylinder(oo, dd, radius, half)
+
+        for grad, which in ((grad_o, 0), (grad_d, 1)):
+            for i in range(3):
+                e = np.zeros(3)
+                e[i] = step
+                ahead = f(o + e, d) if which == 0 else f(o, d + e)
+                behind = f(o - e, d) if which == 0 else f(o, d - e)
+                if abs(ahead - 2 * value + behind) > 1e-8:
+                    continue  # a kink between the two sides: no derivative to compare
+                assert grad[i] == pytest.approx((ahead - behind) / (2 * step), abs=1e-5)
         checked["inside" if value < 0 else "outside"] += 1
     assert min(checked.values()) > 300

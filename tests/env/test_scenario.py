@@ -51,7 +51,7 @@ def _mutate(path: list, value=None, delete: bool = False) -> dict:
         (["goal"], None, True, "goal", "Field required"),
         (["reference_duration"], -1.0, False, "reference_duration", "greater than 0"),
         (["robot"], "robby", False, "robot", "unknown robot"),
-        (["obstacles", 0, "type"], "cone", False, "obstacles.0.type", "'point', 'sphere' or 'box'"),
+        (["obstacles", 0, "type"], "cone", False, "obstacles.0.type", "'point', 'sphere', 'box' or 'cylinder'"),
         (["obstacles", 1, "radius"], 0.3, False, "obstacles.1", "a point has no radius"),
         (["variants", "test1", "weights", "speed"], 1, False, "variants.test1.weights", "unknown criterion"),
         (["variants", "test2", "via_points"], -2, False, "variants.test2.via_points", "greater than"),

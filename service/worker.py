@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 import socket
@@ -26,10 +27,20 @@ def _overrun(channel: StoreChannel | DaskChannel, job_id: str, attempt: int, tim
     os.kill(os.getpid(), signal.SIGKILL)
 
 
+def _allow_pools() -> None:
+    """A Dask nanny starts its worker as a daemonic process, and multiprocessing refuses children
+    to those, for fear they outlive it; a job's pools cannot (``optimizers.pool`` ties each worker
+    to its parent), so the flag is cleared for this process."""
+    process = multiprocessing.current_process()
+    if process.daemon:
+        process.daemon = False
+
+
 def run_job(job_id: str, attempt: int, request: dict, channel: StoreChannel | DaskChannel,
             time_limit_s: float) -> dict:
     """Solve one job, reporting through ``channel``; returns ``{"status", "result", "error"}``
     for the service to store."""
+    _allow_pools()
     channel.open()
     worker = {"pid": os.getpid(), "host": socket.gethostname()}
     channel.progress(job_id, attempt, {"iteration": 0, "evaluations": 0, "best_objective": None}, worker)

@@ -61,14 +61,21 @@ class Cluster:
     def start_scheduler(self) -> subprocess.Popen:
         return self._start("scheduler", "--host", "127.0.0.1", "--port", str(self.port), "--no-dashboard")
 
-    def start_workers(self, count: int = 2) -> list[subprocess.Popen]:
-        return [self._start("worker", self.address, "--nthreads", "1", "--no-nanny", "--no-dashboard")
-                for _ in range(count)]
+    def start_workers(self, count: int = 2, nanny: bool = False) -> list[subprocess.Popen]:
+        """Workers as docs/api.md starts them (``nanny=True``: dask's default, a daemonic worker
+        process under a nanny), or without a nanny (the worker is the process started)."""
+        return [self._start("worker", self.address, "--nthreads", "1", *(() if nanny else ("--no-nanny",)),
+                            "--no-dashboard") for _ in range(count)]
 
     def stop(self) -> None:
+        for process in self.processes:  # a nanny stops its worker on SIGTERM
+            process.terminate()
         for process in self.processes:
-            process.kill()
-            process.wait(timeout=30)
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait(timeout=30)
 
 
 @pytest.fixture
@@ -131,6 +138,24 @@ def test_a_batch_on_a_cluster_of_processes_shares_no_file(server_factory, tmp_pa
         seen |= _open_files(pid)
     assert not [path for path in seen if "jobs.db" in path]
     assert not [p for folder in folders for p in folder.rglob("*.db*")]
+
+
+def test_a_nanny_s_worker_runs_jobs_that_start_a_process_pool(server_factory, bare_cluster):
+    """Issue 29, finding 2: under dask's default nanny the worker process is daemonic, and
+    multiprocessing refused it children ("daemonic processes are not allowed to have
+    children"): a CMA-ES job with two pool workers, and a random search that picks a pool
+    itself, failed at once."""
+    bare_cluster.start_scheduler()
+    bare_cluster.start_workers(1, nanny=True)
+    server = server_factory("--dask", bare_cluster.address)
+    with server.client() as client:
+        wait_for(lambda: client.get("/health").json()["slots"] == 1, timeout=60)
+        jobs = [client.post("/jobs", json=request).json()["id"] for request in (
+            {"scenario": "paper-elbow", "optimizer": {"name": "cmaes", "options": {"workers": 2}}, "budget": 300},
+            {"scenario": "paper-elbow", "optimizer": {"name": "random", "options": {"workers": 2}}, "budget": 400})]
+        rows = [wait_for(lambda j=j: (r := client.get(f"/jobs/{j}").json())["status"] in ("succeeded", "failed")
+                         and r, timeout=300) for j in jobs]
+    assert [row["status"] for row in rows] == ["succeeded", "succeeded"], [row["error"] for row in rows]
 
 
 def test_workers_must_run_this_version(cluster):

@@ -83,7 +83,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="viapoint", version=__version__, lifespan=lifespan,
                   description="Robot trajectory optimisation jobs: submit, follow, fetch results and figures.")
 
-    app.add_middleware(Guard, api_key=settings.api_key, max_body=settings.max_body_bytes)
+    app.add_middleware(Guard, api_key=settings.api_key, max_body=settings.max_body_bytes,
+                       allowed_hosts=settings.host_names(), body_timeout_s=settings.body_timeout_s)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins), allow_methods=["*"],
                            allow_headers=["*"])

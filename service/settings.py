@@ -31,9 +31,14 @@ ENVIRONMENT = {
     "max_weight_values": "VIAPOINT_MAX_WEIGHT_VALUES",
     "worker_niceness": "VIAPOINT_WORKER_NICENESS",
     "cors_origins": "VIAPOINT_CORS_ORIGINS",
+    "allowed_hosts": "VIAPOINT_ALLOWED_HOSTS",
+    "body_timeout_s": "VIAPOINT_BODY_TIMEOUT",
 }
 _POSITIVE = ("job_time_limit_s", "idempotency_ttl_s", "retention_s", "max_body_bytes", "max_batch_jobs",
-             "max_weight_values")
+             "max_weight_values", "body_timeout_s")
+#: Names a loopback service answers to, whatever else is allowed.
+LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
+_WILDCARDS = ("0.0.0.0", "::", "")
 
 
 def _from(name: str, default: Any) -> Any:
@@ -57,16 +62,22 @@ class Settings(BaseSettings):
         api_key_file: A file holding the key (read at start-up; it wins over ``api_key``).
         job_time_limit_s: Wall-clock limit per job.
         max_worker_deaths: A job whose worker dies this often fails.
+        max_attempts: A job whose worker is lost this often, however (a SIGTERM is not counted
+            as a death: a broken pool sends it to the innocent workers), fails.
         max_body_bytes: Largest request body accepted (announced or sent).
         max_batch_jobs: Most jobs one batch may expand into.
         max_weight_values: Most values one weight list of a batch may have.
         idempotency_ttl_s: How long an ``Idempotency-Key`` is remembered.
         retention_s: Finished jobs older than this are deleted (None: kept).
         cors_origins: Origins allowed to call the API from a browser.
+        allowed_hosts: Host names the service answers to besides the loopback names and
+            ``host`` (``*``: any); a service bound to every interface answers to any unless
+            this names some.
+        body_timeout_s: Longest a request body may take to arrive.
     """
 
-    # the fields without a variable of their own read VIAPOINT_HOST, VIAPOINT_PORT, VIAPOINT_WORKERS
-    # and VIAPOINT_MAX_WORKER_DEATHS
+    # the fields without a variable of their own read VIAPOINT_HOST, VIAPOINT_PORT, VIAPOINT_WORKERS,
+    # VIAPOINT_MAX_WORKER_DEATHS and VIAPOINT_MAX_ATTEMPTS
     model_config = SettingsConfigDict(frozen=True, extra="forbid", populate_by_name=True, env_prefix="VIAPOINT_")
 
     host: str = "127.0.0.1"
@@ -79,12 +90,15 @@ class Settings(BaseSettings):
     api_key_file: str | None = _from("api_key_file", None)
     job_time_limit_s: float = _from("job_time_limit_s", 600.0)
     max_worker_deaths: int = 3
+    max_attempts: int = Field(10, ge=1, le=1000)
     max_body_bytes: int = _from("max_body_bytes", 1_000_000)
     max_batch_jobs: int = _from("max_batch_jobs", 500)
     max_weight_values: int = _from("max_weight_values", 20)
     idempotency_ttl_s: float = _from("idempotency_ttl_s", 86400.0)
     retention_s: float | None = _from("retention_s", None)
     cors_origins: Annotated[tuple[str, ...], NoDecode] = _from("cors_origins", ())
+    allowed_hosts: Annotated[tuple[str, ...], NoDecode] = _from("allowed_hosts", ())
+    body_timeout_s: float = _from("body_timeout_s", 30.0)
 
     @field_validator(*_POSITIVE, mode="before")
     @classmethod
@@ -107,12 +121,18 @@ class Settings(BaseSettings):
             raise ValueError(f"must be an integer 0-19, got {value!r}")
         return int(text)
 
-    @field_validator("cors_origins", mode="before")
+    @field_validator("cors_origins", "allowed_hosts", mode="before")
     @classmethod
     def _origins(cls, value: Any) -> Any:
         if isinstance(value, str):
             return tuple(o.strip() for o in value.split(",") if o.strip())
         return value
+
+    def host_names(self) -> frozenset[str] | None:
+        """The Host names the service answers to (None: any)."""
+        if "*" in self.allowed_hosts or (self.host in _WILDCARDS and not self.allowed_hosts):
+            return None
+        return frozenset((*LOOPBACK_NAMES, self.host.lower(), *(h.lower() for h in self.allowed_hosts)))
 
     @classmethod
     def from_env(cls, **overrides: Any) -> Settings:

@@ -117,6 +117,6 @@ def trajectory_figure(problem: Problem, x: np.ndarray, title: str = "", compare_
     joints.set_ylabel("joint position (rad)")
     joints.legend(fontsize=7, ncol=2)
     joints.grid(alpha=0.3)
-    figure.suptitle(title or problem.scenario.name)
+    figure.suptitle(title or problem.scenario.name, parse_math=False)  # a user's text, never mathtext
     figure.tight_layout()
     return figure

@@ -177,7 +177,7 @@ class Simulation:
         torque_axes.grid(True, alpha=0.3)
         torque_axes.legend(fontsize=7)
         if title:
-            figure.suptitle(title)
+            figure.suptitle(title, parse_math=False)  # a user's text, never mathtext
         figure.tight_layout()
         return figure
 

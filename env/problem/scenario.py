@@ -35,6 +35,8 @@ __all__ = [
 SCENARIO_DIR = Path(__file__).parents[1] / "scenarios"
 
 Vector3 = tuple[float, float, float]
+#: Longest name of a scenario, its robot or a variant: names go into titles, tables and listings.
+NAME_LENGTH = 100
 #: Every length, mass and time in a scenario is bounded: a robot arm is not 1e308 m long.
 NonNegative = Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)]
@@ -99,7 +101,7 @@ class ObstacleModel(_Strict):
 
 
 class DHRobotModel(_Strict):
-    name: str = "custom-dh"
+    name: str = Field("custom-dh", max_length=NAME_LENGTH)
     dh: list[tuple[Finite, Finite, Finite]] = Field(min_length=1, max_length=12)
     masses: list[Positive]
     inertia_radius: NonNegative
@@ -132,7 +134,7 @@ class DHRobotModel(_Strict):
 
 
 class URDFRobotModel(_Strict):
-    name: str = "custom-urdf"
+    name: str = Field("custom-urdf", max_length=NAME_LENGTH)
     urdf: str
     ee_link: str
     joints: list[str] = []
@@ -198,8 +200,8 @@ RobotField = Annotated[
 class Scenario(_Strict):
     """A validated scenario (see the module docstring for the fields)."""
 
-    name: str = Field(min_length=1)
-    description: str = ""
+    name: str = Field(min_length=1, max_length=NAME_LENGTH)
+    description: str = Field("", max_length=2000)
     robot: RobotField
     gravity: tuple[Finite, Finite, Finite] = (0.0, 0.0, -9.81)
     start: StartModel
@@ -210,7 +212,8 @@ class Scenario(_Strict):
     dense_factor: int = Field(20, ge=1, le=100)
     collision_oversampling: int = Field(4, ge=1, le=50)
     obstacles: list[ObstacleModel] = Field(default_factory=list, max_length=64)
-    variants: dict[str, Variant] = Field(default_factory=dict)
+    variants: dict[Annotated[str, Field(min_length=1, max_length=NAME_LENGTH)], Variant] = Field(
+        default_factory=dict, max_length=32)
     clearance_ref: Positive = 0.1
     position_tolerance: Positive = 1e-3
     safety_distance: Positive = 0.01

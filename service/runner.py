@@ -339,6 +339,9 @@ class JobRunner:
         if deaths >= self.settings.max_worker_deaths:
             self.store.finish(job_id, attempt, "failed", worker_died=died,
                               error=f"its worker process died {deaths} times (killed by a signal or out of memory)")
+        elif attempt >= self.settings.max_attempts:  # lost every time, if not always by a death that counts
+            self.store.finish(job_id, attempt, "failed", worker_died=died,
+                              error=f"its worker was lost on each of {attempt} attempts (stopped or killed)")
         else:
             log.warning("job %s lost its worker (%s); queued again", job_id, type(error).__name__)
             self.store.requeue(job_id, attempt, worker_died=died)

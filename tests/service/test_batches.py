@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import statistics
 import subprocess
 import sys
 
@@ -13,7 +14,6 @@ import yaml
 
 from tests.service.conftest import batch_finished, wait_for
 from tests.test_cli import run_cli
-from viapoint.experiments.report import comparison_rows
 
 TWELVE = {
     "name": "twelve",
@@ -39,8 +39,16 @@ def test_batch_of_twelve_and_its_comparison_table(server_factory):
         results = _results(client, batch)
         listed = client.get("/jobs", params={"batch": batch["id"], "limit": 200}).json()
     assert listed["total"] == 12
-    assert batch["comparison"] == comparison_rows(results)
-    assert batch["comparison"][0]["jobs"] == 12
+    # the comparison counted again here from the jobs' own results, not by the report's code
+    (row,) = batch["comparison"]
+    assert row["optimizer"] == "cmaes" and row["jobs"] == 12
+    assert row["success_rate"] == sum(r["status"] == "succeeded" and r["feasible"] for r in results) / 12
+    for column, key in (("median_objective", "objective"), ("median_evaluations", "evaluations"),
+                        ("median_wall_time_s", "wall_time_s")):
+        assert row[column] == pytest.approx(statistics.median(r[key] for r in results), rel=1e-12), column
+    # evaluations until the best cost came within 1 % of the final one (costs are >= 0)
+    reached = [next(e for e, cost in r["history"] if cost <= r["history"][-1][1] * 1.01) for r in results]
+    assert row["median_evaluations_to_1pct"] == statistics.median(reached)
     assert [r["objective"] for r in results] == [row["objective"] for row in batch["jobs"]]
 
 
@@ -113,6 +121,22 @@ def test_a_job_that_keeps_killing_its_worker_fails_with_the_reason(server_factor
         assert "died 3 times" in job["error"] and job["worker_deaths"] == 3
         assert client.get(f"/jobs/{other}").json()["worker_deaths"] == 0
         client.post(f"/jobs/{other}/cancel")
+
+
+def test_a_job_whose_worker_is_stopped_every_time_fails_after_the_attempt_cap(server_factory):
+    """Issue 29, finding 8: a SIGTERM is not counted as a death (a broken pool sends it to the
+    innocent workers), so a job whose worker was stopped each time was tried for ever."""
+    server = server_factory("--workers", "1", env={"VIAPOINT_MAX_ATTEMPTS": "3"})
+    body = {"scenario": "paper-elbow", "optimizer": {"name": "cmaes"}, "budget": 500_000}
+    with server.client() as client:
+        job_id = client.post("/jobs", json=body).json()["id"]
+        for attempt in range(1, 4):
+            worker = wait_for(lambda a=attempt: (j := client.get(f"/jobs/{job_id}").json())["attempts"] == a
+                              and j["status"] == "running" and j["worker"])
+            os.kill(worker["pid"], signal.SIGTERM)
+        job = wait_for(lambda: (j := client.get(f"/jobs/{job_id}").json())["status"] == "failed" and j, 120)
+        assert "lost on each of 3 attempts" in job["error"] and job["attempts"] == 3
+        assert job["worker_deaths"] == 0
 
 
 def test_dask_cluster_gives_the_same_results(server_factory, tmp_path):

@@ -85,10 +85,43 @@ def check_request(request: SolveRequest, field: str = "") -> None:
         raise unprocessable(f"{prefix}optimizer.options.workers",
                             f"at most {os.cpu_count() or 1} (the machine's cores), got {workers}")
     if not isinstance(request.scenario, str):
+        _check_inline_grids(scenario, request, prefix)
         try:  # plan it now: a start outside the limits or an unreachable goal is the client's error
             request.problem().close()
         except (ScenarioError, ValueError) as error:
             raise unprocessable(f"{prefix}scenario", str(error).splitlines()[0]) from None
+
+
+#: Largest grids an inline scenario may ask the API process to plan on (samples of the dense grid,
+#: and of the collision grid times its obstacles): a shipped scenario's are 981 and about 800.
+INLINE_DENSE_SAMPLES = 20_001
+INLINE_COLLISION_WORK = 200_000
+#: Inline scenarios planned at once (each can take seconds and hundreds of MB); more wait their turn.
+INLINE_PLANNERS = 2
+_planning: asyncio.Semaphore | None = None
+
+
+def _check_inline_grids(scenario, request: SolveRequest, prefix: str) -> None:
+    samples = max(request.samples or scenario.samples, scenario.samples)
+    dense = (samples - 1) * scenario.dense_factor + 1
+    if dense > INLINE_DENSE_SAMPLES:
+        raise unprocessable(f"{prefix}scenario.dense_factor", f"the dense grid would have {dense} samples "
+                            f"((samples - 1) x dense_factor + 1); an inline scenario may have {INLINE_DENSE_SAMPLES}")
+    collision = ((samples - 1) * scenario.collision_oversampling + 1) * max(len(scenario.obstacles), 1)
+    if collision > INLINE_COLLISION_WORK:
+        raise unprocessable(f"{prefix}scenario.collision_oversampling",
+                            f"the collision grid times the obstacles would be {collision}; an inline scenario "
+                            f"may have {INLINE_COLLISION_WORK}")
+
+
+async def plan_inline(request: SolveRequest) -> None:
+    """``check_request`` for an inline scenario, off the event loop and at most ``INLINE_PLANNERS``
+    at a time: planning is bounded in memory however many clients send one."""
+    global _planning
+    if _planning is None:
+        _planning = asyncio.Semaphore(INLINE_PLANNERS)
+    async with _planning:
+        await run_in_threadpool(check_request, request)
 
 
 def _found(job: dict | None, job_id: str) -> dict:
@@ -117,7 +150,7 @@ async def submit(body: SolveRequest, submitter: SubmitterDep,
     if isinstance(body.scenario, str):
         check_request(body)  # dictionary look-ups only
     else:
-        await run_in_threadpool(check_request, body)  # plans the inline scenario
+        await plan_inline(body)
     try:
         job, created = await submitter.add(body.model_dump(), idempotency_key)
     except IdempotencyConflict:

@@ -102,3 +102,22 @@ def test_labels_are_text_in_figures_never_mathtext(server, label):
         wait_for(lambda: client.get(f"/jobs/{job}").json()["status"] == "succeeded", timeout=120)
         figure = client.get(f"/jobs/{job}/figure.png")
         assert figure.status_code == 200 and figure.content.startswith(b"\x89PNG")
+
+
+def test_an_inline_scenario_too_big_to_plan_at_submission_is_refused(server):
+    """Issue 29, finding 5: a 5 KB job (a 12-joint DH arm, 5,000 samples, dense factor 100,
+    oversampling 50, 64 obstacles, 20 via points) took the API process 30 s and 200 MB to plan."""
+    dh = [[0.3, 0.0, 0.0]] * 12
+    scenario = {"name": "heavy", "robot": {"dh": dh, "masses": [1.0] * 12, "inertia_radius": 0.05,
+                                           "joint_limits": [[-3.0, 3.0]] * 12},
+                "start": {"configuration": [0.1] * 12}, "goal": [2.0, 1.0, 0.0], "reference_duration": 5.0,
+                "samples": 5000, "dense_factor": 100, "collision_oversampling": 50,
+                "obstacles": [{"type": "point", "position": [0.5 + 0.01 * i, 3.0, 0.0]} for i in range(64)]}
+    with server.client() as client:
+        started = time.monotonic()
+        response = client.post("/jobs", json={"scenario": scenario, "via_points": 20})
+        assert response.status_code == 422, response.text
+        assert response.json()["detail"][0]["loc"] == ["body", "scenario", "dense_factor"]
+        assert "an inline scenario may have 20001" in response.text
+        assert time.monotonic() - started < 20  # refused by counting, not after planning (30 s before)
+        assert client.get("/jobs").json()["total"] == 0

@@ -39,15 +39,8 @@ def _rodrigues(axis, theta, out):
 
 @njit(**LEAF)
 def _turn(R, link, frame, axis, theta, turn):
-    """R[link] = frame turned by theta about the joint axis (frame: parent times joint frame)."""
-    if axis[0] == 0.0 and axis[1] == 0.0 and axis[2] == 1.0:
-        # the common case, a turn about the joint frame's z: R = R_joint Rz(theta)
-        c, s = math.cos(theta), math.sin(theta)
-        for i in range(3):
-            R[link, i, 0] = c * frame[i, 0] + s * frame[i, 1]
-            R[link, i, 1] = c * frame[i, 1] - s * frame[i, 0]
-            R[link, i, 2] = frame[i, 2]
-        return
+    """R[link] = frame turned by theta about a general joint axis (frame: parent times joint frame);
+    ``frames`` turns about z itself."""
     _rodrigues(axis, theta, turn)
     for i in range(3):
         for k in range(3):

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 
@@ -19,7 +20,22 @@ def test_scenarios_lists_the_study_scenarios_with_initial_metrics():
     result = run_cli("scenarios", "--initial")
     assert result.returncode == 0, result.stderr
     assert "paper-two-link" in result.stdout and "paper-elbow" in result.stdout
-    assert "energy=205.02 J" in result.stdout  # the two-link initial trajectory (docs/problem.md)
+    section = result.stdout.split("paper-two-link", 1)[1]
+    printed = float(section.split("energy=", 1)[1].split(" J", 1)[0])
+    assert printed == pytest.approx(_closed_form_initial_energy(), abs=0.006)
+
+
+def _closed_form_initial_energy() -> float:
+    """The two-link initial trajectory's energy, sum_i |u_i qd_i| integrated by trapezoids on the
+    dense grid, with the torques of the arm's closed-form Lagrangian dynamics (not the hot path)."""
+    from tests.env.test_dynamics import _two_link_torque
+    from viapoint.env import Problem
+
+    with Problem("paper-two-link") as problem:
+        assert np.allclose(problem.scenario.gravity, (0.0, -9.81, 0.0))  # as the closed form has it
+        motion = problem.spline(problem.initial_x).sample_uniform(problem.dense_samples)
+    torques = np.array([_two_link_torque(*state) for state in zip(motion.q, motion.qd, motion.qdd, strict=True)])
+    return float(np.trapezoid(np.abs(torques * motion.qd).sum(axis=1), motion.t))
 
 
 def test_robots_lists_the_catalogue():

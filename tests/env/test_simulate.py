@@ -85,3 +85,16 @@ def test_simulate_refuses_what_is_not_a_result(tmp_path, content, message):
         path.write_text(content)
     done = run_cli("simulate", str(path))
     assert done.returncode == 2 and message in done.stderr
+
+
+def test_open_loop_error_halves_with_the_step_on_the_iiwa():
+    """The README's "2.00× on both study arms and the iiwa", for the iiwa: its initial plan,
+    feed-forward only, at 1 and 2 kHz."""
+    with Problem("iiwa-reach", variant="balanced") as problem:
+        deviations = []
+        for rate in (1000.0, 2000.0):
+            run = replay(problem, problem.initial_x, feedback=False, rate_hz=rate)
+            early = run.t <= 0.5
+            deviations.append(np.abs(run.measured - run.planned)[early].max())
+    assert deviations[0] < 1e-3
+    assert deviations[0] / deviations[1] == pytest.approx(2.0, rel=0.05)

@@ -57,3 +57,13 @@ def test_no_optimizer_returns_worse_than_its_start(optimizer):
         assert result.objective <= start
         assert problem.evaluate(result.x).objective == pytest.approx(result.objective, rel=1e-12)
         assert np.all(np.abs(result.z) <= 1)
+
+
+@pytest.mark.parametrize(("column", "tolerated"), [("joint_limit_violation_rad", 1e-5),
+                                                   ("velocity_limit_violation", 1e-4),
+                                                   ("torque_limit_violation", 1e-4)])
+def test_the_limit_tolerances_are_the_documented_ones(column, tolerated):
+    """docs/problem.md: the verdict tolerates 1e-5 rad beyond a joint limit and 0.01 % beyond a
+    velocity or torque limit, and no more (the figures are written here, not read from the code)."""
+    assert judge(CLEAN | {column: 0.99 * tolerated}, 1e-3).feasible
+    assert not judge(CLEAN | {column: 1.01 * tolerated}, 1e-3).feasible

@@ -176,9 +176,43 @@ def test_workers_must_run_this_version(cluster):
                 raise
             time.sleep(0.5)
     client.close()
-    assert version_mismatch({"tcp://a:1": __version__, "tcp://b:2": "0.0.9"}, __version__) == (
-        f"every worker needs viapoint {__version__}; tcp://b:2 has 0.0.9")
     assert version_mismatch({"tcp://a:1": __version__}, __version__) is None
+
+
+def test_a_worker_of_another_version_stops_the_service_naming_it(bare_cluster, tmp_path):
+    """A real worker whose viapoint reports 0.0.1 (its own metadata first on its path): `viapoint
+    serve --dask` refuses to start and names that worker, and only that one."""
+    from distributed import Client
+
+    fake = tmp_path / "other-install" / "viapoint-0.0.1.dist-info"
+    fake.mkdir(parents=True)
+    (fake / "METADATA").write_text("Metadata-Version: 2.1\nName: viapoint\nVersion: 0.0.1\n")
+    bare_cluster.start_scheduler()
+    bare_cluster.start_workers(1)
+    path = bare_cluster.env.get("PYTHONPATH")
+    bare_cluster.env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(fake.parent), path]))
+    bare_cluster.start_workers(1)
+    bare_cluster.env.pop("PYTHONPATH")
+    if path is not None:
+        bare_cluster.env["PYTHONPATH"] = path
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            with Client(bare_cluster.address, set_as_default=False, timeout=10) as probe:
+                probe.wait_for_workers(2, timeout=60)
+                old = [w for w, v in probe.run(lambda: __import__("viapoint").__version__).items() if v == "0.0.1"]
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.5)
+    assert len(old) == 1
+    serve = subprocess.run([sys.executable, "-m", "viapoint.cli", "serve", "--port", str(free_port()),
+                            "--db", str(tmp_path / "jobs.db"), "--dask", bare_cluster.address],
+                           capture_output=True, text=True, timeout=120, env=bare_cluster.env)
+    said = serve.stdout + serve.stderr
+    assert serve.returncode != 0, said
+    assert f"{old[0]} has 0.0.1" in said and said.count(" has ") == 1, said
 
 
 def _running_with_progress(client, jobs: list[str]) -> list[str]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import threading
 import time
 from pathlib import Path
@@ -28,8 +29,8 @@ def test_a_huge_batch_is_refused_without_holding_up_the_server(server):
                                                       for k in ("obstacle", "time", "power", "position")}}]}
     answers: list[int] = []
 
-    def poll():
-        with httpx.Client(base_url=server.url, timeout=5) as client:
+    def poll():  # the server answers others meanwhile (a bound, not a speed test: make bench times it)
+        with httpx.Client(base_url=server.url, timeout=60) as client:
             for _ in range(20):
                 answers.append(client.get("/health").status_code)
 
@@ -67,18 +68,16 @@ def test_a_chunked_body_is_held_to_the_limit(server):
 
 
 def test_without_the_key_nothing_is_read(server_factory):
+    """The 401 comes while the body is still unsent: 20 bytes of a declared 50 MB, then the
+    client waits; a server that read the body first would answer nothing (or a 413)."""
     server = server_factory("--workers", "1", env={"VIAPOINT_API_KEY": "s3cret"})
-
-    def chunks():
-        for _ in range(50):
-            yield b" " * 1_000_000
-
+    head = (f"POST /jobs HTTP/1.1\r\nHost: 127.0.0.1:{server.port}\r\nContent-Type: application/json\r\n"
+            "Content-Length: 50000000\r\n\r\n").encode()
+    with socket.create_connection(("127.0.0.1", server.port), timeout=30) as connection:
+        connection.sendall(head + b" " * 20)
+        answer = connection.recv(65536)
+    assert answer.startswith(b"HTTP/1.1 401"), answer[:200]
     with server.client() as client:
-        try:
-            response = client.post("/jobs", content=chunks(), headers={"content-type": "application/json"})
-            assert response.status_code == 401
-        except httpx.HTTPError:  # the server answered 401 and closed while we were still sending
-            pass
         assert client.get("/jobs", headers={"X-API-Key": "ключ".encode()}).status_code == 401  # not a 500
 
 
@@ -159,8 +158,12 @@ def test_cancel_then_a_dead_worker_ends_cancelled(server):
         os.kill(worker["pid"], signal.SIGKILL)
         job = wait_for(lambda: (j := client.get(f"/jobs/{job_id}").json())["status"] != "running" and j, timeout=60)
         assert job["status"] == "cancelled"
-        time.sleep(1.5)
-        assert client.get(f"/jobs/{job_id}").json()["status"] == "cancelled"  # not queued again
+        # a job submitted after it, done: the runner has dispatched since, and a job queued again
+        # (created earlier) would have been claimed first
+        later = client.post("/jobs", json=BODY).json()["id"]
+        wait_for(lambda: client.get(f"/jobs/{later}").json()["status"] == "succeeded", timeout=120)
+        job = client.get(f"/jobs/{job_id}").json()
+        assert job["status"] == "cancelled" and job["attempts"] == 1  # never queued again
 
 
 def test_a_killed_service_leaves_no_worker_or_pool_behind(server):

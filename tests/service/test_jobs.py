@@ -45,7 +45,7 @@ def test_job_result_equals_a_direct_solve(server, scenario):
     assert animation.headers["content-type"] == "image/gif" and animation.content[:6] == b"GIF89a"
     assert simulation.status_code == 200
     tracked = simulation.json()["feed_forward_and_pd"]
-    assert max(tracked["max_error_rad"]) < 1e-2 and "first_contact_s" in tracked
+    assert max(tracked["max_error_rad"]) < 1e-3 and "first_contact_s" in tracked  # the README's claim
     frames = iio.imread(animation.content, index=None, extension=".gif")
     assert frames.shape[0] == 48 and frames[0].std() > 1 and np.abs(frames[0] - frames[-1]).mean() > 0.1  # it moves
 

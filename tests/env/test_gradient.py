@@ -142,6 +142,20 @@ def test_a_segment_through_two_faces_of_a_box_is_a_penetration():
     assert depth == pytest.approx(_brute_box(o, d, h), abs=1e-6)
 
 
+def _assert_segment_gradient(distance, o, d, value, grad_o, grad_d, step, kink, atol):
+    """``grad_o``, ``grad_d`` against central differences of ``distance(o, d)``, component by
+    component, where the two sides show no kink (a second difference above ``kink``)."""
+    for grad, which in ((grad_o, 0), (grad_d, 1)):
+        for i in range(3):
+            e = np.zeros(3)
+            e[i] = step
+            ahead = distance(o + e, d) if which == 0 else distance(o, d + e)
+            behind = distance(o - e, d) if which == 0 else distance(o, d - e)
+            if abs(ahead - 2 * value + behind) > kink:
+                continue  # a kink between the two sides: no derivative to compare
+            assert grad[i] == pytest.approx((ahead - behind) / (2 * step), abs=atol)
+
+
 def test_box_distance_gradient_inside_and_out():
     """Random segments, half extents equal (a cube's symmetric crossings) or not."""
     rng = np.random.default_rng(11)
@@ -152,20 +166,8 @@ def test_box_distance_gradient_inside_and_out():
         grad_o, grad_d = np.empty(3), np.empty(3)
         value = segment_box_gradient(o, d, h, grad_o, grad_d, np.empty(8))
         assert value == segment_box(o, d, h, np.empty(8))
-        step = 1e-7
-
-        def f(oo, dd, h=h):
-            return segment_box(oo, dd, h, np.empty(8))
-
-        for grad, which in ((grad_o, 0), (grad_d, 1)):
-            for i in range(3):
-                e = np.zeros(3)
-                e[i] = step
-                ahead = f(o + e, d) if which == 0 else f(o, d + e)
-                behind = f(o - e, d) if which == 0 else f(o, d - e)
-                if abs(ahead - 2 * value + behind) > 1e-9:
-                    continue  # a kink between the two sides: no derivative to compare
-                assert grad[i] == pytest.approx((ahead - behind) / (2 * step), abs=1e-6)
+        _assert_segment_gradient(lambda oo, dd, h=h: segment_box(oo, dd, h, np.empty(8)), o, d, value,
+                                 grad_o, grad_d, step=1e-7, kink=1e-9, atol=1e-6)
         checked["inside" if value < 0 else "outside"] += 1
     assert min(checked.values()) > 300
 
@@ -181,19 +183,7 @@ def test_cylinder_distance_gradient_inside_and_out():
         grad_o, grad_d = np.empty(3), np.empty(3)
         value = segment_cylinder_gradient(o, d, radius, half, grad_o, grad_d)
         assert value == segment_cylinder(o, d, radius, half)
-        step = 1e-6
-
-        def f(oo, dd, radius=radius, half=half):
-            return segment_cylinder(oo, dd, radius, half)
-
-        for grad, which in ((grad_o, 0), (grad_d, 1)):
-            for i in range(3):
-                e = np.zeros(3)
-                e[i] = step
-                ahead = f(o + e, d) if which == 0 else f(o, d + e)
-                behind = f(o - e, d) if which == 0 else f(o, d - e)
-                if abs(ahead - 2 * value + behind) > 1e-8:
-                    continue  # a kink between the two sides: no derivative to compare
-                assert grad[i] == pytest.approx((ahead - behind) / (2 * step), abs=1e-5)
+        _assert_segment_gradient(lambda oo, dd, r=radius, h=half: segment_cylinder(oo, dd, r, h), o, d, value,
+                                 grad_o, grad_d, step=1e-6, kink=1e-8, atol=1e-5)
         checked["inside" if value < 0 else "outside"] += 1
     assert min(checked.values()) > 300

@@ -59,11 +59,14 @@ ReadAccess = Depends(_documented)
 
 #: The error responses every route may give, for the OpenAPI schema.
 ERRORS = {
-    400: {"description": "the body is not JSON (or not UTF-8)"},
+    400: {"description": "the body is not JSON text (not UTF-8, not JSON, too deep, a lone surrogate), "
+                         "or the Host is not one of the service's names"},
     401: {"description": "an API key is set and X-API-Key is missing or wrong"},
     404: {"description": "no such job or batch"},
     409: {"description": "no result yet, or an Idempotency-Key reused with another body"},
+    408: {"description": "the body did not arrive within the body timeout"},
     413: {"description": "body over the limit"},
+    415: {"description": "a body not sent as application/json"},
     422: {"description": "a field is wrong: the detail names it"},
 }
 

@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv run test test-slow test-browser browser lint serve bench suite report clean
+.PHONY: venv run test test-slow test-browser browser lint serve bench suite report clean clean-cache
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -46,5 +46,9 @@ suite: venv
 	MPLBACKEND=Agg $(BIN)/viapoint benchmark default --quick --budget 2000 --out results/benchmark-quick \
 	  --optimizers bfgs,lbfgsb,cmaes,nelder-mead,random,ng:TwoPointsDE
 
-clean:
+# numba keys its cache on each file's own time stamp, not on the kernels it calls (CONTRIBUTING.md)
+clean-cache:
+	find env -name '*.nbi' -delete -o -name '*.nbc' -delete
+
+clean: clean-cache
 	rm -rf $(VENV) results .pytest_cache .ruff_cache

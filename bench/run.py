@@ -100,6 +100,47 @@ def batch_throughput(repeats: int) -> list[dict]:
     return rows
 
 
+MESH_SCENARIOS = ("iiwa-reach", "panda-shelf", "panda-table")
+
+
+def link_geometry(repeats: int, configurations: int) -> dict:
+    """The mesh robots' fitted hulls against the enclosing capsules alone (the geometry before):
+    evaluate_batch per candidate (B = 64) with each, alternated in one run, and each one's
+    slack against PyBullet's meshes (``mesh_check``: median, 95th percentile, maximum, minimum)."""
+    from viapoint.env.core.mesh_check import mesh_distances
+
+    cost, rng = [], np.random.default_rng(0)
+    for scenario in MESH_SCENARIOS:
+        with Problem(scenario) as problem:
+            z0 = problem.layout.encode(problem.initial_x)
+            Z = np.clip(z0 + 0.1 * rng.normal(size=(64, z0.size)), -1, 1)
+            evaluator = problem.evaluator
+            hulls = (evaluator.kernel_model, evaluator._model, evaluator.shapes)
+            evaluator.drop_hulls()
+            capsules = (evaluator.kernel_model, evaluator._model, evaluator.shapes)
+            times = {"hulls": [], "capsules": []}
+            for _ in range(repeats):
+                for name, state in (("hulls", hulls), ("capsules", capsules)):
+                    evaluator.kernel_model, evaluator._model, evaluator.shapes = state
+                    started = time.perf_counter()
+                    problem.evaluate_batch_normalized(Z)
+                    times[name].append((time.perf_counter() - started) / 64)
+            medians = {name: statistics.median(values) for name, values in times.items()}
+            cost.append({"scenario": scenario, "per_candidate_s": medians,
+                         "hulls_over_capsules": medians["hulls"] / medians["capsules"]})
+    slack = []
+    for robot in ("franka-panda", "kuka-iiwa"):
+        for geometry in ("hulls", "capsules"):
+            bullet, ours = mesh_distances(robot, configurations, seed=11, capsules_only=geometry == "capsules")
+            apart = (bullet > 0) & (bullet < 0.2)
+            gap = (bullet - ours)[apart]
+            slack.append({"robot": robot, "geometry": geometry, "pairs": int(gap.size),
+                          "median_m": float(np.median(gap)), "p95_m": float(np.percentile(gap, 95)),
+                          "max_m": float(gap.max()), "min_m": float(gap.min()),
+                          "missed_contacts": int(((bullet <= 0) & (ours > 0)).sum())})
+    return {"evaluation": cost, "slack": slack}
+
+
 #: The optimisers timed per study variant; the quasi-Newton methods also on central
 #: differences, the gradient they had before the adjoint (before/after in one run).
 TIMED = (("bfgs", {}), ("bfgs", {"gradient": "central"}), ("lbfgsb", {}), ("lbfgsb", {"gradient": "central"}),
@@ -359,8 +400,8 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
-SECTIONS = ("evaluation_cost", "batch_throughput", "time_to_solution", "no_stall", "scaling", "env_steps", "service",
-            "cluster_throughput")
+SECTIONS = ("evaluation_cost", "batch_throughput", "link_geometry", "time_to_solution", "no_stall", "scaling",
+            "env_steps", "service", "cluster_throughput")
 
 
 def main() -> int:
@@ -373,6 +414,7 @@ def main() -> int:
     runs = {
         "evaluation_cost": lambda: evaluation_cost(repeats),
         "batch_throughput": lambda: batch_throughput(repeats),
+        "link_geometry": lambda: link_geometry(repeats, 500 if quick else 1500),
         "time_to_solution": lambda: time_to_solution(1 if quick else 3),
         "no_stall": no_stall,
         "scaling": lambda: scaling(repeats),
@@ -407,6 +449,16 @@ def table(results: dict) -> str:
         lines.append(f"  {r['scenario']:16s} {r['pybullet_candidates_per_s']:12.0f} {rates}   "
                      f"{r['gradient_in_evaluations']:.2f} / {r['central_gradient_in_evaluations']:.2f} "
                      f"({r['dimension']})")
+    geometry = results["link_geometry"]
+    lines += ["", "mesh links: per candidate (B=64, ms)  hulls  capsules  ratio"]
+    for r in geometry["evaluation"]:
+        t = r["per_candidate_s"]
+        lines.append(f"  {r['scenario']:34s} {1e3 * t['hulls']:6.3f} {1e3 * t['capsules']:9.3f} "
+                     f"{r['hulls_over_capsules']:6.2f}")
+    lines += ["  slack vs PyBullet meshes (mm)        median   p95    max    min  missed"]
+    for r in geometry["slack"]:
+        lines.append(f"  {r['robot']:13s} {r['geometry']:22s} {1e3 * r['median_m']:6.2f} {1e3 * r['p95_m']:6.2f} "
+                     f"{1e3 * r['max_m']:6.2f} {1e3 * r['min_m']:6.2f} {r['missed_contacts']:6d}")
     lines += ["", "time to solution            final    optimizer          wall (s)  evals  status     cost     "
               "dense   study CPU (s)"]
     for r in results["time_to_solution"]:

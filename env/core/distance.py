@@ -23,7 +23,8 @@ import math
 import numpy as np
 from numba import njit
 
-from viapoint.env.core.structures import BOX, LEAF, SPHERE
+from viapoint.env.core.hull import hull_distance, hull_support
+from viapoint.env.core.structures import BOX, CYLINDER, LEAF, SPHERE
 from viapoint.env.core.vector import add_cross
 
 __all__ = [
@@ -279,24 +280,186 @@ def _to_world(rotation, v):
 
 
 @njit(**LEAF)
+def _capsule_gap(model, obstacles, centres, data, c, k):
+    """Signed distance from capsule c to obstacle k (after ``capsule_ends``)."""
+    ends, kind, size = data.ends, obstacles.kind[k], obstacles.size[k]
+    if kind == SPHERE:
+        gap = _segment_point(
+            ends[c, 0, 0], ends[c, 0, 1], ends[c, 0, 2],
+            ends[c, 1, 0] - ends[c, 0, 0], ends[c, 1, 1] - ends[c, 0, 1], ends[c, 1, 2] - ends[c, 0, 2],
+            centres[k, 0], centres[k, 1], centres[k, 2],
+        ) - size[0]
+    else:
+        o, d = data.vectors[0], data.vectors[1]
+        _segment_from(ends, c, centres[k], obstacles.rotation[k], o, d)
+        gap = segment_box(o, d, size, data.breaks) if kind == BOX else segment_cylinder(o, d, size[0], size[1])
+    return gap - model.capsule_radius[c]
+
+
+@njit(**LEAF)
+def _hull_gap(model, obstacles, centres, data, c, k, cutoff):
+    """Signed distance from capsule c's fitted hull to obstacle k, or a value >= ``cutoff`` when it
+    is larger; its witness and direction in ``data.hull.point`` (``hull.hull_distance``)."""
+    link, start, stop = model.capsule_link[c], model.hull_start[c], model.hull_start[c + 1]
+    kind, size, ends, centre, guesses = obstacles.kind[k], obstacles.size[k], data.ends, centres[k], data.guesses
+    # GJK's first direction: this pair's last one (the configuration moved a little since), or
+    # the capsule's middle from the obstacle's centre
+    warm = k < guesses.shape[1] and guesses[c, k, 0] ** 2 + guesses[c, k, 1] ** 2 + guesses[c, k, 2] ** 2 > 0.0
+    if warm:
+        gx, gy, gz = guesses[c, k, 0], guesses[c, k, 1], guesses[c, k, 2]
+    else:
+        gx = 0.5 * (ends[c, 0, 0] + ends[c, 1, 0]) - centre[0]
+        gy = 0.5 * (ends[c, 0, 1] + ends[c, 1, 1]) - centre[1]
+        gz = 0.5 * (ends[c, 0, 2] + ends[c, 1, 2]) - centre[2] + 1e-12
+    radii = model.hull_radius[c] + (size[0] if kind == SPHERE else 0.0)
+    if link < 0:  # the fixed root: its hull is in world coordinates
+        gap = hull_distance(model.hull_points, start, stop, data.hull.root[0], data.hull.root[1, 0],
+                            kind, size, obstacles.rotation[k], centre, data.hull, gx, gy, gz, cutoff + radii)
+    else:
+        gap = hull_distance(model.hull_points, start, stop, data.R[link], data.p[link],
+                            kind, size, obstacles.rotation[k], centre, data.hull, gx, gy, gz, cutoff + radii)
+    if kind == CYLINDER and gap > 0.0 and gap <= cutoff + radii:
+        gap = _polish_on_cylinder(obstacles, centres, data, k, data.hull.count[0], gap)
+    if k < guesses.shape[1]:
+        for i in range(3):
+            guesses[c, k, i] = data.hull.point[2, i]
+    return gap - radii
+
+
+@njit(**LEAF)
+def _same(A, r, q):
+    return A[r, 0] == A[q, 0] and A[r, 1] == A[q, 1] and A[r, 2] == A[q, 2]
+
+
+@njit(**LEAF)
+def _polish_on_cylinder(obstacles, centres, data, k, count, gap):
+    """A cylinder's distance and direction again, exactly, from the link's feature GJK ended on.
+
+    Against a curved surface GJK's value converges but its direction only to the square root
+    of its tolerance, too coarse for an exact gradient; the link's side of its last simplex
+    (``count`` rows) is a vertex, an edge or a face of the hull, whose distance to a cylinder
+    is exact here: the segment search for a vertex or an edge, the cylinder's support along a
+    face's normal for a face.  Returns the distance (``gap`` when the feature does not confirm
+    it, as on a tie between features) and leaves its witness and direction in ``data.hull.point``."""
+    scratch, size, rotation, centre = data.hull, obstacles.size[k], obstacles.rotation[k], centres[k]
+    A, point = scratch.simplex[1], scratch.point
+    # the link's distinct points among the rows (a hull vertex met twice is the same floats)
+    first, second, third, distinct = 0, -1, -1, 1
+    for r in range(1, count):
+        if _same(A, r, first) or (second >= 0 and _same(A, r, second)):
+            continue
+        if second < 0:
+            second = r
+        elif third < 0:
+            third = r
+        distinct += 1
+    o, d, grad_o, grad_d = data.vectors[0], data.vectors[1], data.vectors[2], data.vectors[3]
+    if distinct < 3:
+        last = second if second >= 0 else first
+        for i in range(3):
+            o[i], d[i] = 0.0, 0.0
+            for j in range(3):
+                o[i] += rotation[j, i] * (A[first, j] - centre[j])
+                d[i] += rotation[j, i] * (A[last, j] - A[first, j])
+        exact = segment_cylinder_gradient(o, d, size[0], size[1], grad_o, grad_d)
+        if abs(exact - gap) > 1e-9:
+            return gap
+        _to_world(rotation, grad_o)
+        norm_sq = grad_o[0] ** 2 + grad_o[1] ** 2 + grad_o[2] ** 2
+        # grad_d is s grad_o (cylinder frame): the closest s from their lengths' ratio
+        s = math.sqrt((grad_d[0] ** 2 + grad_d[1] ** 2 + grad_d[2] ** 2) / norm_sq) if norm_sq > 0.0 else 0.0
+        for i in range(3):
+            point[0, i] = A[first, i] + s * (A[last, i] - A[first, i])
+            point[2, i] = grad_o[i]
+        return exact
+    a, b, c = first, second, third
+    nx = (A[b, 1] - A[a, 1]) * (A[c, 2] - A[a, 2]) - (A[b, 2] - A[a, 2]) * (A[c, 1] - A[a, 1])
+    ny = (A[b, 2] - A[a, 2]) * (A[c, 0] - A[a, 0]) - (A[b, 0] - A[a, 0]) * (A[c, 2] - A[a, 2])
+    nz = (A[b, 0] - A[a, 0]) * (A[c, 1] - A[a, 1]) - (A[b, 1] - A[a, 1]) * (A[c, 0] - A[a, 0])
+    length = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if length <= 0.0:
+        return gap
+    nx, ny, nz = nx / length, ny / length, nz / length
+    if nx * point[2, 0] + ny * point[2, 1] + nz * point[2, 2] < 0.0:  # from the obstacle to the link
+        nx, ny, nz = -nx, -ny, -nz
+    hull_support(obstacles.kind[k], size, rotation, centre, nx, ny, nz, o)
+    exact = nx * (A[a, 0] - o[0]) + ny * (A[a, 1] - o[1]) + nz * (A[a, 2] - o[2])
+    if abs(exact - gap) > 1e-9:
+        return gap
+    point[2, 0], point[2, 1], point[2, 2] = nx, ny, nz
+    for i in range(3):
+        point[0, i] = o[i] + exact * point[2, i]
+    return exact
+
+
+@njit(**LEAF)
+def _capsule_bound(model, obstacles, data, c, k, gap):
+    """A lower bound of the signed distance of anything capsule c encloses to obstacle k, from its
+    own ``gap`` (``_capsule_gap``, which leaves the segment in the obstacle's frame in
+    ``data.vectors``).  Apart, and for spheres, the gap is the capsule's exact signed distance,
+    and a smaller shape is farther.  Inside a box or a cylinder the gap measures the axis's depth
+    instead; there the bound is minus the overlap along the obstacle's own axes (and a cylinder's
+    radial direction towards the segment): each is at least the capsule's penetration depth,
+    which is at least any enclosed shape's."""
+    kind = obstacles.kind[k]
+    if gap >= 0.0 or kind == SPHERE:
+        return gap
+    o, d, size, radius = data.vectors[0], data.vectors[1], obstacles.size[k], model.capsule_radius[c]
+    overlap = np.inf
+    for a in range(3 if kind == BOX else 1):
+        axis = a if kind == BOX else 2
+        half = size[a] if kind == BOX else size[1]
+        low, high = min(o[axis], o[axis] + d[axis]), max(o[axis], o[axis] + d[axis])
+        overlap = min(overlap, half - low + radius, half + high + radius)
+    if kind == CYLINDER:  # along the bearing of the segment's middle
+        mx, my = o[0] + 0.5 * d[0], o[1] + 0.5 * d[1]
+        bearing = math.sqrt(mx * mx + my * my)
+        if bearing > 0.0:
+            nx, ny = mx / bearing, my / bearing
+            nearest = min(nx * o[0] + ny * o[1], nx * (o[0] + d[0]) + ny * (o[1] + d[1]))
+            overlap = min(overlap, size[0] - nearest + radius)
+    return min(gap, -overlap)
+
+
+@njit(**LEAF)
+def _nearest(model, obstacles, centres, data, k):
+    """The smallest signed distance to obstacle k and the capsule whose shape gives it.
+
+    A capsule's own distance is exact where it has no hull.  Where it has one, the capsule
+    encloses the rounded hull, so it bounds the hull's distance from below (``_capsule_bound``):
+    hulls are visited lowest bound first, and those that cannot beat the best are skipped.
+    The winning hull's witness and direction are left in ``data.hull.best``.
+    """
+    gaps, best, best_capsule = data.gaps, np.inf, -1
+    for c in range(model.capsule_link.shape[0]):
+        gap = _capsule_gap(model, obstacles, centres, data, c, k)
+        if model.hull_start[c + 1] > model.hull_start[c]:
+            gaps[c] = _capsule_bound(model, obstacles, data, c, k, gap)
+            continue
+        gaps[c] = np.inf
+        if gap < best:
+            best, best_capsule = gap, c
+    while True:
+        c, bound = -1, np.inf
+        for i in range(gaps.shape[0]):
+            if gaps[i] < bound:
+                c, bound = i, gaps[i]
+        if c < 0 or bound >= best:
+            return best, best_capsule
+        gaps[c] = np.inf
+        gap = _hull_gap(model, obstacles, centres, data, c, k, best)
+        if gap < best:
+            best, best_capsule = gap, c
+            for i in range(3):
+                data.hull.best[0, i], data.hull.best[1, i] = data.hull.point[0, i], data.hull.point[2, i]
+
+
+@njit(**LEAF)
 def distances(model, obstacles, centres, data, out):
-    """Smallest signed distance from any capsule to each obstacle (centres (K, 3)) into out (K,)."""
+    """Smallest signed distance from the robot's shapes to each obstacle (centres (K, 3)) into out (K,)."""
     capsule_ends(model, data)
-    ends, o, d = data.ends, data.vectors[0], data.vectors[1]
     for k in range(obstacles.kind.shape[0]):
-        best, kind, size = np.inf, obstacles.kind[k], obstacles.size[k]
-        for c in range(model.capsule_link.shape[0]):
-            if kind == SPHERE:
-                gap = _segment_point(
-                    ends[c, 0, 0], ends[c, 0, 1], ends[c, 0, 2],
-                    ends[c, 1, 0] - ends[c, 0, 0], ends[c, 1, 1] - ends[c, 0, 1], ends[c, 1, 2] - ends[c, 0, 2],
-                    centres[k, 0], centres[k, 1], centres[k, 2],
-                ) - size[0]
-            else:
-                _segment_from(ends, c, centres[k], obstacles.rotation[k], o, d)
-                gap = segment_box(o, d, size, data.breaks) if kind == BOX else segment_cylinder(o, d, size[0], size[1])
-            best = min(best, gap - model.capsule_radius[c])
-        out[k] = best
+        out[k] = _nearest(model, obstacles, centres, data, k)[0]
 
 
 @njit(**LEAF)
@@ -355,39 +518,49 @@ def _segment_sphere_gradient(o, d, grad_o, grad_d):
 
 
 @njit(**LEAF)
+def _capsule_gradient(obstacles, centres, data, c, k, grad_o, grad_d):
+    """The gradient of capsule c's distance to obstacle k with respect to o (its start less the
+    obstacle's centre) and d (start to end), world frame, into grad_o, grad_d."""
+    o, d = data.vectors[0], data.vectors[1]
+    kind, size, rotation = obstacles.kind[k], obstacles.size[k], obstacles.rotation[k]
+    _segment_from(data.ends, c, centres[k], rotation, o, d)
+    if kind == SPHERE:  # rotation-invariant: its frame's gradient is the world's
+        _segment_sphere_gradient(o, d, grad_o, grad_d)
+        return
+    if kind == BOX:
+        segment_box_gradient(o, d, size, grad_o, grad_d, data.breaks)
+    else:
+        segment_cylinder_gradient(o, d, size[0], size[1], grad_o, grad_d)
+    _to_world(rotation, grad_o)
+    _to_world(rotation, grad_d)
+
+
+@njit(**LEAF)
 def distance_vjp(model, obstacles, centres, data, obstacle, weight, bar):
     """Add weight * d(distance to ``obstacle``)/d(link poses) into ``bar.point`` and
-    ``bar.rotation``: the closest capsule's share (after ``frames``); returns the distance."""
+    ``bar.rotation``: the nearest shape's share (after ``frames``); returns the distance.
+
+    A force ``f`` at a world point ``x`` of link l adds ``f`` to its point adjoint and
+    ``(x - p_l) x f`` to its rotation's: a capsule's two ends, or a hull's witness point."""
     capsule_ends(model, data)
-    o, d, grad_o, grad_d = bar.vectors[0], bar.vectors[1], bar.vectors[2], bar.vectors[3]
-    best_o, best_d, end_a, end_b = bar.vectors[4], bar.vectors[5], bar.vectors[6], bar.vectors[7]
-    best, best_capsule = np.inf, -1
-    kind, size, rotation = obstacles.kind[obstacle], obstacles.size[obstacle], obstacles.rotation[obstacle]
-    for c in range(model.capsule_link.shape[0]):
-        _segment_from(data.ends, c, centres[obstacle], rotation, o, d)
-        if kind == SPHERE:  # rotation-invariant: its frame's gradient is the world's
-            gap = _segment_sphere_gradient(o, d, grad_o, grad_d) - size[0]
-        else:
-            if kind == BOX:
-                gap = segment_box_gradient(o, d, size, grad_o, grad_d, data.breaks)
-            else:
-                gap = segment_cylinder_gradient(o, d, size[0], size[1], grad_o, grad_d)
-            _to_world(rotation, grad_o)
-            _to_world(rotation, grad_d)
-        if gap - model.capsule_radius[c] < best:
-            best, best_capsule = gap - model.capsule_radius[c], c
-            for i in range(3):
-                best_o[i], best_d[i] = grad_o[i], grad_d[i]
-    link = model.capsule_link[best_capsule]
+    best, c = _nearest(model, obstacles, centres, data, obstacle)
+    link = model.capsule_link[c]
     if link < 0:
         return best
-    for i in range(3):  # o = a - centre, d = b - a
-        end_a[i] = weight * (best_o[i] - best_d[i])
-        end_b[i] = weight * best_d[i]
-        bar.point[link, i] += end_a[i] + end_b[i]
-    arm = o  # its segment is no longer needed
-    for end in range(2):
+    force, arm = bar.vectors[0], bar.vectors[1]
+    if model.hull_start[c + 1] > model.hull_start[c]:
         for i in range(3):
-            arm[i] = data.ends[best_capsule, end, i] - data.p[link, i]
-        add_cross(arm, end_a if end == 0 else end_b, bar.rotation[link])
+            force[i] = weight * data.hull.best[1, i]
+            arm[i] = data.hull.best[0, i] - data.p[link, i]
+            bar.point[link, i] += force[i]
+        add_cross(arm, force, bar.rotation[link])
+        return best
+    grad_o, grad_d = bar.vectors[2], bar.vectors[3]
+    _capsule_gradient(obstacles, centres, data, c, obstacle, grad_o, grad_d)
+    for end in range(2):  # o = a - centre, d = b - a
+        for i in range(3):
+            force[i] = weight * (grad_o[i] - grad_d[i] if end == 0 else grad_d[i])
+            arm[i] = data.ends[c, end, i] - data.p[link, i]
+            bar.point[link, i] += force[i]
+        add_cross(arm, force, bar.rotation[link])
     return best

@@ -22,7 +22,17 @@ from viapoint.env.core.distance import distances
 from viapoint.env.core.dynamics import rnea
 from viapoint.env.core.kinematics import frames, link_point
 from viapoint.env.core.spline import reach_speed, segment_of, spline_state
-from viapoint.env.core.structures import LEAF, Grid, Model, Obstacles, Refinement, Spline, Splines, new_data
+from viapoint.env.core.structures import (
+    LEAF,
+    Grid,
+    Model,
+    Obstacles,
+    Refinement,
+    Spline,
+    Splines,
+    new_data,
+    reset_guesses,
+)
 
 __all__ = ["Samples", "evaluate_trajectories", "refine_clearance"]
 
@@ -153,11 +163,12 @@ def evaluate_trajectories(model, obstacles, centres, splines, grid):
     out = Samples(np.empty((batch, samples, n)), np.empty((batch, samples, n)), np.empty((batch, samples, n)),
                   np.empty((batch, samples, n)), np.full((batch, fine, obstacles_count), np.inf),
                   np.empty((batch, 3)))
-    data = new_data(model)
+    data = new_data(model, obstacles_count)
     q_fine, rates = np.empty((fine, n)), np.empty((2, n))
     best, done = np.empty(obstacles_count), np.zeros(fine, dtype=np.bool_)
     for b in range(batch):
         spline = Spline(splines.times[b], splines.positions[b], splines.coefficients[b])
+        reset_guesses(data)
         _walk(model, obstacles, centres[b], spline, grid, data, q_fine, rates, out, b)
         if obstacles_count == 0 or stride == 1:
             continue
@@ -245,8 +256,10 @@ def refine_clearance(model, obstacles, centres, splines, refinement):
     refinement = Refinement(*refinement)
     batch, _, obstacles_count = refinement.known.shape
     out = np.empty((batch, obstacles_count))
-    data, joints, row_distances = new_data(model), np.empty((5, model.reach.shape[0])), np.empty(obstacles_count)
+    data, joints = new_data(model, obstacles_count), np.empty((5, model.reach.shape[0]))
+    row_distances = np.empty(obstacles_count)
     for b in range(batch):
         spline = Spline(splines.times[b], splines.positions[b], splines.coefficients[b])
+        reset_guesses(data)
         _refine_candidate(model, obstacles, centres[b], spline, refinement, b, data, joints, row_distances, out[b])
     return out

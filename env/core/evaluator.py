@@ -7,6 +7,7 @@ compiled call (``evaluate.evaluate_trajectories``).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -15,6 +16,7 @@ import numpy as np
 from viapoint.env.core.adjoint import trajectory_vjp
 from viapoint.env.core.evaluate import evaluate_trajectories, refine_clearance
 from viapoint.env.core.goal import project_on_goal
+from viapoint.env.core.hull import fit_hull
 from viapoint.env.core.kinematics import link_points, point_vjp
 from viapoint.env.core.reductions import Summary, summarize
 from viapoint.env.core.spline import spline_coefficients
@@ -29,7 +31,7 @@ from viapoint.env.core.structures import (
     Spline,
     Splines,
 )
-from viapoint.env.robot.capsules import Capsule, link_capsules
+from viapoint.env.robot.capsules import HULL_PAD, Capsule, link_capsules
 from viapoint.env.robot.model import RigidBodyModel, quaternion_matrix
 from viapoint.env.robot.robots import RobotSpec, robot_urdf
 from viapoint.env.robot.scene import Obstacle
@@ -38,6 +40,39 @@ __all__ = ["RawBatch", "TrajectoryEvaluator"]
 
 
 _KINDS = {"box": BOX, "cylinder": CYLINDER}
+
+#: A mesh link's fitted hull leaves out no vertex of its full hull by more than this (m) ...
+HULL_TOLERANCE = 3e-3
+#: ... or keeps this many vertices, whichever comes first.
+HULL_VERTICES = 128
+
+
+@dataclass(frozen=True)
+class LinkShape:
+    """What the kernels see of one capsule: itself, or the hull it encloses (then a broad phase)."""
+
+    capsule: Capsule
+    radius: float  # the kernel's capsule radius: it encloses the rounded hull
+    hull: np.ndarray  # (H, 3) link frame; H = 0 where the capsule is the shape
+    hull_radius: float
+
+
+@functools.lru_cache(maxsize=256)
+def _fitted(points: bytes) -> tuple[np.ndarray, float]:
+    """``fit_hull`` once per process for each link's vertices (a scene is built per problem)."""
+    return fit_hull(np.frombuffer(points).reshape(-1, 3), HULL_TOLERANCE, HULL_VERTICES)
+
+
+def link_shape(capsule: Capsule) -> LinkShape:
+    """The capsule, with the hull of its link's vertices fitted when it only encloses them.
+
+    The hull keeps a few of the vertices and is rounded by the farthest distance of any left
+    out (so it holds the full hull), plus ``HULL_PAD`` for PyBullet's collision margin; the
+    capsule grows by the same rounding so that it still encloses it."""
+    if capsule.points is None:
+        return LinkShape(capsule, capsule.radius, np.zeros((0, 3)), 0.0)
+    hull, spread = _fitted(capsule.points.tobytes())
+    return LinkShape(capsule, capsule.radius + spread, hull, spread + HULL_PAD)
 
 
 def _size(obstacle: Obstacle) -> tuple[float, float, float]:
@@ -87,6 +122,7 @@ class TrajectoryEvaluator:
         self.model = RigidBodyModel(text, list(joints), actuator_inertia)
         self.capsules: list[Capsule] = link_capsules(text, base)
         self.exact = all(c.exact for c in self.capsules)
+        self.shapes = [link_shape(c) for c in self.capsules]
         links = self.model.links
         capsule_link = np.array([self.model.index.get(c.link, -1) for c in self.capsules], dtype=np.int64)
         self.kernel_model = Model(
@@ -103,7 +139,10 @@ class TrajectoryEvaluator:
             capsule_link=capsule_link,
             capsule_a=_floats([c.a for c in self.capsules], (-1, 3)),
             capsule_b=_floats([c.b for c in self.capsules], (-1, 3)),
-            capsule_radius=_floats([c.radius for c in self.capsules]),
+            capsule_radius=_floats([shape.radius for shape in self.shapes]),
+            hull_start=np.cumsum([0] + [len(shape.hull) for shape in self.shapes], dtype=np.int64),
+            hull_points=_floats(np.vstack([shape.hull for shape in self.shapes]), (-1, 3)),
+            hull_radius=_floats([shape.hull_radius for shape in self.shapes]),
             reach=self._reach(capsule_link),
             ee_link=int(self.model.index[ee_link]),
             ee_offset=_floats(ee_offset),
@@ -115,6 +154,16 @@ class TrajectoryEvaluator:
         )
         # what the kernels are given: plain tuples, which numba's dispatcher types in C (structures)
         self._model, self._obstacles = tuple(self.kernel_model), tuple(self.obstacles)
+
+    def drop_hulls(self) -> None:
+        """Keep only the enclosing capsules (the broad phase): the geometry before fitted hulls,
+        for measurements that compare the two."""
+        shapes = [LinkShape(s.capsule, s.capsule.radius, np.zeros((0, 3)), 0.0) for s in self.shapes]
+        self.shapes = shapes
+        self.kernel_model = self.kernel_model._replace(
+            capsule_radius=_floats([s.radius for s in shapes]),
+            hull_start=np.zeros_like(self.kernel_model.hull_start))
+        self._model = tuple(self.kernel_model)
 
     @property
     def dof(self) -> int:
@@ -174,8 +223,8 @@ class TrajectoryEvaluator:
         the distance from the joint's origin along the chain, plus the capsule's extent."""
         links = self.model.links
         reach = np.zeros(self.dof)
-        for capsule, link in zip(self.capsules, capsule_link, strict=True):
-            length = max(np.linalg.norm(capsule.a), np.linalg.norm(capsule.b)) + capsule.radius
+        for shape, link in zip(self.shapes, capsule_link, strict=True):
+            length = max(np.linalg.norm(shape.capsule.a), np.linalg.norm(shape.capsule.b)) + shape.radius
             while link >= 0:
                 if links[link].slot >= 0:
                     reach[links[link].slot] = max(reach[links[link].slot], length)

@@ -30,6 +30,7 @@ __all__ = [
     "Adjoint",
     "Data",
     "Grid",
+    "HullScratch",
     "KnotAdjoint",
     "Model",
     "Obstacles",
@@ -39,6 +40,8 @@ __all__ = [
     "Splines",
     "new_adjoint",
     "new_data",
+    "new_hull_scratch",
+    "reset_guesses",
 ]
 
 SPHERE, BOX, CYLINDER = 0, 1, 2
@@ -73,6 +76,9 @@ class Model(NamedTuple):
     capsule_a: np.ndarray  # (C, 3)
     capsule_b: np.ndarray  # (C, 3)
     capsule_radius: np.ndarray  # (C,)
+    hull_start: np.ndarray  # (C + 1,) int64: capsule c's fitted hull is hull_points[start[c]:start[c + 1]]
+    hull_points: np.ndarray  # (H, 3) in the link's frame (none: the capsule is the shape itself)
+    hull_radius: np.ndarray  # (C,) by which each hull is rounded
     reach: np.ndarray  # (n,) bound on any capsule point's distance from each joint's axis
     ee_link: int
     ee_offset: np.ndarray  # (3,) in the end-effector link's frame
@@ -135,6 +141,22 @@ class KnotAdjoint(NamedTuple):
     positions: np.ndarray  # (K, n)
 
 
+class HullScratch(NamedTuple):
+    """GJK's simplex and EPA's polytope (``core.hull``), rows of the Minkowski difference's points
+    and the link's and obstacle's points behind them."""
+
+    simplex: np.ndarray  # (3, 4, 3) difference, link, obstacle points
+    weights: np.ndarray  # (3, 4) scratch, the nearest point's barycentric weights, the last step's
+    vertices: np.ndarray  # (3, 64, 3) EPA's polytope, as simplex
+    faces: np.ndarray  # (256, 3) int64 vertex rows; -1 first: removed
+    planes: np.ndarray  # (256, 4) outward unit normal and distance from the origin
+    edges: np.ndarray  # (768, 2) int64 the horizon
+    point: np.ndarray  # (3, 3) the link's witness, EPA's face normal, the distance's direction
+    best: np.ndarray  # (2, 3) the witness and direction of the nearest hull so far
+    root: np.ndarray  # (2, 3, 3) the fixed root's pose: the identity and (row 0) the origin
+    count: np.ndarray  # (1,) int64 the last separated result's simplex size (0: cut off or inside)
+
+
 class Data(NamedTuple):
     """Per-link intermediates of one configuration, world frame; scratch last."""
 
@@ -157,6 +179,9 @@ class Data(NamedTuple):
     turn: np.ndarray  # (3, 3) scratch: the joint's rotation
     vectors: np.ndarray  # (8, 3) scratch 3-vectors
     breaks: np.ndarray  # (8,) scratch: a segment's face crossings
+    gaps: np.ndarray  # (C,) scratch: each capsule's distance to one obstacle
+    guesses: np.ndarray  # (C, K, 3) each hull-obstacle pair's last direction (GJK's warm start); zero: none
+    hull: HullScratch
 
 
 class Adjoint(NamedTuple):
@@ -180,16 +205,34 @@ class Adjoint(NamedTuple):
 
 
 @njit(cache=True, nogil=True)
-def new_data(model):
-    """A ``Data`` for ``model`` (contents undefined until a forward pass writes them)."""
+def new_hull_scratch():
+    """A ``HullScratch`` (contents undefined)."""
+    return HullScratch(
+        np.empty((3, 4, 3)), np.empty((3, 4)), np.empty((3, 64, 3)), np.empty((256, 3), dtype=np.int64),
+        np.empty((256, 4)), np.empty((768, 2), dtype=np.int64), np.empty((3, 3)), np.empty((2, 3)),
+        np.stack((np.eye(3), np.zeros((3, 3)))), np.zeros(1, dtype=np.int64),
+    )
+
+
+@njit(cache=True, nogil=True)
+def new_data(model, obstacles=0):
+    """A ``Data`` for ``model`` (contents undefined until a forward pass writes them), with warm
+    starts for ``obstacles`` obstacles (``reset_guesses`` clears them)."""
     links, capsules = model.parent.shape[0], model.capsule_link.shape[0]
     return Data(
         np.empty((links, 3, 3)), np.empty((links, 3)), np.zeros((links, 3)), np.zeros((links, 3)),
         np.empty((links, 3)), np.empty((links, 3)), np.empty((links, 3)), np.empty((links, 3)),
         np.empty((links, 3)), np.empty((links, 3)), np.empty((links, 3)), np.empty((links, 3)),
         np.empty((links, 3)), np.empty((links, 3)), np.empty((capsules, 2, 3)),
-        np.empty((3, 3)), np.empty((3, 3)), np.empty((8, 3)), np.empty(8),
+        np.empty((3, 3)), np.empty((3, 3)), np.empty((8, 3)), np.empty(8), np.empty(capsules),
+        np.zeros((capsules, obstacles, 3)), new_hull_scratch(),
     )
+
+
+@njit(**LEAF)
+def reset_guesses(data):
+    """Forget the warm starts: a candidate's distances must not depend on the one before it."""
+    data.guesses[:] = 0.0
 
 
 @njit(cache=True, nogil=True)

@@ -36,6 +36,7 @@ class Capsule:
     b: np.ndarray
     radius: float
     exact: bool
+    points: np.ndarray | None = None  # the link's vertices it encloses (link frame), when not exact
 
 
 def mesh_vertices(path: Path) -> np.ndarray:
@@ -119,5 +120,5 @@ def link_capsules(urdf: str, base: Path) -> list[Capsule]:
                 exact = False
         if cloud:
             a, b, radius = enclosing_capsule(np.vstack(cloud), HULL_PAD)
-            out.append(Capsule(name, a, b, radius, exact))
+            out.append(Capsule(name, a, b, radius, exact, np.vstack(cloud)))
     return out

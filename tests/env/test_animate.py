@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import imageio.v3 as iio
 import numpy as np
+import pytest
 
 from tests.test_cli import run_cli
 from viapoint.env import Problem
@@ -15,6 +16,7 @@ def _red(image: np.ndarray) -> np.ndarray:
     return (r > 150) & (g < 90) & (b < 90)
 
 
+@pytest.mark.slow  # ~30 s of rendering; make test stays under ten minutes
 def test_frames_show_the_robot_moving_past_its_obstacles():
     with Problem("paper-two-link", variant="test2") as problem:
         frames, step = animation_frames(problem, problem.initial_x, frames=12, width=240, height=180)
@@ -35,6 +37,7 @@ def test_a_gif_plays_the_motion_in_real_time(tmp_path):
     assert iio.immeta(data, index=0, extension=".gif")["duration"] == round(1000 * 7.0 / 7)
 
 
+@pytest.mark.slow  # ~50 s of rendering; make test stays under ten minutes
 def test_animate_from_the_command_line(tmp_path):
     result, gif = tmp_path / "r.json", tmp_path / "m.gif"
     solved = run_cli("solve", "--scenario", "paper-two-link", "--variant", "test2", "--budget", "200",

@@ -130,8 +130,9 @@ def test_box_distances_are_exact_and_agree_with_pybullet():
 
 
 @pytest.mark.parametrize("name", MESH_ROBOTS)
-def test_mesh_robot_capsules_are_conservative(name):
-    """For mesh links the capsules enclose the collision hull: their distance is never larger."""
+def test_mesh_robot_shapes_are_conservative(name):
+    """For mesh links the fitted hulls hold the collision hull: their distance is never larger,
+    and not smaller by more than the fitting's rounding (3 mm) and the margin pad (2 mm)."""
     obstacles = [Obstacle("sphere", (0.5, 0.3, 0.6), radius=0.1), Obstacle("point", (0.6, 0.2, 0.3)),
                  Obstacle("box", (0.3, -0.4, 0.5), half_extents=(0.1, 0.15, 0.2))]
     scene = Scene(CATALOGUE[name], obstacles)
@@ -142,12 +143,12 @@ def test_mesh_robot_capsules_are_conservative(name):
         lo, hi = scene.joint_limits.T
         qs = rng.uniform(lo, hi, (400, scene.dof))
         raw = evaluator.run(np.tile([0.0, 1.0], (400, 1)), np.stack([qs, qs], axis=1), 2, 1, _centres(scene, 400))
-        capsule, mesh = raw.distances[:, 0], scene.distances(qs)
-        apart = mesh > 0  # penetration depths are defined differently (EPA against the capsule's axis)
-        assert np.all(capsule[apart] <= mesh[apart])
-        assert np.all(capsule[~apart] < 0)  # every collision of the mesh is one of the capsules
-        gaps = (mesh - capsule)[apart]
-        assert 0 < np.median(gaps) < 0.06  # conservative, not uselessly so
+        ours, mesh = raw.distances[:, 0], scene.distances(qs)
+        apart = mesh > 0
+        assert np.all(ours[apart] <= mesh[apart])
+        assert np.all(ours[~apart] < 0)  # every collision of the mesh is one of the hulls'
+        gaps = (mesh - ours)[apart]
+        assert 0 < np.median(gaps) < 0.005  # conservative, not uselessly so
     finally:
         scene.close()
 
@@ -155,7 +156,9 @@ def test_mesh_robot_capsules_are_conservative(name):
 @pytest.mark.parametrize("scenario", ["paper-elbow", "iiwa-reach"])
 def test_pruned_fine_grid_equals_the_full_one(scenario):
     """Skipping fine samples that cannot hold a closer approach changes neither the minimum
-    nor its neighbours: f1 and the clearance equal those of the full fine grid."""
+    nor its neighbours: f1 and the clearance equal those of the full fine grid (bit for bit
+    with capsules; to rounding with hulls, whose GJK starts from the last row's direction and
+    so takes another path when rows are skipped)."""
     from viapoint.env.problem.criteria import refined_minimum
 
     with Problem(scenario) as problem:
@@ -165,9 +168,10 @@ def test_pruned_fine_grid_equals_the_full_one(scenario):
         full = problem.evaluator.run(times, positions, 49 * k + 1, 1, centres).distances
         assert np.isinf(pruned).any()  # something was skipped
         computed = np.isfinite(pruned)
-        np.testing.assert_array_equal(pruned[computed], full[computed])
-        np.testing.assert_array_equal(pruned.min(axis=1), full.min(axis=1))
-        np.testing.assert_array_equal(refined_minimum(pruned), refined_minimum(full))
+        rounding = 0.0 if problem.evaluator.exact else 1e-15
+        np.testing.assert_allclose(pruned[computed], full[computed], rtol=0, atol=rounding)
+        np.testing.assert_allclose(pruned.min(axis=1), full.min(axis=1), rtol=0, atol=rounding)
+        np.testing.assert_allclose(refined_minimum(pruned), refined_minimum(full), rtol=0, atol=10 * rounding)
 
 
 @pytest.mark.parametrize("scenario", ["paper-two-link", "iiwa-reach"])

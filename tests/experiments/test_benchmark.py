@@ -76,6 +76,7 @@ def test_references_keep_the_lowest_feasible_objective(tmp_path):
     assert references["a"]["run"]["optimizer"]["name"] == "z" and references["a"]["run"]["seed"] == 4
 
 
+@pytest.mark.slow  # ~15 s; make test stays under ten minutes
 def test_a_benchmark_runs_resumes_and_reports(tmp_path):
     suite = tmp_path / "tiny.yaml"
     suite.write_text(yaml.safe_dump({"name": "tiny", "families": [

@@ -178,6 +178,7 @@ finally:
 """
 
 
+@pytest.mark.slow  # ~20 s; make test stays under ten minutes
 def test_sweep_through_the_service_writes_the_same_outputs(server_factory, tmp_path):
     server = server_factory("--workers", "2")
     config = tmp_path / "remote.yaml"

@@ -1,0 +1,147 @@
+"""Mesh links as fitted convex hulls: GJK and EPA against independent oracles, the fitted
+hulls' cover, and the slack against PyBullet's own mesh distances.
+
+The oracles share nothing with the kernel: a polytope pair's distance is a non-negative
+least-squares problem over the two vertex sets' convex weights (scipy's NNLS), and the
+penetration depth of two polytopes is the separating-axis minimum over face normals and
+edge-edge cross products.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.optimize import nnls
+from scipy.spatial import ConvexHull
+from scipy.spatial.transform import Rotation
+
+from viapoint.env import CATALOGUE, Scene
+from viapoint.env.core.evaluator import HULL_TOLERANCE, TrajectoryEvaluator
+from viapoint.env.core.hull import fit_hull, hull_distance
+from viapoint.env.core.mesh_check import mesh_distances
+from viapoint.env.core.structures import BOX, CYLINDER, SPHERE, new_hull_scratch
+
+
+def _polytope_distance(P: np.ndarray, Q: np.ndarray) -> float:
+    """min |P^T l - Q^T m| over convex weights l, m: NNLS with the two sums as heavy rows."""
+    heavy = 1e3
+    rows = np.vstack([np.hstack([P.T, -Q.T]),
+                      np.r_[heavy * np.ones(len(P)), np.zeros(len(Q))],
+                      np.r_[np.zeros(len(P)), heavy * np.ones(len(Q))]])
+    weights, _ = nnls(rows, np.r_[np.zeros(3), heavy, heavy], maxiter=10_000)
+    return float(np.linalg.norm(P.T @ weights[:len(P)] - Q.T @ weights[len(P):]))
+
+
+def _edges(hull: ConvexHull) -> set[tuple[int, int]]:
+    return {tuple(sorted((s[i], s[(i + 1) % 3]))) for s in hull.simplices for i in range(3)}
+
+
+def _penetration(P: np.ndarray, Q: np.ndarray) -> float:
+    """The separating-axis minimum overlap of two overlapping polytopes: their penetration depth."""
+    hp, hq = ConvexHull(P), ConvexHull(Q)
+    axes = list(hp.equations[:, :3]) + list(hq.equations[:, :3])
+    for (a, b), (c, d) in itertools.product(_edges(hp), _edges(hq)):
+        n = np.cross(P[b] - P[a], Q[d] - Q[c])
+        if np.linalg.norm(n) > 1e-9:
+            axes.append(n / np.linalg.norm(n))
+    return min(min((P @ n).max() - (Q @ n).min(), (Q @ n).max() - (P @ n).min()) for n in axes)
+
+
+def _box_corners(half: np.ndarray, rotation: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    return np.array(list(itertools.product((-1, 1), repeat=3))) * half @ rotation.T + centre
+
+
+def _cylinder_points(radius: float, half: float, rotation: np.ndarray, centre: np.ndarray,
+                     sides: int = 2000) -> np.ndarray:
+    angle = np.linspace(0.0, 2 * np.pi, sides, endpoint=False)
+    rim = np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=1)
+    local = np.vstack([np.column_stack([rim, np.full(sides, z)]) for z in (-half, half)])
+    return local @ rotation.T + centre
+
+
+def _distance(points, R, p, kind, size, rotation, centre) -> float:
+    return hull_distance(np.ascontiguousarray(points), 0, len(points), R, p, kind, np.asarray(size, dtype=float),
+                         rotation, np.asarray(centre, dtype=float), new_hull_scratch(), 1.0, 0.0, 0.0, np.inf)
+
+
+def test_gjk_and_epa_equal_the_oracles_for_boxes_spheres_and_cylinders():
+    """900 random hull-obstacle pairs, about half of them overlapping: boxes and sphere centres
+    to 1e-7 m on both sides; cylinders apart against a 2,000-sided prism (which lies inside the
+    cylinder by at most 1.2e-7 m here)."""
+    rng = np.random.default_rng(5)
+    errors = {"box apart": [], "box inside": [], "point apart": [], "point inside": [], "cylinder apart": []}
+    for trial in range(300):
+        points = rng.normal(size=(12, 3)) * [0.05, 0.08, 0.03]
+        R, p = Rotation.random(random_state=trial).as_matrix(), rng.normal(size=3) * 0.02
+        world = points @ R.T + p
+        half, rotation = rng.uniform(0.02, 0.1, 3), Rotation.random(random_state=1000 + trial).as_matrix()
+        centre = rng.normal(size=3) * 0.1
+        ours = _distance(points, R, p, BOX, half, rotation, centre)
+        corners = _box_corners(half, rotation, centre)
+        if ours > 0:
+            errors["box apart"].append(ours - _polytope_distance(world, corners))
+        else:
+            errors["box inside"].append(ours + _penetration(world, corners))
+        facets, point = ConvexHull(world).equations, p + rng.normal(size=3) * 0.04
+        depth = float((facets[:, :3] @ point + facets[:, 3]).max())  # > 0: outside
+        ours = _distance(points, R, p, SPHERE, (0.0, 0.0, 0.0), np.eye(3), point)
+        if depth > 0:
+            errors["point apart"].append(ours - _polytope_distance(world, point[None]))
+        else:
+            errors["point inside"].append(ours - depth)  # inside a polytope: the nearest facet's depth
+        radius, length = rng.uniform(0.02, 0.06), rng.uniform(0.04, 0.2)
+        ours = _distance(points, R, p, CYLINDER, (radius, length / 2, 0.0), rotation, centre)
+        if ours > 1e-3:
+            prism = _cylinder_points(radius, length / 2, rotation, centre)
+            errors["cylinder apart"].append(ours - _polytope_distance(world, prism))
+    for name, values in errors.items():
+        assert len(values) > 40, name
+    for name in ("box apart", "box inside", "point apart", "point inside"):
+        assert np.max(np.abs(errors[name])) < 1e-7, name
+    # the prism is inside the cylinder: the cylinder is at most as far, and by no more than its sag
+    assert np.max(errors["cylinder apart"]) < 1e-7
+    assert np.min(errors["cylinder apart"]) > -1e-6
+
+
+def test_a_fitted_hull_covers_every_vertex_of_the_full_hull():
+    """Each Panda link: every vertex left out lies within the rounding radius of the kept ones'
+    hull (NNLS distances), and the radius is within the fitting tolerance."""
+    evaluator = _evaluator(CATALOGUE["franka-panda"], ())
+    fitted = [shape for shape in evaluator.shapes if len(shape.hull)]
+    assert len(fitted) >= 8
+    for shape in fitted:
+        full = shape.capsule.points[ConvexHull(shape.capsule.points).vertices]
+        kept, spread = fit_hull(shape.capsule.points, HULL_TOLERANCE, 128)
+        assert len(kept) < len(full) and spread <= HULL_TOLERANCE
+        worst = max(_polytope_distance(kept, v[None]) for v in full)
+        assert worst <= spread + 1e-9
+
+
+def _evaluator(robot, obstacles) -> TrajectoryEvaluator:
+    scene = Scene(robot, obstacles)
+    try:
+        return TrajectoryEvaluator(scene.robot, scene.joint_names, scene.ee_link_name, scene.ee_offset,
+                                   scene.obstacles, (0.0, 0.0, -9.81), scene.actuator_inertia)
+    finally:
+        scene.close()
+
+
+@pytest.mark.parametrize("robot_name", ["franka-panda", "kuka-iiwa"])
+def test_the_hulls_are_conservative_and_tight_against_pybullet_meshes(robot_name):
+    """1,200 random configurations with a sphere, a posed box and a posed cylinder near a random
+    link (3,600 robot-obstacle pairs): where PyBullet's meshes are 0-20 cm apart, the kernel is
+    never farther, its median slack is under 5 mm and its 95th percentile under 1 cm; no contact
+    is missed, and where PyBullet reports more than 2 mm of penetration, the kernel reports at
+    least as much and no more than 1 cm beyond it (PyBullet's depth is EPA's too)."""
+    bullet, ours = mesh_distances(robot_name, 1200, seed=11)
+    apart = (bullet > 0) & (bullet < 0.2)
+    slack = (bullet - ours)[apart]
+    assert slack.size > 1000
+    assert slack.min() >= 0.0
+    assert np.median(slack) <= 5e-3 and np.percentile(slack, 95) <= 1e-2
+    assert not np.any((bullet <= 0) & (ours > 0))
+    deep = bullet < -2e-3
+    assert deep.sum() > 500
+    assert np.all(ours[deep] <= bullet[deep]) and np.all(ours[deep] >= bullet[deep] - 1e-2)

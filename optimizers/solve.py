@@ -18,7 +18,7 @@ from viapoint.optimizers.objective import Progress
 from viapoint.optimizers.registry import minimize, optimizer_spec
 from viapoint.optimizers.request import SolveRequest
 
-__all__ = ["machine_info", "result_document", "software_versions", "solve"]
+__all__ = ["grid_warnings", "machine_info", "result_document", "software_versions", "solve"]
 
 
 def machine_info() -> dict:
@@ -51,15 +51,40 @@ def _metrics_document(evaluation: Evaluation) -> dict:
 GRID_GAP = 0.05
 
 
-def _warnings(cost_grid: Evaluation, dense: Evaluation, samples: int) -> list[str]:
-    """What a user should know that the verdict does not say: an optimum the cost grid sees
-    differently from the dense grid (power peaks or obstacle contacts between samples)."""
-    gap = abs(dense.objective - cost_grid.objective) / max(abs(dense.objective), 1e-12)
-    if gap <= GRID_GAP:
-        return []
-    return [f"the cost grid ({samples} samples) puts this plan's cost {gap:.0%} away from the dense grid's "
-            f"({cost_grid.objective:.4g} against {dense.objective:.4g}): the optimiser may have used features "
-            "between the samples; solve again with more samples"]
+def _gap(cost_grid: Evaluation, dense: Evaluation) -> float:
+    return abs(dense.objective - cost_grid.objective) / max(abs(dense.objective), 1e-12)
+
+
+def grid_warnings(problem: Problem, x: np.ndarray, cost_grid: Evaluation, dense: Evaluation) -> list[str]:
+    """What a user should know that the verdict does not say, each with advice that works.
+
+    A cost grid that sees the plan differently from the dense grid (power peaks or contacts
+    between samples) is checked at four times the samples: if that closes the gap, the advice
+    is that many samples; if not, the gap is not sampling and the message says so.  A plan
+    the cost's shapes call a collision while PyBullet's meshes clear it is geometry (the hulls
+    are conservative by a few mm), which no number of samples changes.
+    """
+    out = []
+    gap = _gap(cost_grid, dense)
+    if gap > GRID_GAP:
+        samples = problem.samples
+        finer = 4 * samples
+        closer = _gap(problem.evaluate(x, samples=finer), dense)
+        head = (f"the cost grid ({samples} samples) puts this plan's cost {gap:.0%} away from the dense grid's "
+                f"({cost_grid.objective:.4g} against {dense.objective:.4g})")
+        if closer <= max(GRID_GAP, gap / 2):
+            out.append(f"{head}: the optimiser may have used features between the samples; at {finer} samples "
+                       f"the gap is {closer:.0%}: solve again with {finer} samples (--samples {finer})")
+        else:
+            out.append(f"{head}, and {finer} samples leave it at {closer:.0%}: it is not sampling; compare the "
+                       "cost grid's criteria with metrics.criteria (the dense grid's) to see which term differs")
+    clearance, mesh = dense.metrics.get("clearance_m"), dense.metrics.get("mesh_clearance_m")
+    if clearance is not None and mesh is not None and clearance < 0 <= mesh:
+        out.append(f"the cost's link shapes touch an obstacle ({1e3 * clearance:.1f} mm) where PyBullet's meshes "
+                   f"clear it by {1e3 * mesh:.1f} mm: the fitted hulls are never farther than the meshes and nearer "
+                   "by up to 5 mm, so the verdict says collision; this is geometry, not sampling (more samples do "
+                   "not change it): keep the plan farther from the obstacle")
+    return out
 
 
 def _time_optimal(problem: Problem, x: np.ndarray) -> dict:
@@ -112,7 +137,7 @@ def result_document(
         "feasible": verdict.feasible,
         "violations": verdict.violations,
         "verdict": {"summary": verdict.summary(), "reasons": verdict.reasons},
-        "warnings": _warnings(cost_grid, final, problem.samples),
+        "warnings": grid_warnings(problem, x, cost_grid, final),
         "objective": cost_grid.objective,
         "initial_objective": initial_cost_grid.objective,
         "samples_n": problem.samples,

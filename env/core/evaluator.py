@@ -191,13 +191,10 @@ class TrajectoryEvaluator:
             coefficients = spline_coefficients(times, positions)
         return Splines(times, positions, _floats(coefficients))
 
-    def summarize(self, raw: RawBatch, knot_times: np.ndarray, knot_positions: np.ndarray,
-                  distances: np.ndarray | None = None) -> Summary:
-        """The per-candidate reductions of ``raw`` (``reductions.summarize``), with other
-        fine-grid ``distances`` where given."""
+    def summarize(self, raw: RawBatch, knot_times: np.ndarray, knot_positions: np.ndarray) -> Summary:
+        """The per-candidate reductions of ``raw`` (``reductions.summarize``)."""
         splines = self.splines(knot_times, knot_positions, raw.coefficients)
-        rows = _floats(raw.distances if distances is None else distances)
-        return summarize(tuple(splines), raw.t, raw.torque, raw.qd, rows)
+        return summarize(tuple(splines), raw.t, raw.torque, raw.qd, _floats(raw.distances))
 
     def refine_clearance(self, raw: RawBatch, knot_times: np.ndarray, knot_positions: np.ndarray, factor: int,
                          centres: np.ndarray, below: float = np.inf) -> np.ndarray:

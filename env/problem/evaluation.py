@@ -67,7 +67,9 @@ class BatchEvaluation:
             else:
                 out[name] = values.astype(bool if values.dtype == bool else float)
         if not self.raw.distances.shape[-1]:  # no obstacles: no clearance
-            out["clearance_m"] = np.full(len(self), None, dtype=object)
+            for name in ("clearance_m", "mesh_clearance_m"):
+                if name in out:
+                    out[name] = np.full(len(self), None, dtype=object)
         unbounded = ~(self.metrics["f3_lower_bound"] > 0)
         if unbounded.any():  # no lift, no bound: the ratio has no value
             ratio = out["f3_over_bound"].astype(object)

@@ -293,10 +293,10 @@ class Problem:
         raw = self.evaluator.run(times, positions, samples, oversampling, centres)
         return KernelRun(raw, times, positions, valid, X)
 
-    def _measure(self, run: KernelRun, goals: np.ndarray | None = None, distances: np.ndarray | None = None):
+    def _measure(self, run: KernelRun, goals: np.ndarray | None = None):
         """Criteria, limit excesses and metric arrays of a kernel run."""
         raw, times, positions = run.raw, run.times, run.positions
-        summary = self.evaluator.summarize(raw, times, positions, distances)
+        summary = self.evaluator.summarize(raw, times, positions)
         clearances, clearance, power_sq, work = summary.clearances, summary.clearance, summary.power_sq, summary.energy
         peak_power, peak_torque, peak_velocity = summary.peak_power, summary.peak_torque, summary.peak_velocity
         lowest, highest, top_speed = summary.lowest, summary.highest, summary.top_speed
@@ -357,7 +357,7 @@ class Problem:
         goals: np.ndarray | None = None,
         centres: np.ndarray | None = None,
         references: np.ndarray | None = None,
-        exact_distances: bool = False,
+        mesh_check: bool = False,
     ) -> BatchEvaluation:
         """Cost, criteria and cost-grid metrics of B physical design vectors X (B, D) in one call.
 
@@ -365,19 +365,19 @@ class Problem:
         score ``INFEASIBLE_COST`` (see ``valid``); rows outside the box are
         evaluated as they are (their limit excess is penalised).  ``goals`` (B, 3),
         ``centres`` (B, K, 3) and ``references`` (B, 4) give each row its own task;
-        ``weights`` replaces the problem's weights.  ``exact_distances`` takes the
-        distances from PyBullet's closest-point queries where the hot path's
-        capsules only enclose the collision geometry (mesh robots).
+        ``weights`` replaces the problem's weights.  ``mesh_check`` adds
+        ``mesh_clearance_m``: PyBullet's closest-point distance to the collision meshes
+        on the same samples (the cost, ``clearance_m`` and the verdict use the hot path's
+        shapes, which are never farther than the meshes; this is the independent check).
         """
         X = np.atleast_2d(np.asarray(X, dtype=float))
         if X.shape[1] != self.layout.size:
             raise ValueError(f"design vectors: expected {self.layout.size} values per row, got {X.shape[1]}")
         run = self._run(X, samples or self.samples, oversampling or self.scenario.collision_oversampling, centres,
                         goals)
-        distances = None
-        if exact_distances and not self.evaluator.exact and self.scene.obstacles:
-            distances = np.stack([self.scene.distances(q) for q in run.raw.q])
-        criteria, excess, metrics = self._measure(run, goals, distances)
+        criteria, excess, metrics = self._measure(run, goals)
+        if mesh_check:
+            metrics["mesh_clearance_m"] = self._mesh_clearance(run.raw.q, centres)
         coefficients = np.broadcast_to(self.coefficients(weights, references), (X.shape[0], len(CRITERIA)))
         scaled = {
             k: np.where(coefficients[:, i] != 0.0, coefficients[:, i] * criteria[k], 0.0)
@@ -386,8 +386,27 @@ class Problem:
         penalty = limit_penalty(excess.values())
         objective = sum(scaled.values()) + penalty
         objective = np.where(np.isfinite(objective) & run.valid, objective, INFEASIBLE_COST)
-        raw = run.raw if distances is None else replace(run.raw, distances=distances)
-        return BatchEvaluation(objective, criteria, scaled, penalty, metrics, run.valid, raw, run.x)
+        return BatchEvaluation(objective, criteria, scaled, penalty, metrics, run.valid, run.raw, run.x)
+
+    def _mesh_clearance(self, qs: np.ndarray, centres: np.ndarray | None) -> np.ndarray:
+        """PyBullet's smallest distance from the meshes to any obstacle over each candidate's
+        samples qs (B, S, n); nan without obstacles.  The scene's obstacles stay where they are
+        unless ``centres`` (B, K, 3) moves them (then they are put back)."""
+        if not self.scene.obstacles:
+            return np.full(len(qs), np.nan)
+        home = [o.position for o in self.scene.obstacles]
+        out = np.empty(len(qs))
+        try:
+            for b, q in enumerate(qs):
+                if centres is not None:
+                    for k, centre in enumerate(np.broadcast_to(centres, (len(qs), len(home), 3))[b]):
+                        self.scene.move_obstacle(k, centre)
+                out[b] = self.scene.distances(q).min()
+        finally:
+            if centres is not None:
+                for k, position in enumerate(home):
+                    self.scene.move_obstacle(k, position)
+        return out
 
     def evaluate_batch_normalized(self, Z: np.ndarray, *, clip: bool = True, **kwargs) -> BatchEvaluation:
         """``evaluate_batch`` for points of the normalised [-1, 1] box (rows that are not finite score infeasible)."""
@@ -426,10 +445,11 @@ class Problem:
 
     def report(self, x: np.ndarray) -> Evaluation:
         """``evaluate`` on the dense grid (``dense_factor`` times finer than the cost grid, which it
-        contains) with PyBullet's exact distances: the metrics a result reports."""
+        contains), with PyBullet's mesh check beside (``mesh_clearance_m``): the metrics a result
+        reports."""
         x = np.asarray(x, dtype=float)
         self.layout.validate(x)
-        return self.evaluate_batch(x[None], self.dense_samples, 1, exact_distances=True).item(0)
+        return self.evaluate_batch(x[None], self.dense_samples, 1, mesh_check=True).item(0)
 
     def judge(self, dense: Evaluation, cost_grid: Evaluation | None = None) -> Verdict:
         """The verdict (see ``verdict``) of a report, told by the cost grid's view where given."""
@@ -445,7 +465,7 @@ class Problem:
         a negative clearance on the collision grid (a subset of the dense grid) is a
         collision already. For the other candidates the collision grid is refined to
         the dense grid where the clearance can be negative (``refine_clearance``: exact for DH
-        robots; for mesh robots the capsules, which can only err towards
+        robots; for mesh robots the fitted hulls, which can only err towards
         "collision"); where the scenario has torque limits, or the grids do not nest,
         the whole dense grid is evaluated.
         """

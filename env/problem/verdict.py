@@ -3,7 +3,9 @@
 One definition, used by every result (CLI, service, sweeps, reports) and by the
 environment's ``info``: it is judged on the dense grid, with these tolerances.
 
-- ``collision``: the smallest signed distance to any obstacle is below 0.
+- ``collision``: the smallest signed distance to any obstacle is below 0, measured on the
+  shapes the cost sees (exact capsules, fitted hulls that are never farther than the
+  meshes); PyBullet's mesh distance is reported beside it, as ``mesh_clearance_m``.
 - ``goal``: the end-effector error is at or above the scenario's
   ``position_tolerance`` (1 mm unless the scenario says otherwise).
 - ``joint_limit``: a joint leaves its limits anywhere on the spline (exact
@@ -86,6 +88,9 @@ def judge(dense: Mapping, goal_tolerance: float, cost_grid: Mapping | None = Non
 def _reason(name: str, dense: Mapping, goal_tolerance: float, cost_grid: Mapping | None, samples: int | None) -> str:
     if name == "collision":
         reason = f"clearance {dense['clearance_m']:.3g} m"
+        mesh = dense.get("mesh_clearance_m")
+        if mesh is not None and abs(mesh - dense["clearance_m"]) > 1e-6:
+            reason += f" (judged on the cost's shapes; PyBullet's meshes: {mesh:.3g} m)"
         seen = None if cost_grid is None else cost_grid.get("clearance_m")
         if seen is not None and seen >= 0:
             reason += (f"; between cost samples: the cost grid (N = {samples}) saw {seen:.3g} m, "

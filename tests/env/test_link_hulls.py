@@ -145,3 +145,33 @@ def test_the_hulls_are_conservative_and_tight_against_pybullet_meshes(robot_name
     deep = bullet < -2e-3
     assert deep.sum() > 500
     assert np.all(ours[deep] <= bullet[deep]) and np.all(ours[deep] >= bullet[deep] - 1e-2)
+
+
+def test_one_clearance_from_the_cost_to_the_report_and_the_env():
+    """A Panda plan among the shelf: the env's info and the cost grid report one clearance; the
+    result's ``clearance_m`` is the same shapes' minimum over the dense grid, and
+    ``mesh_clearance_m`` PyBullet's over the same samples, never below it."""
+    import gymnasium as gym
+
+    from viapoint.env import Problem
+
+    environment = gym.make("viapoint/PathPlanning-v0", scenario="panda-shelf")
+    try:
+        _, info = environment.reset(seed=0)
+        action = np.clip(info["initial_action"] + 0.05, -1.0, 1.0)
+        _, _, *_, step_info = environment.step(action)
+    finally:
+        environment.close()
+    with Problem("panda-shelf") as problem:
+        x = problem.layout.decode(action)
+        assert step_info["metrics"]["clearance_m"] == pytest.approx(problem.evaluate(x).metrics["clearance_m"],
+                                                                    abs=1e-12)
+        report = problem.report(x)
+        qs = report.motion.q  # the dense grid's samples, the final configuration projected as evaluated
+        still = problem.evaluator.run(np.tile([0.0, 1.0], (len(qs), 1)), np.stack([qs, qs], axis=1), 2, 1,
+                                      np.broadcast_to(problem.obstacle_centres(), (len(qs), 3, 3)).copy())
+        shapes, mesh = still.distances[:, 0].min(axis=1), problem.scene.distances(qs).min(axis=1)
+        # refined between samples (the parabola's vertex), never above the sampled minimum
+        assert shapes.min() - 1e-3 < report.metrics["clearance_m"] <= shapes.min()
+        assert report.metrics["mesh_clearance_m"] == pytest.approx(mesh.min(), abs=1e-12)
+        assert np.all(shapes <= mesh) and report.metrics["clearance_m"] <= report.metrics["mesh_clearance_m"]

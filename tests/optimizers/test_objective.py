@@ -94,17 +94,56 @@ def test_bad_options_name_the_option(name, options, message):
         validate_options(name, options)
 
 
-def test_a_cost_grid_too_coarse_for_its_optimum_is_said_so():
-    """With 4 samples the optimiser's cost is far from the dense grid's: the result warns and
-    names both numbers; on the scenario's own 50 samples it does not."""
+def test_a_cost_grid_too_coarse_for_its_optimum_is_said_so_and_the_advice_works():
+    """With 4 samples the optimiser's cost is far from the dense grid's: the result warns, names
+    both numbers and the samples that close the gap; solving again with them, it does not warn."""
+    import re
+
     from viapoint.optimizers import SolveRequest, solve
 
     coarse = solve(SolveRequest(scenario="paper-two-link", variant="test2", samples=4, budget=400))
     gap = abs(coarse["metrics"]["dense_objective"] - coarse["objective"]) / coarse["metrics"]["dense_objective"]
     assert gap > 0.05 and len(coarse["warnings"]) == 1
     assert coarse["warnings"][0].startswith("the cost grid (4 samples)")
-    fine = solve(SolveRequest(scenario="paper-two-link", variant="test2", budget=400))
-    assert fine["warnings"] == []
+    advised = int(re.search(r"--samples (\d+)", coarse["warnings"][0]).group(1))
+    assert advised > 4
+    again = solve(SolveRequest(scenario="paper-two-link", variant="test2", samples=advised, budget=400))
+    assert again["warnings"] == []
+
+
+def test_a_collision_of_the_hulls_the_meshes_clear_is_said_to_be_geometry():
+    """A sphere 1.5 mm from the Panda's base mesh (PyBullet), inside the base's fitted hull: the
+    verdict says collision on the cost's shapes and names the mesh clearance; the warning says
+    it is geometry, not sampling, and more samples leave the verdict as it is."""
+    from viapoint.env import Problem
+    from viapoint.env.problem.scenario import load_scenario, parse_scenario
+    from viapoint.optimizers.solve import grid_warnings
+
+    def scenario(x: float) -> dict:
+        base = load_scenario("panda-shelf").model_dump(exclude_none=True)
+        return base | {"obstacles": [{"type": "sphere", "position": [x, 0.0, 0.06], "radius": 0.03}]}
+
+    with Problem(parse_scenario(scenario(-0.3))) as probe:  # PyBullet's mesh distance along -x
+        def mesh(x: float) -> float:
+            probe.scene.move_obstacle(0, (x, 0.0, 0.06))
+            return float(probe.scene.distances(probe.start)[0, 0])
+
+        low, high = -0.3, -0.05
+        assert mesh(low) > 0.0015 > mesh(high)
+        for _ in range(60):
+            middle = 0.5 * (low + high)
+            low, high = (middle, high) if mesh(middle) > 0.0015 else (low, middle)
+    for samples in (None, 200):
+        with Problem(parse_scenario(scenario(low)), samples=samples) as problem:
+            x = problem.initial_x
+            dense, cost_grid = problem.report(x), problem.evaluate(x)
+            assert 0.0014 < dense.metrics["mesh_clearance_m"] < 0.0016
+            assert dense.metrics["clearance_m"] < 0
+            verdict = problem.judge(dense, cost_grid)
+            assert verdict.violations == ["collision"]
+            assert "PyBullet's meshes: 0.0015 m" in verdict.reasons[0]
+            warnings = grid_warnings(problem, x, cost_grid, dense)
+            assert any("this is geometry, not sampling" in w for w in warnings)
 
 
 def test_a_quasi_newton_start_that_meets_its_gradient_test_is_not_restarted():

@@ -76,12 +76,12 @@ def link_shape(capsule: Capsule) -> LinkShape:
 
 
 def _size(obstacle: Obstacle) -> tuple[float, float, float]:
-    """An obstacle's ``Obstacles.size`` row."""
+    """An obstacle's ``Obstacles.size`` row: a box's half sizes, a cylinder's radius and half
+    length, a sphere's radius (``Obstacle.half_sizes`` packed for the kernels)."""
+    x, _, z = half = obstacle.half_sizes()
     if obstacle.kind == "box":
-        return tuple(obstacle.half_extents)
-    if obstacle.kind == "cylinder":
-        return (obstacle.radius, obstacle.length / 2.0, 0.0)
-    return (obstacle.radius, 0.0, 0.0)
+        return half
+    return (x, z, 0.0) if obstacle.kind == "cylinder" else (x, 0.0, 0.0)
 
 
 def _floats(values, shape=None) -> np.ndarray:

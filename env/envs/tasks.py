@@ -166,7 +166,7 @@ class TaskSampler:
         """``[q0 (n), goal (3), MAX_OBSTACLES x (kind, x, y, z, sx, sy, sz, qx, qy, qz, qw)]`` as float32."""
         features = np.zeros((MAX_OBSTACLES, OBSTACLE_FEATURES))
         for row, obstacle, centre in zip(features, self.problem.scene.obstacles, centres, strict=False):
-            row[:] = [_KIND_CODES[obstacle.kind], *centre, *_observed_size(obstacle), *obstacle.orientation]
+            row[:] = [_KIND_CODES[obstacle.kind], *centre, *obstacle.half_sizes(), *obstacle.orientation]
         return np.concatenate([self.problem.start, goal, features.ravel()]).astype(np.float32)
 
     def reset_info(self, task: Task) -> dict[str, Any]:
@@ -179,15 +179,6 @@ class TaskSampler:
 
 #: An observation's obstacle kind: 0 is an empty slot.
 _KIND_CODES = {"point": 1.0, "sphere": 1.0, "box": 2.0, "cylinder": 3.0}
-
-
-def _observed_size(obstacle) -> tuple[float, float, float]:
-    """Half sizes along the obstacle's own axes (a sphere's radius three times)."""
-    if obstacle.kind == "box":
-        return tuple(obstacle.half_extents)
-    if obstacle.kind == "cylinder":
-        return (obstacle.radius, obstacle.radius, obstacle.length / 2)
-    return (obstacle.radius,) * 3
 
 
 def _vectors(what: str, values: Any, count: int) -> np.ndarray:

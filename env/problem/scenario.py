@@ -12,12 +12,11 @@ import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
+from scipy.spatial.transform import Rotation
 
 from viapoint.env.problem.criteria import CRITERIA
 from viapoint.env.problem.validation import read_yaml, validate_mapping
-from viapoint.env.robot.model import matrix_quaternion, rpy_matrix
 from viapoint.env.robot.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot
 from viapoint.env.robot.scene import Obstacle
 
@@ -89,7 +88,7 @@ class ObstacleModel(_Strict):
     def quaternion(self) -> tuple[float, float, float, float]:
         """The obstacle's orientation as a unit quaternion (x, y, z, w)."""
         if self.rpy is not None:
-            return matrix_quaternion(rpy_matrix(np.array(self.rpy)))
+            return tuple(float(v) for v in Rotation.from_euler("xyz", self.rpy).as_quat())  # fixed axes, as URDF
         if self.orientation is not None:
             norm = math.hypot(*self.orientation)
             return tuple(v / norm for v in self.orientation)

@@ -18,17 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-__all__ = ["Frames", "Link", "RigidBodyModel", "matrix_quaternion", "quaternion_matrix", "rpy_matrix"]
+__all__ = ["Frames", "Link", "RigidBodyModel", "quaternion_matrix", "rpy_matrix"]
 
 
 def quaternion_matrix(quaternion) -> np.ndarray:
     """The rotation of a unit quaternion ``(x, y, z, w)`` (PyBullet's order)."""
     return Rotation.from_quat(np.asarray(quaternion, dtype=float)).as_matrix()
-
-
-def matrix_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
-    """The unit quaternion ``(x, y, z, w)`` of a rotation matrix."""
-    return tuple(float(v) for v in Rotation.from_matrix(np.asarray(rotation, dtype=float)).as_quat())
 
 
 def rpy_matrix(rpy: np.ndarray) -> np.ndarray:

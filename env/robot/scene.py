@@ -50,6 +50,15 @@ class Obstacle:
     length: float = 0.0
     orientation: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
 
+    def half_sizes(self) -> tuple[float, float, float]:
+        """Half sizes along the obstacle's own axes: a box's half extents, a cylinder's radius
+        twice then half its length, a sphere's (or point's) radius three times."""
+        if self.kind == "box":
+            return tuple(self.half_extents)
+        if self.kind == "cylinder":
+            return (self.radius, self.radius, self.length / 2.0)
+        return (self.radius,) * 3
+
 
 class Scene:
     """A robot and its obstacles in a private PyBullet DIRECT client.

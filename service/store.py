@@ -89,8 +89,14 @@ def _add_digest_and_deletion(db: sqlite3.Connection) -> None:
                    [(request_digest(json.loads(row[1])), row[0]) for row in missing])
 
 
+def _add_listing_order(db: sqlite3.Connection) -> None:
+    """Version 3: the listing's order as an index, so that a deep page walks index entries
+    instead of sorting the table (and its results) to skip them."""
+    db.execute("CREATE INDEX IF NOT EXISTS jobs_order ON jobs(created, position)")
+
+
 #: Step k takes a store from schema version k - 1 (SQLite's ``user_version``) to k.
-MIGRATIONS = (_create_tables, _add_digest_and_deletion)
+MIGRATIONS = (_create_tables, _add_digest_and_deletion, _add_listing_order)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 
@@ -171,7 +177,9 @@ def _strict(value: Any) -> str:
 
 
 class JobStore:
-    """Thread-safe access to the store (one connection, one lock).
+    """Thread-safe access to the store: writes on one connection under one lock; reads on a
+    connection of each reading thread's own, which WAL lets read the last committed state
+    while a write is under way, so that a listing never holds a submission or ``/health`` up.
 
     Args:
         path: The SQLite file.
@@ -185,6 +193,21 @@ class JobStore:
         self._db = connect(path)
         #: The schema version the file had when it was opened (0: new, or from before versions).
         self.opened_version = migrate(self._db, path)
+        self._local = threading.local()
+        self._readers: list[sqlite3.Connection] = []
+        self._readers_lock = threading.Lock()
+
+    @property
+    def _read(self) -> sqlite3.Connection:
+        """This thread's read-only connection (opened on its first read)."""
+        reader = getattr(self._local, "db", None)
+        if reader is None:
+            reader = connect(self.path)
+            reader.execute("PRAGMA query_only = 1")
+            self._local.db = reader
+            with self._readers_lock:
+                self._readers.append(reader)
+        return reader
 
     @contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:
@@ -352,8 +375,7 @@ class JobStore:
     # -- reads ------------------------------------------------------------------------
     def job(self, job_id: str, *, with_request: bool = False, with_result: bool = False) -> dict | None:
         columns = _SUMMARY + (", request" if with_request else "") + (", result" if with_result else "")
-        with self._lock:
-            row = self._db.execute(f"SELECT {columns}, updated FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        row = self._read.execute(f"SELECT {columns}, updated FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _decode(row)
 
     def jobs(self, *, status: str | None = None, scenario: str | None = None, optimizer: str | None = None,
@@ -365,10 +387,16 @@ class JobStore:
                 clauses.append(f"{column} = ?")
                 values.append(value)
         where = ("WHERE " + " AND ".join(clauses)) if clauses else ""
-        with self._lock:
-            total = self._db.execute(f"SELECT COUNT(*) FROM jobs {where}", values).fetchone()[0]
-            rows = self._db.execute(f"SELECT {_LISTING} FROM jobs {where} ORDER BY created, position "
-                                    "LIMIT ? OFFSET ?", [*values, limit, offset]).fetchall()
+        db = self._read
+        db.execute("BEGIN")  # the count and the page from one snapshot
+        try:
+            total = db.execute(f"SELECT COUNT(*) FROM jobs {where}", values).fetchone()[0]
+            # the page's rows picked on the index first, then only those read whole
+            rows = db.execute(f"SELECT {_LISTING} FROM jobs WHERE rowid IN (SELECT rowid FROM jobs {where} "
+                              "ORDER BY created, position LIMIT ? OFFSET ?) ORDER BY created, position",
+                              [*values, limit, offset]).fetchall()
+        finally:
+            db.execute("COMMIT")
         items = [_decode(r) for r in rows]
         for item in items:
             item["feasible"] = None if item["feasible"] is None else bool(item["feasible"])
@@ -377,23 +405,31 @@ class JobStore:
     def batch(self, batch_id: str) -> dict | None:
         """A batch with its jobs; each job's ``result`` holds only what a comparison reads
         (SQLite picks the fields out: the samples of a big result are never loaded)."""
-        with self._lock:
-            row = self._db.execute("SELECT * FROM batches WHERE id = ?", (batch_id,)).fetchone()
+        db = self._read
+        db.execute("BEGIN")
+        try:
+            row = db.execute("SELECT * FROM batches WHERE id = ?", (batch_id,)).fetchone()
             if row is None:
                 return None
-            jobs = self._db.execute(f"SELECT {_SUMMARY}, {_RESULT_SUMMARY} AS result FROM jobs WHERE batch_id = ? "
-                                    "ORDER BY position", (batch_id,)).fetchall()
+            jobs = db.execute(f"SELECT {_SUMMARY}, {_RESULT_SUMMARY} AS result FROM jobs WHERE batch_id = ? "
+                              "ORDER BY position", (batch_id,)).fetchall()
+        finally:
+            db.execute("COMMIT")
         return _decode(row) | {"jobs": [_decode(j) for j in jobs]}
 
     def batches(self, limit: int = 50, offset: int = 0) -> tuple[list[dict], int]:
         """Batches, newest first, each with its name and its jobs counted by state."""
-        with self._lock:
-            total = self._db.execute("SELECT COUNT(*) FROM batches").fetchone()[0]
-            rows = self._db.execute(
+        db = self._read
+        db.execute("BEGIN")
+        try:
+            total = db.execute("SELECT COUNT(*) FROM batches").fetchone()[0]
+            rows = db.execute(
                 "SELECT b.id, b.created, b.config ->> '$.name' AS name, j.status, COUNT(j.id) AS count "
                 "FROM (SELECT * FROM batches ORDER BY created DESC LIMIT ? OFFSET ?) AS b "
                 "LEFT JOIN jobs AS j ON j.batch_id = b.id GROUP BY b.id, j.status ORDER BY b.created DESC",
                 (limit, offset)).fetchall()
+        finally:
+            db.execute("COMMIT")
         out: dict[str, dict] = {}
         for row in rows:
             entry = out.setdefault(row["id"], {"id": row["id"], "name": row["name"], "created": row["created"],
@@ -405,9 +441,8 @@ class JobStore:
     def snapshots(self, job_ids: list[str]) -> dict[str, tuple]:
         """``(status, error, progress)`` of each job that exists, in one query (for the event streams)."""
         marks = ",".join("?" * len(job_ids))
-        with self._lock:
-            rows = self._db.execute(f"SELECT id, status, error, progress FROM jobs WHERE id IN ({marks})",
-                                    job_ids).fetchall()
+        rows = self._read.execute(f"SELECT id, status, error, progress FROM jobs WHERE id IN ({marks})",
+                                  job_ids).fetchall()
         return {r["id"]: (r["status"], r["error"], None if r["progress"] is None else json.loads(r["progress"]))
                 for r in rows}
 
@@ -421,11 +456,14 @@ class JobStore:
             write_overrun(self._db, job_id, attempt, message)
 
     def counts(self) -> dict[str, int]:
-        with self._lock:
-            rows = self._db.execute("SELECT status, COUNT(*) FROM jobs GROUP BY status").fetchall()
+        rows = self._read.execute("SELECT status, COUNT(*) FROM jobs GROUP BY status").fetchall()
         return {status: 0 for status in STATES} | {r[0]: r[1] for r in rows}
 
     def close(self) -> None:
+        with self._readers_lock:
+            for reader in self._readers:
+                reader.close()
+            self._readers.clear()
         with self._lock:
             self._db.close()
 

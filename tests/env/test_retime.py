@@ -66,6 +66,7 @@ def test_results_report_t_over_t_toppra():
     assert free["metrics"]["time_optimal_duration_s"] is None
 
 
+@pytest.mark.slow  # ~10 s; the retiming itself is tested above
 def test_retime_from_the_command_line(tmp_path, limited_plan):
     result = tmp_path / "result.json"
     assert run_cli("solve", "--scenario", "paper-two-link", "--variant", "test1-limits", "--budget", "800",

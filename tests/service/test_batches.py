@@ -104,6 +104,7 @@ def test_a_killed_worker_retries_its_job_and_the_service_keeps_serving(server_fa
         assert done
 
 
+@pytest.mark.slow  # ~13 s; the killed-worker retry stays in make test
 def test_a_job_that_keeps_killing_its_worker_fails_with_the_reason(server_factory):
     """Two jobs on two workers; only one job's worker is killed, three times: that job fails with
     exactly three deaths, the other is never blamed (the pool breaks for both each time)."""
@@ -123,6 +124,7 @@ def test_a_job_that_keeps_killing_its_worker_fails_with_the_reason(server_factor
         client.post(f"/jobs/{other}/cancel")
 
 
+@pytest.mark.slow  # ~10 s; likewise
 def test_a_job_whose_worker_is_stopped_every_time_fails_after_the_attempt_cap(server_factory):
     """Issue 29, finding 8: a SIGTERM is not counted as a death (a broken pool sends it to the
     innocent workers), so a job whose worker was stopped each time was tried for ever."""
@@ -139,6 +141,7 @@ def test_a_job_whose_worker_is_stopped_every_time_fails_after_the_attempt_cap(se
         assert job["worker_deaths"] == 0
 
 
+@pytest.mark.slow  # ~17 s; test_cluster.py keeps Dask in make test
 def test_dask_cluster_gives_the_same_results(server_factory, tmp_path):
     config = TWELVE | {"scenarios": ["paper-elbow"], "seeds": 2}  # 4 jobs
     local = server_factory("--workers", "2")

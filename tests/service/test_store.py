@@ -112,3 +112,58 @@ def test_a_store_from_a_later_release_is_refused_untouched(tmp_path):
     run = subprocess.run([sys.executable, "-m", "viapoint.cli", "serve", "--port", "1", "--db", str(path)],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode != 0 and "newer than this release" in run.stderr
+
+
+def test_reads_do_not_wait_for_a_write_and_deep_pages_are_the_same_rows(tmp_path):
+    """While one thread holds a write transaction open, another thread's listing (a deep page),
+    counts, batch listing and job lookups all answer from the last committed state; and every
+    page equals the same rows read by a plain ORDER BY on a connection of the test's own."""
+    import threading
+
+    path = str(tmp_path / "jobs.db")
+    store = JobStore(path)
+    try:
+        store.add_batch({"name": "b"}, [dict(REQUEST, seed=i) for i in range(40)])
+        for i in range(260):
+            store.add_job(dict(REQUEST, seed=1000 + i))
+        with sqlite3.connect(path) as db:
+            expected = [r[0] for r in db.execute("SELECT id FROM jobs ORDER BY created, position")]
+        assert len(expected) == 300
+        pages = [store.jobs(limit=70, offset=offset)[0] for offset in range(0, 300, 70)]
+        assert [job["id"] for page in pages for job in page] == expected
+        assert store.jobs(limit=70, offset=280)[1] == 300
+
+        holding, release = threading.Event(), threading.Event()
+
+        def writer():
+            with store._transaction() as db:
+                db.execute("UPDATE jobs SET status = 'running' WHERE id = ?", (expected[0],))
+                holding.set()
+                release.wait(30)
+
+        answers = {}
+
+        def reader():
+            answers["page"] = store.jobs(limit=10, offset=285)
+            answers["counts"] = store.counts()
+            answers["batches"] = store.batches()
+            answers["job"] = store.job(expected[0])
+
+        held = threading.Thread(target=writer)
+        held.start()
+        assert holding.wait(10)
+        try:
+            reading = threading.Thread(target=reader)
+            reading.start()
+            reading.join(10)
+            assert not reading.is_alive(), "a read waited for the write"
+        finally:
+            release.set()
+            held.join(10)
+        page, total = answers["page"]
+        assert [job["id"] for job in page] == expected[285:295] and total == 300
+        assert answers["counts"]["queued"] == 300  # the uncommitted update is not seen
+        assert answers["job"]["status"] == "queued" and len(answers["batches"][0]) == 1
+        assert store.job(expected[0])["status"] == "running"  # and once committed, it is
+    finally:
+        store.close()

@@ -15,7 +15,7 @@ import logging
 import threading
 import uuid
 
-from viapoint.service.store import JobStore, connect, write_overrun, write_progress
+from viapoint.service.store import JobStore, connect, write_execution, write_overrun, write_progress
 
 __all__ = ["DaskChannel", "DaskRelay", "StoreChannel", "cancel_event_name"]
 
@@ -46,6 +46,10 @@ class StoreChannel:
         write_overrun(connection, job_id, attempt, message)
         connection.close()
 
+    def executed(self, job_id: str, attempt: int, status: str, worker: dict) -> None:
+        """The attempt's run has ended (``store.write_execution``)."""
+        write_execution(self._connection, job_id, attempt, status, worker)
+
     def close(self) -> None:
         if self._connection is not None:
             self._connection.close()
@@ -72,6 +76,9 @@ class DaskChannel:
 
     def overrun(self, job_id: str, attempt: int, message: str) -> None:
         self._queue.put({"job": job_id, "attempt": attempt, "overrun": message})
+
+    def executed(self, job_id: str, attempt: int, status: str, worker: dict) -> None:
+        self._queue.put({"job": job_id, "attempt": attempt, "executed": status, "worker": worker})
 
     def close(self) -> None:
         pass
@@ -135,5 +142,7 @@ class DaskRelay:
                 job_id, attempt = message["job"], message["attempt"]
                 if "overrun" in message:
                     self.store.record_overrun(job_id, attempt, message["overrun"])
+                elif "executed" in message:
+                    self.store.record_execution(job_id, attempt, message["executed"], message.get("worker"))
                 elif self.store.record_progress(job_id, attempt, message["progress"], message.get("worker")):
                     Event(cancel_event_name(job_id, attempt), client=client).set()

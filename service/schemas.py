@@ -84,6 +84,8 @@ class JobPage(BaseModel):
 class JobDetail(_JobState):
     """One job whole: its state, its request and, once it has one, its result (docs/results.md)."""
 
+    executions: int = Field(description="runs of the job to their end that its workers reported, taken or "
+                                        "not (completions counts the successful ones the service took)")
     request: dict[str, Any]
     result: dict[str, Any] | None
 

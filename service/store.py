@@ -28,6 +28,7 @@ __all__ = [
     "connect",
     "migrate",
     "request_digest",
+    "write_execution",
     "write_overrun",
     "write_progress",
 ]
@@ -95,8 +96,16 @@ def _add_listing_order(db: sqlite3.Connection) -> None:
     db.execute("CREATE INDEX IF NOT EXISTS jobs_order ON jobs(created, position)")
 
 
+def _add_executions(db: sqlite3.Connection) -> None:
+    """Version 4: every run of a job to its end, as its worker reports it, whether or not the
+    service still takes that attempt's outcome (``completions`` counts only the ones it took)."""
+    db.execute("CREATE TABLE IF NOT EXISTS executions (job_id TEXT NOT NULL, attempt INTEGER NOT NULL, "
+               "status TEXT NOT NULL, worker TEXT, recorded REAL NOT NULL)")
+    db.execute("CREATE INDEX IF NOT EXISTS executions_job ON executions(job_id)")
+
+
 #: Step k takes a store from schema version k - 1 (SQLite's ``user_version``) to k.
-MIGRATIONS = (_create_tables, _add_digest_and_deletion, _add_listing_order)
+MIGRATIONS = (_create_tables, _add_digest_and_deletion, _add_listing_order, _add_executions)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 
@@ -375,7 +384,9 @@ class JobStore:
     # -- reads ------------------------------------------------------------------------
     def job(self, job_id: str, *, with_request: bool = False, with_result: bool = False) -> dict | None:
         columns = _SUMMARY + (", request" if with_request else "") + (", result" if with_result else "")
-        row = self._read.execute(f"SELECT {columns}, updated FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        row = self._read.execute(f"SELECT {columns}, updated, (SELECT COUNT(*) FROM executions AS e "
+                                 "WHERE e.job_id = jobs.id) AS executions FROM jobs WHERE id = ?",
+                                 (job_id,)).fetchone()
         return _decode(row)
 
     def jobs(self, *, status: str | None = None, scenario: str | None = None, optimizer: str | None = None,
@@ -455,6 +466,11 @@ class JobStore:
         with self._lock:
             write_overrun(self._db, job_id, attempt, message)
 
+    def record_execution(self, job_id: str, attempt: int, status: str, worker: dict | None = None) -> None:
+        """``write_execution`` on the service's own connection (relayed from a remote worker)."""
+        with self._lock:
+            write_execution(self._db, job_id, attempt, status, worker)
+
     def counts(self) -> dict[str, int]:
         rows = self._read.execute("SELECT status, COUNT(*) FROM jobs GROUP BY status").fetchall()
         return {status: 0 for status in STATES} | {r[0]: r[1] for r in rows}
@@ -485,6 +501,14 @@ def write_progress(connection: sqlite3.Connection, job_id: str, attempt: int, pr
     )
     row = connection.execute("SELECT cancel_requested FROM jobs WHERE id = ?", (job_id,)).fetchone()
     return bool(row is None or row[0])
+
+
+def write_execution(connection: sqlite3.Connection, job_id: str, attempt: int, status: str,
+                    worker: dict | None = None) -> None:
+    """From a worker whose run of an attempt has ended (``status`` as it returns it): counted
+    whatever the service then makes of the outcome, so that a job run twice shows twice."""
+    connection.execute("INSERT INTO executions (job_id, attempt, status, worker, recorded) VALUES (?, ?, ?, ?, ?)",
+                       (job_id, attempt, status, None if worker is None else json.dumps(worker), time.time()))
 
 
 def write_overrun(connection: sqlite3.Connection, job_id: str, attempt: int, message: str) -> None:

@@ -66,11 +66,14 @@ def run_job(job_id: str, attempt: int, request: dict, channel: StoreChannel | Da
 
     try:
         result = solve(SolveRequest.model_validate(request), callback=callback)
+        if state["stop"] == "cancelled":
+            outcome = {"status": "cancelled", "result": result, "error": "cancelled while running"}
+        elif state["stop"] is not None:
+            outcome = {"status": "failed", "result": result, "error": state["stop"]}
+        else:
+            outcome = {"status": "succeeded", "result": result, "error": None}
+        channel.executed(job_id, attempt, outcome["status"], worker)
     finally:
         watchdog.cancel()
         channel.close()
-    if state["stop"] == "cancelled":
-        return {"status": "cancelled", "result": result, "error": "cancelled while running"}
-    if state["stop"] is not None:
-        return {"status": "failed", "result": result, "error": state["stop"]}
-    return {"status": "succeeded", "result": result, "error": None}
+    return outcome

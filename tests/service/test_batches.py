@@ -82,7 +82,9 @@ def test_restart_mid_batch_loses_nothing_and_runs_nothing_twice(server_factory, 
           f"{[j['completions'] for j in jobs]}, attempts {[j['attempts'] for j in jobs]}")
     assert len(jobs) == 8
     assert all(job["status"] == "succeeded" for job in jobs)
-    assert all(job["completions"] == 1 for job in jobs)  # none ran twice to completion
+    assert all(job["completions"] == 1 for job in jobs)  # one outcome taken for each
+    # and each ran to its end once, as its workers report: an interrupted run never ends
+    assert [job["executions"] for job in jobs] == [1] * len(jobs)
     assert any(job["attempts"] >= 2 for job in jobs)  # the interrupted ones were queued again
 
 

@@ -30,6 +30,17 @@ SLOW_JOBS = {
 }
 
 
+def _reported(client, jobs: list[str]) -> dict[str, dict]:
+    """The jobs once each run's report has reached the store: a Dask worker's goes through the
+    service's relay, which may write it after the outcome was taken."""
+    def rows():
+        found = {j: client.get(f"/jobs/{j}").json() for j in jobs}
+        done = [row for row in found.values() if row["status"] == "succeeded"]
+        return found if all(row["executions"] >= 1 for row in done) else None
+
+    return wait_for(rows, timeout=60)
+
+
 def _open_files(pid: int) -> set[str]:
     try:
         return {os.readlink(f"/proc/{pid}/fd/{fd}") for fd in os.listdir(f"/proc/{pid}/fd")}
@@ -124,12 +135,13 @@ def test_a_batch_on_a_cluster_of_processes_shares_no_file(server_factory, tmp_pa
         victim = next(w for w in workers if w.pid == host_pid)
         os.kill(victim.pid, signal.SIGKILL)
         batch = wait_for(lambda: batch_finished(client, batch_id), timeout=300)
-        rows = {j: client.get(f"/jobs/{j}").json() for j in jobs}
+        rows = _reported(client, jobs)
         watcher.join(timeout=60)
     assert rows[cancelled]["status"] == "cancelled"
     done = [j for j in jobs if j != cancelled]
     assert all(rows[j]["status"] == "succeeded" for j in done), {j: rows[j]["status"] for j in done}
-    assert all(rows[j]["completions"] == 1 for j in done)  # none lost, none twice
+    assert all(rows[j]["completions"] == 1 for j in done)  # none lost, none taken twice
+    assert all(rows[j]["executions"] == 1 for j in done)  # none run to its end twice
     assert rows[victim_job]["worker_deaths"] == 1 and rows[victim_job]["attempts"] == 2
     assert batch["counts"]["succeeded"] == len(done)
     assert any(name == "progress" for name, _ in watched["events"])
@@ -241,9 +253,10 @@ def test_a_scheduler_that_goes_away_and_comes_back_loses_no_job(server_factory, 
         bare_cluster.start_scheduler()
         bare_cluster.start_workers()
         batch = wait_for(lambda: batch_finished(client, batch_id), timeout=300)
-        rows = [client.get(f"/jobs/{j}").json() for j in jobs]
+        rows = list(_reported(client, jobs).values())
     assert [row["status"] for row in rows] == ["succeeded"] * len(jobs)
-    assert [row["completions"] for row in rows] == [1] * len(jobs)  # none lost, none twice
+    assert [row["completions"] for row in rows] == [1] * len(jobs)  # none lost, none taken twice
+    assert [row["executions"] for row in rows] == [1] * len(jobs)  # none run to its end twice
     assert [row["worker_deaths"] for row in rows] == [0] * len(jobs)  # a lost scheduler is no worker's death
     assert batch["counts"]["succeeded"] == len(jobs)
 

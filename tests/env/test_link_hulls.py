@@ -132,7 +132,8 @@ def _evaluator(robot, obstacles) -> TrajectoryEvaluator:
 def test_the_hulls_are_conservative_and_tight_against_pybullet_meshes(robot_name):
     """1,200 random configurations with a sphere, a posed box and a posed cylinder near a random
     link (3,600 robot-obstacle pairs): where PyBullet's meshes are 0-20 cm apart, the kernel is
-    never farther, its median slack is under 5 mm and its 95th percentile under 1 cm; no contact
+    never farther, its median slack is under 4 mm and its 95th percentile and largest under 5 mm
+    (docs/problem.md: 3.5-3.7, 4.3 and 4.7 mm; issue 25 asked 5 mm and 1 cm); no contact
     is missed, and where PyBullet reports more than 2 mm of penetration, the kernel reports at
     least as much and no more than 1 cm beyond it (PyBullet's depth is EPA's too)."""
     bullet, ours = mesh_distances(robot_name, 1200, seed=11)
@@ -140,7 +141,7 @@ def test_the_hulls_are_conservative_and_tight_against_pybullet_meshes(robot_name
     slack = (bullet - ours)[apart]
     assert slack.size > 1000
     assert slack.min() >= 0.0
-    assert np.median(slack) <= 5e-3 and np.percentile(slack, 95) <= 1e-2
+    assert np.median(slack) <= 4e-3 and np.percentile(slack, 95) <= 5e-3 and slack.max() <= 5e-3
     assert not np.any((bullet <= 0) & (ours > 0))
     deep = bullet < -2e-3
     assert deep.sum() > 500

@@ -15,9 +15,9 @@ import numpy as np
 
 from viapoint.env.core.adjoint import trajectory_vjp
 from viapoint.env.core.evaluate import evaluate_trajectories, refine_clearance
-from viapoint.env.core.goal import project_on_goal
+from viapoint.env.core.goal import project_on_goal, project_on_pose
 from viapoint.env.core.hull import fit_hull
-from viapoint.env.core.kinematics import link_points, point_vjp
+from viapoint.env.core.kinematics import link_points, point_vjp, tool_rotations, tool_vjp
 from viapoint.env.core.reductions import Summary, summarize
 from viapoint.env.core.spline import spline_coefficients
 from viapoint.env.core.structures import (
@@ -111,13 +111,15 @@ class TrajectoryEvaluator:
         joints: Names of the controlled joints, in configuration order.
         ee_link: Name of the end-effector link.
         ee_offset: End-effector point in that link's frame.
+        ee_rotation: The tool frame's orientation in that link's frame (default: the link's own).
         obstacles: The scene's obstacles (their centres can be overridden per call).
         gravity: Gravity vector (m/s^2).
         actuator_inertia: Rotor inertia per controlled joint.
     """
 
     def __init__(self, robot: RobotSpec, joints: Sequence[str], ee_link: str, ee_offset: np.ndarray,
-                 obstacles: Sequence[Obstacle], gravity: Sequence[float], actuator_inertia: np.ndarray) -> None:
+                 obstacles: Sequence[Obstacle], gravity: Sequence[float], actuator_inertia: np.ndarray,
+                 ee_rotation: np.ndarray | None = None) -> None:
         text, base = robot_urdf(robot)
         self.model = RigidBodyModel(text, list(joints), actuator_inertia)
         self.capsules: list[Capsule] = link_capsules(text, base)
@@ -146,6 +148,7 @@ class TrajectoryEvaluator:
             reach=self._reach(capsule_link),
             ee_link=int(self.model.index[ee_link]),
             ee_offset=_floats(ee_offset),
+            ee_rotation=_floats(np.eye(3) if ee_rotation is None else ee_rotation),
         )
         self.obstacles = Obstacles(
             kind=np.array([_KINDS.get(o.kind, SPHERE) for o in obstacles], dtype=np.int64),
@@ -248,6 +251,23 @@ class TrajectoryEvaluator:
         qs = _floats(np.atleast_2d(qs))
         goals = _floats(np.broadcast_to(goals, (qs.shape[0], 3)))
         return project_on_goal(self._model, qs, goals, _floats(limits), int(iterations))
+
+    def project_on_pose(self, qs: np.ndarray, goals: np.ndarray, rotation: np.ndarray, limits: np.ndarray,
+                        iterations: int = 100) -> np.ndarray:
+        """Configurations (B, n) moved onto the goal pose's IK set (``goal.project_on_pose``):
+        the tool point at goals (B, 3), the tool frame at ``rotation`` (3, 3)."""
+        qs = _floats(np.atleast_2d(qs))
+        goals = _floats(np.broadcast_to(goals, (qs.shape[0], 3)))
+        rotations = _floats(np.broadcast_to(rotation, (qs.shape[0], 3, 3)))
+        return project_on_pose(self._model, qs, goals, rotations, _floats(limits), int(iterations))
+
+    def tool_rotations(self, qs: np.ndarray) -> np.ndarray:
+        """The tool frame's world orientation (S, 3, 3) at configurations qs (S, n)."""
+        return tool_rotations(self._model, _floats(np.atleast_2d(qs)))
+
+    def tool_vjp(self, q: np.ndarray, point_bar: np.ndarray, moment_bar: np.ndarray) -> np.ndarray:
+        """q_bar (n,) of the tool point's adjoint and the tool frame's (as a moment)."""
+        return tool_vjp(self._model, _floats(q), _floats(point_bar), _floats(moment_bar))
 
     def end_effector(self, qs: np.ndarray) -> np.ndarray:
         """End-effector positions (S, 3) (a single configuration gives (1, 3))."""

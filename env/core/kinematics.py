@@ -18,7 +18,7 @@ from numba import njit
 from viapoint.env.core.structures import LEAF, Model, new_adjoint, new_data
 from viapoint.env.core.vector import add_cross, rotate
 
-__all__ = ["frames", "kinematics_vjp", "link_point", "link_points", "point_vjp"]
+__all__ = ["frames", "kinematics_vjp", "link_point", "link_points", "point_vjp", "tool_rotations", "tool_vjp"]
 
 
 @njit(**LEAF)
@@ -139,6 +139,40 @@ def kinematics_vjp(model, data, bar):
             for i in range(3):
                 force[up, i] += force[link, i]
                 torque[up, i] += torque[link, i]
+
+
+@njit(cache=True, nogil=True)
+def tool_rotations(model, qs):
+    """The tool frame's world orientation (S, 3, 3), ``R_ee ee_rotation``, for each row of qs."""
+    model = Model(*model)
+    data, out = new_data(model), np.empty((qs.shape[0], 3, 3))
+    link, tool = model.ee_link, model.ee_rotation
+    for r in range(qs.shape[0]):
+        frames(model, data, qs[r])
+        for i in range(3):
+            for j in range(3):
+                out[r, i, j] = (data.R[link, i, 0] * tool[0, j] + data.R[link, i, 1] * tool[1, j]
+                                + data.R[link, i, 2] * tool[2, j])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def tool_vjp(model, q, point_bar, moment_bar):
+    """q_bar (n,) for a change of the tool point (``point_bar``, world) and of the tool frame's
+    orientation, as the moment ``moment_bar``: dy = moment_bar . omega for a world rotation
+    omega of the frame."""
+    model = Model(*model)
+    data, bar = new_data(model), new_adjoint(model)
+    frames(model, data, q)
+    link = model.ee_link
+    arm = np.empty(3)
+    rotate(data.R[link], model.ee_offset, arm)
+    bar.point[link] = point_bar
+    add_cross(arm, point_bar, bar.rotation[link])
+    for i in range(3):
+        bar.rotation[link, i] += moment_bar[i]
+    kinematics_vjp(model, data, bar)
+    return bar.q
 
 
 @njit(cache=True, nogil=True)

@@ -81,7 +81,8 @@ class Model(NamedTuple):
     hull_radius: np.ndarray  # (C,) by which each hull is rounded
     reach: np.ndarray  # (n,) bound on any capsule point's distance from each joint's axis
     ee_link: int
-    ee_offset: np.ndarray  # (3,) in the end-effector link's frame
+    ee_offset: np.ndarray  # (3,) the tool point in the end-effector link's frame
+    ee_rotation: np.ndarray  # (3, 3) the tool frame's orientation in that link's frame
 
 
 class Obstacles(NamedTuple):

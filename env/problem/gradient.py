@@ -39,6 +39,8 @@ class CostTerms:
     velocity_limit: np.ndarray | None  # (n,) or unlimited
     torque_limit: np.ndarray | None
     safety_distance: float
+    goal_rotation: np.ndarray | None = None  # (3, 3) the tool frame's goal, or a position goal
+    orientation_weight: float = 0.0  # m^2 per unit of the orientation term in f4
 
 
 def _obstacle_rows(distances: np.ndarray, weights: np.ndarray) -> tuple[list, list, list]:
@@ -169,7 +171,13 @@ def design_gradient(terms: CostTerms, batch: BatchEvaluation, coefficients: np.n
         rows, row_obstacle, row_weight = _obstacle_rows(raw.distances[0], slopes)
     if c_position:
         error = raw.end_effector[0] - goal
-        knot.positions[-1] += evaluator.end_effector_vjp(positions[-1], c_position * 2.0 * error)
+        if terms.goal_rotation is None:
+            knot.positions[-1] += evaluator.end_effector_vjp(positions[-1], c_position * 2.0 * error)
+        else:  # d(3 - tr(G^T R))/d(omega) = vee(M - M^T), M = R G^T, for a world rotation omega of R
+            tool = evaluator.tool_rotations(positions[-1][None])[0] @ terms.goal_rotation.T
+            moment = np.array([tool[2, 1] - tool[1, 2], tool[0, 2] - tool[2, 0], tool[1, 0] - tool[0, 1]])
+            knot.positions[-1] += evaluator.tool_vjp(positions[-1], c_position * 2.0 * error,
+                                                     c_position * terms.orientation_weight * moment)
     lo, hi = terms.limits[:, 0], terms.limits[:, 1]
     joint_excess = np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)
     if joint_excess.any():

@@ -28,8 +28,17 @@ from viapoint.env.problem.gradient import CostTerms, design_gradient
 from viapoint.env.problem.layout import DesignLayout
 from viapoint.env.problem.scenario import Scenario, ScenarioError, load_scenario
 from viapoint.env.problem.spline import JointSpline
-from viapoint.env.problem.verdict import Verdict, judge, violation_masks
+from viapoint.env.problem.verdict import (
+    GoalTolerance,
+    Verdict,
+    judge,
+    orientation_term,
+    rotation_angle,
+    violation_masks,
+    xyz_angles,
+)
 from viapoint.env.robot.kinematics import ik_solutions
+from viapoint.env.robot.model import quaternion_matrix
 from viapoint.env.robot.scene import Scene
 
 __all__ = ["DEFAULT_WEIGHTS", "FINAL_MODES", "Problem"]
@@ -101,16 +110,24 @@ class Problem:
         self.dense_samples = (max(self.samples, self.scenario.samples) - 1) * self.scenario.dense_factor + 1
         self.robot = self.scenario.robot_spec()
         self.scene = Scene(self.robot, self.scenario.obstacle_list(), self.scenario.gravity)
+        tool = self.scenario.ee_offset
+        tool_point = self.scene.ee_offset if tool is None else np.asarray(tool.position, dtype=float)
+        tool_rotation = None if tool is None or tool.orientation is None else quaternion_matrix(tool.quaternion())
         self.evaluator = TrajectoryEvaluator(
-            self.robot, self.scene.joint_names, self.scene.ee_link_name, self.scene.ee_offset,
-            self.scene.obstacles, self.scenario.gravity, self.scene.actuator_inertia,
+            self.robot, self.scene.joint_names, self.scene.ee_link_name, tool_point,
+            self.scene.obstacles, self.scenario.gravity, self.scene.actuator_inertia, tool_rotation,
         )
         self.layout = DesignLayout(
             m, self.scene.joint_limits, self.scenario.duration_range(), self.scenario.min_gap_fraction
         )
         self.held_duration: float | None = None
         self.actuator_limits = self._actuator_limits()
-        self.goal = np.asarray(self.scenario.goal, dtype=float)
+        goal = self.scenario.goal
+        self.goal = np.asarray(goal.position, dtype=float)
+        #: The goal orientation of the tool frame (None: a position goal) and the tolerances.
+        self.goal_rotation = None if goal.orientation is None else quaternion_matrix(goal.quaternion())
+        self.goal_tolerance = GoalTolerance(self.scenario.position_tolerance, goal.position_tolerance,
+                                            goal.orientation_tolerance if self.goal_rotation is not None else None)
         self.start = self._start_configuration()
         self._start_energy = float(self.evaluator.potential_energy(self.start[None])[0])  # the start is fixed
         self.scaling, self.initial_x = self.plan(self.goal)
@@ -238,6 +255,9 @@ class Problem:
         It does not depend on the weights, so every variant shares it.
         """
         finals = self._ik(goal, [self.start], _MAX_CANDIDATES)
+        if self.goal_rotation is not None:  # on to the pose: the position solutions are its seeds
+            finals = [q for q in self._project(np.array(finals).reshape(-1, self.dof), goal)
+                      if self._pose_reached(q, goal)] if finals else []
         if not finals:
             raise ScenarioError("goal: no inverse-kinematics solution inside the joint limits")
         designs = np.array([self._initial_design(q) for q in finals])
@@ -247,7 +267,7 @@ class Problem:
             "obstacle": 1.0 / self.scenario.clearance_ref**2,
             "time": self.scenario.reference_duration**2,
             "power": float(powers[best]) or 1.0,
-            "position": self.scenario.position_tolerance**2,
+            "position": self.goal_tolerance.position_scale**2,
         }
         return Scaling(self.weights, references), designs[best]
 
@@ -270,10 +290,22 @@ class Problem:
         rows = np.atleast_2d(X)
         finite = np.all(np.isfinite(rows), axis=-1)
         goal = self.goal if goals is None else goals
-        rows[finite, -self.dof :] = self.evaluator.project_on_goal(
-            rows[finite, -self.dof :], np.broadcast_to(goal, (len(rows), 3))[finite], self.limits
-        )
+        rows[finite, -self.dof :] = self._project(rows[finite, -self.dof :],
+                                                  np.broadcast_to(goal, (len(rows), 3))[finite])
         return rows.reshape(X.shape)
+
+    def _project(self, configurations: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """Configurations (B, n) moved onto the goal's IK set: the position's, or the pose's."""
+        goals = np.broadcast_to(goals, (len(configurations), 3))
+        if self.goal_rotation is None:
+            return self.evaluator.project_on_goal(configurations, goals, self.limits)
+        return self.evaluator.project_on_pose(configurations, goals, self.goal_rotation, self.limits)
+
+    def _pose_reached(self, q: np.ndarray, goal: np.ndarray) -> bool:
+        """Whether configuration q puts the tool on the goal pose (1e-6 m, 1e-6 rad)."""
+        rotation = self.evaluator.tool_rotations(q[None])[0]
+        angle = rotation_angle(self.goal_rotation.T @ rotation)
+        return bool(np.linalg.norm(self.end_effector(q) - goal) < 1e-6 and angle < 1e-6)
 
     def _run(self, X: np.ndarray, samples: int, oversampling: int, centres: np.ndarray | None = None,
              goals: np.ndarray | None = None, designed: bool = False) -> KernelRun:
@@ -300,17 +332,24 @@ class Problem:
         clearances, clearance, power_sq, work = summary.clearances, summary.clearance, summary.power_sq, summary.energy
         peak_power, peak_torque, peak_velocity = summary.peak_power, summary.peak_torque, summary.peak_velocity
         lowest, highest, top_speed = summary.lowest, summary.highest, summary.top_speed
-        ee_error = np.linalg.norm(raw.end_effector - (self.goal if goals is None else goals), axis=-1)
+        offsets = raw.end_effector - (self.goal if goals is None else goals)
+        ee_error = np.linalg.norm(offsets, axis=-1)
         duration = times[:, -1]
         # rest to rest, the work is the potential-energy change: by Cauchy-Schwarz
         # f3 >= (sum_i int |u_i qd_i| dt)^2 / (n T) >= dPE^2 / (n T)
         lift = self.evaluator.potential_energy(positions[:, -1]) - self._start_energy
         bound = lift**2 / (self.dof * duration)
+        positioning, orientation = ee_error**2, None
+        if self.goal_rotation is not None:
+            rotations = self.evaluator.tool_rotations(positions[:, -1])
+            relative = np.einsum("ji,bjk->bik", self.goal_rotation, rotations)  # R_goal^T R_tool
+            positioning = positioning + self.goal_tolerance.orientation_weight * orientation_term(relative)
+            orientation = relative
         criteria = {
             "obstacle": obstacle_criterion(clearances, self.scenario.safety_distance),
             "time": duration**2,
             "power": power_sq,
-            "position": ee_error**2,
+            "position": positioning,
         }
         lo, hi = self.limits[:, 0], self.limits[:, 1]
         excess = {"joint": np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)}
@@ -328,6 +367,7 @@ class Problem:
             "clearance_m": clearance,
             "collision": clearance < 0,
             "ee_error_m": ee_error,
+            "ee_axis_error_m": np.abs(offsets),
             "joint_limit_violation_rad": excess["joint"].max(axis=1),
             "potential_energy_change_J": lift,
             "f3_lower_bound": bound,
@@ -336,6 +376,12 @@ class Problem:
         for name in ("velocity", "torque"):
             if name in excess:
                 metrics[f"{name}_limit_violation"] = excess[name].max(axis=1)
+        axis_angles = None
+        if orientation is not None:
+            axis_angles = xyz_angles(orientation)
+            metrics["ee_orientation_error_rad"] = rotation_angle(orientation)
+            metrics["ee_axis_orientation_error_rad"] = axis_angles
+        metrics["goal_error_ratio"] = self.goal_tolerance.error_ratio(offsets, axis_angles)
         return criteria, excess, metrics
 
     def coefficients(self, weights: Mapping[str, float] | None = None, references=None) -> np.ndarray:
@@ -453,7 +499,7 @@ class Problem:
 
     def judge(self, dense: Evaluation, cost_grid: Evaluation | None = None) -> Verdict:
         """The verdict (see ``verdict``) of a report, told by the cost grid's view where given."""
-        return judge(dense.metrics, self.scenario.position_tolerance,
+        return judge(dense.metrics, self.goal_tolerance,
                      None if cost_grid is None else cost_grid.metrics, self.samples)
 
     def violations(self, batch: BatchEvaluation, *, goals: np.ndarray | None = None,
@@ -492,7 +538,7 @@ class Problem:
                 metrics["clearance_m"][open_rows] = refined.min(axis=1)
         if not obstacles:
             metrics["clearance_m"] = np.full(len(batch), np.nan)
-        return violation_masks(metrics, self.scenario.position_tolerance)
+        return violation_masks(metrics, self.goal_tolerance)
 
 
     # -- gradients --------------------------------------------------------------------
@@ -528,7 +574,8 @@ class Problem:
             return np.zeros_like(x)
         goal = self.goal if goal is None else np.asarray(goal, dtype=float)
         terms = CostTerms(self.evaluator, self.layout, self.start, self.limits, self.actuator_limits["velocity"],
-                          self.actuator_limits["torque"], self.scenario.safety_distance)
+                          self.actuator_limits["torque"], self.scenario.safety_distance, self.goal_rotation,
+                          self.goal_tolerance.orientation_weight)
         grad = design_gradient(terms, batch, self.coefficients(weights, references), goal,
                                self.obstacle_centres() if centres is None else centres)
         if self.final == "on-goal":
@@ -541,7 +588,7 @@ class Problem:
         n = self.dof
         steps = FD_STEP * (self.limits[:, 1] - self.limits[:, 0])
         points = np.vstack([final + np.diag(steps), final - np.diag(steps)])
-        moved = self.evaluator.project_on_goal(points, goal, self.limits)
+        moved = self._project(points, goal)
         return ((moved[:n] - moved[n:]) / (2.0 * steps[:, None])).T
 
     def gradient_normalized(self, z: np.ndarray, **kwargs) -> tuple[float, np.ndarray]:

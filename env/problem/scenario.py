@@ -22,6 +22,8 @@ from viapoint.env.robot.scene import Obstacle
 
 __all__ = [
     "SCENARIO_DIR",
+    "GoalModel",
+    "PoseModel",
     "Scenario",
     "ScenarioError",
     "URDFRobotModel",
@@ -50,6 +52,54 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+def _unit(quaternion: tuple[float, float, float, float], field: str) -> tuple[float, float, float, float]:
+    """A quaternion (x, y, z, w) within 1e-3 of unit norm, normalised; else a ValueError naming the field."""
+    norm = math.hypot(*quaternion)
+    if abs(norm - 1.0) > 1e-3:
+        raise ValueError(f"{field}: {list(quaternion)} is not a unit quaternion (x, y, z, w); its norm is {norm:.6g}")
+    return tuple(v / norm for v in quaternion)
+
+
+Quaternion = tuple[Finite, Finite, Finite, Finite]
+
+
+class PoseModel(_Strict):
+    """A pose: a position and, optionally, a unit quaternion (x, y, z, w)."""
+
+    position: tuple[Finite, Finite, Finite] = (0.0, 0.0, 0.0)
+    orientation: Quaternion | None = None
+
+    @model_validator(mode="after")
+    def _unit_orientation(self) -> PoseModel:
+        if self.orientation is not None:
+            _unit(self.orientation, "orientation")
+        return self
+
+    def quaternion(self) -> tuple[float, float, float, float] | None:
+        return None if self.orientation is None else _unit(self.orientation, "orientation")
+
+
+class GoalModel(PoseModel):
+    """A goal pose of the tool frame, with MotionBenchMaker's tolerances: ``position_tolerance``
+    the full side lengths of a box centred on the goal along the world axes (the tool point
+    anywhere inside it), ``orientation_tolerance`` the largest |angle| about each of the goal
+    frame's x, y, z (the X-Y-Z Euler angles of R_goal^T R_tool, as MoveIt's orientation
+    constraint reads them).  Without them, the scenario's ``position_tolerance`` (a distance)
+    holds."""
+
+    position: tuple[Finite, Finite, Finite]
+    position_tolerance: tuple[Positive, Positive, Positive] | None = None
+    orientation_tolerance: tuple[Positive, Positive, Positive] | None = None
+
+    @model_validator(mode="after")
+    def _tolerances(self) -> GoalModel:
+        if self.orientation_tolerance is not None and self.orientation is None:
+            raise ValueError("orientation_tolerance needs an orientation")
+        if self.orientation_tolerance is not None and max(self.orientation_tolerance) >= math.pi / 2:
+            raise ValueError("orientation_tolerance: each angle must be below pi/2 rad")
+        return self
+
+
 class ObstacleModel(_Strict):
     type: Literal["point", "sphere", "box", "cylinder"]
     position: tuple[Finite, Finite, Finite]
@@ -57,7 +107,7 @@ class ObstacleModel(_Strict):
     half_extents: tuple[Positive, Positive, Positive] | None = None
     length: Positive | None = None
     #: A unit quaternion (x, y, z, w), PyBullet's order; or ``rpy``, never both.
-    orientation: tuple[Finite, Finite, Finite, Finite] | None = None
+    orientation: Quaternion | None = None
     #: Fixed-axis roll, pitch, yaw (rad), as a URDF ``<origin rpy>``.
     rpy: tuple[Finite, Finite, Finite] | None = None
 
@@ -80,9 +130,8 @@ class ObstacleModel(_Strict):
             raise ValueError(f"orientation and rpy only apply to boxes and cylinders, not to a {self.type}")
         if self.orientation is not None and self.rpy is not None:
             raise ValueError("give orientation (a quaternion) or rpy, not both")
-        if self.orientation is not None and abs(math.hypot(*self.orientation) - 1.0) > 1e-3:
-            raise ValueError(f"orientation: {list(self.orientation)} is not a unit quaternion (x, y, z, w); "
-                             f"its norm is {math.hypot(*self.orientation):.6g}")
+        if self.orientation is not None:
+            _unit(self.orientation, "orientation")
         return self
 
     def quaternion(self) -> tuple[float, float, float, float]:
@@ -90,8 +139,7 @@ class ObstacleModel(_Strict):
         if self.rpy is not None:
             return tuple(float(v) for v in Rotation.from_euler("xyz", self.rpy).as_quat())  # fixed axes, as URDF
         if self.orientation is not None:
-            norm = math.hypot(*self.orientation)
-            return tuple(v / norm for v in self.orientation)
+            return _unit(self.orientation, "orientation")
         return (0.0, 0.0, 0.0, 1.0)
 
     def to_obstacle(self) -> Obstacle:
@@ -204,7 +252,10 @@ class Scenario(_Strict):
     robot: RobotField
     gravity: tuple[Finite, Finite, Finite] = (0.0, 0.0, -9.81)
     start: StartModel
-    goal: tuple[Finite, Finite, Finite]
+    goal: GoalModel
+    #: The tool frame in the end-effector link's frame (a pose): where the goal's position and
+    #: orientation apply.  Without it, the robot's own end-effector point and the link's axes.
+    ee_offset: PoseModel | None = None
     reference_duration: Annotated[float, Field(gt=0, le=3600, allow_inf_nan=False)]
     duration_bounds: tuple[Positive, Positive] | None = None
     samples: int = Field(50, ge=3, le=5000)
@@ -219,6 +270,14 @@ class Scenario(_Strict):
     min_gap_fraction: Annotated[float, Field(gt=0, lt=0.5)] = 0.01
     velocity_limits: list[Positive] | None = None
     torque_limits: list[Positive] | None = None
+
+    @field_validator("goal", mode="before")
+    @classmethod
+    def _bare_position(cls, value: Any) -> Any:
+        """A bare [x, y, z] is a position goal, as before pose goals."""
+        if isinstance(value, list | tuple):
+            return {"position": value}
+        return value
 
     @field_validator("robot")
     @classmethod

@@ -6,8 +6,12 @@ environment's ``info``: it is judged on the dense grid, with these tolerances.
 - ``collision``: the smallest signed distance to any obstacle is below 0, measured on the
   shapes the cost sees (exact capsules, fitted hulls that are never farther than the
   meshes); PyBullet's mesh distance is reported beside it, as ``mesh_clearance_m``.
-- ``goal``: the end-effector error is at or above the scenario's
-  ``position_tolerance`` (1 mm unless the scenario says otherwise).
+- ``goal``: the tool point is at or beyond the scenario's ``position_tolerance`` from the
+  goal (1 mm unless the scenario says otherwise), or, for a goal with MotionBenchMaker's
+  tolerances, outside the box of side lengths ``goal.position_tolerance`` centred on it,
+  or turned about any of the goal frame's axes by more than ``goal.orientation_tolerance``
+  (the X-Y-Z Euler angles of R_goal^T R_tool; 0.01 rad each for an orientation given
+  without tolerances).  ``goal_error_ratio`` is the largest error over its tolerance.
 - ``joint_limit``: a joint leaves its limits anywhere on the spline (exact
   extrema of each cubic) by more than ``JOINT_TOLERANCE``.
 - ``velocity_limit`` / ``torque_limit``: where the scenario gives such limits, a
@@ -22,13 +26,81 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["JOINT_TOLERANCE", "RELATIVE_TOLERANCE", "VIOLATIONS", "Verdict", "judge", "verdicts", "violation_masks"]
+__all__ = [
+    "DEFAULT_ORIENTATION_TOLERANCE",
+    "JOINT_TOLERANCE",
+    "RELATIVE_TOLERANCE",
+    "VIOLATIONS",
+    "GoalTolerance",
+    "Verdict",
+    "judge",
+    "orientation_term",
+    "rotation_angle",
+    "verdicts",
+    "violation_masks",
+    "xyz_angles",
+]
 
 VIOLATIONS = ("collision", "goal", "joint_limit", "velocity_limit", "torque_limit")
 #: rad: the smooth limit penalty lets an optimum pressed on a limit overshoot it by about 1e-6 rad.
 JOINT_TOLERANCE = 1e-5
 #: Share of a velocity or torque limit an excess may have.
 RELATIVE_TOLERANCE = 1e-4
+#: rad about each goal axis, for a goal orientation given without tolerances.
+DEFAULT_ORIENTATION_TOLERANCE = 0.01
+
+
+@dataclass(frozen=True)
+class GoalTolerance:
+    """How near the goal the tool must end: within ``distance`` (m) of it, or inside the ``box``
+    of full side lengths (m, world axes) when given; and with ``angles`` (rad about the goal
+    frame's x, y, z) when the goal has an orientation."""
+
+    distance: float
+    box: tuple[float, float, float] | None = None
+    angles: tuple[float, float, float] | None = None
+
+    @property
+    def position_scale(self) -> float:
+        """The positioning criterion's scale reference (m): the distance, or the box's nearest face."""
+        return self.distance if self.box is None else 0.5 * min(self.box)
+
+    @property
+    def orientation_weight(self) -> float:
+        """m^2 per unit of ``orientation_term`` in f4: (position scale / angle tolerance)^2, so that
+        each tolerance reached costs alike."""
+        return (self.position_scale / min(self.angles or (DEFAULT_ORIENTATION_TOLERANCE,)))**2
+
+    def error_ratio(self, offsets: np.ndarray, axis_angles: np.ndarray | None) -> np.ndarray:
+        """(B,) the largest error over its tolerance, from the tool point's offsets (B, 3) and
+        the X-Y-Z angles (B, 3) of R_goal^T R_tool (None: no orientation goal)."""
+        if self.box is None:
+            ratio = np.linalg.norm(offsets, axis=-1) / self.distance
+        else:
+            ratio = np.max(np.abs(offsets) / (0.5 * np.asarray(self.box)), axis=-1)
+        if axis_angles is not None:
+            angles = np.asarray(self.angles or (DEFAULT_ORIENTATION_TOLERANCE,) * 3)
+            ratio = np.maximum(ratio, np.max(np.abs(axis_angles) / angles, axis=-1))
+        return ratio
+
+
+def orientation_term(relative: np.ndarray) -> np.ndarray:
+    """3 - tr(R_goal^T R_tool) = 2 (1 - cos angle), about angle^2 near the goal (smooth everywhere)."""
+    return 3.0 - np.trace(relative, axis1=-2, axis2=-1)
+
+
+def rotation_angle(relative: np.ndarray) -> np.ndarray:
+    """The angle (rad) of rotation matrices (..., 3, 3)."""
+    return np.arccos(np.clip(0.5 * (np.trace(relative, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0))
+
+
+def xyz_angles(relative: np.ndarray) -> np.ndarray:
+    """(B, 3) the intrinsic X-Y-Z Euler angles of R_goal^T R_tool, the per-axis errors MoveIt's
+    orientation constraint (MotionBenchMaker's) compares with its tolerances.  MoveIt then wraps
+    each as min(|a|, pi - |a|), which accepts a half turn as no error; that is not done here."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(np.asarray(relative).reshape(-1, 3, 3)).as_euler("XYZ")
 
 
 @dataclass(frozen=True)
@@ -49,18 +121,22 @@ class Verdict:
         return {"feasible": self.feasible, "violations": list(self.violations), "reasons": list(self.reasons)}
 
 
-def violation_masks(dense: Mapping[str, np.ndarray], goal_tolerance: float) -> dict[str, np.ndarray]:
+def violation_masks(dense: Mapping[str, np.ndarray], goal_tolerance: GoalTolerance | float) -> dict[str, np.ndarray]:
     """Which of B candidates break each limit (``VIOLATIONS`` order, the ones that apply).
 
     ``dense`` holds (B,) dense-grid metric columns; a clearance of nan (or a
     missing column) means no obstacles, a missing limit column no such limit.
+    ``goal_error_ratio`` decides the goal where it is given; otherwise the error's distance.
     """
     error = np.asarray(dense["ee_error_m"], dtype=float)
     masks = {}
     clearance = dense.get("clearance_m")
     if clearance is not None:
         masks["collision"] = np.nan_to_num(np.asarray(clearance, dtype=float), nan=1.0) < 0
-    masks["goal"] = error >= goal_tolerance
+    if "goal_error_ratio" in dense:
+        masks["goal"] = np.asarray(dense["goal_error_ratio"], dtype=float) >= 1.0
+    else:
+        masks["goal"] = error >= _tolerance(goal_tolerance).distance
     masks["joint_limit"] = np.asarray(dense.get("joint_limit_violation_rad", 0.0)) > JOINT_TOLERANCE
     for name in ("velocity_limit", "torque_limit"):
         if f"{name}_violation" in dense:
@@ -68,13 +144,17 @@ def violation_masks(dense: Mapping[str, np.ndarray], goal_tolerance: float) -> d
     return {name: np.broadcast_to(mask, error.shape) for name, mask in masks.items()}
 
 
-def judge(dense: Mapping, goal_tolerance: float, cost_grid: Mapping | None = None,
+def _tolerance(goal_tolerance: GoalTolerance | float) -> GoalTolerance:
+    return goal_tolerance if isinstance(goal_tolerance, GoalTolerance) else GoalTolerance(float(goal_tolerance))
+
+
+def judge(dense: Mapping, goal_tolerance: GoalTolerance | float, cost_grid: Mapping | None = None,
           samples: int | None = None) -> Verdict:
     """The verdict of one trajectory's dense-grid metrics, with a reason per violation.
 
     Args:
         dense: Metrics on the dense grid (``Problem.report(x).metrics``).
-        goal_tolerance: Largest end-effector error that reaches the goal (m).
+        goal_tolerance: How near the goal the tool must end (a ``GoalTolerance``, or a distance in m).
         cost_grid: The same trajectory's cost-grid metrics, to tell a collision the
             optimiser could not see (it fell between cost samples).
         samples: The cost grid's N, for that message.
@@ -85,7 +165,8 @@ def judge(dense: Mapping, goal_tolerance: float, cost_grid: Mapping | None = Non
     return Verdict(not broken, broken, [_reason(name, dense, goal_tolerance, cost_grid, samples) for name in broken])
 
 
-def _reason(name: str, dense: Mapping, goal_tolerance: float, cost_grid: Mapping | None, samples: int | None) -> str:
+def _reason(name: str, dense: Mapping, goal_tolerance: GoalTolerance | float, cost_grid: Mapping | None,
+            samples: int | None) -> str:
     if name == "collision":
         reason = f"clearance {dense['clearance_m']:.3g} m"
         mesh = dense.get("mesh_clearance_m")
@@ -97,13 +178,26 @@ def _reason(name: str, dense: Mapping, goal_tolerance: float, cost_grid: Mapping
                        "use more samples")
         return reason
     if name == "goal":
-        return f"end-effector error {1e3 * dense['ee_error_m']:.3g} mm >= {1e3 * goal_tolerance:.3g} mm"
+        tolerance = _tolerance(goal_tolerance)
+        if tolerance.box is None:
+            reason = f"end-effector error {1e3 * dense['ee_error_m']:.3g} mm >= {1e3 * tolerance.distance:.3g} mm"
+        else:
+            axes = dense.get("ee_axis_error_m") or [dense["ee_error_m"]] * 3
+            reason = ("end-effector offset (" + ", ".join(f"{1e3 * v:.3g}" for v in axes) + ") mm against a box "
+                      "of half sides (" + ", ".join(f"{500 * v:.3g}" for v in tolerance.box) + ") mm")
+        angles = dense.get("ee_axis_orientation_error_rad")
+        if angles is not None:
+            limits = tolerance.angles or (DEFAULT_ORIENTATION_TOLERANCE,) * 3
+            reason += ("; orientation error about the goal's x, y, z (" + ", ".join(f"{v:.3g}" for v in angles)
+                       + ") rad against (" + ", ".join(f"{v:.3g}" for v in limits) + ")")
+        return reason
     if name == "joint_limit":
         return f"{dense['joint_limit_violation_rad']:.3g} rad beyond a joint limit"
     return f"{100 * dense[name + '_violation']:.3g} % above the limit"
 
 
-def verdicts(dense: Mapping[str, np.ndarray], goal_tolerance: float, cost_clearance: np.ndarray | None = None,
+def verdicts(dense: Mapping[str, np.ndarray], goal_tolerance: GoalTolerance | float,
+             cost_clearance: np.ndarray | None = None,
              samples: int | None = None) -> list[Verdict]:
     """``judge`` for B candidates at once (``dense`` as for ``violation_masks``); only the
     candidates that break something are judged one by one, for their reasons."""

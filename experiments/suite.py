@@ -120,7 +120,7 @@ def _perturbed(scenario: str, variant: str, family: Family, seed: int) -> dict:
         sampler = TaskSampler(problem, family.obstacle_spread, family.goal_spread)
         task = sampler.draw(np.random.default_rng([seed, _stable(family.name), _stable(scenario)]))
     data["name"] = f"{scenario}~{family.name}-{seed}"
-    data["goal"] = [float(v) for v in task.goal]
+    data["goal"] = data["goal"] | {"position": [float(v) for v in task.goal]}  # a pose keeps its orientation
     for obstacle, centre in zip(data["obstacles"], task.centres, strict=True):
         obstacle["position"] = [float(v) for v in centre]
     return data

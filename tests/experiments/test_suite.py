@@ -33,8 +33,8 @@ def test_perturbations_stay_within_their_spread_and_keep_the_goal_reachable(quic
     assert study.scenario == load_scenario("paper-two-link").model_dump(mode="json", exclude_none=True)
     for instance, spread in ((easy, 0.02), (medium, 0.05)):
         nominal = load_scenario(instance.scenario["name"].split("~")[0])
-        goal = np.array(instance.scenario["goal"])
-        assert 0 < np.max(np.abs(goal - nominal.goal)) <= spread
+        goal = np.array(instance.scenario["goal"]["position"])
+        assert 0 < np.max(np.abs(goal - nominal.goal.position)) <= spread
         for moved, original in zip(instance.scenario["obstacles"], nominal.obstacles, strict=True):
             offset = np.abs(np.array(moved["position"]) - original.position)
             assert 0 < offset.max() <= spread

@@ -82,7 +82,8 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
     ``reset(options={"goal": [x, y, z], "obstacles": [[x, y, z], ...]})`` fixes the
     episode's goal and obstacle centres (one point per obstacle of the scenario).
 
-    Observation: ``[q0 (n), goal (3), obstacles (MAX_OBSTACLES x 7)]`` as float32.
+    Observation: ``[q0 (n), goal (3), goal quaternion (4, pose goals only), obstacles
+    (MAX_OBSTACLES x 11: kind, centre, half sizes, quaternion)]`` as float32.
     Action: ``Box(-1, 1, (D,), float32)``, the normalised design vector
     ``[t1..tm, q1..qm, T, qf]``; every action is a valid trajectory.
     """
@@ -110,7 +111,7 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         ))
         self.problem, self.tasks = build_problem(self._kwargs)
         self.render_mode = render_mode
-        size = self.problem.dof + 3 + MAX_OBSTACLES * OBSTACLE_FEATURES
+        size = self.tasks.observation_size
         self.observation_space = spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (size,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (self.problem.layout.size,), np.float32)
         self.task: Task = self.tasks.nominal

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from viapoint.env.problem.criteria import CRITERIA, INFEASIBLE_COST
 from viapoint.env.problem.problem import Problem
@@ -162,12 +163,22 @@ class TaskSampler:
         scaling, initial_x = self.problem.plan(goal)
         return self._task(goal, centres, _references(scaling), initial_x, redraws, fallback)
 
+    @property
+    def observation_size(self) -> int:
+        """The observation's length: the start, the goal (its orientation too, for a pose goal)
+        and ``MAX_OBSTACLES`` obstacle rows."""
+        pose = 4 if self.problem.goal_rotation is not None else 0
+        return self.problem.dof + 3 + pose + MAX_OBSTACLES * OBSTACLE_FEATURES
+
     def _observation(self, goal: np.ndarray, centres: np.ndarray) -> np.ndarray:
-        """``[q0 (n), goal (3), MAX_OBSTACLES x (kind, x, y, z, sx, sy, sz, qx, qy, qz, qw)]`` as float32."""
+        """``[q0 (n), goal (3), its quaternion (4, pose goals only), MAX_OBSTACLES x (kind, x, y, z,
+        sx, sy, sz, qx, qy, qz, qw)]`` as float32."""
         features = np.zeros((MAX_OBSTACLES, OBSTACLE_FEATURES))
         for row, obstacle, centre in zip(features, self.problem.scene.obstacles, centres, strict=False):
             row[:] = [_KIND_CODES[obstacle.kind], *centre, *obstacle.half_sizes(), *obstacle.orientation]
-        return np.concatenate([self.problem.start, goal, features.ravel()]).astype(np.float32)
+        rotation = self.problem.goal_rotation
+        orientation = [] if rotation is None else Rotation.from_matrix(rotation).as_quat()
+        return np.concatenate([self.problem.start, goal, orientation, features.ravel()]).astype(np.float32)
 
     def reset_info(self, task: Task) -> dict[str, Any]:
         """A reset's ``info``: the initial action, and the goal draws when goals are drawn."""

@@ -19,13 +19,13 @@ TOOL_POINT = [0.01, -0.02, 0.1]
 def _pose_scenario(**goal) -> dict:
     """panda-shelf with a tool frame, and the goal pose the tool has at a reachable configuration."""
     base = load_scenario("panda-shelf").model_dump(exclude_none=True)
-    tool = {"position": TOOL_POINT, "orientation": list(TOOL.as_quat())}
+    tool = {"position": TOOL_POINT, "orientation": TOOL.as_quat().tolist()}
     with Problem(parse_scenario(base | {"ee_offset": tool})) as probe:
         q = np.array([0.4, 0.3, -0.2, -1.8, 0.1, 2.0, 0.6])
         position = probe.end_effector(q)
         orientation = Rotation.from_matrix(probe.evaluator.tool_rotations(q[None])[0]).as_quat()
     return base | {"ee_offset": tool,
-                   "goal": {"position": list(position), "orientation": list(orientation)} | goal}
+                   "goal": {"position": position.tolist(), "orientation": orientation.tolist()} | goal}
 
 
 @pytest.fixture(scope="module")
@@ -127,3 +127,28 @@ def test_a_bare_position_is_still_a_position_goal():
     with Problem(scenario) as problem:
         assert problem.goal_rotation is None and "ee_orientation_error_rad" not in problem.report(
             problem.initial_x).metrics
+
+
+def test_the_env_observes_the_goal_orientation(tmp_path):
+    """A pose-goal scenario's observation carries the goal's quaternion after its position; its
+    initial action ends on the pose."""
+    import gymnasium as gym
+    import yaml
+
+    scenario = _pose_scenario(orientation_tolerance=[0.01, 0.01, 0.05])
+    path = tmp_path / "panda-pose.yaml"
+    path.write_text(yaml.safe_dump(scenario | {"name": "panda-pose"}))
+    environment = gym.make("viapoint/PathPlanning-v0", scenario=str(path))
+    try:
+        observation, info = environment.reset(seed=0)
+        n = 7
+        assert environment.observation_space.shape == observation.shape
+        np.testing.assert_allclose(observation[n:n + 3], scenario["goal"]["position"], atol=1e-6)
+        quaternion = observation[n + 3:n + 7]
+        expected = np.asarray(scenario["goal"]["orientation"])
+        assert min(np.abs(quaternion - expected).max(), np.abs(quaternion + expected).max()) < 1e-6
+        _, _, *_, step_info = environment.step(info["initial_action"])
+        assert step_info["metrics"]["ee_orientation_error_rad"] < 1e-6
+        assert "goal" not in step_info["violations"]
+    finally:
+        environment.close()

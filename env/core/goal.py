@@ -140,21 +140,17 @@ def _pose_error(data, model, goal, rotation, error):
 @njit(**LEAF)
 def _pose_jacobian(model, data, jac):
     """The tool's position rows and (scaled by ORIENTATION_LENGTH) angular rows, (6, n)."""
-    z, slot, axis, R, p = data.vectors[0], model.slot, model.axis, data.R, data.p
+    slot, axis, R = model.slot, model.axis, data.R
     ee = data.vectors[1]
     link_point(data, model.ee_link, model.ee_offset, ee)
+    _position_jacobian(model, data, ee, jac)  # rows 0-2
     for link in range(slot.shape[0]):
         j = slot[link]
         if j < 0:
             continue
-        for i in range(3):
-            z[i] = R[link, i, 0] * axis[link, 0] + R[link, i, 1] * axis[link, 1] + R[link, i, 2] * axis[link, 2]
-        dx, dy, dz = ee[0] - p[link, 0], ee[1] - p[link, 1], ee[2] - p[link, 2]
-        jac[0, j] = z[1] * dz - z[2] * dy
-        jac[1, j] = z[2] * dx - z[0] * dz
-        jac[2, j] = z[0] * dy - z[1] * dx
-        for i in range(3):
-            jac[3 + i, j] = ORIENTATION_LENGTH * z[i]
+        for i in range(3):  # the joint's world axis
+            jac[3 + i, j] = ORIENTATION_LENGTH * (R[link, i, 0] * axis[link, 0] + R[link, i, 1] * axis[link, 1]
+                                                  + R[link, i, 2] * axis[link, 2])
 
 
 @njit(**LEAF)

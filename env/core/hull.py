@@ -411,6 +411,20 @@ def _epa(hull, obstacle, scratch, count):
 
 
 @njit(**LEAF)
+def _apart(scratch, count, distance):
+    """GJK's result apart: the link's witness (the simplex's link points, weighted) and the unit
+    direction from the obstacle into ``scratch.point``; returns ``distance``."""
+    W, A, weights, witness, direction = (scratch.simplex[0], scratch.simplex[1], scratch.weights[1],
+                                         scratch.point[0], scratch.point[2])
+    for i in range(3):
+        witness[i], direction[i] = 0.0, 0.0
+        for r in range(count):
+            witness[i] += weights[r] * A[r, i]
+            direction[i] += weights[r] * W[r, i] / distance
+    return distance
+
+
+@njit(**LEAF)
 def hull_distance(points, start, stop, R, p, kind, size, rotation, centre, scratch, gx, gy, gz, cutoff):
     """Signed distance between the hull of ``points[start:stop]`` (link frame; the link at R, p) and
     an obstacle's core (a sphere's centre, a box, a cylinder), radii not subtracted.  g guesses
@@ -426,32 +440,18 @@ def hull_distance(points, start, stop, R, p, kind, size, rotation, centre, scrat
     scratch.count[0] = 0
     if count == 0:
         return math.sqrt(vv)
-    witness, direction = scratch.point[0], scratch.point[2]
     scratch.count[0] = count
     if count < 4 and vv > 1e-28:
-        distance = math.sqrt(vv)
-        W, A, weights = scratch.simplex[0], scratch.simplex[1], scratch.weights[1]
-        for i in range(3):
-            witness[i], direction[i] = 0.0, 0.0
-            for r in range(count):
-                witness[i] += weights[r] * A[r, i]
-                direction[i] += weights[r] * W[r, i] / distance
-        return distance
+        return _apart(scratch, count, math.sqrt(vv))
     if kind == CYLINDER:  # EPA on the inscribed prism (see _PRISM_SIDES), from its own simplex
         obstacle = (_PRISM, size, rotation, centre)
         vv, count = _gjk(hull, obstacle, scratch, gx, gy, gz, np.inf)
         if count < 4 and vv > 1e-28:  # clear of the prism: within its sag of the cylinder's surface
-            length = math.sqrt(vv)
-            W, A, weights = scratch.simplex[0], scratch.simplex[1], scratch.weights[1]
-            for i in range(3):
-                witness[i], direction[i] = 0.0, 0.0
-                for r in range(count):
-                    witness[i] += weights[r] * A[r, i]
-                    direction[i] += weights[r] * W[r, i] / length
+            _apart(scratch, count, math.sqrt(vv))
             return 0.0
     depth = _epa(hull, obstacle, scratch, count)
     for i in range(3):
-        direction[i] = -scratch.point[1, i]
+        scratch.point[2, i] = -scratch.point[1, i]
     return -depth
 
 

@@ -312,14 +312,12 @@ def _hull_gap(model, obstacles, centres, data, c, k, cutoff):
         gy = 0.5 * (ends[c, 0, 1] + ends[c, 1, 1]) - centre[1]
         gz = 0.5 * (ends[c, 0, 2] + ends[c, 1, 2]) - centre[2] + 1e-12
     radii = model.hull_radius[c] + (size[0] if kind == SPHERE else 0.0)
-    if link < 0:  # the fixed root: its hull is in world coordinates
-        gap = hull_distance(model.hull_points, start, stop, data.hull.root[0], data.hull.root[1, 0],
-                            kind, size, obstacles.rotation[k], centre, data.hull, gx, gy, gz, cutoff + radii)
-    else:
-        gap = hull_distance(model.hull_points, start, stop, data.R[link], data.p[link],
-                            kind, size, obstacles.rotation[k], centre, data.hull, gx, gy, gz, cutoff + radii)
+    # the fixed root's hull is in world coordinates
+    R, p = (data.hull.root[0], data.hull.root[1, 0]) if link < 0 else (data.R[link], data.p[link])
+    gap = hull_distance(model.hull_points, start, stop, R, p, kind, size, obstacles.rotation[k], centre,
+                        data.hull, gx, gy, gz, cutoff + radii)
     if kind == CYLINDER and gap > 0.0 and gap <= cutoff + radii:
-        gap = _polish_on_cylinder(obstacles, centres, data, k, data.hull.count[0], gap)
+        gap = _polish_on_cylinder(obstacles, centres, data, k, gap)
     if k < guesses.shape[1]:
         for i in range(3):
             guesses[c, k, i] = data.hull.point[2, i]
@@ -332,17 +330,17 @@ def _same(A, r, q):
 
 
 @njit(**LEAF)
-def _polish_on_cylinder(obstacles, centres, data, k, count, gap):
+def _polish_on_cylinder(obstacles, centres, data, k, gap):
     """A cylinder's distance and direction again, exactly, from the link's feature GJK ended on.
 
     Against a curved surface GJK's value converges but its direction only to the square root
     of its tolerance, too coarse for an exact gradient; the link's side of its last simplex
-    (``count`` rows) is a vertex, an edge or a face of the hull, whose distance to a cylinder
+    (``data.hull.count`` rows) is a vertex, an edge or a face of the hull, whose distance to a cylinder
     is exact here: the segment search for a vertex or an edge, the cylinder's support along a
     face's normal for a face.  Returns the distance (``gap`` when the feature does not confirm
     it, as on a tie between features) and leaves its witness and direction in ``data.hull.point``."""
     scratch, size, rotation, centre = data.hull, obstacles.size[k], obstacles.rotation[k], centres[k]
-    A, point = scratch.simplex[1], scratch.point
+    A, point, count = scratch.simplex[1], scratch.point, scratch.count[0]
     # the link's distinct points among the rows (a hull vertex met twice is the same floats)
     first, second, third, distinct = 0, -1, -1, 1
     for r in range(1, count):

@@ -17,7 +17,7 @@ from viapoint.env.core.adjoint import trajectory_vjp
 from viapoint.env.core.evaluate import evaluate_trajectories, refine_clearance
 from viapoint.env.core.goal import project_on_goal, project_on_pose
 from viapoint.env.core.hull import fit_hull
-from viapoint.env.core.kinematics import link_points, point_vjp, tool_rotations, tool_vjp
+from viapoint.env.core.kinematics import link_points, tool_rotations, tool_vjp
 from viapoint.env.core.reductions import Summary, summarize
 from viapoint.env.core.spline import spline_coefficients
 from viapoint.env.core.structures import (
@@ -212,11 +212,6 @@ class TrajectoryEvaluator:
         """Accumulate one candidate's knot adjoints into ``knot`` (see ``adjoint.trajectory_vjp``)."""
         trajectory_vjp(self._model, self._obstacles, _floats(centres, (-1, 3)), tuple(spline), tuple(seeds),
                        tuple(knot))
-
-    def end_effector_vjp(self, q: np.ndarray, point_bar: np.ndarray) -> np.ndarray:
-        """J(q)^T point_bar for the end-effector point (n,)."""
-        model = self.kernel_model
-        return point_vjp(self._model, _floats(q), _floats(point_bar), model.ee_link, model.ee_offset)
 
     def _reach(self, capsule_link: np.ndarray) -> np.ndarray:
         """Per controlled joint, a bound on how far any capsule point can be from its axis:

@@ -18,7 +18,7 @@ from numba import njit
 from viapoint.env.core.structures import LEAF, Model, new_adjoint, new_data
 from viapoint.env.core.vector import add_cross, rotate
 
-__all__ = ["frames", "kinematics_vjp", "link_point", "link_points", "point_vjp", "tool_rotations", "tool_vjp"]
+__all__ = ["frames", "kinematics_vjp", "link_point", "link_points", "tool_rotations", "tool_vjp"]
 
 
 @njit(**LEAF)
@@ -158,9 +158,9 @@ def tool_rotations(model, qs):
 
 @njit(cache=True, nogil=True)
 def tool_vjp(model, q, point_bar, moment_bar):
-    """q_bar (n,) for a change of the tool point (``point_bar``, world) and of the tool frame's
-    orientation, as the moment ``moment_bar``: dy = moment_bar . omega for a world rotation
-    omega of the frame."""
+    """q_bar (n,) = J(q)^T [point_bar; moment_bar] for the tool point (``point_bar``, world) and the
+    tool frame's orientation, as the moment ``moment_bar``: dy = moment_bar . omega for a world
+    rotation omega of the frame (zero for a position alone)."""
     model = Model(*model)
     data, bar = new_data(model), new_adjoint(model)
     frames(model, data, q)
@@ -171,19 +171,5 @@ def tool_vjp(model, q, point_bar, moment_bar):
     add_cross(arm, point_bar, bar.rotation[link])
     for i in range(3):
         bar.rotation[link, i] += moment_bar[i]
-    kinematics_vjp(model, data, bar)
-    return bar.q
-
-
-@njit(cache=True, nogil=True)
-def point_vjp(model, q, point_bar, link, offset):
-    """q_bar (n,) = J(q)^T point_bar for the world point ``offset`` fixed in ``link``."""
-    model = Model(*model)
-    data, bar = new_data(model), new_adjoint(model)
-    frames(model, data, q)
-    arm = np.empty(3)
-    rotate(data.R[link], offset, arm)
-    bar.point[link] = point_bar
-    add_cross(arm, point_bar, bar.rotation[link])
     kinematics_vjp(model, data, bar)
     return bar.q

@@ -170,14 +170,12 @@ def design_gradient(terms: CostTerms, batch: BatchEvaluation, coefficients: np.n
         slopes = c_obstacle * _obstacle_slope(clearances, terms.safety_distance)
         rows, row_obstacle, row_weight = _obstacle_rows(raw.distances[0], slopes)
     if c_position:
-        error = raw.end_effector[0] - goal
-        if terms.goal_rotation is None:
-            knot.positions[-1] += evaluator.end_effector_vjp(positions[-1], c_position * 2.0 * error)
-        else:  # d(3 - tr(G^T R))/d(omega) = vee(M - M^T), M = R G^T, for a world rotation omega of R
+        error, moment = raw.end_effector[0] - goal, np.zeros(3)
+        if terms.goal_rotation is not None:  # d(3 - tr(G^T R))/d(omega) = vee(M - M^T), M = R G^T
             tool = evaluator.tool_rotations(positions[-1][None])[0] @ terms.goal_rotation.T
-            moment = np.array([tool[2, 1] - tool[1, 2], tool[0, 2] - tool[2, 0], tool[1, 0] - tool[0, 1]])
-            knot.positions[-1] += evaluator.tool_vjp(positions[-1], c_position * 2.0 * error,
-                                                     c_position * terms.orientation_weight * moment)
+            moment = c_position * terms.orientation_weight * np.array(
+                [tool[2, 1] - tool[1, 2], tool[0, 2] - tool[2, 0], tool[1, 0] - tool[0, 1]])
+        knot.positions[-1] += evaluator.tool_vjp(positions[-1], c_position * 2.0 * error, moment)
     lo, hi = terms.limits[:, 0], terms.limits[:, 1]
     joint_excess = np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)
     if joint_excess.any():

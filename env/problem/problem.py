@@ -339,12 +339,10 @@ class Problem:
         # f3 >= (sum_i int |u_i qd_i| dt)^2 / (n T) >= dPE^2 / (n T)
         lift = self.evaluator.potential_energy(positions[:, -1]) - self._start_energy
         bound = lift**2 / (self.dof * duration)
-        positioning, orientation = ee_error**2, None
+        positioning, relative = ee_error**2, None  # relative: R_goal^T R_tool, for a pose goal
         if self.goal_rotation is not None:
-            rotations = self.evaluator.tool_rotations(positions[:, -1])
-            relative = np.einsum("ji,bjk->bik", self.goal_rotation, rotations)  # R_goal^T R_tool
+            relative = np.einsum("ji,bjk->bik", self.goal_rotation, self.evaluator.tool_rotations(positions[:, -1]))
             positioning = positioning + self.goal_tolerance.orientation_weight * orientation_term(relative)
-            orientation = relative
         criteria = {
             "obstacle": obstacle_criterion(clearances, self.scenario.safety_distance),
             "time": duration**2,
@@ -377,9 +375,9 @@ class Problem:
             if name in excess:
                 metrics[f"{name}_limit_violation"] = excess[name].max(axis=1)
         axis_angles = None
-        if orientation is not None:
-            axis_angles = xyz_angles(orientation)
-            metrics["ee_orientation_error_rad"] = rotation_angle(orientation)
+        if relative is not None:
+            axis_angles = xyz_angles(relative)
+            metrics["ee_orientation_error_rad"] = rotation_angle(relative)
             metrics["ee_axis_orientation_error_rad"] = axis_angles
         metrics["goal_error_ratio"] = self.goal_tolerance.error_ratio(offsets, axis_angles)
         return criteria, excess, metrics
@@ -441,11 +439,12 @@ class Problem:
         if not self.scene.obstacles:
             return np.full(len(qs), np.nan)
         home = [o.position for o in self.scene.obstacles]
+        rows = None if centres is None else np.broadcast_to(centres, (len(qs), len(home), 3))
         out = np.empty(len(qs))
         try:
             for b, q in enumerate(qs):
-                if centres is not None:
-                    for k, centre in enumerate(np.broadcast_to(centres, (len(qs), len(home), 3))[b]):
+                if rows is not None:
+                    for k, centre in enumerate(rows[b]):
                         self.scene.move_obstacle(k, centre)
                 out[b] = self.scene.distances(q).min()
         finally:

@@ -3,7 +3,9 @@
 A family names scenarios and variants; with ``obstacle_spread``/``goal_spread`` each of its
 ``seeds`` instances moves the scenario's obstacles and goal by seeded offsets drawn as the
 gymnasium environment draws them (``TaskSampler``: uniform in [-s, s] per axis, a goal
-without an IK solution drawn again), so that an instance is the same wherever and
+without an IK solution drawn again), and with ``obstacle_rotation_spread``/
+``goal_orientation_spread`` (rad) turns its boxes, cylinders and pose goal likewise,
+so that an instance is the same wherever and
 whenever it is made.  An instance is an inline scenario: any sweep, the job service or
 the gymnasium API can run it.
 """
@@ -17,6 +19,7 @@ from typing import Annotated
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+from scipy.spatial.transform import Rotation
 
 from viapoint.env import Problem, load_scenario, parse_scenario
 from viapoint.env.envs.tasks import TaskSampler
@@ -26,6 +29,7 @@ __all__ = ["SUITES", "Instance", "SuiteConfig", "SuiteError", "instances", "load
 
 SUITES = Path(__file__).resolve().parent / "suite"
 Spread = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+AngleSpread = Annotated[float, Field(ge=0, le=np.pi, allow_inf_nan=False)]
 
 
 class SuiteError(ValueError):
@@ -39,7 +43,13 @@ class Family(BaseModel):
     variants: list[str] = Field(min_length=1)
     obstacle_spread: Spread = 0.0
     goal_spread: Spread = 0.0
+    obstacle_rotation_spread: AngleSpread = 0.0
+    goal_orientation_spread: AngleSpread = 0.0
     seeds: int = Field(1, ge=1, le=1000)
+
+    def spreads(self) -> tuple[float, float, float, float]:
+        """``TaskSampler``'s spreads: obstacles, goal, obstacle rotations, goal orientation."""
+        return self.obstacle_spread, self.goal_spread, self.obstacle_rotation_spread, self.goal_orientation_spread
 
     @model_validator(mode="after")
     def _known(self) -> Family:
@@ -48,8 +58,9 @@ class Family(BaseModel):
             missing = [v for v in self.variants if v not in own]
             if missing:
                 raise ValueError(f"{self.name}: {missing[0]!r} is not a variant of {scenario!r}")
-        if self.seeds > 1 and not (self.obstacle_spread or self.goal_spread):
-            raise ValueError(f"{self.name}: several seeds need an obstacle_spread or goal_spread")
+        if self.seeds > 1 and not any(self.spreads()):
+            raise ValueError(f"{self.name}: several seeds need a spread (obstacle_spread, goal_spread, "
+                             "obstacle_rotation_spread or goal_orientation_spread)")
         return self
 
 
@@ -114,16 +125,25 @@ def instances(suite: SuiteConfig, *, quick: bool = False, plan: bool = True) -> 
 def _perturbed(scenario: str, variant: str, family: Family, seed: int) -> dict:
     base = load_scenario(scenario)
     data = base.model_dump(mode="json", exclude_none=True)
-    if not (family.obstacle_spread or family.goal_spread):
+    if not any(family.spreads()):
         return data
     with Problem(base, variant=variant) as problem:
-        sampler = TaskSampler(problem, family.obstacle_spread, family.goal_spread)
+        sampler = TaskSampler(problem, *family.spreads())
         task = sampler.draw(np.random.default_rng([seed, _stable(family.name), _stable(scenario)]))
     data["name"] = f"{scenario}~{family.name}-{seed}"
     data["goal"] = data["goal"] | {"position": [float(v) for v in task.goal]}  # a pose keeps its orientation
-    for obstacle, centre in zip(data["obstacles"], task.centres, strict=True):
+    if task.goal_rotation is not None:
+        data["goal"]["orientation"] = _quaternion(task.goal_rotation)
+    for obstacle, centre, rotation in zip(data["obstacles"], task.centres, task.rotations, strict=True):
         obstacle["position"] = [float(v) for v in centre]
+        if obstacle.get("type") in ("box", "cylinder"):
+            obstacle.pop("rpy", None)
+            obstacle["orientation"] = _quaternion(rotation)
     return data
+
+
+def _quaternion(rotation: np.ndarray) -> list[float]:
+    return [float(v) for v in Rotation.from_matrix(rotation).as_quat()]
 
 
 def _stable(text: str) -> int:

@@ -59,7 +59,7 @@ def _samples_vjp(model, spline, seeds, knot, data, bar, state):
 
 
 @njit(**LEAF)
-def _rows_vjp(model, obstacles, centres, spline, seeds, knot, data, bar, state):
+def _rows_vjp(model, obstacles, poses, spline, seeds, knot, data, bar, state):
     """The fine-grid rows the cost reads distances of, in reverse, onto the knots."""
     q, qd, qdd = state[0], state[1], state[2]
     duration = spline.times[spline.coefficients.shape[0]]
@@ -69,19 +69,19 @@ def _rows_vjp(model, obstacles, centres, spline, seeds, knot, data, bar, state):
         t = duration * fraction
         _forward(model, spline, t, data, q, qd, qdd)
         bar.q[:], bar.point[:], bar.rotation[:] = 0.0, 0.0, 0.0
-        distance_vjp(model, obstacles, centres, data, seeds.row_obstacle[r], seeds.row_weight[r], bar)
+        distance_vjp(model, obstacles, poses, data, seeds.row_obstacle[r], seeds.row_weight[r], bar)
         kinematics_vjp(model, data, bar)
         sample_vjp(spline, t, fraction, bar, knot)
 
 
 @njit(cache=True, nogil=True)
-def trajectory_vjp(model, obstacles, centres, spline, seeds, knot):
+def trajectory_vjp(model, obstacles, poses, spline, seeds, knot):
     """Add to ``knot`` (a ``KnotAdjoint``: its coefficients' adjoints are read, then overwritten)
     what the seeds on one candidate's samples imply for its knot times and positions.
 
     Args:
         model, obstacles: The robot and the obstacles' shapes.
-        centres: (K, 3) this candidate's obstacle centres.
+        poses: (K, 4, 3) this candidate's obstacle poses (``structures.Obstacles``).
         spline: The candidate's knots and coefficients, as evaluated.
         seeds: Adjoints of its cost-grid torques and velocities (N samples, both ends) and
             of its distances at fine-grid rows, placed at fractions of T.
@@ -91,5 +91,5 @@ def trajectory_vjp(model, obstacles, centres, spline, seeds, knot):
     seeds, knot = Seeds(*seeds), KnotAdjoint(*knot)
     data, bar, state = new_data(model), new_adjoint(model), np.empty((4, model.rotor.shape[0]))
     _samples_vjp(model, spline, seeds, knot, data, bar, state)
-    _rows_vjp(model, obstacles, centres, spline, seeds, knot, data, bar, state)
+    _rows_vjp(model, obstacles, poses, spline, seeds, knot, data, bar, state)
     spline_vjp(spline, knot)

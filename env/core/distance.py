@@ -280,28 +280,28 @@ def _to_world(rotation, v):
 
 
 @njit(**LEAF)
-def _capsule_gap(model, obstacles, centres, data, c, k):
+def _capsule_gap(model, obstacles, poses, data, c, k):
     """Signed distance from capsule c to obstacle k (after ``capsule_ends``)."""
     ends, kind, size = data.ends, obstacles.kind[k], obstacles.size[k]
     if kind == SPHERE:
         gap = _segment_point(
             ends[c, 0, 0], ends[c, 0, 1], ends[c, 0, 2],
             ends[c, 1, 0] - ends[c, 0, 0], ends[c, 1, 1] - ends[c, 0, 1], ends[c, 1, 2] - ends[c, 0, 2],
-            centres[k, 0], centres[k, 1], centres[k, 2],
+            poses[k, 0, 0], poses[k, 0, 1], poses[k, 0, 2],
         ) - size[0]
     else:
         o, d = data.vectors[0], data.vectors[1]
-        _segment_from(ends, c, centres[k], obstacles.rotation[k], o, d)
+        _segment_from(ends, c, poses[k, 0], poses[k, 1:], o, d)
         gap = segment_box(o, d, size, data.breaks) if kind == BOX else segment_cylinder(o, d, size[0], size[1])
     return gap - model.capsule_radius[c]
 
 
 @njit(**LEAF)
-def _hull_gap(model, obstacles, centres, data, c, k, cutoff):
+def _hull_gap(model, obstacles, poses, data, c, k, cutoff):
     """Signed distance from capsule c's fitted hull to obstacle k, or a value >= ``cutoff`` when it
     is larger; its witness and direction in ``data.hull.point`` (``hull.hull_distance``)."""
     link, start, stop = model.capsule_link[c], model.hull_start[c], model.hull_start[c + 1]
-    kind, size, ends, centre, guesses = obstacles.kind[k], obstacles.size[k], data.ends, centres[k], data.guesses
+    kind, size, ends, centre, guesses = obstacles.kind[k], obstacles.size[k], data.ends, poses[k, 0], data.guesses
     # GJK's first direction: this pair's last one (the configuration moved a little since), or
     # the capsule's middle from the obstacle's centre
     warm = k < guesses.shape[1] and guesses[c, k, 0] ** 2 + guesses[c, k, 1] ** 2 + guesses[c, k, 2] ** 2 > 0.0
@@ -314,10 +314,10 @@ def _hull_gap(model, obstacles, centres, data, c, k, cutoff):
     radii = model.hull_radius[c] + (size[0] if kind == SPHERE else 0.0)
     # the fixed root's hull is in world coordinates
     R, p = (data.hull.root[0], data.hull.root[1, 0]) if link < 0 else (data.R[link], data.p[link])
-    gap = hull_distance(model.hull_points, start, stop, R, p, kind, size, obstacles.rotation[k], centre,
+    gap = hull_distance(model.hull_points, start, stop, R, p, kind, size, poses[k, 1:], centre,
                         data.hull, gx, gy, gz, cutoff + radii)
     if kind == CYLINDER and gap > 0.0 and gap <= cutoff + radii:
-        gap = _polish_on_cylinder(obstacles, centres, data, k, gap)
+        gap = _polish_on_cylinder(obstacles, poses, data, k, gap)
     if k < guesses.shape[1]:
         for i in range(3):
             guesses[c, k, i] = data.hull.point[2, i]
@@ -330,7 +330,7 @@ def _same(A, r, q):
 
 
 @njit(**LEAF)
-def _polish_on_cylinder(obstacles, centres, data, k, gap):
+def _polish_on_cylinder(obstacles, poses, data, k, gap):
     """A cylinder's distance and direction again, exactly, from the link's feature GJK ended on.
 
     Against a curved surface GJK's value converges but its direction only to the square root
@@ -339,7 +339,7 @@ def _polish_on_cylinder(obstacles, centres, data, k, gap):
     is exact here: the segment search for a vertex or an edge, the cylinder's support along a
     face's normal for a face.  Returns the distance (``gap`` when the feature does not confirm
     it, as on a tie between features) and leaves its witness and direction in ``data.hull.point``."""
-    scratch, size, rotation, centre = data.hull, obstacles.size[k], obstacles.rotation[k], centres[k]
+    scratch, size, rotation, centre = data.hull, obstacles.size[k], poses[k, 1:], poses[k, 0]
     A, point, count = scratch.simplex[1], scratch.point, scratch.count[0]
     # the link's distinct points among the rows (a hull vertex met twice is the same floats)
     first, second, third, distinct = 0, -1, -1, 1
@@ -420,7 +420,7 @@ def _capsule_bound(model, obstacles, data, c, k, gap):
 
 
 @njit(**LEAF)
-def _nearest(model, obstacles, centres, data, k):
+def _nearest(model, obstacles, poses, data, k):
     """The smallest signed distance to obstacle k and the capsule whose shape gives it.
 
     A capsule's own distance is exact where it has no hull.  Where it has one, the capsule
@@ -430,7 +430,7 @@ def _nearest(model, obstacles, centres, data, k):
     """
     gaps, best, best_capsule = data.gaps, np.inf, -1
     for c in range(model.capsule_link.shape[0]):
-        gap = _capsule_gap(model, obstacles, centres, data, c, k)
+        gap = _capsule_gap(model, obstacles, poses, data, c, k)
         if model.hull_start[c + 1] > model.hull_start[c]:
             gaps[c] = _capsule_bound(model, obstacles, data, c, k, gap)
             continue
@@ -445,7 +445,7 @@ def _nearest(model, obstacles, centres, data, k):
         if c < 0 or bound >= best:
             return best, best_capsule
         gaps[c] = np.inf
-        gap = _hull_gap(model, obstacles, centres, data, c, k, best)
+        gap = _hull_gap(model, obstacles, poses, data, c, k, best)
         if gap < best:
             best, best_capsule = gap, c
             for i in range(3):
@@ -453,11 +453,12 @@ def _nearest(model, obstacles, centres, data, k):
 
 
 @njit(**LEAF)
-def distances(model, obstacles, centres, data, out):
-    """Smallest signed distance from the robot's shapes to each obstacle (centres (K, 3)) into out (K,)."""
+def distances(model, obstacles, poses, data, out):
+    """Smallest signed distance from the robot's shapes to each obstacle into out (K,), the
+    obstacles at ``poses`` (K, 4, 3; see ``structures.Obstacles``)."""
     capsule_ends(model, data)
     for k in range(obstacles.kind.shape[0]):
-        out[k] = _nearest(model, obstacles, centres, data, k)[0]
+        out[k] = _nearest(model, obstacles, poses, data, k)[0]
 
 
 @njit(**LEAF)
@@ -516,12 +517,12 @@ def _segment_sphere_gradient(o, d, grad_o, grad_d):
 
 
 @njit(**LEAF)
-def _capsule_gradient(obstacles, centres, data, c, k, grad_o, grad_d):
+def _capsule_gradient(obstacles, poses, data, c, k, grad_o, grad_d):
     """The gradient of capsule c's distance to obstacle k with respect to o (its start less the
     obstacle's centre) and d (start to end), world frame, into grad_o, grad_d."""
     o, d = data.vectors[0], data.vectors[1]
-    kind, size, rotation = obstacles.kind[k], obstacles.size[k], obstacles.rotation[k]
-    _segment_from(data.ends, c, centres[k], rotation, o, d)
+    kind, size, rotation = obstacles.kind[k], obstacles.size[k], poses[k, 1:]
+    _segment_from(data.ends, c, poses[k, 0], rotation, o, d)
     if kind == SPHERE:  # rotation-invariant: its frame's gradient is the world's
         _segment_sphere_gradient(o, d, grad_o, grad_d)
         return
@@ -534,14 +535,14 @@ def _capsule_gradient(obstacles, centres, data, c, k, grad_o, grad_d):
 
 
 @njit(**LEAF)
-def distance_vjp(model, obstacles, centres, data, obstacle, weight, bar):
+def distance_vjp(model, obstacles, poses, data, obstacle, weight, bar):
     """Add weight * d(distance to ``obstacle``)/d(link poses) into ``bar.point`` and
     ``bar.rotation``: the nearest shape's share (after ``frames``); returns the distance.
 
     A force ``f`` at a world point ``x`` of link l adds ``f`` to its point adjoint and
     ``(x - p_l) x f`` to its rotation's: a capsule's two ends, or a hull's witness point."""
     capsule_ends(model, data)
-    best, c = _nearest(model, obstacles, centres, data, obstacle)
+    best, c = _nearest(model, obstacles, poses, data, obstacle)
     link = model.capsule_link[c]
     if link < 0:
         return best
@@ -554,7 +555,7 @@ def distance_vjp(model, obstacles, centres, data, obstacle, weight, bar):
         add_cross(arm, force, bar.rotation[link])
         return best
     grad_o, grad_d = bar.vectors[2], bar.vectors[3]
-    _capsule_gradient(obstacles, centres, data, c, obstacle, grad_o, grad_d)
+    _capsule_gradient(obstacles, poses, data, c, obstacle, grad_o, grad_d)
     for end in range(2):  # o = a - centre, d = b - a
         for i in range(3):
             force[i] = weight * (grad_o[i] - grad_d[i] if end == 0 else grad_d[i])

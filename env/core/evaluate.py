@@ -49,13 +49,13 @@ class Samples(NamedTuple):
 
 
 @njit(**LEAF)
-def _distances_at(model, obstacles, centres, data, q, out):
+def _distances_at(model, obstacles, poses, data, q, out):
     frames(model, data, q)
-    distances(model, obstacles, centres, data, out)
+    distances(model, obstacles, poses, data, out)
 
 
 @njit(**LEAF)
-def _walk(model, obstacles, centres, spline, grid, data, q_fine, rates, out, b):
+def _walk(model, obstacles, poses, spline, grid, data, q_fine, rates, out, b):
     """Candidate b's fine grid of positions into q_fine, and on its cost grid the motion, the
     torques and the distances into ``out`` (a ``Samples``); rates (2, n) is scratch."""
     times, segments = spline.times, spline.coefficients.shape[0]
@@ -75,7 +75,7 @@ def _walk(model, obstacles, centres, spline, grid, data, q_fine, rates, out, b):
         k = row // stride
         frames(model, data, q_fine[row])
         if obstacles_count:
-            distances(model, obstacles, centres, data, distance_rows[row])
+            distances(model, obstacles, poses, data, distance_rows[row])
         rnea(model, data, qd, qdd, torque[k])
         for i in range(n):
             q_out[k, i] = q_fine[row, i]
@@ -86,7 +86,7 @@ def _walk(model, obstacles, centres, spline, grid, data, q_fine, rates, out, b):
 
 
 @njit(**LEAF)
-def _fill_between(model, obstacles, centres, data, q_fine, stride, column, best, done):
+def _fill_between(model, obstacles, poses, data, q_fine, stride, column, best, done):
     """Fill the fine rows of ``column`` (F, K) between cost samples that could be closer to some
     obstacle than the closest found so far; ``done`` (F,) says which rows are computed."""
     fine, obstacles_count = column.shape
@@ -111,14 +111,14 @@ def _fill_between(model, obstacles, centres, data, q_fine, stride, column, best,
             if max(column[left, k] - move_left, column[right, k] - move_right) < best[k]:
                 wanted = True
         if wanted:
-            _distances_at(model, obstacles, centres, data, q_fine[row], column[row])
+            _distances_at(model, obstacles, poses, data, q_fine[row], column[row])
             done[row] = True
             for k in range(obstacles_count):
                 best[k] = min(best[k], column[row, k])
 
 
 @njit(**LEAF)
-def _neighbours(model, obstacles, centres, data, q_fine, column, done):
+def _neighbours(model, obstacles, poses, data, q_fine, column, done):
     """The rows beside each obstacle's minimum computed too, so that its refinement is exact."""
     fine, obstacles_count = column.shape
     for k in range(obstacles_count):
@@ -128,12 +128,12 @@ def _neighbours(model, obstacles, centres, data, q_fine, column, done):
                 lowest = row
         for row in (lowest - 1, lowest + 1):
             if 0 <= row < fine and not done[row]:
-                _distances_at(model, obstacles, centres, data, q_fine[row], column[row])
+                _distances_at(model, obstacles, poses, data, q_fine[row], column[row])
                 done[row] = True
 
 
 @njit(cache=True, nogil=True)
-def evaluate_trajectories(model, obstacles, centres, splines, grid):
+def evaluate_trajectories(model, obstacles, poses, splines, grid):
     """Sample, kinematics, distances and dynamics of a batch of splines.
 
     Distances are wanted on a grid ``grid.stride`` times finer than the cost grid,
@@ -147,7 +147,7 @@ def evaluate_trajectories(model, obstacles, centres, splines, grid):
 
     Args:
         model, obstacles: The robot and the obstacles' shapes.
-        centres: (B, K, 3) obstacle centres per candidate.
+        poses: (B, K, 4, 3) obstacle poses per candidate (``structures.Obstacles``).
         splines: The B candidates' knots and coefficients.
         grid: The cost grid N (both ends) and the distance grid's refinement.
 
@@ -169,11 +169,11 @@ def evaluate_trajectories(model, obstacles, centres, splines, grid):
     for b in range(batch):
         spline = Spline(splines.times[b], splines.positions[b], splines.coefficients[b])
         reset_guesses(data)
-        _walk(model, obstacles, centres[b], spline, grid, data, q_fine, rates, out, b)
+        _walk(model, obstacles, poses[b], spline, grid, data, q_fine, rates, out, b)
         if obstacles_count == 0 or stride == 1:
             continue
-        _fill_between(model, obstacles, centres[b], data, q_fine, stride, out.distances[b], best, done)
-        _neighbours(model, obstacles, centres[b], data, q_fine, out.distances[b], done)
+        _fill_between(model, obstacles, poses[b], data, q_fine, stride, out.distances[b], best, done)
+        _neighbours(model, obstacles, poses[b], data, q_fine, out.distances[b], done)
     return out
 
 
@@ -183,7 +183,7 @@ def _position(spline, t, q, scratch):
 
 
 @njit(**LEAF)
-def _refine_candidate(model, obstacles, centres, spline, refinement, b, data, joints, row_distances, out):
+def _refine_candidate(model, obstacles, poses, spline, refinement, b, data, joints, row_distances, out):
     """``refine_clearance`` of candidate b into out (K,); joints (5, n) and row_distances (K,)
     are scratch."""
     known, reach = refinement.known[b], model.reach
@@ -223,7 +223,7 @@ def _refine_candidate(model, obstacles, centres, spline, refinement, b, data, jo
                 if max(known[left, k] - move_left, known[right, k] - move_right) < min(out[k], below):
                     wanted = True
             if wanted:
-                _distances_at(model, obstacles, centres, data, q, row_distances)
+                _distances_at(model, obstacles, poses, data, q, row_distances)
                 for k in range(obstacles_count):
                     out[k] = min(out[k], row_distances[k])
         left = right
@@ -232,7 +232,7 @@ def _refine_candidate(model, obstacles, centres, spline, refinement, b, data, jo
 
 
 @njit(cache=True, nogil=True)
-def refine_clearance(model, obstacles, centres, splines, refinement):
+def refine_clearance(model, obstacles, poses, splines, refinement):
     """Exact minimum distance per obstacle over a grid ``refinement.factor`` times finer than a
     computed one.
 
@@ -261,5 +261,5 @@ def refine_clearance(model, obstacles, centres, splines, refinement):
     for b in range(batch):
         spline = Spline(splines.times[b], splines.positions[b], splines.coefficients[b])
         reset_guesses(data)
-        _refine_candidate(model, obstacles, centres[b], spline, refinement, b, data, joints, row_distances, out[b])
+        _refine_candidate(model, obstacles, poses[b], spline, refinement, b, data, joints, row_distances, out[b])
     return out

@@ -112,7 +112,7 @@ class TrajectoryEvaluator:
         ee_link: Name of the end-effector link.
         ee_offset: End-effector point in that link's frame.
         ee_rotation: The tool frame's orientation in that link's frame (default: the link's own).
-        obstacles: The scene's obstacles (their centres can be overridden per call).
+        obstacles: The scene's obstacles (their poses can be overridden per call).
         gravity: Gravity vector (m/s^2).
         actuator_inertia: Rotor inertia per controlled joint.
     """
@@ -153,8 +153,9 @@ class TrajectoryEvaluator:
         self.obstacles = Obstacles(
             kind=np.array([_KINDS.get(o.kind, SPHERE) for o in obstacles], dtype=np.int64),
             size=_floats([_size(o) for o in obstacles], (-1, 3)),
-            rotation=_floats([quaternion_matrix(o.orientation) for o in obstacles], (-1, 3, 3)),
         )
+        #: The obstacles' rotations as built (world from each one's frame), (K, 3, 3).
+        self.rotations = _floats([quaternion_matrix(o.orientation) for o in obstacles], (-1, 3, 3))
         # what the kernels are given: plain tuples, which numba's dispatcher types in C (structures)
         self._model, self._obstacles = tuple(self.kernel_model), tuple(self.obstacles)
 
@@ -176,11 +177,19 @@ class TrajectoryEvaluator:
     def reach(self) -> np.ndarray:
         return self.kernel_model.reach
 
+    def poses(self, centres: np.ndarray, rotations: np.ndarray | None = None) -> np.ndarray:
+        """The kernels' obstacle poses (B, K, 4, 3) from centres (B, K, 3) and rotations
+        (B, K, 3, 3), or (K, 4, 3) from (K, 3) and (K, 3, 3); rotations default to those built."""
+        centres = np.asarray(centres, dtype=float)
+        rotations = np.broadcast_to(self.rotations if rotations is None else rotations, (*centres.shape, 3))
+        return np.ascontiguousarray(np.concatenate([centres[..., None, :], rotations], axis=-2))
+
     def run(self, knot_times: np.ndarray, knot_positions: np.ndarray, samples: int, stride: int,
-            centres: np.ndarray) -> RawBatch:
-        """Evaluate B candidates' splines: knot_times (B, K), knot_positions (B, K, n), centres (B, obstacles, 3)."""
+            centres: np.ndarray, rotations: np.ndarray | None = None) -> RawBatch:
+        """Evaluate B candidates' splines: knot_times (B, K), knot_positions (B, K, n), obstacle
+        centres (B, obstacles, 3) and rotations (B, obstacles, 3, 3; default: as built)."""
         splines = self.splines(knot_times, knot_positions)
-        out = evaluate_trajectories(self._model, self._obstacles, _floats(centres), tuple(splines),
+        out = evaluate_trajectories(self._model, self._obstacles, self.poses(centres, rotations), tuple(splines),
                                     (int(samples), int(stride)))
         t = splines.times[:, -1:] * np.linspace(0.0, 1.0, samples)
         return RawBatch(t, out.q, out.qd, out.qdd, out.torque, out.distances, out.end_effector,
@@ -200,18 +209,21 @@ class TrajectoryEvaluator:
         return summarize(tuple(splines), raw.t, raw.torque, raw.qd, _floats(raw.distances))
 
     def refine_clearance(self, raw: RawBatch, knot_times: np.ndarray, knot_positions: np.ndarray, factor: int,
-                         centres: np.ndarray, below: float = np.inf) -> np.ndarray:
+                         centres: np.ndarray, below: float = np.inf,
+                         rotations: np.ndarray | None = None) -> np.ndarray:
         """Smallest distance per obstacle (B, obstacles) on a grid ``factor`` times finer than the
-        fine grid of ``raw`` (a ``run`` of the same knot times), exact where it is under ``below``;
-        see ``evaluate.refine_clearance``."""
+        fine grid of ``raw`` (a ``run`` of the same knot times and obstacle poses), exact where it
+        is under ``below``; see ``evaluate.refine_clearance``."""
         splines = self.splines(knot_times, knot_positions, raw.coefficients)
-        return refine_clearance(self._model, self._obstacles, _floats(centres), tuple(splines),
+        return refine_clearance(self._model, self._obstacles, self.poses(centres, rotations), tuple(splines),
                                 (_floats(raw.distances), int(factor), float(below)))
 
-    def trajectory_vjp(self, spline: Spline, seeds: Seeds, knot: KnotAdjoint, centres: np.ndarray) -> None:
-        """Accumulate one candidate's knot adjoints into ``knot`` (see ``adjoint.trajectory_vjp``)."""
-        trajectory_vjp(self._model, self._obstacles, _floats(centres, (-1, 3)), tuple(spline), tuple(seeds),
-                       tuple(knot))
+    def trajectory_vjp(self, spline: Spline, seeds: Seeds, knot: KnotAdjoint, centres: np.ndarray,
+                       rotations: np.ndarray | None = None) -> None:
+        """Accumulate one candidate's knot adjoints into ``knot`` (see ``adjoint.trajectory_vjp``),
+        its obstacles at centres (K, 3) and rotations (K, 3, 3; default: as built)."""
+        poses = self.poses(np.reshape(centres, (-1, 3)), rotations)
+        trajectory_vjp(self._model, self._obstacles, poses, tuple(spline), tuple(seeds), tuple(knot))
 
     def _reach(self, capsule_link: np.ndarray) -> np.ndarray:
         """Per controlled joint, a bound on how far any capsule point can be from its axis:

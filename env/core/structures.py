@@ -86,11 +86,12 @@ class Model(NamedTuple):
 
 
 class Obstacles(NamedTuple):
-    """The obstacles' shapes (their centres vary per candidate and are passed apart)."""
+    """The obstacles' shapes.  Their poses vary per candidate and are passed apart, as
+    ``poses`` (K, 4, 3): ``poses[k, 0]`` obstacle k's centre, ``poses[k, 1:]`` the rotation,
+    world from its frame (a cylinder's axis is its z)."""
 
     kind: np.ndarray  # (K,) int64: SPHERE, BOX or CYLINDER
     size: np.ndarray  # (K, 3): radius (sphere, then zeros), half extents (box), or radius, half length, 0 (cylinder)
-    rotation: np.ndarray  # (K, 3, 3) world from obstacle frame (a cylinder's axis is its z)
 
 
 class Spline(NamedTuple):

@@ -14,6 +14,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
+from scipy.spatial.transform import Rotation
 
 from viapoint.env.envs.tasks import (
     MAX_OBSTACLES,
@@ -54,7 +55,8 @@ def build_problem(kwargs: dict) -> tuple[Problem, TaskSampler]:
         raise ValueError(f"scenario: {len(loaded.obstacles)} obstacles, the observation holds {MAX_OBSTACLES}")
     problem = Problem(loaded, variant=kwargs["variant"], weights=kwargs["weights"],
                       via_points=kwargs["via_points"], samples=kwargs["samples"])
-    return problem, TaskSampler(problem, kwargs["obstacle_spread"], kwargs["goal_spread"])
+    return problem, TaskSampler(problem, kwargs["obstacle_spread"], kwargs["goal_spread"],
+                                kwargs["obstacle_rotation_spread"], kwargs["goal_orientation_spread"])
 
 
 def info_row(columns: dict, i: int) -> dict:
@@ -77,10 +79,17 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         goal_spread: Likewise for the goal (re-plans the initial trajectory on
             each reset; a goal without an IK solution is drawn again, up to 20
             times, then the nominal goal is used: ``info["goal_fallback"]``).
+        obstacle_rotation_spread: If > 0 (rad, at most pi), ``reset`` turns each box
+            and cylinder about its centre by a rotation vector uniform in ``[-s, s]``
+            per world axis (about z alone for planar arms).
+        goal_orientation_spread: Likewise a pose goal's tool frame, about its own axes
+            (drawn with the goal; a warning and no effect for a position goal).
         render_mode: ``None`` or ``"rgb_array"``.
 
-    ``reset(options={"goal": [x, y, z], "obstacles": [[x, y, z], ...]})`` fixes the
-    episode's goal and obstacle centres (one point per obstacle of the scenario).
+    ``reset(options={"goal": [x, y, z], "goal_orientation": [qx, qy, qz, qw], "obstacles":
+    [[x, y, z], ...], "obstacle_orientations": [[qx, qy, qz, qw], ...]})`` fixes the episode's
+    goal, its orientation (pose goals), the obstacle centres and their orientations (one per
+    obstacle of the scenario); any subset may be given.
 
     Observation: ``[q0 (n), goal (3), goal quaternion (4, pose goals only), obstacles
     (MAX_OBSTACLES x 11: kind, centre, half sizes, quaternion)]`` as float32.
@@ -104,10 +113,13 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         obstacle_spread: float = 0.0,
         goal_spread: float = 0.0,
         render_mode: str | None = None,
+        obstacle_rotation_spread: float = 0.0,
+        goal_orientation_spread: float = 0.0,
     ) -> None:
         self._kwargs = check_arguments(dict(
             scenario=scenario, variant=variant, via_points=via_points, weights=dict(weights or {}) or None,
             samples=samples, obstacle_spread=obstacle_spread, goal_spread=goal_spread, render_mode=render_mode,
+            obstacle_rotation_spread=obstacle_rotation_spread, goal_orientation_spread=goal_orientation_spread,
         ))
         self.problem, self.tasks = build_problem(self._kwargs)
         self.render_mode = render_mode
@@ -142,11 +154,14 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._renderer is None:
             from viapoint.env.motion.render import SceneRenderer
 
-            self._renderer = SceneRenderer(self.problem.scene, top_view=self.problem.planar)
-        for k, centre in enumerate(self.task.centres):
-            self.problem.scene.move_obstacle(k, centre)
+            self._renderer = SceneRenderer(self.problem.scene, top_view=self.problem.planar,
+                                           view=self.problem.scenario.view())
+        quaternions = Rotation.from_matrix(self.task.rotations.reshape(-1, 3, 3)).as_quat()
+        for k, (centre, quaternion) in enumerate(zip(self.task.centres, quaternions, strict=False)):
+            self.problem.scene.move_obstacle(k, centre, quaternion)
         z = self._last_action if self._last_action is not None else self.initial_action()
-        x = self.problem.design(self.problem.layout.decode(z), self.task.goal)
+        rotations = None if self.task.goal_rotation is None else self.task.goal_rotation[None]
+        x = self.problem.design(self.problem.layout.decode(z)[None], self.task.goal[None], rotations)[0]
         motion = self.problem.spline(x).sample_uniform(60)
         path = self.problem.scene.chain_points(motion.q)[:, -1]
         return self._renderer.render(motion.q, path)
@@ -175,12 +190,8 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action: {INFEASIBLE_ACTION}")
         z = np.clip(action, -1.0, 1.0)
-        task = {"goal": self.task.goal, "centres": self.task.centres.reshape(-1, 3),
-                "references": self.task.references}
-        batch = self.problem.evaluate_batch_normalized(
-            z[None], clip=False, goals=task["goal"][None], centres=task["centres"][None],
-            references=task["references"][None])
-        gradient = -self.problem.gradient_at_normalized(batch, z, **task)
+        batch = self.problem.evaluate_batch_normalized(z[None], clip=False, **self.task.rows())
+        gradient = -self.problem.gradient_at_normalized(batch, z, **self.task.single())
         gradient[z != action] = 0.0
         return gradient
 

@@ -24,6 +24,7 @@ ENV_IDS: dict[str, dict] = {
     "viapoint/IiwaReach-v0": {"scenario": "iiwa-reach", "variant": "balanced"},
     "viapoint/PandaReach-v0": {"scenario": "panda-shelf", "variant": "balanced"},
     "viapoint/PandaTable-v0": {"scenario": "panda-table", "variant": "balanced"},
+    "viapoint/PandaCan-v0": {"scenario": "panda-can", "variant": "balanced"},
 }
 
 

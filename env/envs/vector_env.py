@@ -29,7 +29,7 @@ class PathPlanningVectorEnv(VectorEnv):
     """``num_envs`` path-planning episodes at once (arguments as ``PathPlanningEnv``).
 
     Sub-environment i is seeded with ``seed + i`` by ``reset(seed=seed)``, as in
-    ``SyncVectorEnv``; ``options`` (goal, obstacles) apply to every sub-environment.
+    ``SyncVectorEnv``; ``options`` (goal, obstacles and their orientations) apply to every sub-environment.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "autoreset_mode": AutoresetMode.SAME_STEP}
@@ -38,7 +38,8 @@ class PathPlanningVectorEnv(VectorEnv):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs: must be an integer >= 1, got {num_envs!r}")
         arguments = dict(scenario="paper-two-link", variant=None, via_points=None, weights=None, samples=None,
-                         obstacle_spread=0.0, goal_spread=0.0, render_mode=None)
+                         obstacle_spread=0.0, goal_spread=0.0, render_mode=None, obstacle_rotation_spread=0.0,
+                         goal_orientation_spread=0.0)
         unknown = sorted(set(kwargs) - set(arguments))
         if unknown:
             raise ValueError(f"{unknown[0]}: not an argument of the path-planning env")

@@ -26,13 +26,15 @@ class SceneRenderer:
         ghosts: Number of robot poses drawn per frame.
         markers: Number of path markers.
         top_view: Look straight down the z axis (for planar arms).
+        view: The camera's yaw and pitch in degrees otherwise (a scenario's ``camera``).
     """
 
     def __init__(
         self, scene: Scene, width: int = 480, height: int = 360, ghosts: int = 5, markers: int = 24,
-        top_view: bool = False,
+        top_view: bool = False, view: tuple[float, float] = (50.0, -28.0),
     ) -> None:
         self.scene, self.width, self.height, self.top_view = scene, width, height, top_view
+        self.view = (0.0, -89.99) if top_view else tuple(view)
         client = scene.client
         self._ghosts = [scene._load_robot(scene.robot) for _ in range(ghosts)]
         for k, body in enumerate(self._ghosts):
@@ -46,7 +48,7 @@ class SceneRenderer:
         low, high = points.min(axis=0), points.max(axis=0)
         target = (low + high) / 2
         extent = float(max(np.max(high - low), 0.5))
-        yaw, pitch = (0.0, -89.99) if self.top_view else (50.0, -28.0)
+        yaw, pitch = self.view
         view = self.scene.client.computeViewMatrixFromYawPitchRoll(
             target.tolist(), 1.5 * extent, yaw, pitch, 0.0, 2
         )

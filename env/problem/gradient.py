@@ -145,9 +145,10 @@ def _torque_limit_bar(torque: np.ndarray, limit: np.ndarray, tau_bar: np.ndarray
 
 
 def design_gradient(terms: CostTerms, batch: BatchEvaluation, coefficients: np.ndarray, goal: np.ndarray,
-                    centres: np.ndarray) -> np.ndarray:
+                    centres: np.ndarray, rotations: np.ndarray | None = None) -> np.ndarray:
     """Gradient of candidate 0 of ``batch`` (an evaluation of one design with scale
-    ``coefficients`` (4,), ``goal`` (3,) and obstacle ``centres`` (K, 3)) with respect to its
+    ``coefficients`` (4,), ``goal`` (3,) and obstacle ``centres`` (K, 3) and ``rotations``
+    (K, 3, 3; default: as built)) with respect to its
     evaluated design vector ``batch.x[0]`` (after any on-goal projection)."""
     raw, evaluator = batch.raw, terms.evaluator
     times, positions = (a[0] for a in terms.layout.knots_batch(batch.x[:1], terms.start))
@@ -188,5 +189,5 @@ def design_gradient(terms: CostTerms, batch: BatchEvaluation, coefficients: np.n
     seeds = Seeds(tau_bar, qd_bar, np.asarray(rows, dtype=float) / (fine - 1), np.asarray(row_obstacle, dtype=np.int64),
                   np.asarray(row_weight, dtype=float))
     spline = Spline(np.ascontiguousarray(times), np.ascontiguousarray(positions), np.ascontiguousarray(coefficients_0))
-    evaluator.trajectory_vjp(spline, seeds, knot, centres)
+    evaluator.trajectory_vjp(spline, seeds, knot, centres, rotations)
     return terms.layout.join(knot.times[1:-1], knot.positions[1:-1], knot.times[-1], knot.positions[-1])

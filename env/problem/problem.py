@@ -13,6 +13,7 @@ from itertools import product
 from typing import NamedTuple
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from viapoint.env.core.evaluator import RawBatch, TrajectoryEvaluator
 from viapoint.env.problem.criteria import (
@@ -174,16 +175,19 @@ class Problem:
         """True for DH arms whose axes are all z (alpha = d = 0): they move in the x-y plane."""
         return self.robot.planar
 
-    def retarget(self, goal: np.ndarray) -> None:
-        """Move the goal and plan the initial trajectory and scale references anew.
+    def retarget(self, goal: np.ndarray, rotation: np.ndarray | None = None) -> None:
+        """Move the goal (and turn a pose goal's tool frame to ``rotation``, (3, 3)) and plan
+        the initial trajectory and scale references anew.
 
         Raises:
             ScenarioError: If the new goal has no IK solution inside the limits
                 (the problem is left unchanged).
+            ValueError: If ``rotation`` is given for a position goal.
         """
         goal = np.asarray(goal, dtype=float)
-        self.scaling, self.initial_x = self.plan(goal)
-        self.goal = goal
+        rotation = self._goal_rotations(None if rotation is None else np.asarray(rotation, dtype=float))
+        self.scaling, self.initial_x = self.plan(goal, rotation)
+        self.goal, self.goal_rotation = goal, rotation
 
     def hold_duration(self, duration: float | None) -> None:
         """Hold the total duration T at ``duration`` (the points of an epsilon-constraint front;
@@ -245,8 +249,9 @@ class Problem:
         vias = spline.sample(times).q.reshape(m, self.dof)
         return self.layout.join(times, vias, reference, final)
 
-    def plan(self, goal: np.ndarray) -> tuple[Scaling, np.ndarray]:
-        """Scale references and the initial design for ``goal``, as the study plans them.
+    def plan(self, goal: np.ndarray, rotation: np.ndarray | None = None) -> tuple[Scaling, np.ndarray]:
+        """Scale references and the initial design for ``goal`` (and the tool frame's goal
+        ``rotation``, (3, 3), for a pose goal; default: the scenario's), as the study plans them.
 
         The study plans its initial trajectory in the unrestricted (obstacle-free)
         workspace: the clamped cubic from the start to an IK solution of the goal
@@ -254,14 +259,16 @@ class Problem:
         so the cheapest obstacle-free one is the one of lowest power criterion f3.
         It does not depend on the weights, so every variant shares it.
         """
+        rotation = self._goal_rotations(rotation)
         finals = self._ik(goal, [self.start], _MAX_CANDIDATES)
-        if self.goal_rotation is not None:  # on to the pose: the position solutions are its seeds
-            finals = [q for q in self._project(np.array(finals).reshape(-1, self.dof), goal)
-                      if self._pose_reached(q, goal)] if finals else []
+        if rotation is not None:  # on to the pose: the position solutions are its seeds
+            finals = [q for q in self._project(np.array(finals).reshape(-1, self.dof), goal, rotation)
+                      if self._pose_reached(q, goal, rotation)] if finals else []
         if not finals:
             raise ScenarioError("goal: no inverse-kinematics solution inside the joint limits")
         designs = np.array([self._initial_design(q) for q in finals])
-        powers = self._measure(self._run(designs, self.samples, 1, goals=goal), goal)[0]["power"]
+        run = self._run(designs, self.samples, 1, goals=goal, goal_rotations=rotation)
+        powers = self._measure(run, goal, rotation)[0]["power"]
         best = int(np.argmin(powers))
         references = {
             "obstacle": 1.0 / self.scenario.clearance_ref**2,
@@ -281,37 +288,60 @@ class Problem:
         """Where the obstacles are now, (K, 3)."""
         return np.array([o.position for o in self.scene.obstacles], dtype=float).reshape(-1, 3)
 
-    def design(self, X: np.ndarray, goals: np.ndarray | None = None) -> np.ndarray:
+    def obstacle_rotations(self) -> np.ndarray:
+        """How the obstacles are turned now, (K, 3, 3): world from each one's frame."""
+        return np.array([quaternion_matrix(o.orientation) for o in self.scene.obstacles]).reshape(-1, 3, 3)
+
+    def _goal_rotations(self, rotations: np.ndarray | None, rows: int | None = None) -> np.ndarray | None:
+        """The tool frame's goal rotations, (3, 3) or (rows, 3, 3): the given ones, else the
+        scenario's; None for a position goal (which refuses rotations)."""
+        if rotations is None:
+            rotations = self.goal_rotation
+        elif self.goal_rotation is None:
+            raise ValueError("goal rotations: the scenario's goal is a position, it has no orientation")
+        if rotations is None or rows is None:
+            return rotations
+        return np.broadcast_to(rotations, (rows, 3, 3))
+
+    def design(self, X: np.ndarray, goals: np.ndarray | None = None,
+               goal_rotations: np.ndarray | None = None) -> np.ndarray:
         """The design vector(s) as evaluated: with ``final="on-goal"`` the final configuration
-        moved onto the goal's IK set, otherwise X itself."""
+        moved onto the goal's IK set (per row: ``goals`` (B, 3), ``goal_rotations`` (B, 3, 3)),
+        otherwise X itself."""
         if self.final == "free":
             return X
         X = np.array(X, dtype=float)
         rows = np.atleast_2d(X)
         finite = np.all(np.isfinite(rows), axis=-1)
-        goal = self.goal if goals is None else goals
-        rows[finite, -self.dof :] = self._project(rows[finite, -self.dof :],
-                                                  np.broadcast_to(goal, (len(rows), 3))[finite])
+        goal = np.broadcast_to(self.goal if goals is None else goals, (len(rows), 3))
+        rotations = self._goal_rotations(goal_rotations, len(rows))
+        rows[finite, -self.dof :] = self._project(rows[finite, -self.dof :], goal[finite],
+                                                  None if rotations is None else rotations[finite])
         return rows.reshape(X.shape)
 
-    def _project(self, configurations: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        """Configurations (B, n) moved onto the goal's IK set: the position's, or the pose's."""
+    def _project(self, configurations: np.ndarray, goals: np.ndarray,
+                 rotations: np.ndarray | None = None) -> np.ndarray:
+        """Configurations (B, n) moved onto the goal's IK set: the position's, or the pose's
+        (the tool frame at ``rotations``, (3, 3) or (B, 3, 3); default: the scenario's)."""
         goals = np.broadcast_to(goals, (len(configurations), 3))
-        if self.goal_rotation is None:
+        rotations = self._goal_rotations(rotations)
+        if rotations is None:
             return self.evaluator.project_on_goal(configurations, goals, self.limits)
-        return self.evaluator.project_on_pose(configurations, goals, self.goal_rotation, self.limits)
+        return self.evaluator.project_on_pose(configurations, goals, rotations, self.limits)
 
-    def _pose_reached(self, q: np.ndarray, goal: np.ndarray) -> bool:
+    def _pose_reached(self, q: np.ndarray, goal: np.ndarray, rotation: np.ndarray) -> bool:
         """Whether configuration q puts the tool on the goal pose (1e-6 m, 1e-6 rad)."""
-        rotation = self.evaluator.tool_rotations(q[None])[0]
-        angle = rotation_angle(self.goal_rotation.T @ rotation)
+        tool = self.evaluator.tool_rotations(q[None])[0]
+        angle = rotation_angle(rotation.T @ tool)
         return bool(np.linalg.norm(self.end_effector(q) - goal) < 1e-6 and angle < 1e-6)
 
     def _run(self, X: np.ndarray, samples: int, oversampling: int, centres: np.ndarray | None = None,
-             goals: np.ndarray | None = None, designed: bool = False) -> KernelRun:
+             goals: np.ndarray | None = None, designed: bool = False, rotations: np.ndarray | None = None,
+             goal_rotations: np.ndarray | None = None) -> KernelRun:
         """The kernel on the valid rows of X (invalid rows run the initial design instead);
-        ``designed`` says X already went through ``design``."""
-        X = X if designed else self.design(X, goals)
+        ``designed`` says X already went through ``design``; obstacle ``centres`` (B, K, 3) and
+        ``rotations`` (B, K, 3, 3) default to where the obstacles are now."""
+        X = X if designed else self.design(X, goals, goal_rotations)
         finite = np.all(np.isfinite(X), axis=1)
         times, positions = self.layout.knots_batch(np.where(finite[:, None], X, 0.0), self.start)
         # rows that are trajectories at all: finite, knot times increasing, T > 0
@@ -320,13 +350,22 @@ class Problem:
             stand_in = self.initial_x if self.initial_x is not None else X[np.argmax(valid)]
             X = np.where(valid[:, None], X, stand_in)
             times, positions = self.layout.knots_batch(X, self.start)
-        centres = np.broadcast_to(self.obstacle_centres() if centres is None else centres,
-                                  (X.shape[0], len(self.scene.obstacles), 3))
-        raw = self.evaluator.run(times, positions, samples, oversampling, centres)
+        centres, rotations = self._obstacle_poses(X.shape[0], centres, rotations)
+        raw = self.evaluator.run(times, positions, samples, oversampling, centres, rotations)
         return KernelRun(raw, times, positions, valid, X)
 
-    def _measure(self, run: KernelRun, goals: np.ndarray | None = None):
-        """Criteria, limit excesses and metric arrays of a kernel run."""
+    def _obstacle_poses(self, rows: int, centres: np.ndarray | None,
+                        rotations: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Per-row obstacle centres (rows, K, 3) and rotations (rows, K, 3, 3), defaulting to now's."""
+        count = len(self.scene.obstacles)
+        centres = np.broadcast_to(self.obstacle_centres() if centres is None else centres, (rows, count, 3))
+        rotations = np.broadcast_to(self.obstacle_rotations() if rotations is None else rotations,
+                                    (rows, count, 3, 3))
+        return centres, rotations
+
+    def _measure(self, run: KernelRun, goals: np.ndarray | None = None, goal_rotations: np.ndarray | None = None):
+        """Criteria, limit excesses and metric arrays of a kernel run (``goals`` (B, 3) and
+        ``goal_rotations`` (B, 3, 3) per row; default: the problem's)."""
         raw, times, positions = run.raw, run.times, run.positions
         summary = self.evaluator.summarize(raw, times, positions)
         clearances, clearance, power_sq, work = summary.clearances, summary.clearance, summary.power_sq, summary.energy
@@ -340,8 +379,9 @@ class Problem:
         lift = self.evaluator.potential_energy(positions[:, -1]) - self._start_energy
         bound = lift**2 / (self.dof * duration)
         positioning, relative = ee_error**2, None  # relative: R_goal^T R_tool, for a pose goal
-        if self.goal_rotation is not None:
-            relative = np.einsum("ji,bjk->bik", self.goal_rotation, self.evaluator.tool_rotations(positions[:, -1]))
+        goal_rotations = self._goal_rotations(goal_rotations, len(times))
+        if goal_rotations is not None:
+            relative = np.einsum("bji,bjk->bik", goal_rotations, self.evaluator.tool_rotations(positions[:, -1]))
             positioning = positioning + self.goal_tolerance.orientation_weight * orientation_term(relative)
         criteria = {
             "obstacle": obstacle_criterion(clearances, self.scenario.safety_distance),
@@ -399,7 +439,9 @@ class Problem:
         *,
         weights: Mapping[str, float] | None = None,
         goals: np.ndarray | None = None,
+        goal_rotations: np.ndarray | None = None,
         centres: np.ndarray | None = None,
+        rotations: np.ndarray | None = None,
         references: np.ndarray | None = None,
         mesh_check: bool = False,
     ) -> BatchEvaluation:
@@ -408,7 +450,8 @@ class Problem:
         Rows that are not trajectories (not finite, knot times not increasing)
         score ``INFEASIBLE_COST`` (see ``valid``); rows outside the box are
         evaluated as they are (their limit excess is penalised).  ``goals`` (B, 3),
-        ``centres`` (B, K, 3) and ``references`` (B, 4) give each row its own task;
+        ``goal_rotations`` (B, 3, 3; pose goals), obstacle ``centres`` (B, K, 3) and
+        ``rotations`` (B, K, 3, 3) and ``references`` (B, 4) give each row its own task;
         ``weights`` replaces the problem's weights.  ``mesh_check`` adds
         ``mesh_clearance_m``: PyBullet's closest-point distance to the collision meshes
         on the same samples (the cost, ``clearance_m`` and the verdict use the hot path's
@@ -418,10 +461,10 @@ class Problem:
         if X.shape[1] != self.layout.size:
             raise ValueError(f"design vectors: expected {self.layout.size} values per row, got {X.shape[1]}")
         run = self._run(X, samples or self.samples, oversampling or self.scenario.collision_oversampling, centres,
-                        goals)
-        criteria, excess, metrics = self._measure(run, goals)
+                        goals, rotations=rotations, goal_rotations=goal_rotations)
+        criteria, excess, metrics = self._measure(run, goals, goal_rotations)
         if mesh_check:
-            metrics["mesh_clearance_m"] = self._mesh_clearance(run.raw.q, centres)
+            metrics["mesh_clearance_m"] = self._mesh_clearance(run.raw.q, centres, rotations)
         coefficients = np.broadcast_to(self.coefficients(weights, references), (X.shape[0], len(CRITERIA)))
         scaled = {
             k: np.where(coefficients[:, i] != 0.0, coefficients[:, i] * criteria[k], 0.0)
@@ -432,25 +475,28 @@ class Problem:
         objective = np.where(np.isfinite(objective) & run.valid, objective, INFEASIBLE_COST)
         return BatchEvaluation(objective, criteria, scaled, penalty, metrics, run.valid, run.raw, run.x)
 
-    def _mesh_clearance(self, qs: np.ndarray, centres: np.ndarray | None) -> np.ndarray:
+    def _mesh_clearance(self, qs: np.ndarray, centres: np.ndarray | None,
+                        rotations: np.ndarray | None = None) -> np.ndarray:
         """PyBullet's smallest distance from the meshes to any obstacle over each candidate's
         samples qs (B, S, n); nan without obstacles.  The scene's obstacles stay where they are
-        unless ``centres`` (B, K, 3) moves them (then they are put back)."""
+        unless ``centres`` (B, K, 3) or ``rotations`` (B, K, 3, 3) move them (then they are put back)."""
         if not self.scene.obstacles:
             return np.full(len(qs), np.nan)
-        home = [o.position for o in self.scene.obstacles]
-        rows = None if centres is None else np.broadcast_to(centres, (len(qs), len(home), 3))
+        home = self.scene.obstacles
+        moved = centres is not None or rotations is not None
+        centres, rotations = self._obstacle_poses(len(qs), centres, rotations)
+        quaternions = Rotation.from_matrix(rotations.reshape(-1, 3, 3)).as_quat().reshape((*rotations.shape[:2], 4))
         out = np.empty(len(qs))
         try:
             for b, q in enumerate(qs):
-                if rows is not None:
-                    for k, centre in enumerate(rows[b]):
-                        self.scene.move_obstacle(k, centre)
+                if moved:
+                    for k in range(len(home)):
+                        self.scene.move_obstacle(k, centres[b, k], quaternions[b, k])
                 out[b] = self.scene.distances(q).min()
         finally:
-            if centres is not None:
-                for k, position in enumerate(home):
-                    self.scene.move_obstacle(k, position)
+            if moved:
+                for k, obstacle in enumerate(home):
+                    self.scene.move_obstacle(k, obstacle.position, obstacle.orientation)
         return out
 
     def evaluate_batch_normalized(self, Z: np.ndarray, *, clip: bool = True, **kwargs) -> BatchEvaluation:
@@ -502,9 +548,10 @@ class Problem:
                      None if cost_grid is None else cost_grid.metrics, self.samples)
 
     def violations(self, batch: BatchEvaluation, *, goals: np.ndarray | None = None,
-                   centres: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                   goal_rotations: np.ndarray | None = None, centres: np.ndarray | None = None,
+                   rotations: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The verdict of an evaluated batch as ``violation_masks``, for the environment's ``info``
-        (``goals`` (B, 3) and ``centres`` (B, K, 3) as given to ``evaluate_batch``).
+        (each row's task as given to ``evaluate_batch``).
 
         The end-effector error and the joint and velocity limits are exact already;
         a negative clearance on the collision grid (a subset of the dense grid) is a
@@ -518,12 +565,13 @@ class Problem:
         obstacles = len(self.scene.obstacles) > 0
         span, grid = self.dense_samples - 1, (self.samples - 1) * self.scenario.collision_oversampling
         row_goals = None if goals is None else np.broadcast_to(goals, (len(batch), 3))
-        row_centres = np.broadcast_to(self.obstacle_centres() if centres is None else centres,
-                                      (len(batch), len(self.scene.obstacles), 3))
+        row_centres, row_rotations = self._obstacle_poses(len(batch), centres, rotations)
         nested = span % grid == 0 and batch.raw.distances.shape[1] == grid + 1
         if self.actuator_limits["torque"] is not None or (obstacles and not nested):
-            run = self._run(batch.x, self.dense_samples, 1, row_centres, row_goals, designed=True)
-            metrics.update({k: v for k, v in self._measure(run, row_goals)[2].items() if np.ndim(v) == 1})
+            run = self._run(batch.x, self.dense_samples, 1, row_centres, row_goals, designed=True,
+                            rotations=row_rotations)
+            measured = self._measure(run, row_goals, goal_rotations)[2]
+            metrics.update({k: v for k, v in measured.items() if np.ndim(v) == 1})
         elif obstacles:
             # the dense grid nests the collision grid: refine only where the minimum can be
             open_rows = ~(metrics["clearance_m"] < 0)
@@ -533,7 +581,8 @@ class Problem:
                 # the verdict asks only whether it is negative: rows that cannot be are not computed
                 refined = self.evaluator.refine_clearance(
                     replace(raw, coefficients=raw.coefficients[open_rows], distances=raw.distances[open_rows]),
-                    times, positions, span // grid, row_centres[open_rows], below=0.0)
+                    times, positions, span // grid, row_centres[open_rows], below=0.0,
+                    rotations=row_rotations[open_rows])
                 metrics["clearance_m"][open_rows] = refined.min(axis=1)
         if not obstacles:
             metrics["clearance_m"] = np.full(len(batch), np.nan)
@@ -564,30 +613,34 @@ class Problem:
         return float(batch.objective[0]), self.gradient_at(batch, x, weights=weights)
 
     def gradient_at(self, batch: BatchEvaluation, x: np.ndarray, *, weights: Mapping[str, float] | None = None,
-                    goal: np.ndarray | None = None, centres: np.ndarray | None = None,
+                    goal: np.ndarray | None = None, goal_rotation: np.ndarray | None = None,
+                    centres: np.ndarray | None = None, rotations: np.ndarray | None = None,
                     references: np.ndarray | None = None) -> np.ndarray:
         """The adjoint gradient at physical design ``x`` given ``batch = evaluate_batch(x[None], ...)``
-        with the same ``weights``, ``goal`` (3,), ``centres`` (K, 3) and ``references`` (4,) (so an
-        optimiser that has evaluated x pays only for the adjoint sweep)."""
+        with the same ``weights``, ``goal`` (3,), ``goal_rotation`` (3, 3), obstacle ``centres``
+        (K, 3) and ``rotations`` (K, 3, 3) and ``references`` (4,) (so an optimiser that has
+        evaluated x pays only for the adjoint sweep)."""
         if not batch.valid[0] or batch.objective[0] >= INFEASIBLE_COST:
             return np.zeros_like(x)
         goal = self.goal if goal is None else np.asarray(goal, dtype=float)
+        goal_rotation = self._goal_rotations(goal_rotation)
         terms = CostTerms(self.evaluator, self.layout, self.start, self.limits, self.actuator_limits["velocity"],
-                          self.actuator_limits["torque"], self.scenario.safety_distance, self.goal_rotation,
+                          self.actuator_limits["torque"], self.scenario.safety_distance, goal_rotation,
                           self.goal_tolerance.orientation_weight)
-        grad = design_gradient(terms, batch, self.coefficients(weights, references), goal,
-                               self.obstacle_centres() if centres is None else centres)
+        centres, rotations = self._obstacle_poses(1, centres, rotations)
+        grad = design_gradient(terms, batch, self.coefficients(weights, references), goal, centres[0], rotations[0])
         if self.final == "on-goal":
             n = self.dof
-            grad[-n:] = self._projection_jacobian(x[-n:], goal).T @ grad[-n:]
+            grad[-n:] = self._projection_jacobian(x[-n:], goal, goal_rotation).T @ grad[-n:]
         return grad
 
-    def _projection_jacobian(self, final: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    def _projection_jacobian(self, final: np.ndarray, goal: np.ndarray,
+                             rotation: np.ndarray | None = None) -> np.ndarray:
         """d(on-goal projection)/d(final configuration), (n, n), by central differences."""
         n = self.dof
         steps = FD_STEP * (self.limits[:, 1] - self.limits[:, 0])
         points = np.vstack([final + np.diag(steps), final - np.diag(steps)])
-        moved = self._project(points, goal)
+        moved = self._project(points, goal, rotation)
         return ((moved[:n] - moved[n:]) / (2.0 * steps[:, None])).T
 
     def gradient_normalized(self, z: np.ndarray, **kwargs) -> tuple[float, np.ndarray]:
@@ -599,7 +652,7 @@ class Problem:
 
     def gradient_at_normalized(self, batch: BatchEvaluation, z: np.ndarray, **task) -> np.ndarray:
         """``gradient_at`` for box point ``z`` (``batch = evaluate_batch_normalized(z[None], clip=False,
-        ...)``); ``task`` as there (weights, goal, centres, references)."""
+        ...)``); ``task`` as there (weights, goal, goal_rotation, centres, rotations, references)."""
         z = np.asarray(z, dtype=float)
         grad = self.gradient_at(batch, self.layout.decode(z, clip=False), **task)
         return self.layout.decode_jacobian(z).T @ grad

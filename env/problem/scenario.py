@@ -79,6 +79,17 @@ class PoseModel(_Strict):
         return None if self.orientation is None else _unit(self.orientation, "orientation")
 
 
+class CameraModel(_Strict):
+    """Where figures and animations look from: the camera's yaw about the world's z axis and
+    its pitch, in degrees (PyBullet's yaw-pitch camera), aimed at the motion's middle."""
+
+    yaw: Annotated[float, Field(ge=-360, le=360, allow_inf_nan=False)] = 50.0
+    pitch: Annotated[float, Field(ge=-89.99, le=89.99, allow_inf_nan=False)] = -28.0
+
+    def view(self) -> tuple[float, float]:
+        return self.yaw, self.pitch
+
+
 class GoalModel(PoseModel):
     """A goal pose of the tool frame, with MotionBenchMaker's tolerances: ``position_tolerance``
     the full side lengths of a box centred on the goal along the world axes (the tool point
@@ -256,6 +267,8 @@ class Scenario(_Strict):
     #: The tool frame in the end-effector link's frame (a pose): where the goal's position and
     #: orientation apply.  Without it, the robot's own end-effector point and the link's axes.
     ee_offset: PoseModel | None = None
+    #: The renders' viewpoint (default: yaw 50, pitch -28; planar arms are drawn from above).
+    camera: CameraModel | None = None
     reference_duration: Annotated[float, Field(gt=0, le=3600, allow_inf_nan=False)]
     duration_bounds: tuple[Positive, Positive] | None = None
     samples: int = Field(50, ge=3, le=5000)
@@ -293,6 +306,10 @@ class Scenario(_Strict):
             if not lo <= self.reference_duration <= hi:
                 raise ValueError("duration_bounds must contain reference_duration")
         return self
+
+    def view(self) -> tuple[float, float]:
+        """The renders' camera yaw and pitch (degrees)."""
+        return (self.camera or CameraModel()).view()
 
     def robot_spec(self) -> RobotSpec:
         return CATALOGUE[self.robot] if isinstance(self.robot, str) else self.robot.to_spec()

@@ -155,11 +155,14 @@ class Scene:
             baseOrientation=list(obstacle.orientation),
         )
 
-    def move_obstacle(self, index: int, position: Sequence[float]) -> None:
-        """Put obstacle ``index`` at ``position`` (shape and orientation unchanged): no rebuild needed."""
+    def move_obstacle(self, index: int, position: Sequence[float],
+                      orientation: Sequence[float] | None = None) -> None:
+        """Put obstacle ``index`` at ``position``, turned to ``orientation`` (a unit quaternion
+        x, y, z, w; default: unchanged), its shape unchanged: no rebuild needed."""
         position = tuple(float(v) for v in position)
+        turned = {} if orientation is None else {"orientation": tuple(float(v) for v in orientation)}
         self.obstacles = tuple(
-            replace(o, position=position) if k == index else o for k, o in enumerate(self.obstacles)
+            replace(o, position=position, **turned) if k == index else o for k, o in enumerate(self.obstacles)
         )
         self.client.resetBasePositionAndOrientation(self._obstacle_bodies[index], position,
                                                     self.obstacles[index].orientation)

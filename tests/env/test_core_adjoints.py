@@ -62,7 +62,7 @@ def model(request):
     scenario = {"general": "iiwa-reach", "posed": load_scenario(POSED)}.get(request.param, request.param)
     with Problem(scenario) as problem:
         model, obstacles = problem.evaluator.kernel_model, problem.evaluator.obstacles
-        centres = problem.obstacle_centres()
+        poses = problem.evaluator.poses(problem.obstacle_centres())
         q0 = problem.initial_x[-problem.dof:]
     if request.param == "general":
         rng = np.random.default_rng(3)
@@ -73,7 +73,7 @@ def model(request):
         model = model._replace(axis=np.ascontiguousarray(axes), com=rng.normal(size=model.com.shape) * 0.05,
                                inertia=np.ascontiguousarray(roots @ roots.transpose(0, 2, 1)),
                                rotor=rng.uniform(0.0, 0.5, model.rotor.shape))
-    return model, obstacles, centres, q0
+    return model, obstacles, poses, q0
 
 
 def _perturbed(data, base_R, base_p, v, s):
@@ -144,7 +144,7 @@ def test_kinematics_vjp(model):
 def test_distance_vjp_with_the_poses_held(model):
     """Each obstacle's signed distance as a function of the link poses, near the start (where
     the closest capsule, face and point do not change within the step)."""
-    model, obstacles, centres, q0 = model
+    model, obstacles, poses, q0 = model
     if not obstacles.kind.size:
         pytest.skip("this scenario has no obstacles")  # pragma: no cover - every fixture has some
     links = model.parent.size
@@ -157,14 +157,14 @@ def test_distance_vjp_with_the_poses_held(model):
     def forward(v, s):
         _perturbed(data, base_R, base_p, v, s)
         out = np.empty(count)
-        distances(model, obstacles, centres, data, out)
+        distances(model, obstacles, poses, data, out)
         return out
 
     def adjoint(w):
         data.R[:], data.p[:] = base_R, base_p
         bar = new_adjoint(model)
         for k in range(count):
-            distance_vjp(model, obstacles, centres, data, k, w[k], bar)
+            distance_vjp(model, obstacles, poses, data, k, w[k], bar)
         return _pose_adjoint(bar)
 
     _check(forward, adjoint, 6 * links, count, rng)

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from viapoint.env import Problem
 from viapoint.env.motion.retime import limit_use, retime_plan
 from viapoint.env.motion.simulate import simulate
+from viapoint.env.problem.verdict import rotation_angle
 from viapoint.optimizers.registry import minimize
 
 
@@ -32,3 +34,37 @@ def test_a_panda_plan_is_feasible_executable_and_retimed(name):
         assert retiming.duration_s <= report.metrics["duration_s"] * (1 + 1e-3)
         use = limit_use(problem, retiming)
         assert max(max(use["velocity"]), max(use["torque"])) >= 0.99  # a limit binds
+
+
+def test_the_can_is_taken_level_from_a_turned_shelf_between_cans():
+    """panda-can: a shelf of five boxes turned 35 degrees, three cans (cylinders), a pose goal
+    whose approach axis is level and points into the shelf; the initial plan reaches the pose,
+    clear of everything at its ends, but its straight motion collides."""
+    with Problem("panda-can") as problem:
+        obstacles = problem.scene.obstacles
+        assert [o.kind for o in obstacles].count("cylinder") == 3
+        turns = [Rotation.from_quat(o.orientation).as_rotvec() for o in obstacles if o.kind == "box"]
+        assert len(turns) == 5 and all(np.allclose(t, [0.0, 0.0, np.deg2rad(35.0)], atol=1e-6) for t in turns)
+        approach = problem.goal_rotation[:, 2]
+        assert abs(approach[2]) < 1e-4  # level
+        into = np.array([np.cos(np.deg2rad(35.0)), np.sin(np.deg2rad(35.0)), 0.0])
+        assert approach @ into > 1 - 1e-4
+        final = problem.initial_x[-problem.dof:]
+        tool = problem.evaluator.tool_rotations(final[None])[0]
+        assert rotation_angle(problem.goal_rotation.T @ tool) < 1e-6
+        assert problem.end_effector(final) == pytest.approx(problem.goal, abs=1e-6)
+        ends = np.vstack([problem.start, final])
+        assert np.all(problem.scene.distances(ends) > 0.01)
+        report = problem.report(problem.initial_x)
+        assert report.metrics["collision"] and report.metrics["mesh_clearance_m"] < 0
+
+
+@pytest.mark.slow
+def test_a_can_plan_is_feasible_and_ends_on_the_grasp():
+    with Problem("panda-can", variant="avoid") as problem:
+        x = minimize(problem, "cmaes", seed=0).x
+        report = problem.report(x)
+        verdict = problem.judge(report, problem.evaluate(x))
+        assert verdict.feasible, verdict.violations
+        assert report.metrics["mesh_clearance_m"] > 0
+        assert report.metrics["ee_orientation_error_rad"] < 1e-6

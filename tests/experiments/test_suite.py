@@ -46,7 +46,7 @@ def test_perturbations_stay_within_their_spread_and_keep_the_goal_reachable(quic
 @pytest.mark.parametrize(("change", "message"), [
     ({"families": [{"name": "x", "scenarios": ["paper-two-link"], "variants": ["test9"]}]}, "not a variant"),
     ({"families": [{"name": "x", "scenarios": ["paper-two-link"], "variants": ["test1"], "seeds": 3}]},
-     "need an obstacle_spread"),
+     "need a spread"),
     ({"quick": ["nothing/at/all/0"]}, "field 'quick'"),
 ])
 def test_bad_suites_name_the_field(tmp_path, change, message):
@@ -55,3 +55,33 @@ def test_bad_suites_name_the_field(tmp_path, change, message):
     path.write_text(yaml.safe_dump(data | change))
     with pytest.raises(SuiteError, match=message):
         load_suite(path)
+
+
+def test_turned_families_turn_boxes_cylinders_and_the_pose_goal(tmp_path):
+    """A family with rotation spreads writes each instance's turned boxes and cylinders and its
+    goal orientation into the instance's scenario; the instance plans for that pose."""
+    from scipy.spatial.transform import Rotation
+
+    from viapoint.env.problem.verdict import rotation_angle
+
+    data = {"name": "turned", "families": [{"name": "can", "scenarios": ["panda-can"], "variants": ["avoid"],
+                                            "obstacle_rotation_spread": 0.1, "goal_orientation_spread": 0.05,
+                                            "seeds": 2}]}
+    path = tmp_path / "turned.yaml"
+    path.write_text(yaml.safe_dump(data))
+    made = instances(load_suite(path))
+    again = instances(load_suite(path))
+    assert [i.scenario for i in made] == [i.scenario for i in again] and len(made) == 2
+    nominal = load_scenario("panda-can")
+    for instance in made:
+        for moved, original in zip(instance.scenario["obstacles"], nominal.obstacles, strict=True):
+            turn = Rotation.from_quat(moved["orientation"]) * Rotation.from_quat(original.quaternion()).inv()
+            assert 0 < turn.magnitude() <= np.sqrt(3) * 0.1 + 1e-9
+            assert "rpy" not in moved
+        goal = Rotation.from_quat(instance.scenario["goal"]["orientation"])
+        turn = (Rotation.from_quat(nominal.goal.quaternion()).inv() * goal).magnitude()
+        assert 0 < turn <= np.sqrt(3) * 0.05 + 1e-9
+        with instance.problem() as problem:
+            final = problem.initial_x[-problem.dof:]
+            tool = problem.evaluator.tool_rotations(final[None])[0]
+            assert rotation_angle(goal.as_matrix().T @ tool) < 1e-6

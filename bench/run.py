@@ -100,7 +100,7 @@ def batch_throughput(repeats: int) -> list[dict]:
     return rows
 
 
-MESH_SCENARIOS = ("iiwa-reach", "panda-shelf", "panda-table")
+MESH_SCENARIOS = ("iiwa-reach", "panda-shelf", "panda-table", "panda-can")
 
 
 def link_geometry(repeats: int, configurations: int) -> dict:

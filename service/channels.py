@@ -46,9 +46,9 @@ class StoreChannel:
         write_overrun(connection, job_id, attempt, message)
         connection.close()
 
-    def executed(self, job_id: str, attempt: int, status: str, worker: dict) -> None:
-        """The attempt's run has ended (``store.write_execution``)."""
-        write_execution(self._connection, job_id, attempt, status, worker)
+    def executed(self, job_id: str, attempt: int, outcome: dict, worker: dict) -> None:
+        """The attempt's run has ended with ``outcome`` (``store.write_execution``)."""
+        write_execution(self._connection, job_id, attempt, outcome, worker)
 
     def close(self) -> None:
         if self._connection is not None:
@@ -77,8 +77,8 @@ class DaskChannel:
     def overrun(self, job_id: str, attempt: int, message: str) -> None:
         self._queue.put({"job": job_id, "attempt": attempt, "overrun": message})
 
-    def executed(self, job_id: str, attempt: int, status: str, worker: dict) -> None:
-        self._queue.put({"job": job_id, "attempt": attempt, "executed": status, "worker": worker})
+    def executed(self, job_id: str, attempt: int, outcome: dict, worker: dict) -> None:
+        self._queue.put({"job": job_id, "attempt": attempt, "executed": outcome, "worker": worker})
 
     def close(self) -> None:
         pass

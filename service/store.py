@@ -104,8 +104,15 @@ def _add_executions(db: sqlite3.Connection) -> None:
     db.execute("CREATE INDEX IF NOT EXISTS executions_job ON executions(job_id)")
 
 
+def _add_execution_outcomes(db: sqlite3.Connection) -> None:
+    """Version 5: the outcome a worker's run ended with (status, result, error as JSON), written
+    by the worker beside its execution: a service that died before taking it takes it on
+    restart instead of running the attempt again."""
+    db.execute("ALTER TABLE executions ADD COLUMN outcome TEXT")
+
+
 #: Step k takes a store from schema version k - 1 (SQLite's ``user_version``) to k.
-MIGRATIONS = (_create_tables, _add_digest_and_deletion, _add_listing_order, _add_executions)
+MIGRATIONS = (_create_tables, _add_digest_and_deletion, _add_listing_order, _add_executions, _add_execution_outcomes)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 
@@ -299,32 +306,59 @@ class JobStore:
     def finish(self, job_id: str, attempt: int, status: str, result: dict | None = None,
                error: str | None = None, *, worker_died: bool = False) -> bool:
         """Record the end of attempt ``attempt``; False if that attempt is stale."""
-        now = time.time()
         with self._transaction() as db:
-            cursor = db.execute(
-                "UPDATE jobs SET status = ?, result = ?, error = ?, finished = ?, updated = ?, "
-                "completions = completions + ?, worker_deaths = worker_deaths + ? "
-                "WHERE id = ? AND attempts = ? AND status = 'running'",
-                (status, None if result is None else json.dumps(result), error, now, now,
-                 1 if status == "succeeded" else 0, int(worker_died), job_id, attempt),
-            )
-            db.execute("DELETE FROM jobs WHERE id = ? AND delete_requested = 1", (job_id,))
-            return cursor.rowcount == 1
+            return self._finish(db, job_id, attempt, status, None if result is None else json.dumps(result), error,
+                                worker_died)
+
+    @staticmethod
+    def _finish(db: sqlite3.Connection, job_id: str, attempt: int, status: str, result: str | None,
+                error: str | None, worker_died: bool) -> bool:
+        now = time.time()
+        cursor = db.execute(
+            "UPDATE jobs SET status = ?, result = ?, error = ?, finished = ?, updated = ?, "
+            "completions = completions + ?, worker_deaths = worker_deaths + ? "
+            "WHERE id = ? AND attempts = ? AND status = 'running'",
+            (status, result, error, now, now, 1 if status == "succeeded" else 0, int(worker_died), job_id, attempt),
+        )
+        # the outcome is the job's now (or stale): the worker's copy is not kept twice
+        db.execute("UPDATE executions SET outcome = NULL WHERE job_id = ? AND attempt = ?", (job_id, attempt))
+        db.execute("DELETE FROM jobs WHERE id = ? AND delete_requested = 1", (job_id,))
+        return cursor.rowcount == 1
+
+    def _adopt_outcomes(self, db: sqlite3.Connection, job_id: str | None = None, worker_died: bool = False) -> int:
+        """Finish running jobs (all, or ``job_id``) whose current attempt's worker recorded how its
+        run ended (``write_execution``): its outcome is taken, not run again."""
+        rows = db.execute(
+            "SELECT j.id, j.attempts, e.outcome FROM jobs AS j JOIN executions AS e "
+            "ON e.job_id = j.id AND e.attempt = j.attempts WHERE j.status = 'running' AND e.outcome IS NOT NULL"
+            + ("" if job_id is None else " AND j.id = ?"), () if job_id is None else (job_id,)).fetchall()
+        adopted = 0
+        for row in rows:
+            outcome = json.loads(row["outcome"])
+            result = outcome.get("result")
+            adopted += self._finish(db, row["id"], row["attempts"], outcome["status"],
+                                    None if result is None else json.dumps(result), outcome.get("error"), worker_died)
+        return adopted
 
     def requeue(self, job_id: str, attempt: int, *, worker_died: bool) -> None:
-        """An attempt that lost its worker: queued again, or cancelled if that was asked for."""
+        """An attempt that lost its worker: finished with the outcome its worker recorded, if it
+        did; else queued again, or cancelled if that was asked for."""
         now = time.time()
         with self._transaction() as db:
+            self._adopt_outcomes(db, job_id, worker_died)
             db.execute("UPDATE jobs SET status = 'queued', worker_deaths = worker_deaths + ?, updated = ? "
                        "WHERE id = ? AND attempts = ? AND status = 'running'",
                        (int(worker_died), now, job_id, attempt))
             self._settle_cancelled(db, now)
 
     def requeue_running(self) -> int:
-        """Jobs left running by a service that died go back to the queue (attempts kept);
-        those whose cancellation was asked for end cancelled instead."""
+        """Jobs left running by a service that died: finished with the outcome their worker
+        recorded, if it did (the service died before taking it); the others go back to the
+        queue (attempts kept), or end cancelled where that was asked for.  Returns how many
+        were queued again."""
         now = time.time()
         with self._transaction() as db:
+            self._adopt_outcomes(db)
             count = db.execute("UPDATE jobs SET status = 'queued', updated = ? WHERE status = 'running'",
                                (now,)).rowcount
             self._settle_cancelled(db, now)
@@ -466,10 +500,10 @@ class JobStore:
         with self._lock:
             write_overrun(self._db, job_id, attempt, message)
 
-    def record_execution(self, job_id: str, attempt: int, status: str, worker: dict | None = None) -> None:
+    def record_execution(self, job_id: str, attempt: int, outcome: dict, worker: dict | None = None) -> None:
         """``write_execution`` on the service's own connection (relayed from a remote worker)."""
         with self._lock:
-            write_execution(self._db, job_id, attempt, status, worker)
+            write_execution(self._db, job_id, attempt, outcome, worker)
 
     def counts(self) -> dict[str, int]:
         rows = self._read.execute("SELECT status, COUNT(*) FROM jobs GROUP BY status").fetchall()
@@ -503,12 +537,17 @@ def write_progress(connection: sqlite3.Connection, job_id: str, attempt: int, pr
     return bool(row is None or row[0])
 
 
-def write_execution(connection: sqlite3.Connection, job_id: str, attempt: int, status: str,
+def write_execution(connection: sqlite3.Connection, job_id: str, attempt: int, outcome: dict,
                     worker: dict | None = None) -> None:
-    """From a worker whose run of an attempt has ended (``status`` as it returns it): counted
-    whatever the service then makes of the outcome, so that a job run twice shows twice."""
-    connection.execute("INSERT INTO executions (job_id, attempt, status, worker, recorded) VALUES (?, ?, ?, ?, ?)",
-                       (job_id, attempt, status, None if worker is None else json.dumps(worker), time.time()))
+    """From a worker whose run of an attempt has ended, with the outcome it returns (status,
+    result, error): counted whatever the service then makes of it, so that a job run twice
+    shows twice, and kept, so that a service that dies before taking it takes it on restart."""
+    connection.execute(  # kept only while the service has not taken an outcome of that attempt
+        "INSERT INTO executions (job_id, attempt, status, worker, recorded, outcome) VALUES (?, ?, ?, ?, ?, "
+        "CASE WHEN EXISTS (SELECT 1 FROM jobs WHERE id = ? AND attempts = ? AND status = 'running') "
+        "THEN ? END)",
+        (job_id, attempt, outcome["status"], None if worker is None else json.dumps(worker), time.time(),
+         job_id, attempt, json.dumps(outcome)))
 
 
 def write_overrun(connection: sqlite3.Connection, job_id: str, attempt: int, message: str) -> None:

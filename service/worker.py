@@ -72,7 +72,7 @@ def run_job(job_id: str, attempt: int, request: dict, channel: StoreChannel | Da
             outcome = {"status": "failed", "result": result, "error": state["stop"]}
         else:
             outcome = {"status": "succeeded", "result": result, "error": None}
-        channel.executed(job_id, attempt, outcome["status"], worker)
+        channel.executed(job_id, attempt, outcome, worker)
     finally:
         watchdog.cancel()
         channel.close()

@@ -30,8 +30,10 @@ from viapoint.env.core.vector import add_cross
 __all__ = [
     "capsule_ends",
     "cylinder_sdf",
+    "distance_to",
     "distance_vjp",
     "distances",
+    "lower_bounds",
     "segment_box",
     "segment_box_gradient",
     "segment_cylinder",
@@ -420,14 +422,9 @@ def _capsule_bound(model, obstacles, data, c, k, gap):
 
 
 @njit(**LEAF)
-def _nearest(model, obstacles, poses, data, k):
-    """The smallest signed distance to obstacle k and the capsule whose shape gives it.
-
-    A capsule's own distance is exact where it has no hull.  Where it has one, the capsule
-    encloses the rounded hull, so it bounds the hull's distance from below (``_capsule_bound``):
-    hulls are visited lowest bound first, and those that cannot beat the best are skipped.
-    The winning hull's witness and direction are left in ``data.hull.best``.
-    """
+def _capsule_bounds(model, obstacles, poses, data, k):
+    """Each hulled capsule's lower bound for obstacle k into ``data.gaps`` (inf for the others);
+    returns the smallest exact distance of the capsules without a hull, and which one."""
     gaps, best, best_capsule = data.gaps, np.inf, -1
     for c in range(model.capsule_link.shape[0]):
         gap = _capsule_gap(model, obstacles, poses, data, c, k)
@@ -437,6 +434,20 @@ def _nearest(model, obstacles, poses, data, k):
         gaps[c] = np.inf
         if gap < best:
             best, best_capsule = gap, c
+    return best, best_capsule
+
+
+@njit(**LEAF)
+def _nearest(model, obstacles, poses, data, k):
+    """The smallest signed distance to obstacle k and the capsule whose shape gives it.
+
+    A capsule's own distance is exact where it has no hull.  Where it has one, the capsule
+    encloses the rounded hull, so it bounds the hull's distance from below (``_capsule_bound``):
+    hulls are visited lowest bound first, and those that cannot beat the best are skipped.
+    The winning hull's witness and direction are left in ``data.hull.best``.
+    """
+    gaps = data.gaps
+    best, best_capsule = _capsule_bounds(model, obstacles, poses, data, k)
     while True:
         c, bound = -1, np.inf
         for i in range(gaps.shape[0]):
@@ -450,6 +461,26 @@ def _nearest(model, obstacles, poses, data, k):
             best, best_capsule = gap, c
             for i in range(3):
                 data.hull.best[0, i], data.hull.best[1, i] = data.hull.point[0, i], data.hull.point[2, i]
+
+
+@njit(**LEAF)
+def lower_bounds(model, obstacles, poses, data, out, exact):
+    """Per obstacle a lower bound of the smallest signed distance into out (K,) and whether it
+    is that distance itself into exact (K,), from the enclosing capsules alone (after ``frames``):
+    exact where a capsule without a hull is nearer than every hulled capsule's bound."""
+    capsule_ends(model, data)
+    for k in range(obstacles.kind.shape[0]):
+        best, _ = _capsule_bounds(model, obstacles, poses, data, k)
+        bound = best
+        for c in range(data.gaps.shape[0]):
+            bound = min(bound, data.gaps[c])
+        out[k], exact[k] = bound, best <= bound
+
+
+@njit(**LEAF)
+def distance_to(model, obstacles, poses, data, k):
+    """The smallest signed distance to obstacle k (after ``frames`` and ``capsule_ends``)."""
+    return _nearest(model, obstacles, poses, data, k)[0]
 
 
 @njit(**LEAF)

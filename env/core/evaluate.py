@@ -1,9 +1,11 @@
 """One compiled call evaluates a whole batch of trajectories.
 
 For each candidate it walks the fine sample grid of its clamped spline once and,
-at every cost-grid sample, computes the link frames, the capsule-to-obstacle
-distances and the recursive Newton–Euler torques; distances between cost
-samples are computed only where they can matter.  The same physics in numpy
+at every cost-grid sample, computes the link frames, lower bounds of the distances
+to the obstacles (from the enclosing capsules) and the recursive Newton–Euler
+torques; exact distances (the fitted hulls) are computed only where they can
+matter: where a bound is below the closest distance found so far, and between
+cost samples only where the robot could come closer.  The same physics in numpy
 (``robot.model``) and PyBullet itself are what the tests hold it against.
 
 The kernels release the GIL (``nogil``): a job's progress reporter and its
@@ -18,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from viapoint.env.core.distance import distances
+from viapoint.env.core.distance import capsule_ends, distance_to, distances, lower_bounds
 from viapoint.env.core.dynamics import rnea
 from viapoint.env.core.kinematics import frames, link_point
 from viapoint.env.core.spline import reach_speed, segment_of, spline_state
@@ -34,7 +36,7 @@ from viapoint.env.core.structures import (
     reset_guesses,
 )
 
-__all__ = ["Samples", "evaluate_trajectories", "refine_clearance"]
+__all__ = ["Samples", "configuration_distances", "evaluate_trajectories", "refine_clearance"]
 
 
 class Samples(NamedTuple):
@@ -44,8 +46,16 @@ class Samples(NamedTuple):
     qd: np.ndarray
     qdd: np.ndarray
     torque: np.ndarray
-    distances: np.ndarray  # (B, F, K) on the fine grid, inf where not computed
+    distances: np.ndarray  # (B, F, K) on the fine grid: see ``evaluate_trajectories``
     end_effector: np.ndarray  # (B, 3) at t = T
+
+
+class Column(NamedTuple):
+    """One candidate's fine grid of distances as it is being computed."""
+
+    values: np.ndarray  # (F, K) lower bounds, exact where ``exact``; inf where not computed
+    exact: np.ndarray  # (F, K) bool
+    best: np.ndarray  # (K,) the smallest exact value so far
 
 
 @njit(**LEAF)
@@ -55,12 +65,13 @@ def _distances_at(model, obstacles, poses, data, q, out):
 
 
 @njit(**LEAF)
-def _walk(model, obstacles, poses, spline, grid, data, q_fine, rates, out, b):
-    """Candidate b's fine grid of positions into q_fine, and on its cost grid the motion, the
-    torques and the distances into ``out`` (a ``Samples``); rates (2, n) is scratch."""
+def _walk(model, obstacles, poses, spline, grid, data, q_fine, rates, out, b, column):
+    """Candidate b's fine grid of positions into q_fine, and on its cost grid the motion and the
+    torques into ``out`` (a ``Samples``) and the distances' lower bounds into ``column``; rates
+    (2, n) is scratch."""
     times, segments = spline.times, spline.coefficients.shape[0]
     samples, stride = grid.samples, grid.stride
-    q_out, qd_out, qdd_out, torque, distance_rows = out.q[b], out.qd[b], out.qdd[b], out.torque[b], out.distances[b]
+    q_out, qd_out, qdd_out, torque = out.q[b], out.qd[b], out.qdd[b], out.torque[b]
     fine = (samples - 1) * stride + 1
     n, obstacles_count = q_fine.shape[1], obstacles.kind.shape[0]
     qd, qdd = rates[0], rates[1]
@@ -75,7 +86,7 @@ def _walk(model, obstacles, poses, spline, grid, data, q_fine, rates, out, b):
         k = row // stride
         frames(model, data, q_fine[row])
         if obstacles_count:
-            distances(model, obstacles, poses, data, distance_rows[row])
+            lower_bounds(model, obstacles, poses, data, column.values[row], column.exact[row])
         rnea(model, data, qd, qdd, torque[k])
         for i in range(n):
             q_out[k, i] = q_fine[row, i]
@@ -86,15 +97,40 @@ def _walk(model, obstacles, poses, spline, grid, data, q_fine, rates, out, b):
 
 
 @njit(**LEAF)
-def _fill_between(model, obstacles, poses, data, q_fine, stride, column, best, done):
-    """Fill the fine rows of ``column`` (F, K) between cost samples that could be closer to some
-    obstacle than the closest found so far; ``done`` (F,) says which rows are computed."""
-    fine, obstacles_count = column.shape
-    reach = model.reach
+def _make_exact(model, obstacles, poses, data, q, column, row, k):
+    """Row ``row``'s distance to obstacle k exact, at configuration q (frames are computed anew)."""
+    frames(model, data, q)
+    capsule_ends(model, data)
+    column.values[row, k] = distance_to(model, obstacles, poses, data, k)
+    column.exact[row, k] = True
+
+
+@njit(**LEAF)
+def _settle(model, obstacles, poses, data, q_fine, column):
+    """Make each obstacle's smallest computed value exact, again until the smallest one is:
+    then no other row (a lower bound at least as large) can be closer; it is ``column.best``."""
+    values, exact = column.values, column.exact
+    fine, obstacles_count = values.shape
     for k in range(obstacles_count):
-        best[k] = np.inf
-        for row in range(0, fine, stride):
-            best[k] = min(best[k], column[row, k])
+        while True:
+            lowest = 0
+            for row in range(1, fine):
+                if values[row, k] < values[lowest, k]:
+                    lowest = row
+            if exact[lowest, k] or not math.isfinite(values[lowest, k]):
+                column.best[k] = values[lowest, k]
+                break
+            _make_exact(model, obstacles, poses, data, q_fine[lowest], column, lowest, k)
+
+
+@njit(**LEAF)
+def _fill_between(model, obstacles, poses, data, q_fine, stride, column, done):
+    """Fill the fine rows between cost samples where the robot could be closer to some obstacle
+    than the closest found so far (their bounds, and the exact distance where a bound is under
+    it); ``done`` (F,) says which rows are computed."""
+    values, best = column.values, column.best
+    fine, obstacles_count = values.shape
+    reach = model.reach
     for row in range(fine):
         done[row] = row % stride == 0
     for row in range(fine):
@@ -108,28 +144,39 @@ def _fill_between(model, obstacles, poses, data, q_fine, stride, column, best, d
             move_right += reach[i] * abs(q_fine[row, i] - q_fine[right, i])
         wanted = False
         for k in range(obstacles_count):
-            if max(column[left, k] - move_left, column[right, k] - move_right) < best[k]:
+            if max(values[left, k] - move_left, values[right, k] - move_right) < best[k]:
                 wanted = True
-        if wanted:
-            _distances_at(model, obstacles, poses, data, q_fine[row], column[row])
-            done[row] = True
-            for k in range(obstacles_count):
-                best[k] = min(best[k], column[row, k])
+        if not wanted:
+            continue
+        frames(model, data, q_fine[row])
+        lower_bounds(model, obstacles, poses, data, values[row], column.exact[row])
+        done[row] = True
+        for k in range(obstacles_count):
+            if values[row, k] < best[k] and not column.exact[row, k]:
+                values[row, k] = distance_to(model, obstacles, poses, data, k)  # ends are this row's
+                column.exact[row, k] = True
+            best[k] = min(best[k], values[row, k])
 
 
 @njit(**LEAF)
 def _neighbours(model, obstacles, poses, data, q_fine, column, done):
-    """The rows beside each obstacle's minimum computed too, so that its refinement is exact."""
-    fine, obstacles_count = column.shape
+    """The rows beside each obstacle's minimum computed exactly too, so that its refinement is exact."""
+    values, exact = column.values, column.exact
+    fine, obstacles_count = values.shape
     for k in range(obstacles_count):
         lowest = 0
         for row in range(fine):
-            if column[row, k] < column[lowest, k]:
+            if values[row, k] < values[lowest, k]:
                 lowest = row
         for row in (lowest - 1, lowest + 1):
-            if 0 <= row < fine and not done[row]:
-                _distances_at(model, obstacles, poses, data, q_fine[row], column[row])
+            if not 0 <= row < fine or exact[row, k]:
+                continue
+            if not done[row]:  # a row the reach bound passed over: the other obstacles' bounds too
+                frames(model, data, q_fine[row])
+                lower_bounds(model, obstacles, poses, data, values[row], exact[row])
                 done[row] = True
+            if not exact[row, k]:
+                _make_exact(model, obstacles, poses, data, q_fine[row], column, row, k)
 
 
 @njit(cache=True, nogil=True)
@@ -137,13 +184,16 @@ def evaluate_trajectories(model, obstacles, poses, splines, grid):
     """Sample, kinematics, distances and dynamics of a batch of splines.
 
     Distances are wanted on a grid ``grid.stride`` times finer than the cost grid,
-    but only where they can matter: a fine sample between cost samples i and i + 1
-    is computed only if the robot could be closer to some obstacle there than the
-    closest distance found so far.  No point of the robot moves more than
-    ``sum_j reach_j |q_j(f) - q_j(i)|`` from its place at sample i, so the distance
-    at f is at least ``d_i`` minus that (and likewise from i + 1).  Rows skipped
-    are ``inf``; the minimum of every obstacle column and its two neighbours are
-    always computed, so they equal those of the full fine grid.
+    but only where they can matter.  Every cost sample gets a lower bound per obstacle
+    from the enclosing capsules (exact for links without a fitted hull); the smallest
+    is made exact, again until the smallest is (``_settle``).  A fine sample between
+    cost samples i and i + 1 is computed only if the robot could be closer to some
+    obstacle there than the closest distance found so far: no point of the robot moves
+    more than ``sum_j reach_j |q_j(f) - q_j(i)|`` from its place at sample i, so the
+    distance at f is at least ``d_i`` minus that (and likewise from i + 1).  So each
+    column holds lower bounds, ``inf`` at rows skipped, and exact values wherever a
+    bound was under the closest distance: its minimum and the minimum's two neighbours
+    are exact and equal those of the full fine grid.
 
     Args:
         model, obstacles: The robot and the obstacles' shapes.
@@ -165,15 +215,36 @@ def evaluate_trajectories(model, obstacles, poses, splines, grid):
                   np.empty((batch, 3)))
     data = new_data(model, obstacles_count)
     q_fine, rates = np.empty((fine, n)), np.empty((2, n))
-    best, done = np.empty(obstacles_count), np.zeros(fine, dtype=np.bool_)
+    exact, best = np.zeros((fine, obstacles_count), dtype=np.bool_), np.empty(obstacles_count)
+    done = np.zeros(fine, dtype=np.bool_)
     for b in range(batch):
         spline = Spline(splines.times[b], splines.positions[b], splines.coefficients[b])
+        column = Column(out.distances[b], exact, best)
+        exact[:] = False
         reset_guesses(data)
-        _walk(model, obstacles, poses[b], spline, grid, data, q_fine, rates, out, b)
-        if obstacles_count == 0 or stride == 1:
+        _walk(model, obstacles, poses[b], spline, grid, data, q_fine, rates, out, b, column)
+        if obstacles_count == 0:
             continue
-        _fill_between(model, obstacles, poses[b], data, q_fine, stride, out.distances[b], best, done)
-        _neighbours(model, obstacles, poses[b], data, q_fine, out.distances[b], done)
+        _settle(model, obstacles, poses[b], data, q_fine, column)
+        if stride > 1:
+            _fill_between(model, obstacles, poses[b], data, q_fine, stride, column, done)
+        else:
+            done[:] = True
+        _neighbours(model, obstacles, poses[b], data, q_fine, column, done)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def configuration_distances(model, obstacles, poses, configurations):
+    """The exact smallest signed distance to each obstacle at each configuration (S, n), the
+    obstacles at ``poses`` (S, K, 4, 3): (S, K)."""
+    model, obstacles = Model(*model), Obstacles(*obstacles)
+    count = obstacles.kind.shape[0]
+    out = np.empty((configurations.shape[0], count))
+    data = new_data(model, count)
+    for row in range(configurations.shape[0]):
+        reset_guesses(data)  # each configuration's value its own, whatever comes before it
+        _distances_at(model, obstacles, poses[row], data, configurations[row], out[row])
     return out
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from viapoint.env.core.adjoint import trajectory_vjp
-from viapoint.env.core.evaluate import evaluate_trajectories, refine_clearance
+from viapoint.env.core.evaluate import configuration_distances, evaluate_trajectories, refine_clearance
 from viapoint.env.core.goal import project_on_goal, project_on_pose
 from viapoint.env.core.hull import fit_hull
 from viapoint.env.core.kinematics import link_points, tool_rotations, tool_vjp
@@ -194,6 +194,14 @@ class TrajectoryEvaluator:
         t = splines.times[:, -1:] * np.linspace(0.0, 1.0, samples)
         return RawBatch(t, out.q, out.qd, out.qdd, out.torque, out.distances, out.end_effector,
                         splines.coefficients)
+
+    def distances(self, configurations: np.ndarray, centres: np.ndarray,
+                  rotations: np.ndarray | None = None) -> np.ndarray:
+        """The exact smallest signed distance (S, K) to each obstacle at each configuration (S, n),
+        the obstacles at centres (S, K, 3) or (K, 3) and rotations (likewise; default: as built)."""
+        qs = _floats(np.atleast_2d(configurations))
+        centres = np.broadcast_to(centres, (len(qs), len(self.rotations), 3))
+        return configuration_distances(self._model, self._obstacles, self.poses(centres, rotations), qs)
 
     @staticmethod
     def splines(knot_times: np.ndarray, knot_positions: np.ndarray, coefficients: np.ndarray | None = None) -> Splines:

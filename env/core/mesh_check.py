@@ -55,8 +55,7 @@ def mesh_distances(robot_name: str, configurations: int, seed: int, *,
             for k in range(3):
                 scene.move_obstacle(k, centres[row, k])
             bullet[row] = scene.distances(qs[row:row + 1])[0]
-        ours = evaluator.run(np.tile([0.0, 1.0], (configurations, 1)), np.stack([qs, qs], axis=1), 2, 1,
-                             np.ascontiguousarray(centres)).distances[:, 0]
+        ours = evaluator.distances(qs, centres)
     finally:
         scene.close()
     return bullet, ours

@@ -23,6 +23,9 @@ class Evaluation:
     metrics: dict
     motion: SampledMotion
     torque: np.ndarray
+    #: (F, K) per fine-grid sample and obstacle: exact at each obstacle's closest sample and its
+    #: neighbours, a lower bound elsewhere, inf where skipped (``core.evaluate``); exact distances
+    #: at any configurations: ``problem.evaluator.distances``.
     distances: np.ndarray
 
 

@@ -142,8 +142,7 @@ def test_mesh_robot_shapes_are_conservative(name):
         rng = np.random.default_rng(2)
         lo, hi = scene.joint_limits.T
         qs = rng.uniform(lo, hi, (400, scene.dof))
-        raw = evaluator.run(np.tile([0.0, 1.0], (400, 1)), np.stack([qs, qs], axis=1), 2, 1, _centres(scene, 400))
-        ours, mesh = raw.distances[:, 0], scene.distances(qs)
+        ours, mesh = evaluator.distances(qs, _centres(scene, 400)), scene.distances(qs)
         apart = mesh > 0
         assert np.all(ours[apart] <= mesh[apart])
         assert np.all(ours[~apart] < 0)  # every collision of the mesh is one of the hulls'
@@ -153,23 +152,30 @@ def test_mesh_robot_shapes_are_conservative(name):
         scene.close()
 
 
-@pytest.mark.parametrize("scenario", ["paper-elbow", "iiwa-reach"])
+@pytest.mark.parametrize("scenario", ["paper-elbow", "iiwa-reach", "panda-can"])
 def test_pruned_fine_grid_equals_the_full_one(scenario):
-    """Skipping fine samples that cannot hold a closer approach changes neither the minimum
-    nor its neighbours: f1 and the clearance equal those of the full fine grid (bit for bit
-    with capsules; to rounding with hulls, whose GJK starts from the last row's direction and
-    so takes another path when rows are skipped)."""
+    """Skipping fine samples that cannot hold a closer approach, and the fitted hulls' exact
+    distance where the capsules' bound is not below the closest found, changes neither the
+    minimum nor its neighbours: f1 and the clearance equal those of every fine row computed
+    exactly (bit for bit with capsules; to rounding with hulls, whose GJK starts from the last
+    row's direction and so takes another path when rows are skipped); every other value is a
+    lower bound of the exact one."""
     from viapoint.env.problem.criteria import refined_minimum
 
     with Problem(scenario) as problem:
         times, positions, centres = _study_splines(problem, seed=4, count=6)
         k = problem.scenario.collision_oversampling
         pruned = problem.evaluator.run(times, positions, 50, k, centres).distances
-        full = problem.evaluator.run(times, positions, 49 * k + 1, 1, centres).distances
+        motion = problem.evaluator.run(times, positions, 49 * k + 1, 1, centres).q  # every fine row
+        full = np.array([problem.evaluator.distances(q, centres[0]) for q in motion])
         assert np.isinf(pruned).any()  # something was skipped
         computed = np.isfinite(pruned)
         rounding = 0.0 if problem.evaluator.exact else 1e-15
-        np.testing.assert_allclose(pruned[computed], full[computed], rtol=0, atol=rounding)
+        assert np.all(pruned[computed] <= full[computed] + rounding)
+        if problem.evaluator.exact:
+            np.testing.assert_array_equal(pruned[computed], full[computed])
+        else:  # most rows hold only the capsules' bound
+            assert np.mean(pruned[computed] < full[computed] - 1e-9) > 0.5
         np.testing.assert_allclose(pruned.min(axis=1), full.min(axis=1), rtol=0, atol=rounding)
         np.testing.assert_allclose(refined_minimum(pruned), refined_minimum(full), rtol=0, atol=10 * rounding)
 
@@ -184,14 +190,15 @@ def test_refined_clearance_is_the_dense_grids_minimum(scenario):
         coarse = problem.evaluator.run(times, positions, 50, k, centres)
         refined = problem.evaluator.refine_clearance(coarse, times, positions, 10, centres)
         full = problem.evaluator.run(times, positions, 49 * k * 10 + 1, 1, centres).distances
-        np.testing.assert_array_equal(refined, full.min(axis=1))
+        rounding = 0.0 if problem.evaluator.exact else 1e-15  # GJK's path depends on where it starts
+        np.testing.assert_allclose(refined, full.min(axis=1), rtol=0, atol=rounding)
         # what the verdict asks: below 0 exact, otherwise only "not below 0"
         signed = problem.evaluator.refine_clearance(coarse, times, positions, 10, centres, below=0.0)
         lowest = full.min(axis=1)
         assert (lowest < 0).any() and (lowest >= 0).any()
         np.testing.assert_array_equal(signed < 0, lowest < 0)
-        np.testing.assert_array_equal(signed[lowest < 0], lowest[lowest < 0])
-        assert np.all(signed >= lowest)
+        np.testing.assert_allclose(signed[lowest < 0], lowest[lowest < 0], rtol=0, atol=rounding)
+        assert np.all(signed >= lowest - rounding)
 
 
 def test_batch_equals_one_by_one(elbow):

@@ -169,9 +169,8 @@ def test_one_clearance_from_the_cost_to_the_report_and_the_env():
                                                                     abs=1e-12)
         report = problem.report(x)
         qs = report.motion.q  # the dense grid's samples, the final configuration projected as evaluated
-        still = problem.evaluator.run(np.tile([0.0, 1.0], (len(qs), 1)), np.stack([qs, qs], axis=1), 2, 1,
-                                      np.broadcast_to(problem.obstacle_centres(), (len(qs), 3, 3)).copy())
-        shapes, mesh = still.distances[:, 0].min(axis=1), problem.scene.distances(qs).min(axis=1)
+        still = problem.evaluator.distances(qs, problem.obstacle_centres())
+        shapes, mesh = still.min(axis=1), problem.scene.distances(qs).min(axis=1)
         # refined between samples (the parabola's vertex), never above the sampled minimum
         assert shapes.min() - 1e-3 < report.metrics["clearance_m"] <= shapes.min()
         assert report.metrics["mesh_clearance_m"] == pytest.approx(mesh.min(), abs=1e-12)

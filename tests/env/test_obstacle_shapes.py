@@ -69,8 +69,7 @@ def test_posed_box_and_cylinder_distances_are_exact_and_agree_with_pybullet():
             lo, hi = scene.joint_limits.T
             qs = rng.uniform(lo, hi, (100, scene.dof))
             centres = np.broadcast_to([o.position for o in obstacles], (100, len(obstacles), 3))
-            ours = evaluator.run(np.tile([0.0, 1.0], (100, 1)), np.stack([qs, qs], axis=1), 2, 1,
-                                 np.ascontiguousarray(centres)).distances[:, 0]
+            ours = evaluator.distances(qs, centres)
             bullet = scene.distances(qs)
             for row, q in enumerate(qs):
                 origins = dh_frames(ROBOT.dh, q)[:, :3, 3]
@@ -106,8 +105,7 @@ def test_posed_obstacles_reach_pybullet_through_the_scenario_file():
         rng = np.random.default_rng(4)
         lo, hi = problem.limits.T
         qs = rng.uniform(lo, hi, (200, problem.dof))
-        ours = problem.evaluator.run(np.tile([0.0, 1.0], (200, 1)), np.stack([qs, qs], axis=1), 2, 1,
-                                     np.broadcast_to(problem.obstacle_centres(), (200, 2, 3)).copy()).distances[:, 0]
+        ours = problem.evaluator.distances(qs, problem.obstacle_centres())
         mesh = problem.scene.distances(qs)
         apart = mesh > 0
         assert apart.sum() > 100 and np.all(ours[apart] <= mesh[apart])

@@ -43,10 +43,8 @@ def test_each_row_turns_its_own_obstacles_exactly():
         qs = rng.uniform(lo, hi, (rows, scene.dof))
         rotations = Rotation.random(rows * len(built), random_state=7).as_matrix().reshape(rows, len(built), 3, 3)
         centres = np.broadcast_to([o.position for o in built], (rows, len(built), 3))
-        ours = evaluator.run(np.tile([0.0, 1.0], (rows, 1)), np.stack([qs, qs], axis=1), 2, 1, centres,
-                             rotations).distances[:, 0]
-        unturned = evaluator.run(np.tile([0.0, 1.0], (rows, 1)), np.stack([qs, qs], axis=1), 2, 1,
-                                 centres).distances[:, 0]
+        ours = evaluator.distances(qs, centres, rotations)
+        unturned = evaluator.distances(qs, centres)
     finally:
         scene.close()
     differences = []

@@ -167,3 +167,38 @@ def test_reads_do_not_wait_for_a_write_and_deep_pages_are_the_same_rows(tmp_path
         assert store.job(expected[0])["status"] == "running"  # and once committed, it is
     finally:
         store.close()
+
+
+def test_an_outcome_its_worker_recorded_is_taken_after_a_restart_not_run_again(tmp_path):
+    """A worker records how its run ended beside its execution; a service that died before
+    taking it (SIGKILL between the two) finishes that job with it on restart, while a job
+    whose run had not ended goes back to the queue.  Once taken, the worker's copy is dropped,
+    and an execution recorded after the service took the outcome keeps none."""
+    from viapoint.service.store import connect, write_execution
+
+    path = str(tmp_path / "jobs.db")
+    store = JobStore(path)
+    ended, unfinished = (store.add_job(REQUEST | {"seed": s})[0]["id"] for s in (1, 2))
+    assert {j["id"] for j in store.claim(2)} == {ended, unfinished}
+    worker = connect(path)  # the worker's own connection, as StoreChannel has it
+    write_execution(worker, ended, 1, {"status": "succeeded", "result": RESULT, "error": None}, {"pid": 1})
+    worker.close()
+    store.close()  # the service dies here, before taking the outcome
+
+    again = JobStore(path)
+    assert again.requeue_running() == 1
+    taken = again.job(ended, with_result=True)
+    assert taken["status"] == "succeeded" and taken["result"] == RESULT
+    assert taken["completions"] == 1 and taken["executions"] == 1 and taken["attempts"] == 1
+    assert again.job(unfinished)["status"] == "queued"
+    with sqlite3.connect(path) as db:
+        assert db.execute("SELECT outcome FROM executions WHERE job_id = ?", (ended,)).fetchone()[0] is None
+    claimed = again.claim(1)[0]
+    assert claimed["id"] == unfinished and claimed["attempts"] == 2
+    assert again.finish(unfinished, 2, "succeeded", RESULT)
+    late = connect(path)  # a relayed execution that arrives after the service took the result
+    write_execution(late, unfinished, 2, {"status": "succeeded", "result": RESULT, "error": None})
+    late.close()
+    with sqlite3.connect(path) as db:
+        assert db.execute("SELECT outcome FROM executions WHERE job_id = ?", (unfinished,)).fetchone()[0] is None
+    again.close()

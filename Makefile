@@ -44,7 +44,7 @@ bench: venv
 # The benchmark's quick subset, every optimiser: results/benchmark-quick/report.md
 suite: venv
 	MPLBACKEND=Agg $(BIN)/viapoint benchmark default --quick --budget 2000 --out results/benchmark-quick \
-	  --optimizers bfgs,lbfgsb,cmaes,nelder-mead,random,ng:TwoPointsDE
+	  --optimizers cmaes-bfgs,bfgs,lbfgsb,cmaes,nelder-mead,random,ng:TwoPointsDE
 
 # numba keys its cache on each file's own time stamp, not on the kernels it calls (CONTRIBUTING.md)
 clean-cache:

@@ -3,7 +3,8 @@ description: >
   Reproduction of dos Santos, Saramago & Steffen, "Robot path planning: avoiding
   obstacles": the planar two-link arm and the 3R elbow arm, variants test1 (obstacles,
   time, position), test2 (+ mechanical power) and test3 (+ a second via point), solved
-  by BFGS (the study's method; deterministic, so one run) and CMA-ES (three seeds).
+  by BFGS (the study's method; deterministic, so one run), CMA-ES and cmaes-bfgs (viapoint's
+  default: CMA-ES search, then BFGS polish; three seeds each).
   test1-limits is test1 with actuator limits (ours; the study has none): the velocity
   limit, not the duration bound, then sets the minimum time, and T / T_toppra compares
   it with the time-optimal traversal of the same path.
@@ -18,5 +19,6 @@ variants:
 optimizers:
   - {name: bfgs}
   - {name: cmaes}
+  - {name: cmaes-bfgs}
 seeds: 3
 compare_with: study

@@ -1,10 +1,11 @@
-"""Optimisers behind one interface: BFGS, L-BFGS-B, CMA-ES, Nelder-Mead, random search, and
-Nevergrad's by name (``ng:NAME``)."""
+"""Optimisers behind one interface: CMA-ES with BFGS polish (the default), BFGS, L-BFGS-B,
+CMA-ES, Nelder-Mead, random search, and Nevergrad's by name (``ng:NAME``)."""
 
 from viapoint.optimizers.objective import Objective, Progress, Stop
 from viapoint.optimizers.pool import lower_priority, spawned_pool
 from viapoint.optimizers.registry import (
     DEFAULT_BUDGET,
+    DEFAULT_OPTIMIZER,
     OPTIMIZERS,
     OptimizeResult,
     minimize,
@@ -17,6 +18,7 @@ from viapoint.optimizers.solve import machine_info, result_document, software_ve
 
 __all__ = [
     "DEFAULT_BUDGET",
+    "DEFAULT_OPTIMIZER",
     "OPTIMIZERS",
     "Objective",
     "OptimizeResult",

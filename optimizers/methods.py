@@ -21,7 +21,9 @@ __all__ = [
     "LBFGSBOptions",
     "NelderMeadOptions",
     "RandomSearchOptions",
+    "cma_generations",
     "default_popsize",
+    "quasi_newton",
     "run_bfgs",
     "run_cmaes",
     "run_lbfgsb",
@@ -110,7 +112,7 @@ def _scipy_callback(objective: Objective):
     return callback
 
 
-def _quasi_newton(objective: Objective, z0: np.ndarray, options: LBFGSBOptions, bounded: bool) -> str:
+def quasi_newton(objective: Objective, z0: np.ndarray, options: LBFGSBOptions, bounded: bool) -> str:
     """BFGS or L-BFGS-B on the exact (or central-difference) gradient, restarted from the
     best point while that improves.
 
@@ -172,11 +174,11 @@ def _initial_inverse_hessian(gradient: np.ndarray, curvature: np.ndarray, step: 
 
 
 def run_bfgs(objective: Objective, z0: np.ndarray, options: BFGSOptions, seed: int) -> str:
-    return _quasi_newton(objective, z0, options, bounded=False)
+    return quasi_newton(objective, z0, options, bounded=False)
 
 
 def run_lbfgsb(objective: Objective, z0: np.ndarray, options: LBFGSBOptions, seed: int) -> str:
-    return _quasi_newton(objective, z0, options, bounded=True)
+    return quasi_newton(objective, z0, options, bounded=True)
 
 
 def run_nelder_mead(objective: Objective, z0: np.ndarray, options: NelderMeadOptions, seed: int) -> str:
@@ -201,6 +203,15 @@ def run_nelder_mead(objective: Objective, z0: np.ndarray, options: NelderMeadOpt
 def default_popsize(dimension: int) -> int:
     """CMA-ES population: twice pycma's 4 + 3 ln D."""
     return 2 * (4 + int(3 * np.log(dimension)))
+
+
+def cma_generations(objective: Objective, strategy: cma.CMAEvolutionStrategy, until: float = np.inf) -> None:
+    """pycma's ask and tell on angles u (z = sin u), each population one batched evaluation,
+    until the strategy stops or the next population would pass ``until`` evaluations."""
+    while not strategy.stop() and objective.evaluations + strategy.popsize <= until:
+        candidates = strategy.ask()
+        strategy.tell(candidates, objective.batch(np.sin(candidates)))
+        objective.iteration_done()
 
 
 def run_cmaes(objective: Objective, z0: np.ndarray, options: CMAESOptions, seed: int) -> str:
@@ -229,10 +240,7 @@ def run_cmaes(objective: Objective, z0: np.ndarray, options: CMAESOptions, seed:
                 "verbose": -9,
             },
         )
-        while not strategy.stop():
-            candidates = strategy.ask()
-            strategy.tell(candidates, objective.batch(np.sin(candidates)))
-            objective.iteration_done()
+        cma_generations(objective, strategy)
         stops = dict(strategy.stop())
     return "cma: " + ", ".join(f"{k}={v}" for k, v in stops.items())
 

@@ -79,7 +79,8 @@ class Objective:
         weights: Replace the problem's weights (a method's preparatory stage, whose
             best points are not the run's: it does not track ``first_feasible``).
 
-    ``history`` holds ``[evaluations, objective]`` at every improvement, with its
+    ``history`` holds ``[evaluations, objective]`` at every improvement (and where a method
+    settles on a feasible point over a cheaper infeasible one, ``settle_on``), with its
     seconds since the start in ``history_seconds``; ``first_feasible`` is
     ``(evaluations, seconds)`` where the best point so far first passed the
     dense-grid verdict (``Problem.violations``, checked on each new best until then).
@@ -145,7 +146,7 @@ class Objective:
             values = values + BOX_PENALTY * np.sum((Z - np.clip(Z, -1.0, 1.0)) ** 2, axis=1)
         return values, batches
 
-    def _feasible(self, z: np.ndarray, source, row: int) -> bool:
+    def _violations(self, z: np.ndarray, source, row: int) -> list[str]:
         """The env's dense-grid verdict (``Problem.violations``) on box point z, from its row of
         the batch just evaluated, or evaluated again (not counted) where a worker sent only metrics."""
         try:
@@ -153,9 +154,36 @@ class Objective:
                 batch = source.take([row])
             else:
                 batch = self.problem.evaluate_batch_normalized(z[None], clip=False)
-            return bool(batch.valid[0]) and not any(m[0] for m in self.problem.violations(batch).values())
+            if not batch.valid[0]:
+                return ["invalid"]
+            return [name for name, mask in self.problem.violations(batch).items() if mask[0]]
         except Exception:  # a candidate that cannot be judged is not feasible
+            return ["unjudged"]
+
+    def _feasible(self, z: np.ndarray, source, row: int) -> bool:
+        return not self._violations(z, source, row)
+
+    def best_violations(self) -> list[str]:
+        """What the dense-grid verdict finds wrong with the best point so far (not counted)."""
+        return ["none evaluated"] if self.best_z is None else self._violations(self.best_z, *self._best_source)
+
+    def settle_on(self, z: Sequence[float]) -> bool:
+        """Make box point z the run's answer where it passes the verdict and the best point so far
+        does not (a plan a little costlier, but feasible, over a cheaper one that is not): one
+        evaluation; the history records it.  Returns whether it did."""
+        z = np.asarray(z, dtype=float)
+        if self.evaluations >= self.budget:
+            raise Stop("budget")
+        values, batches = safe_costs(self.problem, z[None], self.weights)  # judged here, not as a best
+        self.evaluations += 1
+        if not self.best_violations() or values[0] >= INFEASIBLE_COST or self._violations(z, *batches[0]):
             return False
+        self.best_objective, self.best_z, self._best_source = float(values[0]), z.copy(), batches[0]
+        self.history.append([self.evaluations, self.best_objective])
+        self.history_seconds.append(self.wall_time)
+        if self.track_feasible and self.first_feasible is None:
+            self.first_feasible = (self.evaluations, self.wall_time)
+        return True
 
     def problem_cost(self, z: Sequence[float]) -> float:
         """The score of a point already evaluated, without counting it again (the start's)."""

@@ -14,6 +14,7 @@ from pydantic import BaseModel, ValidationError
 
 from viapoint.env import Problem
 from viapoint.optimizers.external import PREFIX, NevergradOptions, check_name, run_nevergrad
+from viapoint.optimizers.hybrid import CMAESBFGSOptions, run_cmaes_bfgs
 from viapoint.optimizers.methods import (
     BFGSOptions,
     CMAESOptions,
@@ -31,8 +32,8 @@ from viapoint.optimizers.objective import Objective, Progress, Stop
 from viapoint.optimizers.pool import problem_pool
 from viapoint.optimizers.scoring import safe_costs
 
-__all__ = ["DEFAULT_BUDGET", "OPTIMIZERS", "OptimizeResult", "OptimizerSpec", "minimize", "optimizer_spec",
-           "validate_options"]
+__all__ = ["DEFAULT_BUDGET", "DEFAULT_OPTIMIZER", "OPTIMIZERS", "OptimizeResult", "OptimizerSpec", "minimize",
+           "optimizer_spec", "validate_options"]
 
 DEFAULT_BUDGET = 3000
 #: Gradient methods count each gradient as evaluations (3 an exact one, 2 D + 1 by
@@ -55,6 +56,9 @@ class OptimizerSpec:
 
 
 _SPECS = (
+    ("cmaes-bfgs", "CMA-ES search with IPOP restarts, then exact-gradient BFGS polish of the distinct basins it "
+     "found, in rounds while they improve; restores feasibility (the default)", CMAESBFGSOptions, run_cmaes_bfgs,
+     False, 4000, True),
     ("bfgs", "scipy BFGS quasi-Newton (the study's method)", BFGSOptions, run_bfgs, False, GRADIENT_BUDGET),
     ("lbfgsb", "scipy L-BFGS-B with the box as bounds", LBFGSBOptions, run_lbfgsb, False, GRADIENT_BUDGET),
     ("cmaes", "pycma CMA-ES, IPOP restarts, worker processes", CMAESOptions, run_cmaes, False, 6000, True),
@@ -62,6 +66,8 @@ _SPECS = (
     ("random", "uniform random search (baseline)", RandomSearchOptions, run_random_search, False, 3000, True),
 )
 OPTIMIZERS: dict[str, OptimizerSpec] = {s[0]: OptimizerSpec(*s) for s in _SPECS}
+#: What runs where no optimiser is named (CLI, HTTP API, dashboard).
+DEFAULT_OPTIMIZER = "cmaes-bfgs"
 
 
 def optimizer_spec(name: str) -> OptimizerSpec:

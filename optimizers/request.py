@@ -9,7 +9,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema, field_validator
 
 from viapoint.env import CRITERIA, Problem, Scenario, list_scenarios, load_scenario, parse_scenario
-from viapoint.optimizers.registry import optimizer_spec, validate_options
+from viapoint.optimizers.registry import DEFAULT_OPTIMIZER, optimizer_spec, validate_options
 
 __all__ = ["OptimizerChoice", "SolveRequest"]
 
@@ -18,7 +18,7 @@ class OptimizerChoice(BaseModel):
     """An optimiser by name with its options."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    name: str = "bfgs"
+    name: str = DEFAULT_OPTIMIZER
     options: dict[str, Any] = Field(default_factory=dict)
 
     @field_validator("name")

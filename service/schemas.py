@@ -175,6 +175,7 @@ class OptimizerInfo(BaseModel):
     description: str
     default_budget: int
     stochastic: bool
+    default: bool = Field(False, description="what runs where a job names no optimiser")
     options: dict[str, Any] = Field(description="the options' JSON schema")
 
 

@@ -103,7 +103,7 @@ def test_solve_bad_arguments_exit_2_with_one_line(args, flag):
 def test_optimizers_lists_every_method_with_its_options():
     result = run_cli("optimizers")
     assert result.returncode == 0
-    for name in ("bfgs", "lbfgsb", "cmaes", "nelder-mead", "random"):
+    for name in ("cmaes-bfgs", "bfgs", "lbfgsb", "cmaes", "nelder-mead", "random"):
         assert name in result.stdout
     assert "popsize=None" in result.stdout and "warm_start=True" in result.stdout
 

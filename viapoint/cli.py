@@ -148,7 +148,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             via_points=args.via_points,
             samples=args.samples,
             final=args.final,
-            optimizer={"name": args.optimizer, "options": _parse_pairs(args.options, "--options")},
+            optimizer={"options": _parse_pairs(args.options, "--options")}
+            | ({} if args.optimizer is None else {"name": args.optimizer}),
             seed=args.seed,
             budget=args.budget,
         )
@@ -444,7 +445,8 @@ def build_parser() -> argparse.ArgumentParser:
     solve = commands.add_parser("solve", help="optimise one trajectory")
     solve.add_argument("--scenario", required=True, help="shipped scenario name or a scenario file")
     solve.add_argument("--variant", help="a variant of the scenario (e.g. test2)")
-    solve.add_argument("--optimizer", default="bfgs", help="bfgs, lbfgsb, cmaes, nelder-mead, random")
+    solve.add_argument("--optimizer", help="cmaes-bfgs (the default), bfgs, lbfgsb, cmaes, nelder-mead, random, "
+                       "or ng:NAME (Nevergrad's)")
     solve.add_argument("--options", help="optimizer options, e.g. popsize=16,sigma0=0.3")
     solve.add_argument("--via-points", type=int, help="number of via points (default: the variant's, or 1)")
     solve.add_argument("--samples", type=int, help="samples N for the cost (default: the scenario's)")

@@ -6,7 +6,7 @@ from fastapi import APIRouter
 
 from viapoint import __version__
 from viapoint.env import CATALOGUE, list_scenarios, load_scenario
-from viapoint.optimizers import OPTIMIZERS
+from viapoint.optimizers import DEFAULT_OPTIMIZER, OPTIMIZERS
 from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, SettingsDep, StoreDep
 from viapoint.service.schemas import Health, OptimizerInfo, RobotInfo, ScenarioInfo
 
@@ -35,7 +35,8 @@ def robots() -> list[RobotInfo]:
 @router.get("/optimizers", dependencies=[ReadAccess], responses=GUARDED)
 def optimizers() -> list[OptimizerInfo]:
     return [OptimizerInfo(name=name, description=s.description, default_budget=s.default_budget,
-                          stochastic=s.stochastic, options=s.options.model_json_schema())
+                          stochastic=s.stochastic, default=name == DEFAULT_OPTIMIZER,
+                          options=s.options.model_json_schema())
             for name, s in OPTIMIZERS.items()]
 
 

@@ -1,0 +1,66 @@
+"""``cmaes-bfgs``, the default optimiser: global search, exact-gradient polish, feasibility kept."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from viapoint.env import Problem
+from viapoint.optimizers import DEFAULT_OPTIMIZER, OptimizerChoice, SolveRequest, minimize
+from viapoint.optimizers.objective import Objective
+
+
+def test_it_is_the_default_of_the_api_the_cli_and_the_service():
+    from viapoint.cli import build_parser
+    from viapoint.service.routes.catalogue import optimizers
+
+    assert DEFAULT_OPTIMIZER == "cmaes-bfgs"
+    assert OptimizerChoice().name == DEFAULT_OPTIMIZER
+    assert SolveRequest(scenario="paper-elbow").optimizer.name == DEFAULT_OPTIMIZER
+    solve = build_parser()._subparsers._group_actions[0].choices["solve"]
+    assert f"{DEFAULT_OPTIMIZER} (the default)" in solve.format_help().replace("\n", " ").replace("  ", " ")
+    assert [info.name for info in optimizers() if info.default] == [DEFAULT_OPTIMIZER]
+
+
+@pytest.fixture(scope="module")
+def iiwa_avoid():
+    with Problem("iiwa-reach", variant="avoid") as problem:
+        yield problem
+
+
+def _verdict(problem: Problem, x: np.ndarray):
+    return problem.judge(problem.report(x), problem.evaluate(x))
+
+
+def test_where_bfgs_alone_ends_in_a_collision_it_ends_feasible_and_cheaper(iiwa_avoid):
+    """iiwa-reach avoid: BFGS from the initial trajectory converges in the collision basin of
+    the obstacle-free route; the search finds the routes around, the polish ends on one, the
+    same for the same seed."""
+    alone = minimize(iiwa_avoid, "bfgs")
+    assert "collision" in _verdict(iiwa_avoid, alone.x).violations
+    first, again = (minimize(iiwa_avoid, "cmaes-bfgs", seed=0) for _ in range(2))
+    np.testing.assert_array_equal(first.x, again.x)
+    assert first.history == again.history
+    assert _verdict(iiwa_avoid, first.x).feasible
+    assert first.objective < alone.objective / 100
+    assert first.status == "converged" and "round(s) of search and polish" in first.message
+
+
+def test_a_feasible_plan_is_preferred_to_a_cheaper_infeasible_one():
+    """With the obstacle term off, the best plan runs through the obstacles and is cheaper
+    than a plan around them; ``settle_on`` makes the feasible plan the answer, once, and
+    only while the best is infeasible."""
+    with Problem("paper-two-link", variant="test1", weights={"obstacle": 0.0}) as free, \
+            Problem("paper-two-link", variant="test1") as full:
+        around = full.layout.encode(minimize(full, "bfgs").x)
+        start = minimize(free, "bfgs").z
+        objective = Objective(free, budget=100)
+        cheap = objective(start)
+        assert objective.best_violations() == ["collision"]
+        assert objective.settle_on(around)
+        assert not objective.best_violations()
+        np.testing.assert_array_equal(objective.best_z, around)
+        assert objective.best_objective > cheap
+        assert objective.history[-1] == [objective.evaluations, objective.best_objective]
+        assert not objective.settle_on(start)  # infeasible, and the best is feasible now
+        np.testing.assert_array_equal(objective.best_z, around)

@@ -16,6 +16,7 @@ from scipy.optimize import minimize
 from viapoint.optimizers.objective import Objective
 
 __all__ = [
+    "RESTART_GAIN",
     "BFGSOptions",
     "CMAESOptions",
     "LBFGSBOptions",

@@ -439,7 +439,7 @@ async function newBatchView() {
         h("label", { for: "custom-via" }, "via points"), h("input", { id: "custom-via", name: "via_points", type: "number",
           min: 0, max: 20, value: 1 })), error("variants")),
     h("fieldset", {}, h("legend", {}, "Optimisers"), optimizers.map((o) => h("div", { class: "field" },
-      h("label", {}, h("input", { type: "checkbox", name: "optimizers", value: o.name, checked: o.default }),
+      h("label", {}, h("input", { type: "checkbox", name: "optimizers", value: o.name, checked: o.default || ["bfgs", "cmaes"].includes(o.name) }),
         ` ${o.name}`), h("input", { name: `options-${o.name}`, "aria-label": `${o.name} options (JSON)`,
         placeholder: "options as JSON, e.g. {\"popsize\": 8}", size: 40 }))), error("optimizers")),
     h("div", { class: "filters" },

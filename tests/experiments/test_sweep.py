@@ -103,8 +103,8 @@ def test_shipped_configs_are_valid():
     sizes = {}
     for name in ("paper", "pareto", "iiwa", "panda"):
         sizes[name] = len(load_config(f"experiments/{name}.yaml").jobs())
-    # BFGS is deterministic: one run per variant; CMA-ES runs every seed.
-    assert sizes["paper"] == 2 * 4 * (1 + 3)
+    # BFGS is deterministic: one run per variant; CMA-ES and cmaes-bfgs run every seed.
+    assert sizes["paper"] == 2 * 4 * (1 + 3 + 3)
     assert sizes["pareto"] == 2 * (7 + 2) * 2  # scenarios x (weights + fronts) x optimisers
 
 

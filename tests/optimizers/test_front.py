@@ -19,7 +19,7 @@ BUDGET = 400
 @pytest.fixture(scope="module")
 def small_front():
     request = FrontRequest(scenario="paper-two-link", weights=WEIGHTS, via_points=1, durations=[12.0, 6.0, 8.5],
-                           restarts=0, budget=BUDGET)
+                           restarts=0, budget=BUDGET, optimizer={"name": "bfgs"})  # as the cold starts below
     return request, solve_front(request)
 
 

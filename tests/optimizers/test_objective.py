@@ -101,13 +101,15 @@ def test_a_cost_grid_too_coarse_for_its_optimum_is_said_so_and_the_advice_works(
 
     from viapoint.optimizers import SolveRequest, solve
 
-    coarse = solve(SolveRequest(scenario="paper-two-link", variant="test2", samples=4, budget=400))
+    coarse = solve(SolveRequest(scenario="paper-two-link", variant="test2", samples=4, budget=400,
+                                optimizer={"name": "bfgs"}))
     gap = abs(coarse["metrics"]["dense_objective"] - coarse["objective"]) / coarse["metrics"]["dense_objective"]
     assert gap > 0.05 and len(coarse["warnings"]) == 1
     assert coarse["warnings"][0].startswith("the cost grid (4 samples)")
     advised = int(re.search(r"--samples (\d+)", coarse["warnings"][0]).group(1))
     assert advised > 4
-    again = solve(SolveRequest(scenario="paper-two-link", variant="test2", samples=advised, budget=400))
+    again = solve(SolveRequest(scenario="paper-two-link", variant="test2", samples=advised, budget=400,
+                               optimizer={"name": "bfgs"}))
     assert again["warnings"] == []
 
 

@@ -110,6 +110,7 @@ def _openapi(app: FastAPI, keyed: bool) -> dict:
         components = schema.setdefault("components", {}).setdefault("schemas", {})
         components.update(config.pop("$defs", {}))
         components["SweepConfig"] = config
+        _add_links(schema)
         if not keyed:
             schema["components"].pop("securitySchemes", None)
             for operations in schema["paths"].values():
@@ -118,6 +119,29 @@ def _openapi(app: FastAPI, keyed: bool) -> dict:
                     operation.get("responses", {}).pop("401", None)
         app.openapi_schema = schema
     return app.openapi_schema
+
+
+#: OpenAPI links: where a response names a job or a batch, the operations that take its id.
+_LINK_SOURCES = (
+    ("/jobs", "post", ("202", "200"), "job_id", "$response.body#/id"),
+    ("/batches", "post", ("202",), "batch_id", "$response.body#/id"),
+    ("/batches/{batch_id}", "get", ("200",), "job_id", "$response.body#/jobs/0/id"),
+)
+
+
+def _add_links(schema: dict) -> None:
+    """Link each response that names a job or a batch to every operation taking its id, so that a
+    client (and schemathesis' stateful phase) can follow a created job to its routes."""
+    paths = schema["paths"]
+    for path, method, statuses, parameter, value in _LINK_SOURCES:
+        targets = {operation["operationId"]: {"operationId": operation["operationId"],
+                                              "parameters": {parameter: value}}
+                   for route, operations in paths.items() if "{" + parameter + "}" in route
+                   for operation in operations.values()}
+        for status in statuses:
+            response = paths[path][method]["responses"].get(status)
+            if response is not None:
+                response["links"] = targets
 
 
 def _json_safe(value):

@@ -7,10 +7,15 @@ setting departs from schemathesis' defaults: a schema-valid ``POST /jobs`` or
 in JSON Schema (a variant must be one of its scenario's, an inline scenario must
 be plannable, ``workers`` at most the machine's cores).  Every other operation
 keeps the default, and every other check runs as shipped.
+
+The schema links every response that names a job or a batch to the operations taking its
+id (``service.app._add_links``), so schemathesis' stateful phase follows created jobs and
+batches to their routes instead of meeting only 404s with random ids.
 """
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -45,6 +50,9 @@ def test_schemathesis_all_checks_pass(server_factory, tmp_path, keyed):
         capture_output=True, text=True, timeout=600, cwd=tmp_path,
     )
     assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
+    links = re.search(r"API Links:\s+(\d+) covered / (\d+) selected", result.stdout)
+    assert links and int(links.group(2)) >= 20, result.stdout[-4000:]  # every id route is linked
+    assert int(links.group(1)) >= 3, result.stdout[-4000:]  # and real ids reached several of them
     with server.client(**({"X-API-Key": key} if keyed else {})) as client:
         assert client.get("/health").status_code == 200  # still serving
         assert ("securitySchemes" in client.get("/openapi.json").json()["components"]) == keyed

@@ -281,14 +281,20 @@ def _canonical(quaternions: np.ndarray) -> np.ndarray:
     return np.where(quaternions[..., 3:] < 0, -quaternions, quaternions)
 
 
-def _quaternions(what: str, values: Any, count: int) -> np.ndarray:
-    """``count`` unit quaternions (x, y, z, w) as rotation matrices (count, 3, 3)."""
+def _rows(what: str, values: Any, count: int, width: int, kind: str, item: str) -> np.ndarray:
+    """``values`` as ``count`` rows of ``width`` floats; ValueError says what was expected."""
     try:
         array = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{what}: must be quaternions [x, y, z, w]") from None
-    if array.shape != (count, 4):
-        raise ValueError(f"{what}: expected {count} quaternion(s) of 4 numbers, got shape {array.shape}")
+        raise ValueError(f"{what}: must be {kind}") from None
+    if array.shape != (count, width):
+        raise ValueError(f"{what}: expected {count} {item}, got shape {array.shape}")
+    return array
+
+
+def _quaternions(what: str, values: Any, count: int) -> np.ndarray:
+    """``count`` unit quaternions (x, y, z, w) as rotation matrices (count, 3, 3)."""
+    array = _rows(what, values, count, 4, "quaternions [x, y, z, w]", "quaternion(s) of 4 numbers")
     norms = np.linalg.norm(array, axis=1) if np.all(np.isfinite(array)) else np.full(count, np.nan)
     if not np.all(np.abs(norms - 1.0) <= QUATERNION_TOLERANCE):
         raise ValueError(f"{what}: not a unit quaternion (norm within {QUATERNION_TOLERANCE:g} of 1)")
@@ -296,12 +302,7 @@ def _quaternions(what: str, values: Any, count: int) -> np.ndarray:
 
 
 def _vectors(what: str, values: Any, count: int) -> np.ndarray:
-    try:
-        array = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{what}: must be numbers (m)") from None
-    if array.shape != (count, 3):
-        raise ValueError(f"{what}: expected {count} point(s) of 3 coordinates, got shape {array.shape}")
+    array = _rows(what, values, count, 3, "numbers (m)", "point(s) of 3 coordinates")
     if not np.all(np.isfinite(array)) or np.any(np.abs(array) > OBSERVATION_BOUND / 2):
         raise ValueError(f"{what}: coordinates must be finite and within ±{OBSERVATION_BOUND / 2:g} m")
     return array

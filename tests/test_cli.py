@@ -118,6 +118,12 @@ def test_an_infeasible_plan_says_so_and_still_exits_0(tmp_path):
     document = json.loads(out.read_text())
     assert document["status"] == "succeeded" and document["feasible"] is False
     assert document["violations"] == ["collision"]
+    assert f"  ended: {document['message']}" in result.stdout  # the method's own word
+    # the default optimiser ended infeasible: more budget or a via point is what is left to try
+    assert f"try: --budget {2 * document['evaluations']} or --via-points 1" in result.stdout
+    local = run_cli("solve", "--scenario", "paper-two-link", "--variant", "test2", "--via-points", "0",
+                    "--optimizer", "bfgs")
+    assert "try: --optimizer cmaes-bfgs (a global search" in local.stdout
 
 
 def test_the_printed_objective_is_the_one_minimised_and_never_worse_than_the_start(tmp_path):

@@ -110,9 +110,26 @@ def _summary(result: dict, setup_s: float) -> str:
             f" optimisation took {result['wall_time_s']:.2f} s (set-up {setup_s:.2f} s) · {result['status']}")
     lines = [head, f"  {'':26s} {'initial':>14s} {'optimised':>14s} {'change':>8s}"]
     lines += [f"  {a:26s} {b:>14s} {c:>14s} {d:>8s}" for a, b, c, d in rows]
+    lines.append(f"  ended: {result['message']}")
     lines.append(f"  verdict: {result['verdict']['summary']}")
+    if not result["feasible"]:
+        lines.append(f"  try: {_remedy(result)}")
     lines += [f"  warning: {warning}" for warning in result.get("warnings", [])]
     return "\n".join(lines)
+
+
+#: What runs where no optimiser is named (``optimizers.DEFAULT_OPTIMIZER``: the CLI imports
+#: no optimiser to print its help; a test holds the two equal).
+DEFAULT_OPTIMIZER = "cmaes-bfgs"
+
+
+def _remedy(result: dict) -> str:
+    """What to try after an infeasible plan: the global method, or more budget and via points."""
+    if result["optimizer"]["name"] != DEFAULT_OPTIMIZER:
+        return (f"--optimizer {DEFAULT_OPTIMIZER} (a global search before the polish: a local method stays in "
+                "the basin it starts in)")
+    return (f"--budget {2 * result['evaluations']} or --via-points {result['via_points'] + 1} (more search, or a "
+            "more flexible path)")
 
 
 def _writable_file(flag: str, path: str | None, suffix: str | None = None) -> Path | None:
@@ -445,8 +462,8 @@ def build_parser() -> argparse.ArgumentParser:
     solve = commands.add_parser("solve", help="optimise one trajectory")
     solve.add_argument("--scenario", required=True, help="shipped scenario name or a scenario file")
     solve.add_argument("--variant", help="a variant of the scenario (e.g. test2)")
-    solve.add_argument("--optimizer", help="cmaes-bfgs (the default), bfgs, lbfgsb, cmaes, nelder-mead, random, "
-                       "or ng:NAME (Nevergrad's)")
+    solve.add_argument("--optimizer", help=f"{DEFAULT_OPTIMIZER} (the default), bfgs, lbfgsb, cmaes, nelder-mead, "
+                       "random, or ng:NAME (Nevergrad's)")
     solve.add_argument("--options", help="optimizer options, e.g. popsize=16,sigma0=0.3")
     solve.add_argument("--via-points", type=int, help="number of via points (default: the variant's, or 1)")
     solve.add_argument("--samples", type=int, help="samples N for the cost (default: the scenario's)")

@@ -11,10 +11,11 @@ from viapoint.optimizers.objective import Objective
 
 
 def test_it_is_the_default_of_the_api_the_cli_and_the_service():
+    from viapoint import cli
     from viapoint.cli import build_parser
     from viapoint.service.routes.catalogue import optimizers
 
-    assert DEFAULT_OPTIMIZER == "cmaes-bfgs"
+    assert DEFAULT_OPTIMIZER == "cmaes-bfgs" == cli.DEFAULT_OPTIMIZER
     assert OptimizerChoice().name == DEFAULT_OPTIMIZER
     assert SolveRequest(scenario="paper-elbow").optimizer.name == DEFAULT_OPTIMIZER
     solve = build_parser()._subparsers._group_actions[0].choices["solve"]

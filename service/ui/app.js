@@ -253,6 +253,7 @@ async function jobView(id) {
     const verdict = h("div", { class: "panel" }, h("h2", {}, "Verdict"),
       h("p", { class: result.feasible ? "verdict-ok" : "verdict-bad", id: "verdict" }, result.verdict.summary),
       result.verdict.reasons.length ? h("ul", {}, result.verdict.reasons.map((r) => h("li", {}, r))) : null,
+      h("p", { id: "ended" }, `${job.optimizer} ended: ${result.message}`),
       (result.warnings || []).map((w) => h("p", { class: "warning" }, `Warning: ${w}`)),
       h("p", {}, downloads(id)));
     const table = h("table", {}, h("thead", {}, h("tr", {}, h("th", {}, "metric"), h("th", { class: "num" }, "initial"),

@@ -152,6 +152,7 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
     # what the page shows is the job's own verdict, and says feasible exactly when the result does
     assert verdict == result["verdict"]["summary"]
     assert verdict.split(":")[0] == ("feasible" if result["feasible"] else "infeasible")
+    assert _css(browser, "#ended")[0].text == f"{batch['jobs'][0]['optimizer']} ended: {result['message']}"
     _shot(browser, "job")
     # and a plan known to fail: two random points from the study's initial trajectory, which collides
     failing = httpx.post(f"{server.url}/jobs", json={"scenario": "paper-two-link", "variant": "test1",

@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 
 from viapoint.env.core.hull import hull_distance, hull_support
+from viapoint.env.core.separation import hull_bound
 from viapoint.env.core.structures import BOX, CYLINDER, LEAF, SPHERE
 from viapoint.env.core.vector import add_cross
 
@@ -38,6 +39,7 @@ __all__ = [
     "segment_box_gradient",
     "segment_cylinder",
     "segment_cylinder_gradient",
+    "tight_bound",
 ]
 
 #: The golden section's steps: 0.618^64 < 1e-13 of the segment.
@@ -442,12 +444,16 @@ def _nearest(model, obstacles, poses, data, k):
     """The smallest signed distance to obstacle k and the capsule whose shape gives it.
 
     A capsule's own distance is exact where it has no hull.  Where it has one, the capsule
-    encloses the rounded hull, so it bounds the hull's distance from below (``_capsule_bound``):
-    hulls are visited lowest bound first, and those that cannot beat the best are skipped.
-    The winning hull's witness and direction are left in ``data.hull.best``.
+    encloses the rounded hull, so it bounds the hull's distance from below (``_capsule_bound``),
+    and so does the hull's separating-axis bound (``separation.hull_bound``), cheaper than the
+    exact distance and often equal to it inside a box.  Hulls are visited lowest bound first:
+    one whose bound cannot beat the best is skipped, one whose capsule bound can has its
+    separating-axis bound taken first and is visited again in its turn.  The winning hull's
+    witness and direction are left in ``data.hull.best``.
     """
-    gaps = data.gaps
+    gaps, tight = data.gaps, data.tight
     best, best_capsule = _capsule_bounds(model, obstacles, poses, data, k)
+    tight[:] = False
     while True:
         c, bound = -1, np.inf
         for i in range(gaps.shape[0]):
@@ -455,12 +461,40 @@ def _nearest(model, obstacles, poses, data, k):
                 c, bound = i, gaps[i]
         if c < 0 or bound >= best:
             return best, best_capsule
+        exact = False
+        if not tight[c]:
+            tight[c] = True
+            gap, exact = hull_bound(model, obstacles, poses, data, c, k)
+            if not exact:
+                gaps[c] = max(bound, gap)
+                continue
         gaps[c] = np.inf
-        gap = _hull_gap(model, obstacles, poses, data, c, k, best)
+        if not exact:
+            gap = _hull_gap(model, obstacles, poses, data, c, k, best)
         if gap < best:
             best, best_capsule = gap, c
             for i in range(3):
                 data.hull.best[0, i], data.hull.best[1, i] = data.hull.point[0, i], data.hull.point[2, i]
+
+
+@njit(**LEAF)
+def tight_bound(model, obstacles, poses, data, k, ceiling):
+    """A lower bound of the smallest signed distance to obstacle k (after ``frames`` and
+    ``capsule_ends``) and whether it is that distance: the enclosing capsules' bounds, raised
+    by the hulls' separating-axis bounds where a capsule's is under ``ceiling`` (where a bound
+    at ``ceiling`` is all that is asked).  It is exact where the nearest shape's is: a capsule
+    without a hull, or a hull whose separating-axis bound is its depth in a box."""
+    best, _ = _capsule_bounds(model, obstacles, poses, data, k)  # exact, as are boxes' depths
+    bound = np.inf
+    for c in range(data.gaps.shape[0]):
+        if data.gaps[c] < min(ceiling, best):
+            gap, exact = hull_bound(model, obstacles, poses, data, c, k)
+            if exact:
+                best = min(best, gap)
+                continue
+            data.gaps[c] = max(data.gaps[c], gap)
+        bound = min(bound, data.gaps[c])
+    return min(bound, best), best <= bound
 
 
 @njit(**LEAF)

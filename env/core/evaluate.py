@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from viapoint.env.core.distance import capsule_ends, distance_to, distances, lower_bounds
+from viapoint.env.core.distance import capsule_ends, distance_to, distances, lower_bounds, tight_bound
 from viapoint.env.core.dynamics import rnea
 from viapoint.env.core.kinematics import frames, link_point
 from viapoint.env.core.spline import reach_speed, segment_of, spline_state
@@ -56,6 +56,7 @@ class Column(NamedTuple):
     values: np.ndarray  # (F, K) lower bounds, exact where ``exact``; inf where not computed
     exact: np.ndarray  # (F, K) bool
     best: np.ndarray  # (K,) the smallest exact value so far
+    tight: np.ndarray  # (F, K) bool: the bound is raised by the hulls' (``distance.tight_bound``)
 
 
 @njit(**LEAF)
@@ -106,21 +107,37 @@ def _make_exact(model, obstacles, poses, data, q, column, row, k):
 
 
 @njit(**LEAF)
+def _tighten(model, obstacles, poses, data, q, column, row, k, ceiling):
+    """Row ``row``'s bound for obstacle k raised by the hulls' (``distance.tight_bound``), at q."""
+    frames(model, data, q)
+    capsule_ends(model, data)
+    column.values[row, k], column.exact[row, k] = tight_bound(model, obstacles, poses, data, k, ceiling)
+    column.tight[row, k] = True
+
+
+@njit(**LEAF)
 def _settle(model, obstacles, poses, data, q_fine, column):
     """Make each obstacle's smallest computed value exact, again until the smallest one is:
-    then no other row (a lower bound at least as large) can be closer; it is ``column.best``."""
+    then no other row (a lower bound at least as large) can be closer; it is ``column.best``.
+    A row's bound is tightened before its exact distance is computed: often it then rises
+    above the next one, which is visited instead."""
     values, exact = column.values, column.exact
     fine, obstacles_count = values.shape
     for k in range(obstacles_count):
         while True:
-            lowest = 0
+            lowest, second = 0, np.inf
             for row in range(1, fine):
                 if values[row, k] < values[lowest, k]:
-                    lowest = row
+                    lowest, second = row, values[lowest, k]
+                elif values[row, k] < second:
+                    second = values[row, k]
             if exact[lowest, k] or not math.isfinite(values[lowest, k]):
                 column.best[k] = values[lowest, k]
                 break
-            _make_exact(model, obstacles, poses, data, q_fine[lowest], column, lowest, k)
+            if column.tight[lowest, k]:
+                _make_exact(model, obstacles, poses, data, q_fine[lowest], column, lowest, k)
+            else:
+                _tighten(model, obstacles, poses, data, q_fine[lowest], column, lowest, k, second)
 
 
 @njit(**LEAF)
@@ -151,9 +168,11 @@ def _fill_between(model, obstacles, poses, data, q_fine, stride, column, done):
         frames(model, data, q_fine[row])
         lower_bounds(model, obstacles, poses, data, values[row], column.exact[row])
         done[row] = True
-        for k in range(obstacles_count):
+        for k in range(obstacles_count):  # the capsules' ends are this row's
             if values[row, k] < best[k] and not column.exact[row, k]:
-                values[row, k] = distance_to(model, obstacles, poses, data, k)  # ends are this row's
+                values[row, k], column.exact[row, k] = tight_bound(model, obstacles, poses, data, k, best[k])
+            if values[row, k] < best[k] and not column.exact[row, k]:
+                values[row, k] = distance_to(model, obstacles, poses, data, k)
                 column.exact[row, k] = True
             best[k] = min(best[k], values[row, k])
 
@@ -216,11 +235,13 @@ def evaluate_trajectories(model, obstacles, poses, splines, grid):
     data = new_data(model, obstacles_count)
     q_fine, rates = np.empty((fine, n)), np.empty((2, n))
     exact, best = np.zeros((fine, obstacles_count), dtype=np.bool_), np.empty(obstacles_count)
+    tight = np.zeros((fine, obstacles_count), dtype=np.bool_)
     done = np.zeros(fine, dtype=np.bool_)
     for b in range(batch):
         spline = Spline(splines.times[b], splines.positions[b], splines.coefficients[b])
-        column = Column(out.distances[b], exact, best)
+        column = Column(out.distances[b], exact, best, tight)
         exact[:] = False
+        tight[:] = False
         reset_guesses(data)
         _walk(model, obstacles, poses[b], spline, grid, data, q_fine, rates, out, b, column)
         if obstacles_count == 0:

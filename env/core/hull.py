@@ -38,6 +38,12 @@ _EPA_STEPS = 48
 #: this many m^2 (then the distance is known to _GJK_ABSOLUTE / (2 d): 1e-14 m at 1 um).
 _GJK_RELATIVE = 1e-12
 _GJK_ABSOLUTE = 1e-20
+#: A step that finds no nearer point (rounding, on a nearly flat simplex: parallel faces) ends
+#: GJK when the distance is known to this many m: ``gain / |v|`` is the gap between its upper
+#: bound ``|v|`` and its lower bound ``v.w / |v|``.  Farther than that GJK starts again from the
+#: new support point, at most this many times (the same stall again is rounding's last word).
+_GJK_GAP = 1e-12
+_GJK_RESTARTS = 2
 #: EPA stops when the nearest face is within this of the difference's boundary (m).
 _EPA_TOLERANCE = 1e-14
 
@@ -225,6 +231,7 @@ def _gjk(hull, obstacle, scratch, gx, gy, gz, cutoff):
     count, vv = 1, _dot(W[0], W[0])
     nearest[0] = 1.0
     vx, vy, vz = W[0, 0], W[0, 1], W[0, 2]
+    restarts = 0
     for _ in range(_GJK_STEPS):
         if vv <= 1e-28:
             return 0.0, count
@@ -243,11 +250,12 @@ def _gjk(hull, obstacle, scratch, gx, gy, gz, cutoff):
         if inside:
             return 0.0, 4
         if nearer >= vv:  # no progress: rounding on a nearly flat simplex
-            if gain <= 1e-9 * vv or gain <= 1e3 * _GJK_ABSOLUTE:  # converged as far as rounding allows
-                for i in range(4):
+            if gain <= 1e-9 * vv or gain <= _GJK_GAP * math.sqrt(vv) or restarts == _GJK_RESTARTS:
+                for i in range(4):  # converged as far as rounding allows
                     nearest[i] = previous[i]
                 break
             # still far from the bound: start again from the new support point
+            restarts += 1
             for j in range(3):
                 W[0, j], A[0, j], B[0, j] = W[count, j], A[count, j], B[count, j]
             for i in range(4):

@@ -182,6 +182,7 @@ class Data(NamedTuple):
     vectors: np.ndarray  # (8, 3) scratch 3-vectors
     breaks: np.ndarray  # (8,) scratch: a segment's face crossings
     gaps: np.ndarray  # (C,) scratch: each capsule's distance to one obstacle
+    tight: np.ndarray  # (C,) bool scratch: whether gaps holds the hull's separating-axis bound
     guesses: np.ndarray  # (C, K, 3) each hull-obstacle pair's last direction (GJK's warm start); zero: none
     hull: HullScratch
 
@@ -227,7 +228,7 @@ def new_data(model, obstacles=0):
         np.empty((links, 3)), np.empty((links, 3)), np.empty((links, 3)), np.empty((links, 3)),
         np.empty((links, 3)), np.empty((links, 3)), np.empty((capsules, 2, 3)),
         np.empty((3, 3)), np.empty((3, 3)), np.empty((8, 3)), np.empty(8), np.empty(capsules),
-        np.zeros((capsules, obstacles, 3)), new_hull_scratch(),
+        np.zeros(capsules, dtype=np.bool_), np.zeros((capsules, obstacles, 3)), new_hull_scratch(),
     )
 
 

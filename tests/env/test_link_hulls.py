@@ -17,11 +17,14 @@ from scipy.optimize import nnls
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
-from viapoint.env import CATALOGUE, Scene
+from viapoint.env import CATALOGUE, Obstacle, Scene
+from viapoint.env.core.distance import _hull_gap, capsule_ends
 from viapoint.env.core.evaluator import HULL_TOLERANCE, TrajectoryEvaluator
 from viapoint.env.core.hull import fit_hull, hull_distance
+from viapoint.env.core.kinematics import frames
 from viapoint.env.core.mesh_check import mesh_distances
-from viapoint.env.core.structures import BOX, CYLINDER, SPHERE, new_hull_scratch
+from viapoint.env.core.separation import hull_bound
+from viapoint.env.core.structures import BOX, CYLINDER, SPHERE, Model, Obstacles, new_data, new_hull_scratch
 
 
 def _polytope_distance(P: np.ndarray, Q: np.ndarray) -> float:
@@ -105,6 +108,28 @@ def test_gjk_and_epa_equal_the_oracles_for_boxes_spheres_and_cylinders():
     assert np.min(errors["cylinder apart"]) > -1e-6
 
 
+def test_gjk_ends_at_the_gap_between_parallel_faces():
+    """A flat link face parallel to a box's face, 10 um to 1 mm apart and overlapping sideways
+    (the shelf-and-gripper case where GJK's simplex goes flat): the distance is the gap, from
+    any first direction.  Before GJK's stall test read the distance's own bracket, some of
+    these ended 1 cm too far (a plan reported clear while 5 mm into a shelf)."""
+    rng = np.random.default_rng(8)
+    worst = 0.0
+    for trial in range(200):
+        turn = Rotation.random(random_state=trial).as_matrix()
+        half, gap = rng.uniform(0.02, 0.1, 3), 10 ** rng.uniform(-5, -3)
+        face = np.array(list(itertools.product((-1, 1), repeat=3))) * [0.04, 0.01, 0.05]
+        grid = np.array([[x, -0.01, z] for x in np.linspace(-0.04, 0.04, 5) for z in np.linspace(-0.05, 0.05, 5)])
+        points = np.vstack([face, grid])  # the link's frame: its face y = -0.01 towards the box
+        shift = rng.uniform(-0.5, 0.5, 2) * [min(half[0], 0.04), min(half[2], 0.05)]
+        p = np.array([shift[0], half[1] + gap + 0.01, shift[1]]) @ turn.T  # box at the origin, turned
+        for guess in np.vstack([np.eye(3), -np.eye(3), rng.normal(size=(4, 3))]):
+            ours = hull_distance(points, 0, len(points), turn, p, BOX, half, turn, np.zeros(3),
+                                 new_hull_scratch(), *guess, np.inf)
+            worst = max(worst, abs(ours - gap))
+    assert worst < 1e-9
+
+
 def test_a_fitted_hull_covers_every_vertex_of_the_full_hull():
     """Each Panda link: every vertex left out lies within the rounding radius of the kept ones'
     hull (NNLS distances), and the radius is within the fitting tolerance."""
@@ -175,3 +200,52 @@ def test_one_clearance_from_the_cost_to_the_report_and_the_env():
         assert shapes.min() - 1e-3 < report.metrics["clearance_m"] <= shapes.min()
         assert report.metrics["mesh_clearance_m"] == pytest.approx(mesh.min(), abs=1e-12)
         assert np.all(shapes <= mesh) and report.metrics["clearance_m"] <= report.metrics["mesh_clearance_m"]
+
+
+@pytest.mark.parametrize("robot_name", ["franka-panda", "kuka-iiwa"])
+def test_separating_axis_bounds_never_exceed_the_hull_distance(robot_name):
+    """Random configurations with a sphere, a turned box and a turned cylinder near a random
+    link, about a third of the hull-obstacle pairs overlapping: the separating-axis bound is
+    never above GJK's or EPA's distance; where it says it is a box's depth, it is EPA's to
+    1e-7 m and so is its direction; and with the pair's last direction to start from (as
+    every exact distance leaves it) it is within 2 mm of the distance on most pairs."""
+    rng = np.random.default_rng(3)
+    obstacles = [Obstacle("sphere", (0.0, 0.0, 0.0), radius=0.06),
+                 Obstacle("box", (0.0, 0.0, 0.0), half_extents=(0.12, 0.05, 0.2),
+                          orientation=tuple(Rotation.random(random_state=1).as_quat())),
+                 Obstacle("cylinder", (0.0, 0.0, 0.0), radius=0.05, length=0.3,
+                          orientation=tuple(Rotation.random(random_state=2).as_quat()))]
+    scene = Scene(CATALOGUE[robot_name], obstacles)
+    try:
+        lo, hi = scene.joint_limits.T
+        evaluator = TrajectoryEvaluator(scene.robot, scene.joint_names, scene.ee_link_name, scene.ee_offset,
+                                        scene.obstacles, (0.0, 0.0, -9.81), scene.actuator_inertia)
+    finally:
+        scene.close()
+    model, shapes = Model(*evaluator._model), Obstacles(*evaluator._obstacles)
+    hulled = [c for c in range(len(model.capsule_link)) if model.hull_start[c + 1] > model.hull_start[c]]
+    data = new_data(model, 3)
+    below, exact, direction, close, pairs = [], [], [], 0, 0
+    for _ in range(300):
+        q = rng.uniform(lo, hi)
+        link = model.capsule_link[int(rng.choice(hulled))]
+        origin = evaluator.points(q[None], [int(link)], np.zeros((1, 3)))[0, 0]
+        poses = evaluator.poses(origin + rng.normal(0.0, 0.08, (3, 3)))
+        frames(model, data, q)
+        capsule_ends(model, data)
+        data.guesses[:] = 0.0
+        for c in hulled:
+            for k in range(3):
+                cold, says_exact = hull_bound(model, shapes, poses, data, c, k)
+                witness = data.hull.point[2].copy()
+                gap = _hull_gap(model, shapes, poses, data, c, k, np.inf)  # leaves the pair's direction
+                warm, _ = hull_bound(model, shapes, poses, data, c, k)
+                below += [cold - gap, warm - gap]
+                pairs += gap < 0.1
+                close += gap < 0.1 and gap - warm < 2e-3
+                if says_exact:
+                    exact.append(cold - gap)
+                    direction.append(np.linalg.norm(witness - data.hull.point[2]) if gap < -1e-4 else 0.0)
+    assert max(below) <= 1e-9
+    assert len(exact) > 50 and np.max(np.abs(exact)) < 1e-7 and np.max(direction) < 1e-6
+    assert close > 0.6 * pairs

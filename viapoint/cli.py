@@ -299,6 +299,26 @@ def _cmd_retime(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from viapoint.env.motion.export import export_trajectory
+
+    _, request, x = _load_result(args.result)
+    if not (np.isfinite(args.rate) and 1.0 <= args.rate <= 20000.0):
+        raise UsageError(f"--rate: must be between 1 and 20000 Hz, got {args.rate:g}")
+    default = Path(args.result).with_name(f"{Path(args.result).stem}-{args.timing}-{args.rate:g}hz.{args.format}")
+    out = _writable_file("--out", args.out or str(default), f".{args.format}")
+    with _planned(request, x) as problem:
+        try:
+            exported = export_trajectory(problem, x, args.rate, args.timing)
+        except ValueError as error:  # too many points, or nothing to retime under
+            raise UsageError(str(error).replace("rate_hz:", "--rate:")) from None
+    out.write_text(exported.csv() if args.format == "csv" else exported.json())
+    print(f"{len(exported.t)} points at {args.rate:g} Hz over {exported.t[-1]:.3f} s ({args.timing} timing), "
+          f"joints {', '.join(exported.joint_names)}")
+    print(f"  trajectory: {out}")
+    return 0
+
+
 def _frames(value: int) -> int:
     if not 2 <= value <= 400:
         raise UsageError(f"--frames: must be between 2 and 400, got {value}")
@@ -519,6 +539,16 @@ def build_parser() -> argparse.ArgumentParser:
     retime.add_argument("--acceleration", help="joint acceleration limits, rad/s² (e.g. 2,2)")
     retime.add_argument("--out", help="write the summary JSON here")
     retime.set_defaults(handler=_cmd_retime)
+    export = commands.add_parser("export", help="a result's trajectory at a controller rate: t, q, qd, qdd, tau")
+    export.add_argument("result", help="a result JSON (viapoint solve --out)")
+    export.add_argument("--rate", type=float, default=1000.0, help="samples per second (default 1000)")
+    export.add_argument("--format", choices=("csv", "json"), default="csv",
+                        help="csv (one row per instant) or json (a ROS JointTrajectory); default csv")
+    export.add_argument("--timing", choices=("planned", "retimed"), default="planned",
+                        help="the plan's own timing or the time-optimal one of its path (toppra)")
+    export.add_argument("--out", help="the file to write (default: beside the result, "
+                        "RESULT-TIMING-RATEhz.FORMAT)")
+    export.set_defaults(handler=_cmd_export)
     animate = commands.add_parser("animate", help="render a result's motion as an animated GIF")
     animate.add_argument("result", help="a result JSON (viapoint solve --out)")
     animate.add_argument("--out", required=True, help="the GIF to write")

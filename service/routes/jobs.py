@@ -318,6 +318,44 @@ async def animation_gif(job_id: str, store: StoreDep) -> Response:
     return Response(await _rendered(_result(store, job_id), "gif"), media_type="image/gif")
 
 
+#: The most numbers one HTTP export holds (instants × (1 + 4 joints)): about 40 MB of CSV.
+EXPORT_NUMBERS = 2_000_000
+
+
+@router.get("/{job_id}/export", dependencies=[ReadAccess], response_class=Response,
+            responses={200: {"content": {"text/csv": {}, "application/json": {}}}})
+async def export_job(job_id: str, store: StoreDep,
+                     rate: Annotated[float, Query(ge=1.0, le=20000.0, description="samples per second")] = 1000.0,
+                     kind: Annotated[Literal["csv", "json"],
+                                     Query(alias="format", description="csv or a ROS JointTrajectory")] = "csv",
+                     timing: Annotated[Literal["planned", "retimed"], Query()] = "planned") -> Response:
+    """The result's trajectory at a controller rate, as ``viapoint export``: t, q, qd, qdd and tau
+    per joint (CSV), or a ROS 2 ``trajectory_msgs/JointTrajectory`` (JSON); computed on the
+    figures' thread, one at a time."""
+    job = _result(store, job_id)
+    metrics, dof = job["result"]["metrics"], len(job["result"]["samples"]["q"][0])
+    duration = max(metrics["duration_s"], metrics.get("time_optimal_duration_s") or 0.0)
+    if (duration * rate + 2) * (1 + 4 * dof) > EXPORT_NUMBERS:
+        raise HTTPException(422, f"rate: {duration:.3g} s at {rate:g} Hz is more than {EXPORT_NUMBERS:,} numbers "
+                                 f"for {dof} joints; ask a lower rate")
+    if timing == "retimed" and metrics.get("time_optimal_duration_s") is None:
+        raise HTTPException(422, "timing: this result's problem has no limits to retime under")
+    body = await asyncio.get_running_loop().run_in_executor(_RENDERER, _export, job, rate, kind, timing)
+    name = f"trajectory-{job_id}-{timing}-{rate:g}hz.{kind}"
+    return Response(body, media_type="text/csv" if kind == "csv" else "application/json",
+                    headers={"Content-Disposition": f'attachment; filename="{name}"'})
+
+
+def _export(job: dict, rate: float, kind: str, timing: str) -> bytes:
+    import numpy as np
+
+    from viapoint.env.motion.export import export_trajectory
+
+    with SolveRequest.model_validate(job["request"]).problem() as problem:
+        exported = export_trajectory(problem, np.asarray(job["result"]["design_vector"]), rate, timing)
+    return (exported.csv() if kind == "csv" else exported.json()).encode()
+
+
 @router.post("/{job_id}/simulate", dependencies=[WriteAccess])
 async def simulate_job(job_id: str, store: StoreDep) -> SimulationSummary:
     """The result replayed in PyBullet's forward dynamics at 1 kHz, with feed-forward plus PD and

@@ -297,7 +297,11 @@ function downloads(id) {
     h("a", { href: url, download: name }).click();
   };
   return [h("button", { onclick: save(`/jobs/${id}`, `job-${id}.json`) }, "Result JSON"), " ",
-    h("button", { onclick: save(`/jobs/${id}/trajectory.csv`, `trajectory-${id}.csv`) }, "Trajectory CSV")];
+    h("button", { onclick: save(`/jobs/${id}/trajectory.csv`, `trajectory-${id}.csv`) }, "Trajectory CSV"), " ",
+    h("button", { id: "export-csv", onclick: save(`/jobs/${id}/export?rate=1000&format=csv`, `trajectory-${id}-1000hz.csv`) },
+      "Export 1 kHz CSV"), " ",
+    h("button", { id: "export-ros", onclick: save(`/jobs/${id}/export?rate=1000&format=json`, `trajectory-${id}-1000hz.json`) },
+      "Export 1 kHz ROS JSON")];
 }
 
 // ---- Batches --------------------------------------------------------------------------

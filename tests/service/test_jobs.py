@@ -50,6 +50,34 @@ def test_job_result_equals_a_direct_solve(server, scenario):
     assert frames.shape[0] == 48 and frames[0].std() > 1 and np.abs(frames[0] - frames[-1]).mean() > 0.1  # it moves
 
 
+def test_a_job_exports_its_trajectory_as_the_cli_does(server, tmp_path):
+    """GET /jobs/{id}/export equals ``viapoint export`` of the same result, byte for byte, in
+    both formats and both timings; a rate out of range or too many numbers is 422 naming it."""
+    import json
+
+    from tests.test_cli import run_cli
+
+    body = {"scenario": "paper-two-link", "variant": "test1-limits", "optimizer": {"name": "bfgs"}, "budget": 200}
+    with server.client() as client:
+        job_id = client.post("/jobs", json=body).json()["id"]
+        assert [d["status"] for n, d in follow_events(server, job_id) if n == "state"][-1] == "succeeded"
+        result = tmp_path / "result.json"
+        result.write_text(json.dumps(client.get(f"/jobs/{job_id}").json()["result"]))
+        for kind, timing in (("csv", "planned"), ("json", "retimed")):
+            served = client.get(f"/jobs/{job_id}/export", params={"rate": 200, "format": kind, "timing": timing})
+            assert served.status_code == 200, served.text
+            assert served.headers["content-type"].startswith("text/csv" if kind == "csv" else "application/json")
+            out = tmp_path / f"cli.{kind}"
+            done = run_cli("export", str(result), "--rate", "200", "--format", kind, "--timing", timing,
+                           "--out", str(out))
+            assert done.returncode == 0, done.stderr
+            assert served.content == out.read_bytes()
+        for params, field in (({"rate": 0}, "rate"), ({"rate": "nan"}, "rate"), ({"format": "xml"}, "format"),
+                              ({"rate": 20000}, "rate")):  # 20 kHz over ~11 s of two joints: too many numbers
+            refused = client.get(f"/jobs/{job_id}/export", params=params)
+            assert refused.status_code == 422 and field in refused.text, refused.text
+
+
 def test_progress_events_while_running(server):
     body = {"scenario": "paper-elbow", "variant": "test3", "optimizer": {"name": "cmaes"}, "budget": 2500}
     with server.client() as client:

@@ -153,6 +153,11 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
     assert verdict == result["verdict"]["summary"]
     assert verdict.split(":")[0] == ("feasible" if result["feasible"] else "infeasible")
     assert _css(browser, "#ended")[0].text == f"{batch['jobs'][0]['optimizer']} ended: {result['message']}"
+    assert _css(browser, "#export-csv") and _css(browser, "#export-ros")  # the controller-rate exports
+    exported = browser.execute_async_script(
+        "const done = arguments[arguments.length - 1];"
+        f"fetch('/jobs/{job_id}/export?rate=1000&format=json').then((r) => r.json()).then((m) => done(m.joint_names));")
+    assert len(exported) == len(result["samples"]["q"][0])
     _shot(browser, "job")
     # and a plan known to fail: two random points from the study's initial trajectory, which collides
     failing = httpx.post(f"{server.url}/jobs", json={"scenario": "paper-two-link", "variant": "test1",

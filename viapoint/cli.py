@@ -245,16 +245,19 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise UsageError(f"--rate: must be between 100 and 20000 Hz, got {args.rate:g}")
     with _planned(request, x) as problem:
         simulation = simulate(problem, x, rate_hz=args.rate)
+        joint_names = list(problem.scene.joint_names)
     summary = simulation.summary()
-    if out:
-        out.write_text(json.dumps(summary, indent=1))
+    if out:  # the summary, then both replays step by step
+        trajectories = {"joint_names": joint_names, "feed_forward_and_pd": simulation.closed_loop.trajectory(),
+                        "open_loop": simulation.open_loop.trajectory()}
+        out.write_text(json.dumps({**summary, "trajectories": trajectories}, indent=1))
     if figure:
         from viapoint.env.motion.figures import save_figure
 
         save_figure(simulation.figure(f"{document['scenario']} {document.get('variant') or ''}: replayed at "
                                       f"{args.rate:g} Hz"), figure)
     print(_simulation_text(summary))
-    for label, path in (("summary", out), ("figure", figure)):
+    for label, path in (("summary and replays", out), ("figure", figure)):
         if path:
             print(f"  {label}: {path}")
     return 0
@@ -265,6 +268,7 @@ def _cmd_retime(args: argparse.Namespace) -> int:
 
     _, request, x = _load_result(args.result)
     out = _writable_file("--out", args.out)
+    _check_export_rate(args.rate)
     acceleration = None
     if args.acceleration:
         try:
@@ -281,12 +285,16 @@ def _cmd_retime(args: argparse.Namespace) -> int:
             raise UsageError("the plan's problem has no velocity, acceleration or torque limits: "
                              "any path can be run arbitrarily fast (give --acceleration)")
         use = limit_use(problem, retiming, acceleration)
+        if out:
+            from viapoint.env.motion.export import export_trajectory
+
+            exported = export_trajectory(problem, x, args.rate, "retimed", acceleration, retiming)
     duration = problem.layout.split(x)[2]
     summary = {"duration_s": duration, "time_optimal_duration_s": retiming.duration_s,
                "duration_over_time_optimal": duration / retiming.duration_s, "grid": retiming.grid,
                "durations_by_grid": retiming.durations, "converged": retiming.converged, "limit_use": use}
-    if out:
-        out.write_text(json.dumps(summary, indent=1))
+    if out:  # the summary, then the time-optimal trajectory at --rate (a ROS JointTrajectory, as export's)
+        out.write_text(json.dumps({**summary, "trajectory": exported.joint_trajectory()}, indent=1))
     print(f"T = {duration:.3f} s, T_toppra = {retiming.duration_s:.3f} s, T / T_toppra = "
           f"{summary['duration_over_time_optimal']:.3f} (grid {retiming.grid}: "
           + " → ".join(f"{d:.4f}" for d in retiming.durations) + " s"
@@ -295,16 +303,20 @@ def _cmd_retime(args: argparse.Namespace) -> int:
         if values is not None:
             print(f"  time-optimal {name}: " + ", ".join(f"{v:.0%}" for v in values) + " of the limits")
     if out:
-        print(f"  summary: {out}")
+        print(f"  summary and trajectory: {out}")
     return 0
+
+
+def _check_export_rate(rate: float) -> None:
+    if not (np.isfinite(rate) and 1.0 <= rate <= 20000.0):
+        raise UsageError(f"--rate: must be between 1 and 20000 Hz, got {rate:g}")
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
     from viapoint.env.motion.export import export_trajectory
 
     _, request, x = _load_result(args.result)
-    if not (np.isfinite(args.rate) and 1.0 <= args.rate <= 20000.0):
-        raise UsageError(f"--rate: must be between 1 and 20000 Hz, got {args.rate:g}")
+    _check_export_rate(args.rate)
     default = Path(args.result).with_name(f"{Path(args.result).stem}-{args.timing}-{args.rate:g}hz.{args.format}")
     out = _writable_file("--out", args.out or str(default), f".{args.format}")
     with _planned(request, x) as problem:
@@ -531,13 +543,15 @@ def build_parser() -> argparse.ArgumentParser:
     simulate = commands.add_parser("simulate", help="replay a result in PyBullet's forward dynamics")
     simulate.add_argument("result", help="a result JSON (viapoint solve --out)")
     simulate.add_argument("--rate", type=float, default=1000.0, help="simulation rate in Hz (default 1000)")
-    simulate.add_argument("--out", help="write the summary JSON here")
+    simulate.add_argument("--out", help="write the summary JSON and both replays, step by step, here")
     simulate.add_argument("--figure", help="write the tracking figure (PNG) here")
     simulate.set_defaults(handler=_cmd_simulate)
     retime = commands.add_parser("retime", help="the time-optimal timing of a result's path (toppra)")
     retime.add_argument("result", help="a result JSON (viapoint solve --out)")
     retime.add_argument("--acceleration", help="joint acceleration limits, rad/s² (e.g. 2,2)")
-    retime.add_argument("--out", help="write the summary JSON here")
+    retime.add_argument("--out", help="write the summary JSON and the time-optimal trajectory here")
+    retime.add_argument("--rate", type=float, default=1000.0,
+                        help="the trajectory's samples per second in --out (default 1000)")
     retime.set_defaults(handler=_cmd_retime)
     export = commands.add_parser("export", help="a result's trajectory at a controller rate: t, q, qd, qdd, tau")
     export.add_argument("result", help="a result JSON (viapoint solve --out)")

@@ -17,7 +17,7 @@ from typing import Literal
 
 import numpy as np
 
-from viapoint.env.motion.retime import retime_plan
+from viapoint.env.motion.retime import Retiming, retime_plan
 from viapoint.env.problem import Problem
 
 __all__ = ["MAX_POINTS", "ExportedTrajectory", "export_trajectory", "instants"]
@@ -82,9 +82,11 @@ def instants(duration: float, rate_hz: float) -> np.ndarray:
 
 
 def export_trajectory(problem: Problem, x: np.ndarray, rate_hz: float, timing: Timing = "planned",
-                      acceleration: np.ndarray | None = None) -> ExportedTrajectory:
+                      acceleration: np.ndarray | None = None, retiming: Retiming | None = None,
+                      ) -> ExportedTrajectory:
     """Design ``x`` of ``problem`` sampled at ``rate_hz`` with the planned or the retimed timing
-    (``acceleration``: limits for the retiming besides the problem's own, rad/s²).
+    (``acceleration``: limits for the retiming besides the problem's own, rad/s²; ``retiming``:
+    one already computed for them).
 
     Raises:
         ValueError: A rate that is not positive and finite, too many instants, or a retiming
@@ -97,7 +99,7 @@ def export_trajectory(problem: Problem, x: np.ndarray, rate_hz: float, timing: T
         spline = problem.spline(x)
         duration = spline.duration
     elif timing == "retimed":
-        retiming = retime_plan(problem, x, acceleration)
+        retiming = retiming or retime_plan(problem, x, acceleration)
         if retiming is None:
             raise ValueError("timing: the problem has no velocity, acceleration or torque limits to retime under")
         duration = retiming.duration_s

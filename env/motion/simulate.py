@@ -52,6 +52,11 @@ class Replay:
     ee_error_m: float
     first_contact_s: float | None
 
+    def trajectory(self) -> dict:
+        """The replay itself, one row per step: the plan, the measured joints, the commands."""
+        return {"t": self.t.tolist(), "planned_q": self.planned.tolist(), "measured_q": self.measured.tolist(),
+                "commanded_torque": self.commanded.tolist(), "saturated": self.saturated.tolist()}
+
     def summary(self, limits: np.ndarray | None, first_s: float = 1.0) -> dict:
         error = np.abs(self.measured - self.planned)
         early = self.t <= first_s

@@ -20,6 +20,17 @@ from viapoint.optimizers.registry import minimize
 
 
 @pytest.fixture(scope="module")
+def result_file(tmp_path_factory):
+    """A result as ``viapoint solve --out`` writes it."""
+    from viapoint.optimizers import SolveRequest, solve
+
+    path = tmp_path_factory.mktemp("export") / "result.json"
+    path.write_text(json.dumps(solve(SolveRequest(scenario="paper-two-link", variant="test1-limits",
+                                                  optimizer={"name": "bfgs"}, budget=200))))
+    return path
+
+
+@pytest.fixture(scope="module")
 def limited_plan():
     problem = Problem("paper-two-link", variant="test1-limits")
     x = minimize(problem, "bfgs", seed=0, budget=300).x
@@ -84,14 +95,11 @@ def test_a_rate_that_is_not_a_rate_is_refused(limited_plan, rate):
         export_trajectory(problem, x, rate)
 
 
-def test_export_from_the_command_line(tmp_path, limited_plan):
+def test_export_from_the_command_line(tmp_path, limited_plan, result_file):
     """A result written as ``solve --out`` writes it; the CSV has t then q, qd, qdd, tau per
     joint and ends on T; rates outside 1-20,000 Hz, NaN and a wrong suffix exit 2 naming the flag."""
-    from viapoint.optimizers import SolveRequest, solve
-
     result = tmp_path / "result.json"
-    result.write_text(json.dumps(solve(SolveRequest(scenario="paper-two-link", variant="test1-limits",
-                                                    optimizer={"name": "bfgs"}, budget=200))))
+    result.write_text(result_file.read_text())
     done = run_cli("export", str(result), "--rate", "250")
     assert done.returncode == 0, done.stderr
     written = tmp_path / "result-planned-250hz.csv"
@@ -110,3 +118,25 @@ def test_export_from_the_command_line(tmp_path, limited_plan):
                          (["--out", str(tmp_path / "x.txt")], "--out")):
         bad = run_cli("export", str(result), *flags)
         assert bad.returncode == 2 and named in bad.stderr, bad.stderr
+
+
+def test_retime_and_simulate_write_their_trajectories(tmp_path, limited_plan, result_file):
+    """``retime --out`` holds the time-optimal trajectory at --rate, ending on T_toppra;
+    ``simulate --out`` both replays step by step, whose plan is scipy's clamped cubic."""
+    problem, result = limited_plan[0], result_file
+    document = json.loads(result.read_text())
+    retimed, replayed = tmp_path / "retime.json", tmp_path / "simulate.json"
+    assert run_cli("retime", str(result), "--rate", "50", "--out", str(retimed)).returncode == 0
+    summary = json.loads(retimed.read_text())
+    stamps = [p["time_from_start"]["sec"] + 1e-9 * p["time_from_start"]["nanosec"]
+              for p in summary["trajectory"]["points"]]
+    assert stamps[-1] == pytest.approx(summary["time_optimal_duration_s"], abs=1e-9)
+    assert np.diff(stamps)[:-1] == pytest.approx(np.full(len(stamps) - 2, 0.02), abs=1e-9)
+    assert run_cli("simulate", str(result), "--rate", "200", "--out", str(replayed)).returncode == 0
+    runs = json.loads(replayed.read_text())["trajectories"]
+    assert runs["joint_names"] == list(problem.scene.joint_names)
+    closed = runs["feed_forward_and_pd"]
+    times, positions = problem.layout.knots(np.asarray(document["design_vector"]), problem.start)
+    reference = CubicSpline(times - times[0], positions, bc_type="clamped")
+    np.testing.assert_allclose(closed["planned_q"], reference(np.asarray(closed["t"])), atol=1e-9)
+    assert np.abs(np.subtract(closed["measured_q"], closed["planned_q"])).max() < 1e-2

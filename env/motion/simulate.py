@@ -26,8 +26,11 @@ from viapoint.env.robot.scene import Scene
 
 __all__ = ["Replay", "Simulation", "replay", "simulate"]
 
-#: The PD loop's natural frequency (rad/s): gains Kp = M_ii w^2, Kd = 2 M_ii w from the mass
-#: matrix's diagonal at the start, a critically damped joint of its own inertia.
+#: The PD loop's natural frequency (rad/s): gains Kp = M w^2, Kd = 2 M w with M the mass matrix
+#: (actuator inertia included) at the planned configuration, so that with an exact model every
+#: joint's error is a critically damped oscillator of this frequency.  Gains from M's diagonal
+#: alone leave M^-1 diag(M) in the loop, whose largest eigenvalue (near 500 for the Panda's
+#: identified inertias) puts a mode past what a 1 kHz step integrates stably.
 PD_FREQUENCY = 2 * np.pi * 5.0
 
 
@@ -111,8 +114,6 @@ def replay(problem: Problem, x: np.ndarray, *, feedback: bool = True, rate_hz: f
         _prepare(scene, rate_hz)
         rotor = scene.actuator_inertia
         link_torque = scene.inverse_dynamics(desired.q, desired.qd, desired.qdd) - rotor * desired.qdd
-        diagonal = np.diag(scene.mass_matrix(desired.q[0])) + rotor
-        kp, kd = diagonal * PD_FREQUENCY**2, 2.0 * diagonal * PD_FREQUENCY
         client, body, joints = scene.client, scene.body, scene.joint_indices
         scene.set_configuration(desired.q[0])
         measured, commanded = np.empty_like(desired.q), np.empty_like(desired.q)
@@ -125,7 +126,9 @@ def replay(problem: Problem, x: np.ndarray, *, feedback: bool = True, rate_hz: f
             measured[k] = q
             motor = link_torque[k] + rotor * desired.qdd[k]
             if feedback:
-                motor = motor + kp * (desired.q[k] - q) + kd * (desired.qd[k] - qd)
+                inertia = scene.mass_matrix(desired.q[k]) + np.diag(rotor)
+                motor = motor + inertia @ (PD_FREQUENCY**2 * (desired.q[k] - q)
+                                           + 2.0 * PD_FREQUENCY * (desired.qd[k] - qd))
             if limits is not None:
                 saturated[k] = np.abs(motor) > limits
                 motor = np.clip(motor, -limits, limits)

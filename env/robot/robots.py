@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import pybullet_data
 
+from viapoint.env.robot.identified import load_model_data, materialised_urdf, patched_urdf
+
 __all__ = [
     "CATALOGUE",
     "DHRobot",
@@ -159,7 +161,8 @@ class DHRobot(RobotSpec):
 
 @dataclass(frozen=True)
 class URDFRobot(RobotSpec):
-    """A robot read from a URDF file; masses and inertias come from the file.
+    """A robot read from a URDF file; masses and inertias come from the file, or from the
+    published data written over it (``model_data``; see ``identified``).
 
     Attributes:
         name: Catalogue name.
@@ -167,6 +170,8 @@ class URDFRobot(RobotSpec):
         ee_link: Name of the link whose frame origin is the end effector.
         joints: Names of the controlled joints (default: every revolute joint).
         actuator_inertia: Rotor inertia per controlled joint (kg m^2).
+        model_data: The name of a data file in ``env/robot/data`` whose inertials and joint
+            limits replace the URDF's ("": the URDF as it is).
     """
 
     name: str
@@ -175,6 +180,7 @@ class URDFRobot(RobotSpec):
     joints: tuple[str, ...] = ()
     actuator_inertia: tuple[float, ...] = ()
     description: str = ""
+    model_data: str = ""
 
     def resolved_path(self) -> str:
         path = Path(self.urdf_path)
@@ -186,11 +192,22 @@ class URDFRobot(RobotSpec):
 
     def urdf(self) -> tuple[str, Path]:
         path = Path(self.resolved_path())
-        return path.read_text(), path.parent
+        text = path.read_text()
+        if self.model_data:
+            text = patched_urdf(text, load_model_data(self.model_data), self.joints)
+        return text, path.parent
 
     @contextlib.contextmanager
     def urdf_file(self) -> Iterator[str]:
-        yield self.resolved_path()
+        if not self.model_data:
+            yield self.resolved_path()
+            return
+        text, folder = self.urdf()
+        yield str(materialised_urdf(self.name, text, folder))
+
+    def published_limits(self) -> dict[str, tuple[float, ...]]:
+        """The data file's limits per planned joint (empty without one)."""
+        return dict(load_model_data(self.model_data).limits) if self.model_data else {}
 
     def controlled_joints(self, movable: Sequence[str], revolute: Sequence[str]) -> list[str]:
         wanted = list(self.joints) or list(revolute)
@@ -307,7 +324,9 @@ CATALOGUE: dict[str, RobotSpec] = {
             urdf_path="franka_panda/panda.urdf",
             ee_link="panda_grasptarget",
             joints=tuple(f"panda_joint{i}" for i in range(1, 8)),
-            description="Franka Emika Panda 7-DoF arm from pybullet_data (fingers held at 0).",
+            description="Franka Emika Panda 7-DoF arm: pybullet_data's meshes, Gaz et al. 2019's identified "
+                        "inertials, Franka's datasheet limits (fingers held at 0).",
+            model_data="franka-panda",
         ),
     )
 }

@@ -95,8 +95,13 @@ def test_each_criterion_alone(iiwa, criterion):
 
 
 def test_limit_penalties():
-    """Joint limits (a via point beyond them), velocity and torque limits (a short duration)."""
-    with Problem("panda-shelf", final="free") as problem:
+    """Joint limits (a via point beyond them), velocity and torque limits (a short duration;
+    the torque limits a tenth of the datasheet's, which the identified arm's light links stay
+    within even then)."""
+    scenario = load_scenario("panda-shelf")
+    tight = scenario.variants["avoid"].model_copy(update={"torque_limits": [8.7] * 4 + [1.2] * 3})
+    scenario = scenario.model_copy(update={"variants": {**scenario.variants, "tight": tight}})
+    with Problem(scenario, variant="tight", final="free") as problem:
         assert problem.actuator_limits["velocity"] is not None and problem.actuator_limits["torque"] is not None
         layout = problem.layout
         z = layout.encode(problem.initial_x)

@@ -43,7 +43,8 @@ def test_the_tool_frame_is_pybullets_link_frame_turned_by_the_offset(pose_proble
         state = scene.client.getLinkState(scene.body, scene.ee_link, computeForwardKinematics=True)
         link = Rotation.from_quat(state[5]).as_matrix()
         np.testing.assert_allclose(pose_problem.evaluator.tool_rotations(q[None])[0], link @ TOOL.as_matrix(),
-                                   atol=2e-7)  # PyBullet's link state is single precision
+                                   atol=5e-7)  # PyBullet's link state is single precision (and
+        # goes through the inertial frame, turned to the identified tensors' principal axes)
         np.testing.assert_allclose(pose_problem.end_effector(q), np.asarray(state[4]) + link @ TOOL_POINT, atol=2e-7)
 
 

@@ -317,7 +317,9 @@ CATALOGUE: dict[str, RobotSpec] = {
             name="kuka-iiwa",
             urdf_path="kuka_iiwa/model.urdf",
             ee_link="lbr_iiwa_link_7",
-            description="KUKA LBR iiwa 7-DoF from pybullet_data.",
+            joints=tuple(f"lbr_iiwa_joint_{i}" for i in range(1, 8)),
+            description="KUKA LBR iiwa 14 R820 7-DoF: pybullet_data's URDF with KUKA's velocity and torque limits.",
+            model_data="kuka-iiwa",
         ),
         URDFRobot(
             name="franka-panda",

@@ -13,8 +13,10 @@ from viapoint.optimizers.registry import minimize
 
 
 def _urdf_limits(problem: Problem) -> dict[str, list[float]]:
-    """The <limit> elements of the controlled joints, read from the URDF text itself."""
-    root = ET.parse(problem.robot.resolved_path()).getroot()
+    """The <limit> elements of the controlled joints, read from the URDF file PyBullet loads
+    (pybullet_data's with the robot's published limits written over it)."""
+    with problem.robot.urdf_file() as path:
+        root = ET.parse(path).getroot()
     joints = {j.get("name"): j.find("limit") for j in root.iter("joint")}
     names = problem.scene.joint_names
     return {"torque": [float(joints[n].get("effort")) for n in names],

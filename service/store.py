@@ -417,7 +417,8 @@ class JobStore:
 
     # -- reads ------------------------------------------------------------------------
     def job(self, job_id: str, *, with_request: bool = False, with_result: bool = False) -> dict | None:
-        columns = _SUMMARY + (", request" if with_request else "") + (", result" if with_result else "")
+        columns = (_SUMMARY + ", delete_requested" + (", request" if with_request else "")
+                   + (", result" if with_result else ""))
         row = self._read.execute(f"SELECT {columns}, updated, (SELECT COUNT(*) FROM executions AS e "
                                  "WHERE e.job_id = jobs.id) AS executions FROM jobs WHERE id = ?",
                                  (job_id,)).fetchone()

@@ -125,7 +125,7 @@ async def plan_inline(request: SolveRequest) -> None:
 
 
 def _found(job: dict | None, job_id: str) -> dict:
-    if job is None:
+    if job is None or job.get("delete_requested"):  # a deleted job still running is gone already
         raise HTTPException(404, f"no job {job_id}")
     return job
 
@@ -133,6 +133,7 @@ def _found(job: dict | None, job_id: str) -> dict:
 def _public(job: dict) -> dict:
     job = dict(job)
     job.pop("cancel_requested", None)
+    job.pop("delete_requested", None)
     job.pop("updated", None)
     return job
 

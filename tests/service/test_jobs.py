@@ -78,6 +78,19 @@ def test_a_job_exports_its_trajectory_as_the_cli_does(server, tmp_path):
             assert refused.status_code == 422 and field in refused.text, refused.text
 
 
+def test_a_running_job_deleted_is_gone_at_once(server):
+    """DELETE on a running job answers ``deleting`` (its worker lets go at its next report),
+    and from then on the job is not there to read: 404, as for any deleted resource."""
+    body = {"scenario": "paper-two-link", "variant": "test2", "optimizer": {"name": "random"}, "budget": 1_000_000,
+            "samples": 1000}
+    with server.client() as client:
+        job_id = client.post("/jobs", json=body).json()["id"]
+        wait_for(lambda: client.get(f"/jobs/{job_id}").json()["status"] == "running", timeout=60)
+        assert client.delete(f"/jobs/{job_id}").json()["status"] == "deleting"
+        assert client.get(f"/jobs/{job_id}").status_code == 404
+        assert client.get(f"/jobs/{job_id}/trajectory.csv").status_code == 404
+
+
 def test_progress_events_while_running(server):
     body = {"scenario": "paper-elbow", "variant": "test3", "optimizer": {"name": "cmaes"}, "budget": 2500}
     with server.client() as client:

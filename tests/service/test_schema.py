@@ -2,10 +2,12 @@
 
 With a key the schema declares it and schemathesis also checks that requests without
 it, or with a wrong one, get 401; without a key the schema asks for none.  One
-setting departs from schemathesis' defaults: a schema-valid ``POST /jobs`` or
-``POST /batches`` may get 422, because some rules span fields and cannot be written
-in JSON Schema (a variant must be one of its scenario's, an inline scenario must
-be plannable, ``workers`` at most the machine's cores).  Every other operation
+setting departs from schemathesis' defaults: a schema-valid ``POST /jobs``,
+``POST /batches`` or ``GET /jobs/{id}/export`` may get 422, because some rules span
+fields (or the request and the stored job) and cannot be written in JSON Schema (a
+variant must be one of its scenario's, an inline scenario must be plannable, ``workers``
+at most the machine's cores; an export's rate times the job's duration bounded, a
+retimed export only for a problem with limits).  Every other operation
 keeps the default, and every other check runs as shipped.
 
 The schema links every response that names a job or a batch to the operations taking its
@@ -28,6 +30,11 @@ max-stream-events = 5
 [[operations]]
 include-method = "POST"
 include-path-regex = "^/(jobs|batches)$"
+checks.positive_data_acceptance.expected-statuses = ["2XX", "401", "404", "409", "422"]
+
+[[operations]]
+include-method = "GET"
+include-path-regex = "^/jobs/[^/]+/export$"
 checks.positive_data_acceptance.expected-statuses = ["2XX", "401", "404", "409", "422"]
 """
 

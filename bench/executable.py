@@ -36,7 +36,7 @@ def row(scenario: str, variant: str, optimizer: str) -> str:
                 limits, source = limited.actuator_limits, "test1-limits'"
         times, positions = problem.layout.knots(x, problem.start)
         retiming = retime(times, positions, velocity=limits["velocity"], torque=limits["torque"],
-                          inverse_dynamics=lambda q, qd, qdd: problem.scene.inverse_dynamics(q, qd, qdd)[0])
+                          inverse_dynamics=problem.evaluator.torques)
         replayed = simulate(problem, x).summary()
     duration = report.metrics["duration_s"]
     tracked, loose = replayed["feed_forward_and_pd"], replayed["open_loop"]

@@ -25,6 +25,7 @@ import numpy as np
 from pydantic import Field
 
 from viapoint.env import Problem, Scenario
+from viapoint.env.problem.provenance import provenance
 from viapoint.optimizers.objective import Progress
 from viapoint.optimizers.registry import minimize, optimizer_spec
 from viapoint.optimizers.request import SolveRequest
@@ -130,6 +131,7 @@ def solve_front(request: FrontRequest, callback: Callable[[Progress], bool | Non
         "front": [feasible[i] for i in front],
         "evaluations": walk.evaluations,
         "wall_time_s": time.perf_counter() - started,
+        "provenance": provenance(problem),
         "versions": software_versions(),
         "request": request.model_dump(),
     }

@@ -14,6 +14,7 @@ from importlib.metadata import PackageNotFoundError, version
 import numpy as np
 
 from viapoint.env import Evaluation, Problem
+from viapoint.env.problem.provenance import provenance
 from viapoint.optimizers.objective import Progress
 from viapoint.optimizers.registry import minimize, optimizer_spec
 from viapoint.optimizers.request import SolveRequest
@@ -31,7 +32,7 @@ def machine_info() -> dict:
 
 def software_versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
-    for name in ("viapoint", "pybullet", "numpy", "scipy", "cma", "gymnasium", "nevergrad"):
+    for name in ("viapoint", "pybullet", "numpy", "scipy", "numba", "cma", "toppra", "gymnasium", "nevergrad"):
         try:
             out[name] = version(name)
         except PackageNotFoundError:
@@ -168,6 +169,7 @@ def result_document(
         "history_seconds": history_seconds or [],
         "first_feasible": None if first_feasible is None else {
             "evaluations": first_feasible[0], "seconds": first_feasible[1]},
+        "provenance": provenance(problem),
         "versions": software_versions(),
         "request": request.model_dump(),
     }

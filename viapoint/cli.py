@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:  # the commands import what they run, so that `viapoint --help` starts fast
+    from viapoint.env import Problem
     from viapoint.optimizers import SolveRequest
 import yaml
 
@@ -181,8 +182,12 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         result = solve(request, callback=progress, problem=problem)
     finally:
         progress.close()
+    robot_file = None
     if out:
         out.write_text(json.dumps(result, indent=1))
+        if result["provenance"]["robot"]["generated_from_dh"]:  # the URDF PyBullet loaded, kept beside
+            robot_file = out.with_suffix(".urdf")
+            robot_file.write_text(problem.robot.urdf()[0])
     if plot:
         from viapoint.env.motion.figures import save_figure, trajectory_figure
 
@@ -195,7 +200,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         write_gif(problem, np.asarray(result["design_vector"]), animation)
     problem.close()
     print(_summary(result, setup))
-    for label, path in (("result", out), ("figure", plot), ("animation", animation)):
+    for label, path in (("result", out), ("robot model", robot_file), ("figure", plot), ("animation", animation)):
         if path:
             print(f"  {label}: {path}")
     return 0
@@ -292,19 +297,32 @@ def _cmd_retime(args: argparse.Namespace) -> int:
     duration = problem.layout.split(x)[2]
     summary = {"duration_s": duration, "time_optimal_duration_s": retiming.duration_s,
                "duration_over_time_optimal": duration / retiming.duration_s, "grid": retiming.grid,
-               "durations_by_grid": retiming.durations, "converged": retiming.converged, "limit_use": use}
+               "durations_by_grid": retiming.durations, "converged": retiming.converged,
+               "stretch_after_check": retiming.stretch, "limit_use": use,
+               "limits": _applied_limits(problem, acceleration)}
     if out:  # the summary, then the time-optimal trajectory at --rate (a ROS JointTrajectory, as export's)
         out.write_text(json.dumps({**summary, "trajectory": exported.joint_trajectory()}, indent=1))
     print(f"T = {duration:.3f} s, T_toppra = {retiming.duration_s:.3f} s, T / T_toppra = "
           f"{summary['duration_over_time_optimal']:.3f} (grid {retiming.grid}: "
           + " → ".join(f"{d:.4f}" for d in retiming.durations) + " s"
           + ("" if retiming.converged else ", not converged to 0.1 %: an upper bound") + ")")
+    if retiming.stretch > 1.0:
+        print(f"  toppra's {retiming.durations[-1]:.3f} s slowed {100 * (retiming.stretch - 1):.2g} % to keep "
+              "every limit between its grid points (20,001 instants checked)")
     for name, values in use.items():
         if values is not None:
-            print(f"  time-optimal {name}: " + ", ".join(f"{v:.0%}" for v in values) + " of the limits")
+            print(f"  time-optimal {name}: " + ", ".join(f"{100 * v:.2f}" for v in values) + " % of the limits")
     if out:
         print(f"  summary and trajectory: {out}")
     return 0
+
+
+def _applied_limits(problem: Problem, acceleration: np.ndarray | None) -> dict:
+    """The problem's limits with their sources, the acceleration's replaced by ``--acceleration``."""
+    limits = problem.actuator_limits.as_dict()
+    if acceleration is not None:
+        limits["acceleration"] = {"values": acceleration.tolist(), "unit": "rad/s^2", "source": "--acceleration"}
+    return limits
 
 
 def _check_export_rate(rate: float) -> None:
@@ -548,7 +566,8 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.set_defaults(handler=_cmd_simulate)
     retime = commands.add_parser("retime", help="the time-optimal timing of a result's path (toppra)")
     retime.add_argument("result", help="a result JSON (viapoint solve --out)")
-    retime.add_argument("--acceleration", help="joint acceleration limits, rad/s² (e.g. 2,2)")
+    retime.add_argument("--acceleration", help="joint acceleration limits, rad/s² (e.g. 2,2), in place of the "
+                        "problem's")
     retime.add_argument("--out", help="write the summary JSON and the time-optimal trajectory here")
     retime.add_argument("--rate", type=float, default=1000.0,
                         help="the trajectory's samples per second in --out (default 1000)")

@@ -36,7 +36,7 @@ from viapoint.env.core.structures import (
     reset_guesses,
 )
 
-__all__ = ["Samples", "configuration_distances", "evaluate_trajectories", "refine_clearance"]
+__all__ = ["Samples", "configuration_distances", "evaluate_trajectories", "refine_clearance", "state_torques"]
 
 
 class Samples(NamedTuple):
@@ -266,6 +266,18 @@ def configuration_distances(model, obstacles, poses, configurations):
     for row in range(configurations.shape[0]):
         reset_guesses(data)  # each configuration's value its own, whatever comes before it
         _distances_at(model, obstacles, poses[row], data, configurations[row], out[row])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def state_torques(model, q, qd, qdd):
+    """The joint torques (S, n) of the states q, qd, qdd (S, n) each, rotor inertia included."""
+    model = Model(*model)
+    out = np.empty_like(q)
+    data = new_data(model, 0)
+    for row in range(q.shape[0]):
+        frames(model, data, q[row])
+        rnea(model, data, qd[row], qdd[row], out[row])
     return out
 
 

@@ -14,7 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from viapoint.env.core.adjoint import trajectory_vjp
-from viapoint.env.core.evaluate import configuration_distances, evaluate_trajectories, refine_clearance
+from viapoint.env.core.evaluate import (
+    configuration_distances,
+    evaluate_trajectories,
+    refine_clearance,
+    state_torques,
+)
 from viapoint.env.core.goal import project_on_goal, project_on_pose
 from viapoint.env.core.hull import fit_hull
 from viapoint.env.core.kinematics import link_points, tool_rotations, tool_vjp
@@ -202,6 +207,10 @@ class TrajectoryEvaluator:
         qs = _floats(np.atleast_2d(configurations))
         centres = np.broadcast_to(centres, (len(qs), len(self.rotations), 3))
         return configuration_distances(self._model, self._obstacles, self.poses(centres, rotations), qs)
+
+    def torques(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """The joint torques (S, n) of the states q, qd, qdd (S, n) (``evaluate.state_torques``)."""
+        return state_torques(self._model, *(_floats(np.atleast_2d(v)) for v in (q, qd, qdd)))
 
     @staticmethod
     def splines(knot_times: np.ndarray, knot_positions: np.ndarray, coefficients: np.ndarray | None = None) -> Splines:

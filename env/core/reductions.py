@@ -22,10 +22,11 @@ class Summary(NamedTuple):
     energy: np.ndarray  # (B,) trapezoid integral of sum_i |u_i qd_i|
     peak_power: np.ndarray  # (B,) largest sum_i |u_i qd_i|
     peak_torque: np.ndarray  # (B, n) largest |u_i| on the samples
-    peak_velocity: np.ndarray  # (B, n) largest |qd_i| on the samples
     lowest: np.ndarray  # (B, n) exact joint range over the spline
     highest: np.ndarray  # (B, n)
     top_speed: np.ndarray  # (B, n) exact largest |qd_i| over the spline
+    top_acceleration: np.ndarray  # (B, n) exact largest |qdd_i| (linear on each piece: at its ends)
+    top_jerk: np.ndarray  # (B, n) exact largest |qddd_i| (constant on each piece)
 
 
 @njit(**LEAF)
@@ -48,7 +49,7 @@ def refined_minimum(column):
 @njit(**LEAF)
 def _power(t, torque, qd, out, b):
     """Candidate b's power integrals and sampled peaks."""
-    peak_torque, peak_velocity, peak_power = out.peak_torque[b], out.peak_velocity[b], out.peak_power
+    peak_torque, peak_power = out.peak_torque[b], out.peak_power
     power_sq, energy = out.power_sq, out.energy
     previous_sq, previous_abs = 0.0, 0.0
     for s in range(torque.shape[0]):
@@ -58,7 +59,6 @@ def _power(t, torque, qd, out, b):
             total_sq += power * power
             total_abs += abs(power)
             peak_torque[i] = max(peak_torque[i], abs(torque[s, i]))
-            peak_velocity[i] = max(peak_velocity[i], abs(qd[s, i]))
         peak_power[b] = max(peak_power[b], total_abs)
         if s:
             dt = t[s] - t[s - 1]
@@ -69,8 +69,9 @@ def _power(t, torque, qd, out, b):
 
 @njit(**LEAF)
 def _extremes(times, positions, coefficients, i, out, b):
-    """Joint i's exact range and top speed over candidate b's spline."""
+    """Joint i's exact range, top speed, acceleration and jerk over candidate b's spline."""
     lowest, highest, top_speed = positions[0, i], positions[0, i], out.top_speed[b]
+    top_acceleration, top_jerk = out.top_acceleration[b], out.top_jerk[b]
     for j in range(coefficients.shape[0]):
         c0, c1, c2, c3 = coefficients[j, 0, i], coefficients[j, 1, i], coefficients[j, 2, i], coefficients[j, 3, i]
         h = times[j + 1] - times[j]
@@ -98,6 +99,8 @@ def _extremes(times, positions, coefficients, i, out, b):
             if 0.0 < s < h:
                 speed = max(speed, abs((3.0 * c0 * s + 2.0 * c1) * s + c2))
         top_speed[i] = max(top_speed[i], speed)
+        top_acceleration[i] = max(top_acceleration[i], abs(2.0 * c1), abs(6.0 * c0 * h + 2.0 * c1))
+        top_jerk[i] = max(top_jerk[i], abs(6.0 * c0))
     out.lowest[b, i], out.highest[b, i] = lowest, highest
 
 
@@ -109,8 +112,8 @@ def summarize(splines, t, torque, qd, distances):
     batch, _, n = torque.shape
     obstacles = distances.shape[2]
     out = Summary(np.empty((batch, obstacles)), np.full(batch, np.nan), np.zeros(batch), np.zeros(batch),
-                  np.zeros(batch), np.zeros((batch, n)), np.zeros((batch, n)), np.empty((batch, n)),
-                  np.empty((batch, n)), np.zeros((batch, n)))
+                  np.zeros(batch), np.zeros((batch, n)), np.empty((batch, n)),
+                  np.empty((batch, n)), np.zeros((batch, n)), np.zeros((batch, n)), np.zeros((batch, n)))
     for b in range(batch):
         for k in range(obstacles):
             out.clearances[b, k] = refined_minimum(distances[b, :, k])

@@ -112,6 +112,6 @@ def export_trajectory(problem: Problem, x: np.ndarray, rate_hz: float, timing: T
         motion = spline.sample(t)
         q, qd, qdd = motion.q, motion.qd, motion.qdd
     else:
-        q, qd, qdd = retiming.trajectory(t, 0), retiming.trajectory(t, 1), retiming.trajectory(t, 2)
+        q, qd, qdd = retiming.state(t)
     torque = problem.scene.inverse_dynamics(q, qd, qdd)
     return ExportedTrajectory(tuple(problem.scene.joint_names), t, q, qd, qdd, torque, float(rate_hz), timing)

@@ -4,9 +4,16 @@ A plan fixes a path in joint space (its clamped cubic spline, read as a curve) a
 timing along it.  Under velocity, acceleration and torque limits, TOPP-RA finds the
 fastest timing of the same path; no trajectory along that path can be quicker, so
 ``T / T_toppra`` says how much of a plan's duration is a choice and how much is forced.
-The torque constraint uses PyBullet's inverse dynamics (the model the plan was costed
+The torque constraint uses the problem's inverse dynamics (the model the plan was costed
 with), discretised by interpolation; the grid is doubled until the duration changes by
 less than 0.1 %.
+
+toppra keeps the limits at its grid points; between them its timing can exceed them
+(by up to 0.14 % measured).  So the timing is checked on ``CHECK_INSTANTS`` instants,
+as a plan's peaks are, and slowed uniformly, t -> s t, by the least s that keeps every
+limit there: velocities scale by 1/s, accelerations by 1/s², and each torque is a
+quadratic in 1/s (gravity, plus terms in q̇ and in q̈, q̇²), fitted exactly from three
+evaluations.
 """
 
 from __future__ import annotations
@@ -18,48 +25,59 @@ from dataclasses import dataclass
 import numpy as np
 
 from viapoint.env.problem.problem import Problem
+from viapoint.env.problem.verdict import CHECK_INSTANTS
 
 __all__ = ["Retiming", "limit_use", "retime", "retime_plan"]
 
 #: Relative change of the duration between two grids at which the grid is fine enough.
 CONVERGED = 1e-3
 FIRST_GRID, LAST_GRID = 100, 6400
+#: Inverse dynamics of states (S, n) each -> torques (S, n).
+InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
 class Retiming:
-    """The time-optimal parameterisation of one path.
+    """The time-optimal parameterisation of one path, checked between toppra's grid points.
 
     Attributes:
-        duration_s: T_toppra.
+        duration_s: T_toppra: toppra's duration times ``stretch``.
         grid: Grid intervals of the final computation.
-        durations: The duration on each grid tried (coarse to fine).
-        trajectory: toppra's trajectory: ``trajectory(t, order)`` gives q, q', q'' at times t.
+        durations: toppra's duration on each grid tried (coarse to fine).
+        path_timing: toppra's trajectory: ``path_timing(t, order)`` gives q, q', q'' at times t.
         converged: Whether the last two grids agreed within 0.1 % (else the finest grid's
             duration, an upper bound, is reported).
+        stretch: s >= 1, the uniform slow-down that keeps every limit on ``CHECK_INSTANTS`` instants.
     """
 
     duration_s: float
     grid: int
     durations: list[float]
-    trajectory: object
+    path_timing: object
     converged: bool
+    stretch: float = 1.0
 
-    def sample(self, count: int = 2001) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q, q̇, q̈ (S, n) at times t (S,) of the checked timing."""
+        s = self.stretch
+        t = np.asarray(t, dtype=float) / s
+        return self.path_timing(t, 0), self.path_timing(t, 1) / s, self.path_timing(t, 2) / s**2
+
+    def sample(self, count: int = CHECK_INSTANTS) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """t, q, q̇, q̈ on ``count`` equally spaced instants over [0, T_toppra]."""
         t = np.linspace(0.0, self.duration_s, count)
-        return t, self.trajectory(t, 0), self.trajectory(t, 1), self.trajectory(t, 2)
+        return (t, *self.state(t))
 
 
 def retime(knot_times: np.ndarray, knot_positions: np.ndarray, *, velocity: np.ndarray | None = None,
            acceleration: np.ndarray | None = None, torque: np.ndarray | None = None,
-           inverse_dynamics: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None,
-           ) -> Retiming | None:
+           inverse_dynamics: InverseDynamics | None = None) -> Retiming | None:
     """The fastest rest-to-rest traversal of the clamped cubic through the knots.
 
     Args:
         knot_times, knot_positions: The spline (K,), (K, n); its times only parameterise the path.
         velocity, acceleration, torque: Symmetric limits per joint (None: no such limit).
-        inverse_dynamics: ``(q, qd, qdd) -> torque`` for one state; needed with ``torque``.
+        inverse_dynamics: ``(q, qd, qdd) -> torque`` for states (S, n); needed with ``torque``.
 
     Returns:
         None when no limit is given (the path could be run arbitrarily fast).
@@ -82,7 +100,11 @@ def retime(knot_times: np.ndarray, knot_positions: np.ndarray, *, velocity: np.n
                                                              discretization_scheme=interpolation))
     if torque is not None:
         assert inverse_dynamics is not None, "a torque limit needs the inverse dynamics"
-        limits.append(constraint.JointTorqueConstraint(inverse_dynamics, _symmetric(torque),
+
+        def one_state(q, qd, qdd):
+            return inverse_dynamics(q[None], qd[None], qdd[None])[0]
+
+        limits.append(constraint.JointTorqueConstraint(one_state, _symmetric(torque),
                                                        np.zeros(len(torque)), discretization_scheme=interpolation))
     if not limits:
         return None
@@ -100,18 +122,58 @@ def retime(knot_times: np.ndarray, knot_positions: np.ndarray, *, velocity: np.n
         if len(durations) > 1 and abs(durations[-1] - durations[-2]) <= CONVERGED * durations[-1]:
             break
     converged = len(durations) > 1 and abs(durations[-1] - durations[-2]) <= CONVERGED * durations[-1]
-    return Retiming(durations[-1], grids[-1], durations, trajectory, converged)
+    raw = Retiming(durations[-1], grids[-1], durations, trajectory, converged)
+    stretch = _least_stretch(raw, {"velocity": velocity, "acceleration": acceleration, "torque": torque},
+                             inverse_dynamics)
+    return Retiming(durations[-1] * stretch, grids[-1], durations, trajectory, converged, stretch)
 
 
-def limit_use(problem: Problem, retiming: Retiming, acceleration: np.ndarray | None = None, count: int = 2001) -> dict:
-    """How much of each limit the time-optimal trajectory uses, replayed on ``count`` samples:
-    the largest |value| / limit per joint (1 where a limit binds; None without that limit)."""
-    _, q, qd, qdd = retiming.sample(count)
-    torque = problem.scene.inverse_dynamics(q, qd, qdd)
+def _least_stretch(raw: Retiming, limits: dict, inverse_dynamics: InverseDynamics | None) -> float:
+    """The least s >= 1 for which ``raw`` slowed to t -> s t keeps every limit on the check's instants."""
+    _, q, qd, qdd = raw.sample()
+    needed = [1.0]
+    if limits["velocity"] is not None:
+        needed.append(np.max(np.abs(qd) / limits["velocity"]))
+    if limits["acceleration"] is not None:
+        needed.append(np.sqrt(np.max(np.abs(qdd) / limits["acceleration"])))
+    low = max(needed)
+    if limits["torque"] is None:
+        return float(low)
+    # torque(u = 1/s) = a + b u + c u^2 exactly: three evaluations fit it
+    at = [inverse_dynamics(q, qd * u, qdd * u * u) for u in (0.0, 0.5, 1.0)]
+    a, b, c = at[0], 4.0 * at[1] - 3.0 * at[0] - at[2], 2.0 * (at[2] + at[0] - 2.0 * at[1])
+    limit = limits["torque"]
+
+    def keeps(s: float) -> bool:
+        return bool(np.all(np.abs(a + b / s + c / s**2) <= limit))
+
+    if keeps(low):
+        return float(low)
+    high = 2.0 * low
+    while not keeps(high):
+        high *= 2.0
+    while high - low > 1e-9 * high:
+        middle = 0.5 * (low + high)
+        low, high = (low, middle) if keeps(middle) else (middle, high)
+    return float(high)
+
+
+def limit_use(problem: Problem, retiming: Retiming, acceleration: np.ndarray | None = None) -> dict:
+    """How much of each limit the time-optimal trajectory uses on the check's ``CHECK_INSTANTS``
+    instants: the largest |value| / limit per joint (1 where a limit binds; None without that
+    limit; ``acceleration`` replaces the problem's acceleration limits, as in ``retime_plan``)."""
+    _, q, qd, qdd = retiming.sample()
+    torque = problem.evaluator.torques(q, qd, qdd)
     peaks = {"velocity": np.abs(qd).max(axis=0), "acceleration": np.abs(qdd).max(axis=0),
              "torque": np.abs(torque).max(axis=0)}
-    limits = dict(problem.actuator_limits, acceleration=acceleration)
+    limits = _limits(problem, acceleration)
     return {name: None if limits[name] is None else (peaks[name] / limits[name]).tolist() for name in peaks}
+
+
+def _limits(problem: Problem, acceleration: np.ndarray | None) -> dict:
+    limits = problem.actuator_limits
+    return {"velocity": limits["velocity"], "torque": limits["torque"],
+            "acceleration": limits["acceleration"] if acceleration is None else acceleration}
 
 
 def _symmetric(limit: np.ndarray) -> np.ndarray:
@@ -120,13 +182,9 @@ def _symmetric(limit: np.ndarray) -> np.ndarray:
 
 
 def retime_plan(problem: Problem, x: np.ndarray, acceleration: np.ndarray | None = None) -> Retiming | None:
-    """``retime`` of design ``x`` of ``problem`` under its actuator limits (and ``acceleration``)."""
+    """``retime`` of design ``x`` of ``problem`` under its velocity, acceleration and torque limits
+    (``acceleration`` replaces its acceleration limits)."""
     times, positions = problem.layout.knots(np.asarray(x, dtype=float), problem.start)
-    limits = problem.actuator_limits
-    scene = problem.scene
-
-    def inverse_dynamics(q, qd, qdd):
-        return scene.inverse_dynamics(q, qd, qdd)[0]
-
-    return retime(times, positions, velocity=limits["velocity"], acceleration=acceleration,
-                  torque=limits["torque"], inverse_dynamics=inverse_dynamics)
+    limits = _limits(problem, acceleration)
+    return retime(times, positions, velocity=limits["velocity"], acceleration=limits["acceleration"],
+                  torque=limits["torque"], inverse_dynamics=problem.evaluator.torques)

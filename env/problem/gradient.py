@@ -24,6 +24,7 @@ from viapoint.env.core.structures import KnotAdjoint, Seeds, Spline
 from viapoint.env.problem.criteria import LIMIT_PENALTY
 from viapoint.env.problem.evaluation import BatchEvaluation
 from viapoint.env.problem.layout import DesignLayout
+from viapoint.env.problem.limits import ActuatorLimits
 
 __all__ = ["CostTerms", "design_gradient"]
 
@@ -36,8 +37,7 @@ class CostTerms:
     layout: DesignLayout
     start: np.ndarray  # (n,) the start configuration
     limits: np.ndarray  # (n, 2) joint limits
-    velocity_limit: np.ndarray | None  # (n,) or unlimited
-    torque_limit: np.ndarray | None
+    limits_applied: ActuatorLimits  # velocity, acceleration, jerk and torque limits
     safety_distance: float
     goal_rotation: np.ndarray | None = None  # (3, 3) the tool frame's goal, or a position goal
     orientation_weight: float = 0.0  # m^2 per unit of the orientation term in f4
@@ -120,6 +120,30 @@ def _speed_bar(coefficients, times, excess, limit, coefficient_bar, time_bar) ->
             time_bar[j] -= slope
 
 
+def _acceleration_bar(coefficients, times, excess, limit, coefficient_bar, time_bar) -> None:
+    """Adjoint of the acceleration-limit penalty, onto the end of the piece where each joint's
+    |acceleration| peaks (it is linear on each piece: 2 c1 at its start, 6 c0 h + 2 c1 at its end)."""
+    h = np.diff(times)
+    for i in np.flatnonzero(excess > 0):
+        gain = 2.0 * LIMIT_PENALTY * excess[i] / limit[i]
+        c0, c1 = coefficients[:, 0, i], coefficients[:, 1, i]
+        ends = np.stack([2.0 * c1, 6.0 * c0 * h + 2.0 * c1])  # (2, pieces)
+        at_end, j = np.unravel_index(np.argmax(np.abs(ends)), ends.shape)
+        sign = np.sign(ends[at_end, j]) * gain
+        coefficient_bar[j, 1, i] += 2.0 * sign
+        if at_end:
+            coefficient_bar[j, 0, i] += 6.0 * h[j] * sign
+            time_bar[j + 1] += 6.0 * c0[j] * sign
+            time_bar[j] -= 6.0 * c0[j] * sign
+
+
+def _jerk_bar(coefficients, excess, limit, coefficient_bar) -> None:
+    """Adjoint of the jerk-limit penalty, onto the piece of each joint's largest |jerk| = 6 |c0|."""
+    for i in np.flatnonzero(excess > 0):
+        j = int(np.argmax(np.abs(coefficients[:, 0, i])))
+        coefficient_bar[j, 0, i] += 6.0 * np.sign(coefficients[j, 0, i]) * 2.0 * LIMIT_PENALTY * excess[i] / limit[i]
+
+
 def _power_bar(raw, duration: float, power_criterion: float, c_power: float, tau_bar, qd_bar) -> float:
     """Add the power term's torque and velocity adjoints (trapezoid rule on the cost grid, as
     ``core.reductions.summarize``); returns its adjoint of T (the instants scale with it)."""
@@ -157,15 +181,14 @@ def design_gradient(terms: CostTerms, batch: BatchEvaluation, coefficients: np.n
     samples, n = raw.q.shape[1], terms.start.shape[0]
     duration = times[-1]
     summary = evaluator.summarize(batch.take([0]).raw, times[None], positions[None])
-    clearances, lowest, highest, top_speed = (
-        value[0] for value in (summary.clearances, summary.lowest, summary.highest, summary.top_speed))
+    clearances, lowest, highest = (value[0] for value in (summary.clearances, summary.lowest, summary.highest))
     knot = KnotAdjoint(np.zeros_like(coefficients_0), np.zeros_like(times), np.zeros_like(positions))
     tau_bar, qd_bar = np.zeros((samples, n)), np.zeros((samples, n))
     knot.times[-1] += c_time * 2.0 * duration
     if c_power:
         knot.times[-1] += _power_bar(raw, duration, batch.criteria["power"][0], c_power, tau_bar, qd_bar)
-    if terms.torque_limit is not None:
-        _torque_limit_bar(raw.torque[0], terms.torque_limit, tau_bar)
+    if terms.limits_applied["torque"] is not None:
+        _torque_limit_bar(raw.torque[0], terms.limits_applied["torque"], tau_bar)
     rows, row_obstacle, row_weight = [], [], []
     if c_obstacle and len(evaluator.obstacles.kind):
         slopes = c_obstacle * _obstacle_slope(clearances, terms.safety_distance)
@@ -181,10 +204,17 @@ def design_gradient(terms: CostTerms, batch: BatchEvaluation, coefficients: np.n
     joint_excess = np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)
     if joint_excess.any():
         _joint_range_bar(coefficients_0, times, positions, joint_excess, lo, hi, knot.coefficients, knot.positions)
-    if terms.velocity_limit is not None:
-        speed_excess = np.maximum(top_speed - terms.velocity_limit, 0.0) / terms.velocity_limit
-        if speed_excess.any():
-            _speed_bar(coefficients_0, times, speed_excess, terms.velocity_limit, knot.coefficients, knot.times)
+    limit = terms.limits_applied
+    excess = {name: np.maximum(peak[0] - limit[name], 0.0) / limit[name] for name, peak in (
+        ("velocity", summary.top_speed), ("acceleration", summary.top_acceleration), ("jerk", summary.top_jerk))
+        if limit[name] is not None}
+    if "velocity" in excess:
+        _speed_bar(coefficients_0, times, excess["velocity"], limit["velocity"], knot.coefficients, knot.times)
+    if "acceleration" in excess:
+        _acceleration_bar(coefficients_0, times, excess["acceleration"], limit["acceleration"], knot.coefficients,
+                          knot.times)
+    if "jerk" in excess:
+        _jerk_bar(coefficients_0, excess["jerk"], limit["jerk"], knot.coefficients)
     fine = raw.distances.shape[1]
     seeds = Seeds(tau_bar, qd_bar, np.asarray(rows, dtype=float) / (fine - 1), np.asarray(row_obstacle, dtype=np.int64),
                   np.asarray(row_weight, dtype=float))

@@ -27,9 +27,12 @@ from viapoint.env.problem.criteria import (
 from viapoint.env.problem.evaluation import BatchEvaluation, Evaluation
 from viapoint.env.problem.gradient import CostTerms, design_gradient
 from viapoint.env.problem.layout import DesignLayout
+from viapoint.env.problem.limits import ActuatorLimits, resolve_limits
 from viapoint.env.problem.scenario import Scenario, ScenarioError, load_scenario
 from viapoint.env.problem.spline import JointSpline
 from viapoint.env.problem.verdict import (
+    CHECK_INSTANTS,
+    RELATIVE_TOLERANCE,
     GoalTolerance,
     Verdict,
     judge,
@@ -150,21 +153,11 @@ class Problem:
             raise ValueError(f"via_points: must be between 0 and 20, got {via_points}")
         return merged, m
 
-    def _actuator_limits(self) -> dict[str, np.ndarray | None]:
-        """Velocity (rad/s) and torque (N m) limits per joint: the variant's, else the
-        scenario's, else the URDF's (None: unlimited)."""
+    def _actuator_limits(self) -> ActuatorLimits:
+        """The limits applied and their sources (``limits.resolve_limits``)."""
         chosen = self.scenario.variants.get(self.variant) if self.variant is not None else None
-        out = {}
-        for name in ("velocity", "torque"):
-            field = f"{name}_limits"
-            value = getattr(chosen, field, None)
-            source = f"variants.{self.variant}.{field}"
-            if value is None:
-                value, source = getattr(self.scenario, field), field
-            if value is not None and len(value) != self.dof:
-                raise ScenarioError(f"{source}: needs {self.dof} entries (one per joint), got {len(value)}")
-            out[name] = self.scene.urdf_limits[name] if value is None else np.asarray(value, dtype=float)
-        return out
+        return resolve_limits(self.dof, self.variant, chosen, self.scenario, self.robot.published_limits(),
+                              self.robot.limits_source, self.scene.urdf_limits, self.scene.urdf_name)
 
     @property
     def dof(self) -> int:
@@ -369,7 +362,7 @@ class Problem:
         raw, times, positions = run.raw, run.times, run.positions
         summary = self.evaluator.summarize(raw, times, positions)
         clearances, clearance, power_sq, work = summary.clearances, summary.clearance, summary.power_sq, summary.energy
-        peak_power, peak_torque, peak_velocity = summary.peak_power, summary.peak_torque, summary.peak_velocity
+        peak_power, peak_torque = summary.peak_power, summary.peak_torque
         lowest, highest, top_speed = summary.lowest, summary.highest, summary.top_speed
         offsets = raw.end_effector - (self.goal if goals is None else goals)
         ee_error = np.linalg.norm(offsets, axis=-1)
@@ -391,17 +384,20 @@ class Problem:
         }
         lo, hi = self.limits[:, 0], self.limits[:, 1]
         excess = {"joint": np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)}
-        for name, peak in (("velocity", top_speed), ("torque", peak_torque)):
+        peaks = {"velocity": top_speed, "acceleration": summary.top_acceleration, "jerk": summary.top_jerk,
+                 "torque": peak_torque}
+        for name in self.actuator_limits.applied():
             limit = self.actuator_limits[name]
-            if limit is not None:
-                excess[name] = np.maximum(peak - limit, 0.0) / limit
+            excess[name] = np.maximum(peaks[name] - limit, 0.0) / limit
         metrics = {
             "duration_s": duration,
             "energy_J": work,
             "mean_power_W": work / duration,
             "peak_power_W": peak_power,
             "peak_torque_Nm": peak_torque,
-            "peak_velocity_rad_s": peak_velocity,
+            "peak_velocity_rad_s": top_speed,
+            "peak_acceleration_rad_s2": summary.top_acceleration,
+            "peak_jerk_rad_s3": summary.top_jerk,
             "clearance_m": clearance,
             "collision": clearance < 0,
             "ee_error_m": ee_error,
@@ -411,9 +407,8 @@ class Problem:
             "f3_lower_bound": bound,
             "f3_over_bound": np.divide(power_sq, bound, out=np.full_like(bound, np.nan), where=bound > 0),
         }
-        for name in ("velocity", "torque"):
-            if name in excess:
-                metrics[f"{name}_limit_violation"] = excess[name].max(axis=1)
+        for name in self.actuator_limits.applied():
+            metrics[f"{name}_limit_violation"] = excess[name].max(axis=1)
         axis_angles = None
         if relative is not None:
             axis_angles = xyz_angles(relative)
@@ -465,6 +460,7 @@ class Problem:
         criteria, excess, metrics = self._measure(run, goals, goal_rotations)
         if mesh_check:
             metrics["mesh_clearance_m"] = self._mesh_clearance(run.raw.q, centres, rotations)
+            self._check_torque(run, metrics, np.arange(len(X)))
         coefficients = np.broadcast_to(self.coefficients(weights, references), (X.shape[0], len(CRITERIA)))
         scaled = {
             k: np.where(coefficients[:, i] != 0.0, coefficients[:, i] * criteria[k], 0.0)
@@ -474,6 +470,18 @@ class Problem:
         objective = sum(scaled.values()) + penalty
         objective = np.where(np.isfinite(objective) & run.valid, objective, INFEASIBLE_COST)
         return BatchEvaluation(objective, criteria, scaled, penalty, metrics, run.valid, run.raw, run.x)
+
+    def _check_torque(self, run: KernelRun, metrics: dict, rows: np.ndarray) -> None:
+        """Raise the rows' ``peak_torque_Nm`` to their peaks on the limit check's ``CHECK_INSTANTS``
+        equally spaced instants (their union with the run's samples), and the torque-limit excess with them."""
+        peaks = metrics["peak_torque_Nm"]
+        for b in rows:
+            motion = JointSpline(run.times[b], run.positions[b]).sample_uniform(CHECK_INSTANTS)
+            torque = self.evaluator.torques(motion.q, motion.qd, motion.qdd)
+            peaks[b] = np.maximum(peaks[b], np.abs(torque).max(axis=0))
+        limit = self.actuator_limits["torque"]
+        if limit is not None:
+            metrics["torque_limit_violation"] = (np.maximum(peaks - limit, 0.0) / limit).max(axis=1)
 
     def _mesh_clearance(self, qs: np.ndarray, centres: np.ndarray | None,
                         rotations: np.ndarray | None = None) -> np.ndarray:
@@ -536,8 +544,8 @@ class Problem:
 
     def report(self, x: np.ndarray) -> Evaluation:
         """``evaluate`` on the dense grid (``dense_factor`` times finer than the cost grid, which it
-        contains), with PyBullet's mesh check beside (``mesh_clearance_m``): the metrics a result
-        reports."""
+        contains), with PyBullet's mesh check beside (``mesh_clearance_m``) and the torques on the
+        limit check's ``CHECK_INSTANTS`` instants: the metrics a result reports."""
         x = np.asarray(x, dtype=float)
         self.layout.validate(x)
         return self.evaluate_batch(x[None], self.dense_samples, 1, mesh_check=True).item(0)
@@ -559,7 +567,10 @@ class Problem:
         the dense grid where the clearance can be negative (``refine_clearance``: exact for DH
         robots; for mesh robots the fitted hulls, which can only err towards
         "collision"); where the scenario has torque limits, or the grids do not nest,
-        the whole dense grid is evaluated.
+        the whole dense grid is evaluated.  A row within the torque limits on the dense grid
+        whose peak, raised by the largest step between two neighbouring dense samples, would
+        break one gets the limit check (``CHECK_INSTANTS``); between dense samples a smooth
+        torque rises above the higher of them by less than that step.
         """
         metrics = {k: np.array(v, dtype=float) for k, v in batch.metrics.items() if np.ndim(v) == 1}
         obstacles = len(self.scene.obstacles) > 0
@@ -571,6 +582,7 @@ class Problem:
             run = self._run(batch.x, self.dense_samples, 1, row_centres, row_goals, designed=True,
                             rotations=row_rotations)
             measured = self._measure(run, row_goals, goal_rotations)[2]
+            self._check_torque(run, measured, np.flatnonzero(self._near_torque_limit(run.raw.torque) & run.valid))
             metrics.update({k: v for k, v in measured.items() if np.ndim(v) == 1})
         elif obstacles:
             # the dense grid nests the collision grid: refine only where the minimum can be
@@ -588,6 +600,17 @@ class Problem:
             metrics["clearance_m"] = np.full(len(batch), np.nan)
         return violation_masks(metrics, self.goal_tolerance)
 
+
+    def _near_torque_limit(self, torque: np.ndarray) -> np.ndarray:
+        """Which rows of dense-grid torques (B, S, n) are within the limits but could break one
+        between samples (see ``violations``)."""
+        limit = self.actuator_limits["torque"]
+        if limit is None:
+            return np.zeros(len(torque), dtype=bool)
+        allowed = limit * (1.0 + RELATIVE_TOLERANCE)
+        peak = np.abs(torque).max(axis=1)
+        step = np.abs(np.diff(torque, axis=1)).max(axis=1)
+        return np.any((peak <= allowed) & (peak + step > allowed), axis=1)
 
     # -- gradients --------------------------------------------------------------------
     def gradient(self, x: np.ndarray, *, weights: Mapping[str, float] | None = None,
@@ -624,9 +647,8 @@ class Problem:
             return np.zeros_like(x)
         goal = self.goal if goal is None else np.asarray(goal, dtype=float)
         goal_rotation = self._goal_rotations(goal_rotation)
-        terms = CostTerms(self.evaluator, self.layout, self.start, self.limits, self.actuator_limits["velocity"],
-                          self.actuator_limits["torque"], self.scenario.safety_distance, goal_rotation,
-                          self.goal_tolerance.orientation_weight)
+        terms = CostTerms(self.evaluator, self.layout, self.start, self.limits, self.actuator_limits,
+                          self.scenario.safety_distance, goal_rotation, self.goal_tolerance.orientation_weight)
         centres, rotations = self._obstacle_poses(1, centres, rotations)
         grad = design_gradient(terms, batch, self.coefficients(weights, references), goal, centres[0], rotations[0])
         if self.final == "on-goal":

@@ -225,6 +225,8 @@ class Variant(_Strict):
     weights: dict[str, NonNegative]
     via_points: int = Field(1, ge=0, le=20)
     velocity_limits: list[Positive] | None = None
+    acceleration_limits: list[Positive] | None = None
+    jerk_limits: list[Positive] | None = None
     torque_limits: list[Positive] | None = None
 
     @field_validator("weights")
@@ -282,6 +284,8 @@ class Scenario(_Strict):
     safety_distance: Positive = 0.01
     min_gap_fraction: Annotated[float, Field(gt=0, lt=0.5)] = 0.01
     velocity_limits: list[Positive] | None = None
+    acceleration_limits: list[Positive] | None = None
+    jerk_limits: list[Positive] | None = None
     torque_limits: list[Positive] | None = None
 
     @field_validator("goal", mode="before")

@@ -14,9 +14,10 @@ environment's ``info``: it is judged on the dense grid, with these tolerances.
   without tolerances).  ``goal_error_ratio`` is the largest error over its tolerance.
 - ``joint_limit``: a joint leaves its limits anywhere on the spline (exact
   extrema of each cubic) by more than ``JOINT_TOLERANCE``.
-- ``velocity_limit`` / ``torque_limit``: where the scenario gives such limits, a
-  joint's exact peak speed, or its torque on the dense grid, exceeds the limit by
-  more than ``RELATIVE_TOLERANCE`` of it.
+- ``velocity_limit`` / ``acceleration_limit`` / ``jerk_limit`` / ``torque_limit``: where
+  the problem has such limits (``limits``), a joint's exact peak speed, acceleration or
+  jerk over the spline, or its peak torque on the limit check's ``CHECK_INSTANTS``
+  instants, exceeds the limit by more than ``RELATIVE_TOLERANCE`` of it.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = [
+    "ACTUATOR_VIOLATIONS",
+    "CHECK_INSTANTS",
     "DEFAULT_ORIENTATION_TOLERANCE",
     "JOINT_TOLERANCE",
     "RELATIVE_TOLERANCE",
@@ -41,11 +44,16 @@ __all__ = [
     "xyz_angles",
 ]
 
-VIOLATIONS = ("collision", "goal", "joint_limit", "velocity_limit", "torque_limit")
+VIOLATIONS = ("collision", "goal", "joint_limit", "velocity_limit", "acceleration_limit", "jerk_limit",
+              "torque_limit")
+#: Actuator limits the verdict checks, by violation.
+ACTUATOR_VIOLATIONS = ("velocity_limit", "acceleration_limit", "jerk_limit", "torque_limit")
 #: rad: the smooth limit penalty lets an optimum pressed on a limit overshoot it by about 1e-6 rad.
 JOINT_TOLERANCE = 1e-5
-#: Share of a velocity or torque limit an excess may have.
+#: Share of an actuator limit an excess may have.
 RELATIVE_TOLERANCE = 1e-4
+#: Equally spaced instants over [0, T] on which the torque limit is checked (with the dense grid's).
+CHECK_INSTANTS = 20001
 #: rad about each goal axis, for a goal orientation given without tolerances.
 DEFAULT_ORIENTATION_TOLERANCE = 0.01
 
@@ -138,7 +146,7 @@ def violation_masks(dense: Mapping[str, np.ndarray], goal_tolerance: GoalToleran
     else:
         masks["goal"] = error >= _tolerance(goal_tolerance).distance
     masks["joint_limit"] = np.asarray(dense.get("joint_limit_violation_rad", 0.0)) > JOINT_TOLERANCE
-    for name in ("velocity_limit", "torque_limit"):
+    for name in ACTUATOR_VIOLATIONS:
         if f"{name}_violation" in dense:
             masks[name] = np.asarray(dense[f"{name}_violation"]) > RELATIVE_TOLERANCE
     return {name: np.broadcast_to(mask, error.shape) for name, mask in masks.items()}

@@ -85,6 +85,15 @@ class RobotSpec(ABC):
         """True for arms that move in the x-y plane (every axis z, no offsets along it)."""
         return False
 
+    def published_limits(self) -> dict[str, tuple[float, ...]]:
+        """The robot data file's limits per planned joint, by quantity (empty without one)."""
+        return {}
+
+    @property
+    def limits_source(self) -> str:
+        """What the published limits come from (empty without any)."""
+        return ""
+
 
 @dataclass(frozen=True)
 class DHRobot(RobotSpec):
@@ -206,8 +215,11 @@ class URDFRobot(RobotSpec):
         yield str(materialised_urdf(self.name, text, folder))
 
     def published_limits(self) -> dict[str, tuple[float, ...]]:
-        """The data file's limits per planned joint (empty without one)."""
         return dict(load_model_data(self.model_data).limits) if self.model_data else {}
+
+    @property
+    def limits_source(self) -> str:
+        return f"{self.model_data}.yaml, {load_model_data(self.model_data).source['limits']}" if self.model_data else ""
 
     def controlled_joints(self, movable: Sequence[str], revolute: Sequence[str]) -> list[str]:
         wanted = list(self.joints) or list(revolute)

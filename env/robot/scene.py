@@ -8,9 +8,11 @@ distances, and it gives the exact mesh distances of a mesh robot's final report.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import partial
+from pathlib import Path
 
 import numpy as np
 
@@ -95,6 +97,9 @@ class Scene:
     # -- construction -----------------------------------------------------------------
     def _load_robot(self, robot: RobotSpec) -> int:
         with robot.urdf_file() as path:
+            #: The file PyBullet loaded (for a DH robot a temporary one, gone once loaded) and its SHA-256.
+            self.urdf_name = Path(path).name
+            self.urdf_sha256 = hashlib.sha256(Path(path).read_bytes()).hexdigest()
             return self.client.loadURDF(path, useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
 
     def _index_joints(self, robot: RobotSpec) -> None:
@@ -106,6 +111,8 @@ class Scene:
         wanted = robot.controlled_joints(names, revolute)
         self.ee_link, self.ee_offset = robot.end_effector([info[12].decode() for info in infos])
         self.joint_names = wanted
+        #: The movable joints not planned (the Panda's fingers): PyBullet holds them at 0.
+        self.unplanned_joints = [n for n in names if n not in wanted]
         self.ee_link_name = infos[self.ee_link][12].decode()
         self.joint_indices = [movable[names.index(n)][0] for n in wanted]
         #: Position of each controlled joint in PyBullet's DoF vector.

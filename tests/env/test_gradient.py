@@ -95,14 +95,15 @@ def test_each_criterion_alone(iiwa, criterion):
 
 
 def test_limit_penalties():
-    """Joint limits (a via point beyond them), velocity and torque limits (a short duration;
-    the torque limits a tenth of the datasheet's, which the identified arm's light links stay
-    within even then)."""
+    """Joint limits (a via point beyond them), velocity, acceleration, jerk and torque limits (a
+    short duration; the torque limits a tenth of the datasheet's, which the identified arm's
+    light links stay within even then, the jerk limits a thousandth)."""
     scenario = load_scenario("panda-shelf")
-    tight = scenario.variants["avoid"].model_copy(update={"torque_limits": [8.7] * 4 + [1.2] * 3})
+    tight = scenario.variants["avoid"].model_copy(update={"torque_limits": [8.7] * 4 + [1.2] * 3,
+                                                           "jerk_limits": [7.5] * 7})
     scenario = scenario.model_copy(update={"variants": {**scenario.variants, "tight": tight}})
     with Problem(scenario, variant="tight", final="free") as problem:
-        assert problem.actuator_limits["velocity"] is not None and problem.actuator_limits["torque"] is not None
+        assert problem.actuator_limits.applied() == ["velocity", "acceleration", "jerk", "torque"]
         layout = problem.layout
         z = layout.encode(problem.initial_x)
         # a swing with no symmetry (symmetric segments tie for the fastest point: a kink)
@@ -111,7 +112,8 @@ def test_limit_penalties():
         z[layout.size - layout.dof - 1] = -1.0  # in the shortest duration
         x = layout.decode(z, clip=False)
         metrics = problem.evaluate_batch(x[None]).metrics
-        for name in ("joint_limit_violation_rad", "velocity_limit_violation", "torque_limit_violation"):
+        for name in ("joint_limit_violation_rad", "velocity_limit_violation", "acceleration_limit_violation",
+                     "jerk_limit_violation", "torque_limit_violation"):
             assert metrics[name][0] > 0, name
         _assert_gradient(problem, x, h=1e-6)
 

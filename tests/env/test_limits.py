@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from viapoint.env import Problem, ScenarioError, load_scenario, parse_scenario
+from viapoint.env.problem.verdict import CHECK_INSTANTS, RELATIVE_TOLERANCE
 from viapoint.optimizers.registry import minimize
 
 
@@ -33,7 +34,7 @@ def test_urdf_robots_take_their_limits_from_the_urdf(name):
 
 def test_dh_robots_have_limits_only_where_given():
     with Problem("paper-two-link", variant="test1") as plain:
-        assert plain.actuator_limits == {"velocity": None, "torque": None}
+        assert plain.actuator_limits.applied() == []
         assert "velocity_limit_violation" not in plain.report(plain.initial_x).metrics
     with Problem("paper-two-link", variant="test1-limits") as limited:
         np.testing.assert_array_equal(limited.actuator_limits["velocity"], [0.25, 0.25])
@@ -67,3 +68,84 @@ def test_binding_limits_set_the_minimum_time(scenario):
         quick = problem.report(faster)
         np.testing.assert_allclose(quick.metrics["peak_velocity_rad_s"], peak / 0.8, rtol=1e-9)
         assert "velocity_limit" in problem.judge(quick, problem.evaluate(faster)).violations
+
+
+def test_the_limits_applied_say_where_they_come_from():
+    with Problem("panda-shelf", variant="avoid") as panda:
+        limits = panda.actuator_limits.as_dict()
+        assert panda.actuator_limits.applied() == ["velocity", "acceleration", "jerk", "torque"]
+        assert all(limits[q]["source"].startswith("robot data: franka-panda.yaml, Franka") for q in limits)
+        assert limits["acceleration"]["values"] == [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]
+        assert limits["jerk"]["unit"] == "rad/s^3"
+    with Problem("iiwa-reach") as iiwa:
+        assert iiwa.actuator_limits.applied() == ["velocity", "torque"]  # KUKA publishes no acceleration limits
+        assert iiwa.actuator_limits.sources["torque"].startswith("robot data: kuka-iiwa.yaml")
+    with Problem("paper-two-link", variant="test1-limits") as limited:
+        assert limited.actuator_limits.sources["velocity"] == "scenario: variants.test1-limits.velocity_limits"
+
+
+def test_acceleration_and_jerk_peaks_are_exact_over_the_spline():
+    """The reported peaks against a sampling 10x finer than the limit check (the acceleration is
+    linear on each piece, the jerk constant: the finest sampling reaches both)."""
+    with Problem("panda-shelf", variant="avoid", via_points=2) as problem:
+        x = problem.design(_points(problem)[1])  # the final configuration on the goal, as evaluated
+        metrics = problem.report(x).metrics
+        motion = problem.spline(x).sample(np.union1d(np.linspace(0, problem.layout.split(x)[2], 200001),
+                                                     problem.layout.knots(x, problem.start)[0]))
+        np.testing.assert_allclose(metrics["peak_acceleration_rad_s2"], np.abs(motion.qdd).max(axis=0), rtol=1e-9)
+        jerk = np.abs(np.diff(motion.qdd, axis=0) / np.diff(motion.t)[:, None]).max(axis=0)
+        np.testing.assert_allclose(metrics["peak_jerk_rad_s3"], jerk, rtol=1e-5)
+
+
+def _points(problem: Problem) -> list[np.ndarray]:
+    z0 = problem.layout.encode(problem.initial_x)
+    rng = np.random.default_rng(3)
+    return [problem.initial_x, problem.layout.decode(np.clip(z0 + 0.2 * rng.normal(size=z0.size), -0.95, 0.95))]
+
+
+def test_the_acceleration_limit_is_judged_on_the_exact_peak():
+    """The same path in less time: accelerations grow by the square of the speed-up; limits 2 %
+    under a design's peaks are broken by 2 %, and the verdict says so."""
+    scenario = load_scenario("panda-shelf")
+    with Problem(scenario, variant="avoid") as problem:
+        x = problem.initial_x
+        peak = np.asarray(problem.report(x).metrics["peak_acceleration_rad_s2"])
+        duration = problem.layout.split(x)[2]
+        faster = problem.layout.retimed(x, 0.8 * duration)
+        np.testing.assert_allclose(problem.report(faster).metrics["peak_acceleration_rad_s2"], peak / 0.64, rtol=1e-9)
+        assert "acceleration_limit" not in problem.judge(problem.report(x)).violations
+    limits = np.maximum(peak, 1e-3 + peak.max()) / 1.02  # one joint at 1.02 times its limit, the others below
+    limits[0] = peak[0] / 1.02
+    variant = scenario.variants["avoid"].model_copy(update={"acceleration_limits": limits.tolist()})
+    with Problem(scenario.model_copy(update={"variants": {"slow": variant}}), variant="slow") as problem:
+        verdict = problem.judge(problem.report(x))  # (the obstacle-free initial design is in collision too)
+        assert verdict.reasons[verdict.violations.index("acceleration_limit")] == "2 % above the limit"
+
+
+def test_torque_limits_are_checked_between_the_dense_samples():
+    """The report's peak torques are PyBullet's on the check's 20,001 instants (at least the dense
+    grid's); a limit just under them and over the dense grid's is broken, in the report's verdict
+    and in the environment's (``violations``) alike."""
+    scenario = load_scenario("panda-shelf")
+    with Problem(scenario, variant="avoid", via_points=2, final="free") as problem:
+        z = problem.layout.encode(problem.initial_x)  # a quick swing: its torque peaks lie between samples
+        z = np.clip(z + 0.3 * np.random.default_rng(5).normal(size=z.size), -0.95, 0.95)
+        z[problem.layout.size - problem.dof - 1] = -1.0
+        x = problem.layout.decode(z)
+        t = np.linspace(0.0, problem.layout.split(x)[2], CHECK_INSTANTS)
+        motion = problem.spline(x).sample(t)
+        independent = np.abs(problem.scene.inverse_dynamics(motion.q, motion.qd, motion.qdd)).max(axis=0)
+        checked = np.asarray(problem.report(x).metrics["peak_torque_Nm"])
+        np.testing.assert_allclose(checked, independent, rtol=1e-6)
+        dense = problem.evaluate_batch(x[None], problem.dense_samples, 1).metrics["peak_torque_Nm"][0]
+        assert np.all(checked >= dense)
+        joint = int(np.argmax((checked - dense) / checked))
+        gap = (checked[joint] - dense[joint]) / checked[joint]
+    assert gap > 2e-4, "the design's peak lies on the dense grid: no test of the check"
+    limits = [1e3] * 7
+    limits[joint] = 0.5 * (checked[joint] + dense[joint]) / (1 + RELATIVE_TOLERANCE)
+    variant = scenario.variants["avoid"].model_copy(update={"torque_limits": limits})
+    scenario = scenario.model_copy(update={"variants": {"between": variant}})
+    with Problem(scenario, variant="between", via_points=2, final="free") as problem:
+        assert "torque_limit" in problem.judge(problem.report(x)).violations
+        assert problem.violations(problem.evaluate_batch(x[None]))["torque_limit"][0]

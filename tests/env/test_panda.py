@@ -33,7 +33,12 @@ def test_a_panda_plan_is_feasible_executable_and_retimed(name):
         retiming = retime_plan(problem, x)
         assert retiming.duration_s <= report.metrics["duration_s"] * (1 + 1e-3)
         use = limit_use(problem, retiming)
-        assert max(max(use["velocity"]), max(use["torque"])) >= 0.99  # a limit binds
+        assert max(max(use[q]) for q in ("velocity", "acceleration", "torque")) >= 0.99  # a limit binds
+        # the datasheet's limits kept on the check's instants, PyBullet's torques among them
+        _, q, qd, qdd = retiming.sample()
+        torque = problem.scene.inverse_dynamics(q, qd, qdd)
+        for name, value in (("velocity", qd), ("acceleration", qdd), ("torque", torque)):
+            assert np.max(np.abs(value) / problem.actuator_limits[name]) <= 1 + 1e-6, name
 
 
 def test_the_can_is_taken_level_from_a_turned_shelf_between_cans():

@@ -52,9 +52,25 @@ def test_the_plan_is_no_faster_than_the_time_optimal_timing(limited_plan):
     assert retiming.duration_s <= problem.layout.split(x)[2] * (1 + 1e-3)
     use = limit_use(problem, retiming)
     assert use["acceleration"] is None
-    # kept at the grid points; between them, within the grid resolution (0.11 % measured)
-    assert max(use["velocity"]) <= 1 + 5e-3 and max(use["torque"]) <= 1 + 1e-2
-    assert max(max(use["velocity"]), max(use["torque"])) >= 0.99
+    # toppra keeps them at its grid points; slowed by the check's stretch, on all 20,001 instants too
+    assert 1.0 <= retiming.stretch < 1.01
+    assert max(use["velocity"]) <= 1 + 1e-6 and max(use["torque"]) <= 1 + 1e-6
+    assert max(max(use["velocity"]), max(use["torque"])) >= 1 - 1e-4
+
+
+def test_the_stretch_keeps_torque_limits_where_toppra_overshoots():
+    """Two links under torque limits alone: toppra's timing can overshoot between its grid points,
+    the checked timing (t -> s t) does not, against PyBullet's inverse dynamics on a grid of its own."""
+    with Problem("paper-two-link", variant="test1") as problem:
+        x = problem.initial_x
+        times, positions = problem.layout.knots(x, problem.start)
+        retiming = retime(times, positions, torque=np.array([250.0, 80.0]), inverse_dynamics=problem.evaluator.torques)
+        t = np.linspace(0.0, retiming.duration_s, 30011)
+        q, qd, qdd = retiming.state(t)
+        torque = np.abs(problem.scene.inverse_dynamics(q, qd, qdd)).max(axis=0)
+        assert np.max(torque / [250.0, 80.0]) <= 1 + 1e-5
+        assert np.max(torque / [250.0, 80.0]) >= 1 - 1e-3
+        assert retiming.duration_s == pytest.approx(retiming.stretch * retiming.durations[-1])
 
 
 def test_results_report_t_over_t_toppra():

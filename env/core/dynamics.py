@@ -14,6 +14,8 @@ ten times the arithmetic.
 
 from __future__ import annotations
 
+import math
+
 from numba import njit
 
 from viapoint.env.core.structures import LEAF
@@ -77,13 +79,28 @@ def _outward(model, data, qd, qdd):
 
 
 @njit(inline="always", **LEAF)
-def _inward(model, data, qdd, tau):
-    """Leaves to root: each joint's torque from the force and moment its subtree carries."""
+def _sigmoid(x):
+    return 0.5 * (1.0 + math.tanh(0.5 * x))
+
+
+@njit(inline="always", **LEAF)
+def _friction(model, i, rate):
+    """Joint i's friction torque at rate ``rate`` and its derivative (``robot.friction``)."""
+    slope, offset, amplitude = model.friction_slope[i], model.friction_offset[i], model.friction_amplitude[i]
+    s = _sigmoid(slope * (rate + offset))
+    torque = model.viscous[i] * rate + amplitude * (s - _sigmoid(slope * offset))
+    return torque, model.viscous[i] + amplitude * slope * s * (1.0 - s)
+
+
+@njit(inline="always", **LEAF)
+def _inward(model, data, qd, qdd, tau):
+    """Leaves to root: each joint's torque from the force and moment its subtree carries, with
+    its rotor's inertia and its friction."""
     parent, slot, rotor = model.parent, model.slot, model.rotor
     zaxis, lever, total_force, total_moment = data.zaxis, data.lever, data.total_force, data.total_moment
     tmp = data.vectors[0]
     for i in range(tau.shape[0]):
-        tau[i] = rotor[i] * qdd[i]
+        tau[i] = rotor[i] * qdd[i] + _friction(model, i, qd[i])[0]
     for link in range(parent.shape[0] - 1, -1, -1):
         j = slot[link]
         if j >= 0:
@@ -101,17 +118,18 @@ def _inward(model, data, qdd, tau):
 def rnea(model, data, qd, qdd, tau):
     """Joint torques tau (n,) at (data's configuration, qd, qdd); ``data`` keeps the sweeps."""
     _outward(model, data, qd, qdd)
-    _inward(model, data, qdd, tau)
+    _inward(model, data, qd, qdd, tau)
 
 
 @njit(inline="always", **LEAF)
-def _inward_vjp(model, data, tau_bar, bar):
+def _inward_vjp(model, data, qd, tau_bar, bar):
     """Reverse of the inward sweep, root first: what each link's subtree force and moment owe."""
     parent, slot, rotor = model.parent, model.slot, model.rotor
     zaxis, lever, total_force, total_moment = data.zaxis, data.lever, data.total_force, data.total_moment
     force_bar, moment_bar, lever_bar, z_bar, qdd_bar = bar.force, bar.moment, bar.lever, bar.zaxis, bar.qdd
     for i in range(tau_bar.shape[0]):
         qdd_bar[i] += rotor[i] * tau_bar[i]
+        bar.qd[i] += _friction(model, i, qd[i])[1] * tau_bar[i]
     for link in range(parent.shape[0]):
         up = parent[link]
         if up >= 0:
@@ -210,5 +228,5 @@ def rnea_vjp(model, data, qd, qdd, tau_bar, bar):
     ``bar.qd``, ``bar.qdd`` and each link's origin (``bar.point``) and orientation (``bar.rotation``)."""
     for field in (bar.force, bar.moment, bar.lever, bar.zaxis, bar.omega, bar.alpha, bar.accel):
         field[:] = 0.0
-    _inward_vjp(model, data, tau_bar, bar)
+    _inward_vjp(model, data, qd, tau_bar, bar)
     _outward_vjp(model, data, qd, qdd, bar)

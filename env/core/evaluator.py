@@ -37,6 +37,7 @@ from viapoint.env.core.structures import (
     Splines,
 )
 from viapoint.env.robot.capsules import HULL_PAD, Capsule, link_capsules
+from viapoint.env.robot.friction import JointFriction
 from viapoint.env.robot.model import RigidBodyModel, quaternion_matrix
 from viapoint.env.robot.robots import RobotSpec, robot_urdf
 from viapoint.env.robot.scene import Obstacle
@@ -120,13 +121,15 @@ class TrajectoryEvaluator:
         obstacles: The scene's obstacles (their poses can be overridden per call).
         gravity: Gravity vector (m/s^2).
         actuator_inertia: Rotor inertia per controlled joint.
+        friction: The joints' friction (default none).
     """
 
     def __init__(self, robot: RobotSpec, joints: Sequence[str], ee_link: str, ee_offset: np.ndarray,
                  obstacles: Sequence[Obstacle], gravity: Sequence[float], actuator_inertia: np.ndarray,
-                 ee_rotation: np.ndarray | None = None) -> None:
+                 ee_rotation: np.ndarray | None = None, friction: JointFriction | None = None) -> None:
         text, base = robot_urdf(robot)
-        self.model = RigidBodyModel(text, list(joints), actuator_inertia)
+        self.model = RigidBodyModel(text, list(joints), actuator_inertia, friction)
+        friction = self.model.friction
         self.capsules: list[Capsule] = link_capsules(text, base)
         self.exact = all(c.exact for c in self.capsules)
         self.shapes = [link_shape(c) for c in self.capsules]
@@ -143,6 +146,10 @@ class TrajectoryEvaluator:
             inertia=_floats([link.inertia for link in links]),
             gravity=_floats(gravity),
             rotor=_floats(self.model.actuator_inertia),
+            viscous=_floats(friction.viscous),
+            friction_amplitude=_floats(friction.amplitude),
+            friction_slope=_floats(friction.slope),
+            friction_offset=_floats(friction.offset),
             capsule_link=capsule_link,
             capsule_a=_floats([c.a for c in self.capsules], (-1, 3)),
             capsule_b=_floats([c.b for c in self.capsules], (-1, 3)),

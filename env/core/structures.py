@@ -72,6 +72,10 @@ class Model(NamedTuple):
     inertia: np.ndarray  # (L, 3, 3) about the centre of mass, link frame
     gravity: np.ndarray  # (3,)
     rotor: np.ndarray  # (n,) actuator inertia
+    viscous: np.ndarray  # (n,) joint friction (``robot.friction``): b qd
+    friction_amplitude: np.ndarray  # (n,) and A [sigma(alpha (qd + o)) - sigma(alpha o)]
+    friction_slope: np.ndarray  # (n,) alpha
+    friction_offset: np.ndarray  # (n,) o
     capsule_link: np.ndarray  # (C,) int64
     capsule_a: np.ndarray  # (C, 3)
     capsule_b: np.ndarray  # (C, 3)

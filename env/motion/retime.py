@@ -13,7 +13,10 @@ toppra keeps the limits at its grid points; between them its timing can exceed t
 as a plan's peaks are, and slowed uniformly, t -> s t, by the least s that keeps every
 limit there: velocities scale by 1/s, accelerations by 1/s², and each torque is a
 quadratic in 1/s (gravity, plus terms in q̇ and in q̈, q̇²), fitted exactly from three
-evaluations.
+evaluations, then confirmed on the torques themselves (a smoothed Coulomb friction is not
+such a quadratic).  toppra's own torque constraint takes the torque as a(s) s̈ + b(s) ṡ²
++ c(s), which a friction term in ṡ is not: it is given the friction at ṡ = 1, and the check
+is what holds the limits.
 """
 
 from __future__ import annotations
@@ -147,15 +150,22 @@ def _least_stretch(raw: Retiming, limits: dict, inverse_dynamics: InverseDynamic
     def keeps(s: float) -> bool:
         return bool(np.all(np.abs(a + b / s + c / s**2) <= limit))
 
-    if keeps(low):
-        return float(low)
-    high = 2.0 * low
-    while not keeps(high):
-        high *= 2.0
-    while high - low > 1e-9 * high:
-        middle = 0.5 * (low + high)
-        low, high = (low, middle) if keeps(middle) else (middle, high)
-    return float(high)
+    if not keeps(low):
+        high = 2.0 * low
+        while not keeps(high):
+            high *= 2.0
+        while high - low > 1e-9 * high:
+            middle = 0.5 * (low + high)
+            low, high = (low, middle) if keeps(middle) else (middle, high)
+        low = high
+    # the fit is exact for rigid bodies and viscous friction; a smoothed Coulomb term is not a
+    # polynomial in 1/s, so the torques themselves have the last word
+    for _ in range(60):
+        worst = np.max(np.abs(inverse_dynamics(q, qd / low, qdd / low**2)) / limit)
+        if worst <= 1.0 + 1e-9:
+            break
+        low *= min(np.sqrt(worst), 1.01)
+    return float(low)
 
 
 def limit_use(problem: Problem, retiming: Retiming, acceleration: np.ndarray | None = None) -> dict:

@@ -5,9 +5,12 @@ those samples is the feed-forward torque.  Each step reads the joint state, comm
 ``TORQUE_CONTROL`` (the default velocity motors switched off) and steps the world
 (semi-implicit Euler).  With feedback a PD term closes the loop; without it the run
 shows how far the plan's torques alone carry the robot, a physics consistency check
-of the inverse dynamics the plan was costed with.  Link and joint damping are set to
-zero, as in the model the plan was costed with; a rotor's inertia (``actuator_inertia``)
-is the motor's to accelerate, so the links receive the torque without it.
+of the inverse dynamics the plan was costed with.  The joints keep the URDF's damping, as
+loaded (PyBullet applies it), and where the robot's data has smoothed Coulomb friction each
+step resists the joints with it at their measured rates: the simulated arm has the
+friction the plan was costed with (``robot.friction``).  PyBullet's default link velocity
+damping, which no model has, is set to zero; a rotor's inertia (``actuator_inertia``) is
+the motor's to accelerate, so the links receive the torque without it.
 """
 
 from __future__ import annotations
@@ -82,7 +85,7 @@ def _prepare(scene: Scene, rate_hz: float) -> None:
     client, body = scene.client, scene.body
     client.setTimeStep(1.0 / rate_hz)
     for link in range(-1, client.getNumJoints(body)):
-        client.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0)
+        client.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0)
     joints = list(range(client.getNumJoints(body)))
     movable = [j for j in joints if client.getJointInfo(body, j)[2] != pybullet.JOINT_FIXED]
     client.setJointMotorControlArray(body, movable, pybullet.VELOCITY_CONTROL, forces=[0.0] * len(movable))
@@ -134,8 +137,9 @@ def replay(problem: Problem, x: np.ndarray, *, feedback: bool = True, rate_hz: f
                 motor = np.clip(motor, -limits, limits)
             commanded[k] = motor
             if k < steps:
+                coulomb = scene.friction.torque(qd) - scene.friction.viscous * qd  # the damping is PyBullet's
                 client.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL,
-                                                 forces=(motor - rotor * desired.qdd[k]).tolist())
+                                                 forces=(motor - rotor * desired.qdd[k] - coulomb).tolist())
                 client.stepSimulation()
                 if contact is None and client.getContactPoints(bodyA=body):
                     contact = float(t[k + 1])

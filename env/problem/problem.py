@@ -120,6 +120,7 @@ class Problem:
         self.evaluator = TrajectoryEvaluator(
             self.robot, self.scene.joint_names, self.scene.ee_link_name, tool_point,
             self.scene.obstacles, self.scenario.gravity, self.scene.actuator_inertia, tool_rotation,
+            self.scene.friction,
         )
         self.layout = DesignLayout(
             m, self.scene.joint_limits, self.scenario.duration_range(), self.scenario.min_gap_fraction
@@ -367,10 +368,11 @@ class Problem:
         offsets = raw.end_effector - (self.goal if goals is None else goals)
         ee_error = np.linalg.norm(offsets, axis=-1)
         duration = times[:, -1]
-        # rest to rest, the work is the potential-energy change: by Cauchy-Schwarz
-        # f3 >= (sum_i int |u_i qd_i| dt)^2 / (n T) >= dPE^2 / (n T)
+        # rest to rest, the work is the potential-energy change plus what friction dissipates
+        # (>= 0: tau_f qd >= 0), so by Cauchy-Schwarz f3 >= (sum_i int |u_i qd_i| dt)^2 / (n T)
+        # >= dPE^2 / (n T), or with friction only max(dPE, 0)^2 / (n T)
         lift = self.evaluator.potential_energy(positions[:, -1]) - self._start_energy
-        bound = lift**2 / (self.dof * duration)
+        bound = (np.maximum(lift, 0.0) if self.scene.friction.any else lift)**2 / (self.dof * duration)
         positioning, relative = ee_error**2, None  # relative: R_goal^T R_tool, for a pose goal
         goal_rotations = self._goal_rotations(goal_rotations, len(times))
         if goal_rotations is not None:

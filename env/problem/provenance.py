@@ -27,6 +27,7 @@ def provenance(problem: Problem) -> dict:
             "inertia_from_file": True,  # PyBullet's URDF_USE_INERTIA_FROM_FILE: the file's inertias, as given
             "model_data": f"{data}.yaml" if data else None,
             "model_data_sources": _model_sources(data),
+            "friction": scene.friction.as_dict(),  # the URDF's damping; the robot data's Coulomb model
         },
         "joint_names": list(scene.joint_names),
         "unplanned_joints": {name: 0.0 for name in scene.unplanned_joints},

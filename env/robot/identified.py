@@ -34,18 +34,22 @@ class ModelData:
         links: Per link name: ``mass`` (kg), ``origin`` (3,) m, ``inertia`` (xx, yy, zz, xy, xz, yz) kg m².
         limits: Per quantity (``lower``, ``upper``, ``velocity``, ``acceleration``, ``jerk``,
             ``torque``, ``torque_rate``) one value per planned joint, in the robot's joint order.
+        friction: The smoothed Coulomb friction's ``amplitude``, ``slope``, ``offset`` per planned
+            joint (``friction.JointFriction``; empty without).
     """
 
     source: dict[str, str]
     links: dict[str, dict]
     limits: dict[str, tuple[float, ...]]
+    friction: dict[str, tuple[float, ...]]
 
 
 @functools.cache
 def load_model_data(name: str) -> ModelData:
     document = yaml.safe_load((DATA / f"{name}.yaml").read_text())
     limits = {key: tuple(float(v) for v in values) for key, values in document["limits"].items()}
-    return ModelData(dict(document["source"]), dict(document["links"]), limits)
+    friction = {key: tuple(float(v) for v in values) for key, values in (document.get("friction") or {}).items()}
+    return ModelData(dict(document["source"]), dict(document["links"]), limits, friction)
 
 
 def _numbers(values) -> str:

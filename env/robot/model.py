@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from viapoint.env.robot.friction import JointFriction
+
 __all__ = ["Frames", "Link", "RigidBodyModel", "quaternion_matrix", "rpy_matrix"]
 
 
@@ -110,9 +112,11 @@ class RigidBodyModel:
         urdf: The URDF document.
         controlled: Names of the controlled joints, in configuration order.
         actuator_inertia: Rotor inertia per controlled joint (adds ``I_a qdd``).
+        friction: The joints' friction (adds ``tau_f(qd)``; default none).
     """
 
-    def __init__(self, urdf: str, controlled: list[str], actuator_inertia: np.ndarray | None = None) -> None:
+    def __init__(self, urdf: str, controlled: list[str], actuator_inertia: np.ndarray | None = None,
+                 friction: JointFriction | None = None) -> None:
         root = ET.fromstring(urdf)
         elements = {link.get("name"): link for link in root.findall("link")}
         joints = root.findall("joint")
@@ -138,6 +142,7 @@ class RigidBodyModel:
         self.index = {link.name: k for k, link in enumerate(self.links)}
         self.dof = len(controlled)
         self.actuator_inertia = np.zeros(self.dof) if actuator_inertia is None else np.asarray(actuator_inertia)
+        self.friction = JointFriction.none(self.dof) if friction is None else friction
         self._factors = []
         for link in self.links:
             K = _skew(link.axis)
@@ -211,7 +216,7 @@ class RigidBodyModel:
         """Joint torques for each row, shape ``(S, dof)`` (recursive Newton–Euler, world coordinates).
 
         The fixed base accelerates by ``-gravity`` so that gravity needs no
-        separate term; the actuator inertia adds ``I_a qdd``.
+        separate term; the actuator inertia adds ``I_a qdd``, the friction ``tau_f(qd)``.
         """
         q, qd, qdd = (np.atleast_2d(np.asarray(v, dtype=float)) for v in (q, qd, qdd))
         frames = frames or self.frames(q)
@@ -256,7 +261,7 @@ class RigidBodyModel:
                 lever = frames.p[k] - frames.p[j]
                 force[j] = force[j] + force[k]
                 moment[j] = moment[j] + moment[k] + _cross(lever, force[k])
-        return torque.T + self.actuator_inertia * qdd
+        return torque.T + self.actuator_inertia * qdd + self.friction.torque(qd)
 
 
 _NEXT, _AFTER = [1, 2, 0], [2, 0, 1]

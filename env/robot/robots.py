@@ -89,6 +89,10 @@ class RobotSpec(ABC):
         """The robot data file's limits per planned joint, by quantity (empty without one)."""
         return {}
 
+    def published_friction(self) -> dict[str, tuple[float, ...]]:
+        """The robot data file's smoothed Coulomb friction per planned joint (empty without)."""
+        return {}
+
     @property
     def limits_source(self) -> str:
         """What the published limits come from (empty without any)."""
@@ -216,6 +220,9 @@ class URDFRobot(RobotSpec):
 
     def published_limits(self) -> dict[str, tuple[float, ...]]:
         return dict(load_model_data(self.model_data).limits) if self.model_data else {}
+
+    def published_friction(self) -> dict[str, tuple[float, ...]]:
+        return dict(load_model_data(self.model_data).friction) if self.model_data else {}
 
     @property
     def limits_source(self) -> str:

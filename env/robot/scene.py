@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from viapoint.env.robot.friction import JointFriction
 from viapoint.env.robot.quiet import quiet_native_output
 
 with quiet_native_output():  # pybullet prints its build time on import
@@ -128,6 +129,8 @@ class Scene:
                 self.urdf_limits[name] = values if np.all(values > 0) else None
         inertia = robot.actuator_inertia or (0.0,) * len(wanted)
         self.actuator_inertia = np.asarray(inertia, dtype=float)
+        #: The joints' friction (the URDF's damping, the robot data's Coulomb model): in every torque.
+        self.friction = JointFriction.of(robot.urdf()[0], wanted, robot.published_friction())
         self.chain_links = self._chain_to(self.ee_link, infos)
 
     @staticmethod
@@ -214,13 +217,15 @@ class Scene:
         return full
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Joint torques (N m) for each row of ``q, qd, qdd``, actuator inertia included."""
+        """Joint torques (N m) for each row of ``q, qd, qdd``, actuator inertia and friction included
+        (PyBullet's inverse dynamics has neither)."""
         fq, fqd, fqdd = (self._full_dof(np.atleast_2d(v)) for v in (q, qd, qdd))
         body, solve = self.body, self._inverse_dynamics
         torques = np.array(
             [solve(body, a, b, c) for a, b, c in zip(fq.tolist(), fqd.tolist(), fqdd.tolist(), strict=True)]
         )
-        return torques[:, self._dof_slot] + self.actuator_inertia * np.atleast_2d(qdd)
+        return torques[:, self._dof_slot] + self.actuator_inertia * np.atleast_2d(qdd) + self.friction.torque(
+            np.atleast_2d(qd))
 
     def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
         """Joint-space mass matrix of the controlled joints (actuator inertia excluded)."""

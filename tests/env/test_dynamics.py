@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.env.test_friction import GAZ_A, GAZ_ALPHA, GAZ_OFFSET
 from viapoint.env import JointSpline, Scene, get_robot
 from viapoint.env.robot.kinematics import dh_frames
 
@@ -92,6 +93,7 @@ def test_energy_balance_elbow():
 
 @pytest.mark.parametrize("name", ["kuka-iiwa", "franka-panda"])
 def test_energy_balance_urdf_robot(name):
+    """The torques' work is the potential energy gained plus what friction dissipated."""
     scene = Scene(get_robot(name), gravity=(0.0, 0.0, -G))
     client, body = scene.client, scene.body
     links = range(client.getNumJoints(body))
@@ -107,8 +109,17 @@ def test_energy_balance_urdf_robot(name):
     via = np.array([0.1, 0.9, 0.0, -1.8, -0.3, 1.2, 0.2])
     try:
         work, gross = _rest_to_rest(scene, q0, q1, via)
+        # what friction took, by hand: PyBullet's joint damping, and the Panda's Gaz et al. sigmoid
+        motion = JointSpline(np.array([0.0, 1.5, 3.0]), np.vstack([q0, via, q1])).sample_uniform(4001)
+        damping = np.array([client.getJointInfo(body, j)[6] for j in scene.joint_indices])
+        friction = damping * motion.qd
+        if name == "franka-panda":
+            A, o, alpha = (np.array(v) for v in (GAZ_A, GAZ_OFFSET, GAZ_ALPHA))
+            friction = friction - A / (1 + np.exp(-alpha * o)) + A / (1 + np.exp(-alpha * (motion.qd + o)))
+        dissipated = float(np.trapezoid(np.sum(friction * motion.qd, axis=1), motion.t))
+        assert dissipated > 0.01 * gross  # friction takes a share of the work
         # Heights come from single-precision link states: ~1e-7 m x ~20 kg g adds ~1e-5 J.
-        assert abs(work - (potential(q1) - potential(q0))) <= 1e-5 * gross + 1e-4
+        assert abs(work - dissipated - (potential(q1) - potential(q0))) <= 1e-5 * gross + 1e-4
         assert gross > 1.0
     finally:
         scene.close()

@@ -15,7 +15,7 @@ MESH_ROBOTS = [name for name in ROBOTS if not isinstance(CATALOGUE[name], DHRobo
 
 def _evaluator(scene: Scene, gravity=(0.0, 0.0, -9.81)) -> TrajectoryEvaluator:
     return TrajectoryEvaluator(scene.robot, scene.joint_names, scene.ee_link_name, scene.ee_offset,
-                               scene.obstacles, gravity, scene.actuator_inertia)
+                               scene.obstacles, gravity, scene.actuator_inertia, friction=scene.friction)
 
 
 def _random_splines(scene: Scene, rng: np.random.Generator, count: int, knots: int = 4):

@@ -79,9 +79,10 @@ def test_iiwa_potential_energy_from_pybullet(problems):
        seed=st.integers(0, 2**32 - 1))
 def test_no_trajectory_beats_the_bound(problems, name, seed):
     """Random designs (any via points, any duration in the box): the work done is the
-    potential-energy change (energy balance on the dense grid), and f3 is at least
-    energy^2 / (n T) (Cauchy-Schwarz, exact for the trapezoid rule's positive weights),
-    which is at least dPE^2 / (n T)."""
+    potential-energy change plus what friction dissipated (energy balance on the dense grid;
+    the iiwa's joints are damped), and f3 is at least energy^2 / (n T) (Cauchy-Schwarz, exact
+    for the trapezoid rule's positive weights), which is at least dPE^2 / (n T), or with
+    friction max(dPE, 0)^2 / (n T): lowering, friction can do the braking."""
     problem = problems[name]
     z = np.random.default_rng(seed).uniform(-1, 1, problem.layout.size)
     report = problem.report(problem.layout.decode(z))
@@ -90,12 +91,19 @@ def test_no_trajectory_beats_the_bound(problems, name, seed):
     work = np.trapezoid(joint_power.sum(axis=-1), motion.t)
     gross = np.trapezoid(np.abs(joint_power).sum(axis=-1), motion.t)
     lift = metrics["potential_energy_change_J"]
+    scene = problem.scene  # the damping PyBullet loads, 0 for the DH arms
+    damping = np.array([scene.client.getJointInfo(scene.body, j)[6] for j in scene.joint_indices])
+    dissipated = np.trapezoid(np.sum(damping * motion.qd**2, axis=-1), motion.t)
     # the dense grid's trapezoid error: < 1e-4 on 30 random designs, 8e-4 on the worst hypothesis
     # found; a wrong mass, gravity or Coriolis term is off by more than 1e-2
-    assert abs(work - lift) <= 2e-3 * gross + 1e-9
+    assert abs(work - dissipated - lift) <= 2e-3 * gross + 1e-9
     n, duration, f3 = problem.dof, metrics["duration_s"], metrics["power_sq_integral"]
     assert metrics["energy_J"] == pytest.approx(gross, rel=1e-9)
     assert f3 >= gross**2 / (n * duration) * (1 - 1e-12)
     assert f3 >= metrics["f3_lower_bound"] * (1 - 1e-3)
-    assert metrics["f3_lower_bound"] == pytest.approx(lift**2 / (n * duration), rel=1e-12)
-    assert metrics["f3_over_bound"] == pytest.approx(f3 / metrics["f3_lower_bound"], rel=1e-12)
+    lifted = max(lift, 0.0) if damping.any() else lift
+    assert metrics["f3_lower_bound"] == pytest.approx(lifted**2 / (n * duration), rel=1e-12)
+    if metrics["f3_lower_bound"] > 0:
+        assert metrics["f3_over_bound"] == pytest.approx(f3 / metrics["f3_lower_bound"], rel=1e-12)
+    else:
+        assert metrics["f3_over_bound"] is None or np.isnan(metrics["f3_over_bound"])

@@ -31,6 +31,7 @@ def test_the_panda_names_its_file_its_data_and_its_fingers():
     assert robot["urdf_sha256"] == digest and robot["urdf_file"] == Path(path).name
     assert robot["model_data"] == "franka-panda.yaml" and "Gaz" in robot["model_data_sources"]["inertials"]
     assert not robot["generated_from_dh"]
+    assert robot["friction"]["coulomb_amplitude_Nm"][3] == 1.2794 and robot["friction"]["viscous_Nms_rad"] == [0.0] * 7
     assert document["joint_names"] == [f"panda_joint{i}" for i in range(1, 8)]
     assert [n for n in names if n in document["joint_names"]] == document["joint_names"]
     assert document["unplanned_joints"] == {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}

@@ -15,8 +15,14 @@
 # Limits: Franka's datasheet for the Panda ("Robot and interface specifications", limits for
 # Panda, frankaemika.github.io/docs/control_parameters.html), the same numbers as
 # franka_description/robots/panda/joint_limits.yaml for position, velocity and torque.
+#
+# Friction: Gaz et al.'s identified model of the same paper, per joint
+#   tau_f(qd) = amplitude / (1 + exp(-slope (qd + offset))) - amplitude / (1 + exp(-slope offset)),
+# from the authors' FrankaEmikaPandaDynModel (github.com/marcocognetti/FrankaEmikaPandaDynModel,
+# matlab/dyn_model_panda/get_FrictionTorque.m at commit 24d85ce4e648e2e894c832bfeee9b16711eb1a1a).
 source:
   inertials: "Gaz et al., IEEE RA-L 2019, via franka_ros franka_description inertial.yaml @ c11f000"
+  friction: "Gaz et al., IEEE RA-L 2019, via FrankaEmikaPandaDynModel get_FrictionTorque.m @ 24d85ce"
   limits: "Franka Emika Panda datasheet (frankaemika.github.io/docs/control_parameters.html)"
 links:
   panda_link0: {mass: 0.629769, origin: [-0.041018, -0.00014, 0.049974],
@@ -49,3 +55,8 @@ limits:
   jerk: [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0]  # rad/s^3
   torque: [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]  # N m
   torque_rate: [1000.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0]  # N m / s
+# per planned joint: N m, s/rad, rad/s
+friction:
+  amplitude: [0.54615, 0.87224, 0.64068, 1.2794, 0.83904, 0.30301, 0.56489]
+  slope: [5.1181, 9.0657, 10.136, 5.5903, 8.3469, 17.133, 10.336]
+  offset: [0.039533, 0.025882, -0.04607, 0.036194, 0.026226, -0.021047, 0.0035526]

@@ -426,13 +426,13 @@ class JobStore:
 
     def jobs(self, *, status: str | None = None, scenario: str | None = None, optimizer: str | None = None,
              batch_id: str | None = None, limit: int = 50, offset: int = 0) -> tuple[list[dict], int]:
-        clauses, values = [], []
+        clauses, values = ["delete_requested = 0"], []  # a job deleted while running is gone already
         for column, value in (("status", status), ("scenario", scenario), ("optimizer", optimizer),
                               ("batch_id", batch_id)):
             if value is not None:
                 clauses.append(f"{column} = ?")
                 values.append(value)
-        where = ("WHERE " + " AND ".join(clauses)) if clauses else ""
+        where = "WHERE " + " AND ".join(clauses)
         db = self._read
         db.execute("BEGIN")  # the count and the page from one snapshot
         try:
@@ -458,7 +458,7 @@ class JobStore:
             if row is None:
                 return None
             jobs = db.execute(f"SELECT {_SUMMARY}, {_RESULT_SUMMARY} AS result FROM jobs WHERE batch_id = ? "
-                              "ORDER BY position", (batch_id,)).fetchall()
+                              "AND delete_requested = 0 ORDER BY position", (batch_id,)).fetchall()
         finally:
             db.execute("COMMIT")
         return _decode(row) | {"jobs": [_decode(j) for j in jobs]}
@@ -472,7 +472,8 @@ class JobStore:
             rows = db.execute(
                 "SELECT b.id, b.created, b.config ->> '$.name' AS name, j.status, COUNT(j.id) AS count "
                 "FROM (SELECT * FROM batches ORDER BY created DESC LIMIT ? OFFSET ?) AS b "
-                "LEFT JOIN jobs AS j ON j.batch_id = b.id GROUP BY b.id, j.status ORDER BY b.created DESC",
+                "LEFT JOIN jobs AS j ON j.batch_id = b.id AND j.delete_requested = 0 "
+                "GROUP BY b.id, j.status ORDER BY b.created DESC",
                 (limit, offset)).fetchall()
         finally:
             db.execute("COMMIT")
@@ -487,8 +488,8 @@ class JobStore:
     def snapshots(self, job_ids: list[str]) -> dict[str, tuple]:
         """``(status, error, progress)`` of each job that exists, in one query (for the event streams)."""
         marks = ",".join("?" * len(job_ids))
-        rows = self._read.execute(f"SELECT id, status, error, progress FROM jobs WHERE id IN ({marks})",
-                                  job_ids).fetchall()
+        rows = self._read.execute(f"SELECT id, status, error, progress FROM jobs WHERE id IN ({marks}) "
+                                  "AND delete_requested = 0", job_ids).fetchall()
         return {r["id"]: (r["status"], r["error"], None if r["progress"] is None else json.loads(r["progress"]))
                 for r in rows}
 

@@ -89,6 +89,8 @@ def test_a_running_job_deleted_is_gone_at_once(server):
         assert client.delete(f"/jobs/{job_id}").json()["status"] == "deleting"
         assert client.get(f"/jobs/{job_id}").status_code == 404
         assert client.get(f"/jobs/{job_id}/trajectory.csv").status_code == 404
+        listed = client.get("/jobs", params={"optimizer": "random", "status": "running"}).json()["items"]
+        assert job_id not in [item["id"] for item in listed]
 
 
 def test_progress_events_while_running(server):

@@ -1,7 +1,9 @@
 """Run a sweep on a local process pool, resumably, and write its tables.
 
 Each finished job's result JSON is written to ``DIR/jobs/<key>.json`` at once
-(atomically), so an interrupted sweep started again skips what is done.
+(atomically), so an interrupted sweep started again skips what is done.  A DH robot's
+generated URDF is kept once, as ``DIR/robots/<robot>-<SHA-256 prefix>.urdf``: the file its
+results' ``provenance`` names by hash.
 """
 
 from __future__ import annotations
@@ -35,10 +37,27 @@ def result_path(out_dir: Path, job: Job) -> Path:
 
 
 def write_json(path: Path, document: dict) -> None:
+    _write_atomically(path, json.dumps(document))
+
+
+def _write_atomically(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_suffix(".tmp")
-    temporary.write_text(json.dumps(document))
+    temporary.write_text(text)
     os.replace(temporary, path)
+
+
+def _keep_generated_urdf(out_dir: Path, result: dict) -> Path | None:
+    """Write the URDF a DH robot's result was computed with beside the sweep's results, once
+    (the path; None for a robot loaded from a file)."""
+    robot = (result.get("provenance") or {}).get("robot") or {}
+    if not robot.get("generated_from_dh"):
+        return None
+    path = out_dir / "robots" / f"{robot['name']}-{robot['urdf_sha256'][:16]}.urdf"
+    if not path.is_file():
+        scenario = SolveRequest.model_construct(scenario=result["request"]["scenario"]).load_scenario()
+        _write_atomically(path, scenario.robot_spec().urdf()[0])
+    return path
 
 
 def _run_job(kind: str, request: dict) -> dict:
@@ -111,6 +130,7 @@ def run_jobs(
             failures.append((job, error))
         else:
             write_json(result_path(out_dir, job), result)
+            _keep_generated_urdf(out_dir, result)
             if on_result is not None:
                 on_result(job, result)
         progress.update(job, result, seconds)

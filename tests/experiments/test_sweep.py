@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 
 import pytest
@@ -52,6 +53,12 @@ def test_tiny_sweep_writes_tables_report_and_figures(tiny_run):
     for figure in figures:
         assert imread(figure)[..., :3].std() > 0.05, figure
         assert figure.name in report
+    # the two-link arm's generated URDF, once, named by the hash its results give
+    robot = documents[0]["provenance"]["robot"]
+    kept = sorted((out / "robots").iterdir())
+    assert robot["name"] == "two-link-planar"
+    assert [p.name for p in kept] == [f"two-link-planar-{robot['urdf_sha256'][:16]}.urdf"]
+    assert hashlib.sha256(kept[0].read_bytes()).hexdigest() == robot["urdf_sha256"]
 
 
 def test_resume_recomputes_only_missing_jobs(tiny_run):

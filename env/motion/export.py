@@ -3,7 +3,8 @@
 
 The timing is the plan's own (its clamped cubic spline) or the time-optimal one of its
 path (``retime``, toppra).  Torques are PyBullet's inverse dynamics of the robot as the
-problem loads it (actuator inertia included), the physics the plan was costed with.
+problem loads it (actuator inertia and joint friction included), the physics the plan was
+costed with.
 """
 
 from __future__ import annotations

@@ -8,9 +8,10 @@ The torque constraint uses the problem's inverse dynamics (the model the plan wa
 with), discretised by interpolation; the grid is doubled until the duration changes by
 less than 0.1 %.
 
-toppra keeps the limits at its grid points; between them its timing can exceed them
-(by up to 0.14 % measured).  So the timing is checked on ``CHECK_INSTANTS`` instants,
-as a plan's peaks are, and slowed uniformly, t -> s t, by the least s that keeps every
+toppra keeps the limits at its grid points (to its solver's tolerance); between them its
+timing can exceed them (by up to 0.14 % measured).  So the timing is checked on
+``CHECK_INSTANTS`` instants, as a plan's peaks are, and on toppra's grid points and the
+middle of each interval, and slowed uniformly, t -> s t, by the least s that keeps every
 limit there: velocities scale by 1/s, accelerations by 1/s², and each torque is a
 quadratic in 1/s (gravity, plus terms in q̇ and in q̈, q̇²), fitted exactly from three
 evaluations, then confirmed on the torques themselves (a smoothed Coulomb friction is not
@@ -66,9 +67,21 @@ class Retiming:
         t = np.asarray(t, dtype=float) / s
         return self.path_timing(t, 0), self.path_timing(t, 1) / s, self.path_timing(t, 2) / s**2
 
-    def sample(self, count: int = CHECK_INSTANTS) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """t, q, q̇, q̈ on ``count`` equally spaced instants over [0, T_toppra]."""
-        t = np.linspace(0.0, self.duration_s, count)
+    def check_instants(self) -> np.ndarray:
+        """Where the limits are checked: ``CHECK_INSTANTS`` equally spaced instants over
+        [0, T_toppra], and toppra's grid points with the middle of each interval between them
+        (its timing peaks there: toppra holds its limits to its solver's tolerance, 1.5e-4
+        of a velocity limit measured)."""
+        uniform = np.linspace(0.0, self.duration_s, CHECK_INSTANTS)
+        grid = getattr(self.path_timing, "_ts", None)  # ParametrizeConstAccel's grid-point times
+        if grid is None:
+            return uniform
+        grid = np.asarray(grid, dtype=float) * self.stretch
+        return np.unique(np.concatenate([uniform, grid, 0.5 * (grid[1:] + grid[:-1])]).clip(0.0, self.duration_s))
+
+    def sample(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """t, q, q̇, q̈ on the check's instants (``check_instants``)."""
+        t = self.check_instants()
         return (t, *self.state(t))
 
 

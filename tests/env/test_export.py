@@ -8,6 +8,7 @@ import io
 import json
 
 import numpy as np
+import pybullet
 import pytest
 from scipy.interpolate import CubicSpline
 
@@ -72,8 +73,8 @@ def test_the_json_is_a_ros_joint_trajectory(limited_plan):
 
 
 def test_the_retimed_export_is_the_time_optimal_one_within_its_limits(limited_plan):
-    """toppra's duration, the path's ends, and its velocity and torque limits kept to the grid's
-    resolution (tests/env/test_retime.py measures it)."""
+    """toppra's duration (checked and stretched), the path's ends, and its velocity and torque
+    limits kept at every exported instant."""
     problem, x = limited_plan
     exported = export_trajectory(problem, x, 1000.0, "retimed")
     retiming = retime_plan(problem, x)
@@ -84,8 +85,48 @@ def test_the_retimed_export_is_the_time_optimal_one_within_its_limits(limited_pl
     limits = problem.actuator_limits
     velocity = np.abs(exported.qd).max(axis=0) / limits["velocity"]
     torque = np.abs(exported.torque).max(axis=0) / limits["torque"]
-    assert velocity.max() <= 1 + 5e-3 and torque.max() <= 1 + 1e-2
+    assert velocity.max() <= 1 + 1e-6 and torque.max() <= 1 + 1e-6
     assert max(velocity.max(), torque.max()) >= 0.99  # time-optimal: some limit binds
+
+
+def test_an_export_drives_a_stock_pybullet_arm_along_its_plan():
+    """The iiwa's exported plan at 1 kHz, played into PyBullet with the URDF as loaded (its joints
+    damped) by a loop of this test's own: the exported torque as feed-forward plus a PD term
+    (gains from PyBullet's mass matrix), one step per row; the arm follows the exported q."""
+    with Problem("iiwa-reach", variant="balanced") as problem:
+        exported = export_trajectory(problem, problem.initial_x, 1000.0)
+        with problem.robot.urdf_file() as path:
+            client = pybullet.connect(pybullet.DIRECT)
+            try:
+                error = _play(client, path, exported)
+            finally:
+                pybullet.disconnect(client)
+    assert error < 1e-3
+
+
+def _play(client: int, path: str, exported) -> float:
+    body = pybullet.loadURDF(path, useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+                             physicsClientId=client)
+    joints = list(range(pybullet.getNumJoints(body, physicsClientId=client)))
+    pybullet.setGravity(0, 0, -9.81, physicsClientId=client)
+    pybullet.setTimeStep(1e-3, physicsClientId=client)
+    for j in [-1, *joints]:
+        pybullet.changeDynamics(body, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=client)
+    pybullet.setJointMotorControlArray(body, joints, pybullet.VELOCITY_CONTROL, forces=[0.0] * 7,
+                                       physicsClientId=client)
+    for j, angle in zip(joints, exported.q[0], strict=True):
+        pybullet.resetJointState(body, j, angle, physicsClientId=client)
+    omega, worst = 2 * np.pi * 5.0, 0.0
+    for row in range(len(exported.t) - 1):
+        states = pybullet.getJointStates(body, joints, physicsClientId=client)
+        q, qd = np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        worst = max(worst, float(np.abs(q - exported.q[row]).max()))
+        mass = np.array(pybullet.calculateMassMatrix(body, exported.q[row].tolist(), physicsClientId=client))
+        command = exported.torque[row] + mass @ (omega**2 * (exported.q[row] - q) + 2 * omega * (exported.qd[row] - qd))
+        pybullet.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL, forces=command.tolist(),
+                                           physicsClientId=client)
+        pybullet.stepSimulation(physicsClientId=client)
+    return worst
 
 
 @pytest.mark.parametrize("rate", [0.0, -5.0, float("nan"), float("inf")])

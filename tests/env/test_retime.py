@@ -25,10 +25,10 @@ def test_a_single_joint_is_the_trapezoid(distance, expected):
                       acceleration=np.array([2.0]))
     assert retiming.duration_s == pytest.approx(expected, rel=2e-3)
     assert retiming.duration_s >= expected * (1 - 1e-6)  # the discretised problem is the stricter one
-    _, q, qd, qdd = retiming.sample(4001)
+    _, q, qd, qdd = retiming.sample()
     assert q[0, 0] == pytest.approx(0.0, abs=1e-9) and q[-1, 0] == pytest.approx(distance, rel=1e-9)
-    assert np.abs(qd).max() <= 1.0 * (1 + 1e-3)
-    assert np.abs(qdd).max() <= 2.0 * (1 + 1e-2)
+    assert np.abs(qd).max() <= 1.0 * (1 + 1e-6)
+    assert np.abs(qdd).max() <= 2.0 * (1 + 1e-6)
 
 
 def test_without_limits_there_is_no_reference():
@@ -56,6 +56,9 @@ def test_the_plan_is_no_faster_than_the_time_optimal_timing(limited_plan):
     assert 1.0 <= retiming.stretch < 1.01
     assert max(use["velocity"]) <= 1 + 1e-6 and max(use["torque"]) <= 1 + 1e-6
     assert max(max(use["velocity"]), max(use["torque"])) >= 1 - 1e-4
+    # and between the check's instants: 400,001 of this test's own, 20 times finer
+    _, qd, _ = retiming.state(np.linspace(0.0, retiming.duration_s, 400001))
+    assert np.max(np.abs(qd) / problem.actuator_limits["velocity"]) <= 1 + 1e-4
 
 
 def test_the_stretch_keeps_torque_limits_where_toppra_overshoots():

@@ -475,10 +475,12 @@ class Problem:
 
     def _check_torque(self, run: KernelRun, metrics: dict, rows: np.ndarray) -> None:
         """Raise the rows' ``peak_torque_Nm`` to their peaks on the limit check's ``CHECK_INSTANTS``
-        equally spaced instants (their union with the run's samples), and the torque-limit excess with them."""
+        equally spaced instants and the knots (where the jerk, so the torque's slope, jumps: their
+        union with the run's samples), and the torque-limit excess with them."""
         peaks = metrics["peak_torque_Nm"]
         for b in rows:
-            motion = JointSpline(run.times[b], run.positions[b]).sample_uniform(CHECK_INSTANTS)
+            instants = np.union1d(np.linspace(0.0, run.times[b, -1], CHECK_INSTANTS), run.times[b])
+            motion = JointSpline(run.times[b], run.positions[b]).sample(instants)
             torque = self.evaluator.torques(motion.q, motion.qd, motion.qdd)
             peaks[b] = np.maximum(peaks[b], np.abs(torque).max(axis=0))
         limit = self.actuator_limits["torque"]

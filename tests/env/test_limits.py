@@ -123,8 +123,8 @@ def test_the_acceleration_limit_is_judged_on_the_exact_peak():
 
 
 def test_torque_limits_are_checked_between_the_dense_samples():
-    """The report's peak torques are PyBullet's on the check's 20,001 instants (at least the dense
-    grid's); a limit just under them and over the dense grid's is broken, in the report's verdict
+    """The report's peak torques are PyBullet's on the check's 20,001 instants and the knots (at
+    least the dense grid's); a limit just under them and over the dense grid's is broken, in the report's verdict
     and in the environment's (``violations``) alike."""
     scenario = load_scenario("panda-shelf")
     with Problem(scenario, variant="avoid", via_points=2, final="free") as problem:
@@ -132,7 +132,9 @@ def test_torque_limits_are_checked_between_the_dense_samples():
         z = np.clip(z + 0.3 * np.random.default_rng(5).normal(size=z.size), -0.95, 0.95)
         z[problem.layout.size - problem.dof - 1] = -1.0
         x = problem.layout.decode(z)
-        t = np.linspace(0.0, problem.layout.split(x)[2], CHECK_INSTANTS)
+        # the check's instants and the knots, where the torque's slope jumps (here 2e-5 higher)
+        t = np.union1d(np.linspace(0.0, problem.layout.split(x)[2], CHECK_INSTANTS),
+                       problem.layout.knots(x, problem.start)[0])
         motion = problem.spline(x).sample(t)
         independent = np.abs(problem.scene.inverse_dynamics(motion.q, motion.qd, motion.qdd)).max(axis=0)
         checked = np.asarray(problem.report(x).metrics["peak_torque_Nm"])

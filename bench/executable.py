@@ -35,8 +35,8 @@ def row(scenario: str, variant: str, optimizer: str) -> str:
             with Problem(scenario, variant="test1-limits") as limited:
                 limits, source = limited.actuator_limits, "test1-limits'"
         times, positions = problem.layout.knots(x, problem.start)
-        retiming = retime(times, positions, velocity=limits["velocity"], torque=limits["torque"],
-                          inverse_dynamics=problem.evaluator.torques)
+        retiming = retime(times, positions, velocity=limits["velocity"], acceleration=limits["acceleration"],
+                          torque=limits["torque"], inverse_dynamics=problem.evaluator.torques)
         replayed = simulate(problem, x).summary()
     duration = report.metrics["duration_s"]
     tracked, loose = replayed["feed_forward_and_pd"], replayed["open_loop"]

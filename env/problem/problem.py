@@ -557,7 +557,7 @@ class Problem:
     def judge(self, dense: Evaluation, cost_grid: Evaluation | None = None) -> Verdict:
         """The verdict (see ``verdict``) of a report, told by the cost grid's view where given."""
         return judge(dense.metrics, self.goal_tolerance,
-                     None if cost_grid is None else cost_grid.metrics, self.samples)
+                     None if cost_grid is None else cost_grid.metrics, self.samples, self.actuator_limits)
 
     def violations(self, batch: BatchEvaluation, *, goals: np.ndarray | None = None,
                    goal_rotations: np.ndarray | None = None, centres: np.ndarray | None = None,

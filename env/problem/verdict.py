@@ -157,7 +157,7 @@ def _tolerance(goal_tolerance: GoalTolerance | float) -> GoalTolerance:
 
 
 def judge(dense: Mapping, goal_tolerance: GoalTolerance | float, cost_grid: Mapping | None = None,
-          samples: int | None = None) -> Verdict:
+          samples: int | None = None, limits: Mapping | None = None) -> Verdict:
     """The verdict of one trajectory's dense-grid metrics, with a reason per violation.
 
     Args:
@@ -166,11 +166,32 @@ def judge(dense: Mapping, goal_tolerance: GoalTolerance | float, cost_grid: Mapp
         cost_grid: The same trajectory's cost-grid metrics, to tell a collision the
             optimiser could not see (it fell between cost samples).
         samples: The cost grid's N, for that message.
+        limits: The actuator limits applied (``limits.ActuatorLimits``), for the reasons to name
+            the joint, its peak and its limit.
     """
     columns = {k: np.array([np.nan if v is None else v], dtype=float) for k, v in dense.items()
                if v is None or isinstance(v, int | float | np.number | np.bool_)}
     broken = [name for name, mask in violation_masks(columns, goal_tolerance).items() if mask[0]]
-    return Verdict(not broken, broken, [_reason(name, dense, goal_tolerance, cost_grid, samples) for name in broken])
+    reasons = [_reason(name, dense, goal_tolerance, cost_grid, samples) for name in broken]
+    return Verdict(not broken, broken, [reason + _worst_joint(name, dense, limits) for name, reason in
+                                        zip(broken, reasons, strict=True)])
+
+
+#: The metric holding each actuator limit's peaks per joint, and its unit.
+_PEAKS = {"velocity_limit": ("peak_velocity_rad_s", "rad/s"), "acceleration_limit": ("peak_acceleration_rad_s2",
+          "rad/s²"), "jerk_limit": ("peak_jerk_rad_s3", "rad/s³"), "torque_limit": ("peak_torque_Nm", "N m")}
+
+
+def _worst_joint(name: str, dense: Mapping, limits: Mapping | None) -> str:
+    """``: joint 2 at 8.78 rad/s² against 7.5`` for an actuator limit, where the peaks are known."""
+    if name not in _PEAKS or limits is None or limits[name.removesuffix("_limit")] is None:
+        return ""
+    metric, unit = _PEAKS[name]
+    peaks, limit = np.asarray(dense.get(metric, ()), dtype=float), limits[name.removesuffix("_limit")]
+    if peaks.shape != limit.shape:
+        return ""
+    joint = int(np.argmax(peaks / limit))
+    return f": joint {joint + 1} at {peaks[joint]:.4g} {unit} against {limit[joint]:.4g}"
 
 
 def _reason(name: str, dense: Mapping, goal_tolerance: GoalTolerance | float, cost_grid: Mapping | None,

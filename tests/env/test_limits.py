@@ -119,7 +119,8 @@ def test_the_acceleration_limit_is_judged_on_the_exact_peak():
     variant = scenario.variants["avoid"].model_copy(update={"acceleration_limits": limits.tolist()})
     with Problem(scenario.model_copy(update={"variants": {"slow": variant}}), variant="slow") as problem:
         verdict = problem.judge(problem.report(x))  # (the obstacle-free initial design is in collision too)
-        assert verdict.reasons[verdict.violations.index("acceleration_limit")] == "2 % above the limit"
+        assert verdict.reasons[verdict.violations.index("acceleration_limit")] == (
+            f"2 % above the limit: joint 1 at {peak[0]:.4g} rad/s² against {limits[0]:.4g}")
 
 
 def test_torque_limits_are_checked_between_the_dense_samples():

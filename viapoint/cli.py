@@ -308,7 +308,7 @@ def _cmd_retime(args: argparse.Namespace) -> int:
           + ("" if retiming.converged else ", not converged to 0.1 %: an upper bound") + ")")
     if retiming.stretch > 1.0:
         print(f"  toppra's {retiming.durations[-1]:.3f} s slowed {100 * (retiming.stretch - 1):.2g} % to keep "
-              "every limit between its grid points (20,001 instants checked)")
+              "every limit between its grid points (20,001 instants and its grid checked)")
     for name, values in use.items():
         if values is not None:
             print(f"  time-optimal {name}: " + ", ".join(f"{100 * v:.2f}" for v in values) + " % of the limits")

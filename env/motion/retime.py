@@ -9,7 +9,7 @@ with), discretised by interpolation; the grid is doubled until the duration chan
 less than 0.1 %.
 
 toppra keeps the limits at its grid points (to its solver's tolerance); between them its
-timing can exceed them (by up to 0.14 % measured).  So the timing is checked on
+timing can exceed them (by up to 0.15 % measured without friction).  So the timing is checked on
 ``CHECK_INSTANTS`` instants, as a plan's peaks are, and on toppra's grid points and the
 middle of each interval, and slowed uniformly, t -> s t, by the least s that keeps every
 limit there: velocities scale by 1/s, accelerations by 1/s², and each torque is a

@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from viapoint.env import Problem
-from viapoint.env.motion.retime import retime
+from viapoint.env.motion.retime import executable, retime_plan
 from viapoint.env.motion.simulate import simulate
 from viapoint.optimizers.registry import minimize
 
@@ -34,14 +34,14 @@ def row(scenario: str, variant: str, optimizer: str) -> str:
         if limits["velocity"] is None and limits["torque"] is None and "test1-limits" in problem.scenario.variants:
             with Problem(scenario, variant="test1-limits") as limited:
                 limits, source = limited.actuator_limits, "test1-limits'"
-        times, positions = problem.layout.knots(x, problem.start)
-        retiming = retime(times, positions, velocity=limits["velocity"], acceleration=limits["acceleration"],
-                          torque=limits["torque"], inverse_dynamics=problem.evaluator.torques)
+        retiming = retime_plan(problem, x, limits)
+        runnable = executable(problem, retiming, limits)
         replayed = simulate(problem, x).summary()
     duration = report.metrics["duration_s"]
     tracked, loose = replayed["feed_forward_and_pd"], replayed["open_loop"]
     return (f"| {scenario} | {variant} | {optimizer} | {'yes' if feasible else 'no'} | {duration:.2f} | "
             f"{retiming.duration_s:.2f} ({source}) | {duration / retiming.duration_s:.2f} | "
+            f"{'-' if runnable is retiming else f'{runnable.duration_s:.2f}'} | "
             f"{max(tracked['max_error_rad']):.1e} | {max(loose['max_error_first_1_s_rad']):.1e} | "
             f"{'none' if tracked['first_contact_s'] is None else tracked['first_contact_s']} |")
 
@@ -49,8 +49,8 @@ def row(scenario: str, variant: str, optimizer: str) -> str:
 def main() -> None:
     started = time.perf_counter()
     print("| scenario | variant | optimiser | feasible | T (s) | T_toppra (s) (limits) | T / T_toppra | "
-          "PD tracking, max (rad) | open loop, first second (rad) | contact |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "jerk-bounded retiming (s) | PD tracking, max (rad) | open loop, first second (rad) | contact |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for case in CASES:
         print(row(*case), flush=True)
     print(f"\n{time.perf_counter() - started:.0f} s, seed 0, default budgets; simulation at 1 kHz, PD at 5 Hz")

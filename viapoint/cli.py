@@ -14,7 +14,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:  # the commands import what they run, so that `viapoint --help` starts fast
-    from viapoint.env import Problem
     from viapoint.optimizers import SolveRequest
 import yaml
 
@@ -269,7 +268,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_retime(args: argparse.Namespace) -> int:
-    from viapoint.env.motion.retime import limit_use, retime_plan
+    from viapoint.env.motion.retime import executable, limit_use, retime_plan
 
     _, request, x = _load_result(args.result)
     out = _writable_file("--out", args.out)
@@ -285,22 +284,27 @@ def _cmd_retime(args: argparse.Namespace) -> int:
         if acceleration is not None and (acceleration.shape != (problem.dof,) or not np.all(acceleration > 0)
                                          or not np.all(np.isfinite(acceleration))):
             raise UsageError(f"--acceleration: needs {problem.dof} positive numbers (one per joint)")
-        retiming = retime_plan(problem, x, acceleration)
+        limits = problem.actuator_limits.replaced("acceleration", acceleration, "--acceleration")
+        retiming = retime_plan(problem, x, limits)
         if retiming is None:
             raise UsageError("the plan's problem has no velocity, acceleration or torque limits: "
                              "any path can be run arbitrarily fast (give --acceleration)")
-        use = limit_use(problem, retiming, acceleration)
+        use = limit_use(problem, retiming, limits)
+        runnable = executable(problem, retiming, limits)
+        runnable_use = limit_use(problem, runnable, limits) if runnable is not retiming else None
         if out:
             from viapoint.env.motion.export import export_trajectory
 
-            exported = export_trajectory(problem, x, args.rate, "retimed", acceleration, retiming)
+            exported = export_trajectory(problem, x, args.rate, "retimed", limits, runnable)
     duration = problem.layout.split(x)[2]
     summary = {"duration_s": duration, "time_optimal_duration_s": retiming.duration_s,
                "duration_over_time_optimal": duration / retiming.duration_s, "grid": retiming.grid,
                "durations_by_grid": retiming.durations, "converged": retiming.converged,
-               "stretch_after_check": retiming.stretch, "limit_use": use,
-               "limits": _applied_limits(problem, acceleration)}
-    if out:  # the summary, then the time-optimal trajectory at --rate (a ROS JointTrajectory, as export's)
+               "stretch_after_check": retiming.stretch, "limit_use": use, "limits": limits.as_dict(),
+               "jerk_bounded": None if runnable_use is None else {
+                   "duration_s": runnable.duration_s, "window_s": runnable.window_s,
+                   "stretch_after_check": runnable.stretch, "limit_use": runnable_use}}
+    if out:  # the summary, then the trajectory a controller runs at --rate (a ROS JointTrajectory, as export's)
         out.write_text(json.dumps({**summary, "trajectory": exported.joint_trajectory()}, indent=1))
     print(f"T = {duration:.3f} s, T_toppra = {retiming.duration_s:.3f} s, T / T_toppra = "
           f"{summary['duration_over_time_optimal']:.3f} (grid {retiming.grid}: "
@@ -309,20 +313,21 @@ def _cmd_retime(args: argparse.Namespace) -> int:
     if retiming.stretch > 1.0:
         print(f"  toppra's {retiming.durations[-1]:.3f} s slowed {100 * (retiming.stretch - 1):.2g} % to keep "
               "every limit between its grid points (20,001 instants and its grid checked)")
-    for name, values in use.items():
-        if values is not None:
-            print(f"  time-optimal {name}: " + ", ".join(f"{100 * v:.2f}" for v in values) + " % of the limits")
+    _print_use("time-optimal", use)
+    if runnable_use is not None:
+        print(f"  jerk-bounded: {runnable.duration_s:.3f} s (toppra's timing averaged over "
+              f"{1e3 * runnable.window_s:.3g} ms, slowed {100 * (runnable.stretch - 1):.3g} %; "
+              "toppra's own jerk and torque rate are unbounded)")
+        _print_use("jerk-bounded", runnable_use)
     if out:
-        print(f"  summary and trajectory: {out}")
+        print(f"  summary and {'jerk-bounded' if runnable_use else 'time-optimal'} trajectory: {out}")
     return 0
 
 
-def _applied_limits(problem: Problem, acceleration: np.ndarray | None) -> dict:
-    """The problem's limits with their sources, the acceleration's replaced by ``--acceleration``."""
-    limits = problem.actuator_limits.as_dict()
-    if acceleration is not None:
-        limits["acceleration"] = {"values": acceleration.tolist(), "unit": "rad/s^2", "source": "--acceleration"}
-    return limits
+def _print_use(timing: str, use: dict) -> None:
+    for name, values in use.items():
+        if values is not None:
+            print(f"  {timing} {name}: " + ", ".join(f"{100 * v:.2f}" for v in values) + " % of the limits")
 
 
 def _check_export_rate(rate: float) -> None:

@@ -1,10 +1,11 @@
 """A plan sampled at a controller's rate: t, q, q̇, q̈ and τ per joint, as CSV or as a ROS
 ``trajectory_msgs/JointTrajectory``.
 
-The timing is the plan's own (its clamped cubic spline) or the time-optimal one of its
-path (``retime``, toppra).  Torques are PyBullet's inverse dynamics of the robot as the
-problem loads it (actuator inertia and joint friction included), the physics the plan was
-costed with.
+The timing is the plan's own (its clamped cubic spline) or the retimed one of its path
+(``retime.executable``: toppra's time-optimal timing, or, where the problem limits the jerk or
+the torque rate, its jerk-bounded average, which a controller with those limits can follow).
+Torques are PyBullet's inverse dynamics of the robot as the problem loads it (actuator inertia
+and joint friction included), the physics the plan was costed with.
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ from typing import Literal
 
 import numpy as np
 
-from viapoint.env.motion.retime import Retiming, retime_plan
+from viapoint.env.motion.retime import Retiming, executable, retime_plan
 from viapoint.env.problem import Problem
+from viapoint.env.problem.limits import ActuatorLimits
 
 __all__ = ["MAX_POINTS", "ExportedTrajectory", "export_trajectory", "instants"]
 
@@ -37,7 +39,7 @@ class ExportedTrajectory:
         t: (S,) seconds from the start.
         q, qd, qdd, torque: (S, n) rad, rad/s, rad/s², N m.
         rate_hz: The grid's rate.
-        timing: ``"planned"`` (the spline's) or ``"retimed"`` (time-optimal, toppra).
+        timing: ``"planned"`` (the spline's) or ``"retimed"`` (``retime.executable``).
     """
 
     joint_names: tuple[str, ...]
@@ -83,11 +85,11 @@ def instants(duration: float, rate_hz: float) -> np.ndarray:
 
 
 def export_trajectory(problem: Problem, x: np.ndarray, rate_hz: float, timing: Timing = "planned",
-                      acceleration: np.ndarray | None = None, retiming: Retiming | None = None,
-                      ) -> ExportedTrajectory:
+                      limits: ActuatorLimits | None = None, retiming: Retiming | None = None,
+                      max_points: int = MAX_POINTS) -> ExportedTrajectory:
     """Design ``x`` of ``problem`` sampled at ``rate_hz`` with the planned or the retimed timing
-    (``acceleration``: limits for the retiming besides the problem's own, rad/s²; ``retiming``:
-    one already computed for them).
+    (``limits``: the retiming's, default the problem's; ``retiming``: the timing to export,
+    already computed for them, ``retime.executable``'s; ``max_points``: the most instants).
 
     Raises:
         ValueError: A rate that is not positive and finite, too many instants, or a retiming
@@ -100,14 +102,15 @@ def export_trajectory(problem: Problem, x: np.ndarray, rate_hz: float, timing: T
         spline = problem.spline(x)
         duration = spline.duration
     elif timing == "retimed":
-        retiming = retiming or retime_plan(problem, x, acceleration)
+        retiming = retiming or retime_plan(problem, x, limits)
         if retiming is None:
             raise ValueError("timing: the problem has no velocity, acceleration or torque limits to retime under")
+        retiming = executable(problem, retiming, limits)
         duration = retiming.duration_s
     else:
         raise ValueError(f"timing: must be 'planned' or 'retimed', got {timing!r}")
-    if duration * rate_hz + 1 > MAX_POINTS:
-        raise ValueError(f"rate_hz: {duration:.3g} s at {rate_hz:g} Hz is more than {MAX_POINTS:,} instants")
+    if duration * rate_hz + 1 > max_points:
+        raise ValueError(f"rate_hz: {duration:.3g} s at {rate_hz:g} Hz is more than {max_points:,} instants")
     t = instants(duration, rate_hz)
     if timing == "planned":
         motion = spline.sample(t)

@@ -1,88 +1,105 @@
-"""The time-optimal reference: the fastest traversal of a plan's geometric path (toppra).
+"""The time-optimal reference: the fastest traversal of a plan's geometric path (toppra), and a
+timing of the same path a controller with jerk and torque-rate limits can follow.
 
 A plan fixes a path in joint space (its clamped cubic spline, read as a curve) and a
 timing along it.  Under velocity, acceleration and torque limits, TOPP-RA finds the
 fastest timing of the same path; no trajectory along that path can be quicker, so
 ``T / T_toppra`` says how much of a plan's duration is a choice and how much is forced.
 The torque constraint uses the problem's inverse dynamics (the model the plan was costed
-with), discretised by interpolation; the grid is doubled until the duration changes by
-less than 0.1 %.
+with), discretised by interpolation; the path is parameterised by its arc length
+(``_by_arc_length``) and the grid doubled until the duration changes by less than 0.1 %.
 
 toppra keeps the limits at its grid points (to its solver's tolerance); between them its
 timing can exceed them (by up to 0.15 % measured without friction).  So the timing is checked on
 ``CHECK_INSTANTS`` instants, as a plan's peaks are, and on toppra's grid points and the
-middle of each interval, and slowed uniformly, t -> s t, by the least s that keeps every
-limit there: velocities scale by 1/s, accelerations by 1/s², and each torque is a
-quadratic in 1/s (gravity, plus terms in q̇ and in q̈, q̇²), fitted exactly from three
-evaluations, then confirmed on the torques themselves (a smoothed Coulomb friction is not
-such a quadratic).  toppra's own torque constraint takes the torque as a(s) s̈ + b(s) ṡ²
+middle of each interval, and slowed uniformly by the least s that keeps every limit there
+(``stretch.least_stretch``).  toppra's own torque constraint takes the torque as a(s) s̈ + b(s) ṡ²
 + c(s), which a friction term in ṡ is not: it is given the friction at ṡ = 1, and the check
 is what holds the limits.
+
+toppra's timing changes the path acceleration in steps, so its jerk and torque rate are
+unbounded.  Where the problem limits them, ``jerk_bounded`` averages it over the window w
+that makes the slowed, averaged timing shortest (``timing.PathTiming``), and checks all five
+limits the same way: its duration, above T_toppra, is what a jerk-limited controller can run.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from viapoint.env.motion.stretch import InverseDynamics, least_stretch
+from viapoint.env.motion.timing import PathTiming
+from viapoint.env.problem.limits import QUANTITIES, ActuatorLimits, torque_rates
 from viapoint.env.problem.problem import Problem
 from viapoint.env.problem.verdict import CHECK_INSTANTS
 
-__all__ = ["Retiming", "limit_use", "retime", "retime_plan"]
+__all__ = ["Retiming", "executable", "jerk_bounded", "limit_use", "retime", "retime_plan"]
 
 #: Relative change of the duration between two grids at which the grid is fine enough.
 CONVERGED = 1e-3
 FIRST_GRID, LAST_GRID = 100, 6400
-#: Inverse dynamics of states (S, n) each -> torques (S, n).
-InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+#: Windows tried, as shares of toppra's duration, before the best is refined; instants per try.
+WINDOWS, SEARCH_INSTANTS = np.geomspace(1e-3, 1.0, 13), 2001
 
 
 @dataclass(frozen=True)
 class Retiming:
-    """The time-optimal parameterisation of one path, checked between toppra's grid points.
+    """A timing of one path, checked between its grid points.
 
     Attributes:
-        duration_s: T_toppra: toppra's duration times ``stretch``.
-        grid: Grid intervals of the final computation.
+        duration_s: ``stretch`` times the timing's own duration: T_toppra for toppra's timing.
+        grid: Grid intervals of the final toppra computation.
         durations: toppra's duration on each grid tried (coarse to fine).
-        path_timing: toppra's trajectory: ``path_timing(t, order)`` gives q, q', q'' at times t.
+        timing: toppra's timing of the path (``timing.window`` > 0: its average, jerk-bounded).
         converged: Whether the last two grids agreed within 0.1 % (else the finest grid's
             duration, an upper bound, is reported).
-        stretch: s >= 1, the uniform slow-down that keeps every limit on ``CHECK_INSTANTS`` instants.
+        stretch: s >= 1, the uniform slow-down that keeps every limit on the check's instants.
+        instants: Those instants, in the timing's own time (before the stretch).
     """
 
     duration_s: float
     grid: int
     durations: list[float]
-    path_timing: object
+    timing: PathTiming
     converged: bool
-    stretch: float = 1.0
+    stretch: float
+    instants: np.ndarray
 
-    def state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """q, q̇, q̈ (S, n) at times t (S,) of the checked timing."""
+    @property
+    def window_s(self) -> float:
+        """The averaging window (s, before the stretch): 0 for toppra's own timing."""
+        return self.timing.window
+
+    def state(self, t: np.ndarray, jerk: bool = False) -> tuple[np.ndarray, ...]:
+        """q, q̇, q̈ (and q⃛ with ``jerk``), each (S, n), at times t (S,) of the checked timing."""
         s = self.stretch
-        t = np.asarray(t, dtype=float) / s
-        return self.path_timing(t, 0), self.path_timing(t, 1) / s, self.path_timing(t, 2) / s**2
+        values = self.timing.state(np.asarray(t, dtype=float) / s, jerk)
+        return tuple(value / s**order for order, value in enumerate(values))
 
     def check_instants(self) -> np.ndarray:
-        """Where the limits are checked: ``CHECK_INSTANTS`` equally spaced instants over
-        [0, T_toppra], and toppra's grid points with the middle of each interval between them
-        (its timing peaks there: toppra holds its limits to its solver's tolerance, 1.5e-4
-        of a velocity limit measured)."""
-        uniform = np.linspace(0.0, self.duration_s, CHECK_INSTANTS)
-        grid = getattr(self.path_timing, "_ts", None)  # ParametrizeConstAccel's grid-point times
-        if grid is None:
-            return uniform
-        grid = np.asarray(grid, dtype=float) * self.stretch
-        return np.unique(np.concatenate([uniform, grid, 0.5 * (grid[1:] + grid[:-1])]).clip(0.0, self.duration_s))
+        """Where the limits are checked: ``CHECK_INSTANTS`` equally spaced instants over the
+        duration, and the timing's breakpoints (toppra's grid points: its timing peaks there,
+        toppra holds its limits to its solver's tolerance, 1.5e-4 of a velocity limit measured)
+        with the middle of each interval between them and the instant just before each (where a
+        jump of the jerk ends), refined where the limits bind (``stretch.least_stretch``)."""
+        return np.minimum(self.instants * self.stretch, self.duration_s)
 
     def sample(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """t, q, q̇, q̈ on the check's instants (``check_instants``)."""
         t = self.check_instants()
         return (t, *self.state(t))
+
+
+def _check_instants(timing: PathTiming, count: int) -> np.ndarray:
+    """``count`` equally spaced instants of ``timing``'s own time and its breakpoints (see above)."""
+    duration, points = timing.duration, timing.breakpoints()
+    before = np.maximum(points - 1e-9 * duration, 0.0)
+    return np.unique(np.concatenate([np.linspace(0.0, duration, count), points, before,
+                                     0.5 * (points[1:] + points[:-1])]).clip(0.0, duration))
 
 
 def retime(knot_times: np.ndarray, knot_positions: np.ndarray, *, velocity: np.ndarray | None = None,
@@ -124,79 +141,91 @@ def retime(knot_times: np.ndarray, knot_positions: np.ndarray, *, velocity: np.n
                                                        np.zeros(len(torque)), discretization_scheme=interpolation))
     if not limits:
         return None
-    times = np.asarray(knot_times, dtype=float)
-    path = toppra.SplineInterpolator(times, np.asarray(knot_positions, dtype=float), bc_type="clamped")
-    durations, grids, trajectory = [], [], None
+    path = _by_arc_length(toppra, np.asarray(knot_times, dtype=float), np.asarray(knot_positions, dtype=float))
+    times = path.ss_waypoints
+    durations, grids, timing = [], [], None
     for grid in FIRST_GRID * 2 ** np.arange(int(np.log2(LAST_GRID // FIRST_GRID)) + 1):
-        instance = algorithm.TOPPRA(limits, path, gridpoints=np.linspace(times[0], times[-1], grid + 1),
-                                    parametrizer="ParametrizeConstAccel")
-        trajectory = instance.compute_trajectory(0.0, 0.0)
-        if trajectory is None:
+        instance = algorithm.TOPPRA(limits, path, gridpoints=np.linspace(times[0], times[-1], grid + 1))
+        instance.compute_parameterization(0.0, 0.0)
+        data = instance.problem_data
+        if data.return_code != algorithm.ParameterizationReturnCode.Ok:
             raise ValueError("no timing of this path respects the limits (toppra found none)")
-        durations.append(float(trajectory.duration))
+        timing = PathTiming(path.cspl, data.gridpoints, np.maximum(data.sd_vec, 0.0))
+        durations.append(timing.toppra_duration)
         grids.append(int(grid))
         if len(durations) > 1 and abs(durations[-1] - durations[-2]) <= CONVERGED * durations[-1]:
             break
     converged = len(durations) > 1 and abs(durations[-1] - durations[-2]) <= CONVERGED * durations[-1]
-    raw = Retiming(durations[-1], grids[-1], durations, trajectory, converged)
-    stretch = _least_stretch(raw, {"velocity": velocity, "acceleration": acceleration, "torque": torque},
-                             inverse_dynamics)
-    return Retiming(durations[-1] * stretch, grids[-1], durations, trajectory, converged, stretch)
+    stretch, instants = least_stretch(timing, _check_instants(timing, CHECK_INSTANTS), {
+        "velocity": velocity, "acceleration": acceleration, "torque": torque}, inverse_dynamics)
+    return Retiming(durations[-1] * stretch, grids[-1], durations, timing, converged, stretch, instants)
 
 
-def _least_stretch(raw: Retiming, limits: dict, inverse_dynamics: InverseDynamics | None) -> float:
-    """The least s >= 1 for which ``raw`` slowed to t -> s t keeps every limit on the check's instants."""
-    _, q, qd, qdd = raw.sample()
-    needed = [1.0]
-    if limits["velocity"] is not None:
-        needed.append(np.max(np.abs(qd) / limits["velocity"]))
-    if limits["acceleration"] is not None:
-        needed.append(np.sqrt(np.max(np.abs(qdd) / limits["acceleration"])))
-    low = max(needed)
-    if limits["torque"] is None:
-        return float(low)
-    # torque(u = 1/s) = a + b u + c u^2 exactly: three evaluations fit it
-    at = [inverse_dynamics(q, qd * u, qdd * u * u) for u in (0.0, 0.5, 1.0)]
-    a, b, c = at[0], 4.0 * at[1] - 3.0 * at[0] - at[2], 2.0 * (at[2] + at[0] - 2.0 * at[1])
-    limit = limits["torque"]
+def jerk_bounded(retiming: Retiming, limits: Mapping[str, np.ndarray | None],
+                 inverse_dynamics: InverseDynamics | None) -> Retiming:
+    """toppra's ``retiming`` averaged over the window that makes it shortest once slowed to keep
+    ``limits`` (velocity, acceleration, jerk, torque, torque_rate) on the check's instants.
 
-    def keeps(s: float) -> bool:
-        return bool(np.all(np.abs(a + b / s + c / s**2) <= limit))
+    The windows ``WINDOWS`` x T_toppra are tried on ``SEARCH_INSTANTS`` instants, the best
+    refined between its neighbours (bounded Brent), and the chosen one checked in full.
+    """
+    from scipy.optimize import minimize_scalar
 
-    if not keeps(low):
-        high = 2.0 * low
-        while not keeps(high):
-            high *= 2.0
-        while high - low > 1e-9 * high:
-            middle = 0.5 * (low + high)
-            low, high = (low, middle) if keeps(middle) else (middle, high)
-        low = high
-    # the fit is exact for rigid bodies and viscous friction; a smoothed Coulomb term is not a
-    # polynomial in 1/s, so the torques themselves have the last word
-    for _ in range(60):
-        worst = np.max(np.abs(inverse_dynamics(q, qd / low, qdd / low**2)) / limit)
-        if worst <= 1.0 + 1e-9:
-            break
-        low *= min(np.sqrt(worst), 1.01)
-    return float(low)
+    base = replace(retiming.timing, window=0.0) if retiming.window_s else retiming.timing
+    span = base.toppra_duration
+
+    def duration(window: float, count: int = SEARCH_INSTANTS) -> float:
+        timing = base.averaged(window)
+        return least_stretch(timing, np.linspace(0.0, timing.duration, count), limits,
+                             inverse_dynamics, refine=False)[0] * timing.duration
+
+    windows = WINDOWS * span
+    tried = [duration(w) for w in windows]
+    best = int(np.argmin(tried))
+    low, high = windows[max(best - 1, 0)], windows[min(best + 1, len(windows) - 1)]
+    window = float(minimize_scalar(duration, bounds=(low, high), method="bounded",
+                                   options={"xatol": 1e-3 * low}).x) if high > low else float(windows[best])
+    timing = base.averaged(window)
+    stretch, instants = least_stretch(timing, _check_instants(timing, CHECK_INSTANTS), limits, inverse_dynamics)
+    return Retiming(timing.duration * stretch, retiming.grid, retiming.durations, timing, retiming.converged,
+                    stretch, instants)
 
 
-def limit_use(problem: Problem, retiming: Retiming, acceleration: np.ndarray | None = None) -> dict:
-    """How much of each limit the time-optimal trajectory uses on the check's ``CHECK_INSTANTS``
-    instants: the largest |value| / limit per joint (1 where a limit binds; None without that
-    limit; ``acceleration`` replaces the problem's acceleration limits, as in ``retime_plan``)."""
-    _, q, qd, qdd = retiming.sample()
-    torque = problem.evaluator.torques(q, qd, qdd)
-    peaks = {"velocity": np.abs(qd).max(axis=0), "acceleration": np.abs(qdd).max(axis=0),
-             "torque": np.abs(torque).max(axis=0)}
-    limits = _limits(problem, acceleration)
-    return {name: None if limits[name] is None else (peaks[name] / limits[name]).tolist() for name in peaks}
+def limit_use(problem: Problem, retiming: Retiming, limits: ActuatorLimits | None = None) -> dict:
+    """How much of each limit (``QUANTITIES``; default the problem's) a retimed trajectory uses on
+    the check's instants: the largest |value| / limit per joint (1 where a limit binds).  None
+    without that limit, and for the jerk and torque rate of toppra's own timing (unbounded)."""
+    limits = limits or problem.actuator_limits
+    t, q, qd, qdd, qddd = (retiming.check_instants(), *retiming.state(retiming.check_instants(), jerk=True))
+    peaks = {"velocity": qd, "acceleration": qdd, "torque": problem.evaluator.torques(q, qd, qdd)}
+    if retiming.window_s > 0.0:
+        peaks["jerk"] = qddd
+        if limits["torque_rate"] is not None:
+            def torque_at(instants: np.ndarray) -> np.ndarray:
+                return problem.evaluator.torques(*retiming.state(instants))
+
+            peaks["torque_rate"] = torque_rates(torque_at, t, retiming.duration_s)
+    return {name: None if limits[name] is None or name not in peaks else
+            (np.abs(peaks[name]).max(axis=0) / limits[name]).tolist() for name in QUANTITIES}
 
 
-def _limits(problem: Problem, acceleration: np.ndarray | None) -> dict:
-    limits = problem.actuator_limits
-    return {"velocity": limits["velocity"], "torque": limits["torque"],
-            "acceleration": limits["acceleration"] if acceleration is None else acceleration}
+#: Points of the plan's spline the arc-length path interpolates.
+ARC_POINTS = 4001
+
+
+def _by_arc_length(toppra, knot_times: np.ndarray, knot_positions: np.ndarray):
+    """The clamped cubic's path parameterised by its joint-space arc length: an interpolating cubic
+    through ``ARC_POINTS`` of its points (closer at the ends), within 1e-9 rad of it.  In its own
+    parameter the clamped cubic's tangent vanishes at both ends, where toppra then steps the path
+    acceleration up by orders of magnitude; harmless for toppra's timing, but averaging it would
+    carry those steps into the middle of the motion."""
+    from scipy.interpolate import CubicSpline
+
+    own = CubicSpline(knot_times, knot_positions, bc_type="clamped")
+    u = knot_times[0] + (knot_times[-1] - knot_times[0]) * 0.5 * (1 - np.cos(np.linspace(0.0, np.pi, ARC_POINTS)))
+    points = own(u)
+    length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    return toppra.SplineInterpolator(length, points, bc_type="not-a-knot")
 
 
 def _symmetric(limit: np.ndarray) -> np.ndarray:
@@ -204,10 +233,19 @@ def _symmetric(limit: np.ndarray) -> np.ndarray:
     return np.column_stack([-limit, limit])
 
 
-def retime_plan(problem: Problem, x: np.ndarray, acceleration: np.ndarray | None = None) -> Retiming | None:
+def retime_plan(problem: Problem, x: np.ndarray, limits: ActuatorLimits | None = None) -> Retiming | None:
     """``retime`` of design ``x`` of ``problem`` under its velocity, acceleration and torque limits
-    (``acceleration`` replaces its acceleration limits)."""
+    (``limits``: in place of the problem's)."""
+    limits = limits or problem.actuator_limits
     times, positions = problem.layout.knots(np.asarray(x, dtype=float), problem.start)
-    limits = _limits(problem, acceleration)
     return retime(times, positions, velocity=limits["velocity"], acceleration=limits["acceleration"],
                   torque=limits["torque"], inverse_dynamics=problem.evaluator.torques)
+
+
+def executable(problem: Problem, retiming: Retiming, limits: ActuatorLimits | None = None) -> Retiming:
+    """The timing a controller runs: ``retiming`` itself, or, where ``limits`` (default the
+    problem's) bound the jerk or the torque rate, its ``jerk_bounded`` average."""
+    limits = limits or problem.actuator_limits
+    if limits["jerk"] is None and limits["torque_rate"] is None:
+        return retiming
+    return jerk_bounded(retiming, limits.values, problem.evaluator.torques)

@@ -5,20 +5,45 @@ scenario's, the robot's published data (``robot/data/<name>.yaml``, which also w
 the velocity and torque limits into the URDF PyBullet loads), the URDF's own
 ``<limit velocity=… effort=…>``; else the quantity is unlimited.  Joint position limits
 are the URDF's and are not listed here.
+
+The velocity, acceleration and jerk limits are checked on a plan's exact peaks and the torque
+and torque-rate limits on the limit check's instants (``verdict``); the torque rate is the only
+one the optimisers' penalty does not see (its gradient would need the dynamics' second
+derivatives): a plan that breaks it is told so by the verdict.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from viapoint.env.problem.scenario import ScenarioError
 
-__all__ = ["QUANTITIES", "UNITS", "ActuatorLimits", "resolve_limits"]
+__all__ = ["QUANTITIES", "RATE_STEP", "UNITS", "ActuatorLimits", "relative_excess", "resolve_limits", "torque_rates"]
 
-QUANTITIES = ("velocity", "acceleration", "jerk", "torque")
-UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3", "torque": "N m"}
+QUANTITIES = ("velocity", "acceleration", "jerk", "torque", "torque_rate")
+UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3", "torque": "N m",
+         "torque_rate": "N m/s"}
+
+
+#: The forward-difference step of a torque rate, as a share of the duration.
+RATE_STEP = 1e-7
+
+
+def torque_rates(torque_at: Callable[[np.ndarray], np.ndarray], t: np.ndarray, duration: float) -> np.ndarray:
+    """dτ/dt (S, n) at instants t (S,) in [0, T] by a forward difference of ``torque_at(t) -> (S, n)``
+    over ``RATE_STEP`` T (a backward one at the end): one-sided, so at an instant where the jerk
+    jumps it is the rate just after it."""
+    step = RATE_STEP * duration
+    start = np.minimum(t, duration - step)
+    return (torque_at(start + step) - torque_at(start)) / step
+
+
+def relative_excess(peaks: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """How far peaks exceed a limit, as a share of it (0 within it)."""
+    return np.maximum(peaks - limit, 0.0) / limit
 
 
 @dataclass(frozen=True)
@@ -34,6 +59,13 @@ class ActuatorLimits:
     def applied(self) -> list[str]:
         """The limited quantities, in ``QUANTITIES`` order."""
         return [q for q in QUANTITIES if self.values[q] is not None]
+
+    def replaced(self, quantity: str, values: np.ndarray | None, source: str) -> ActuatorLimits:
+        """These limits with ``quantity``'s replaced by ``values`` from ``source`` (None: left as they are)."""
+        if values is None:
+            return self
+        return ActuatorLimits({**self.values, quantity: np.asarray(values, dtype=float)},
+                              {**self.sources, quantity: source})
 
     def as_dict(self) -> dict:
         """Per quantity: the values, their unit and source (``None`` for an unlimited one)."""

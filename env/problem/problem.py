@@ -27,7 +27,7 @@ from viapoint.env.problem.criteria import (
 from viapoint.env.problem.evaluation import BatchEvaluation, Evaluation
 from viapoint.env.problem.gradient import CostTerms, design_gradient
 from viapoint.env.problem.layout import DesignLayout
-from viapoint.env.problem.limits import ActuatorLimits, resolve_limits
+from viapoint.env.problem.limits import RATE_STEP, ActuatorLimits, relative_excess, resolve_limits, torque_rates
 from viapoint.env.problem.scenario import Scenario, ScenarioError, load_scenario
 from viapoint.env.problem.spline import JointSpline
 from viapoint.env.problem.verdict import (
@@ -389,8 +389,8 @@ class Problem:
         peaks = {"velocity": top_speed, "acceleration": summary.top_acceleration, "jerk": summary.top_jerk,
                  "torque": peak_torque}
         for name in self.actuator_limits.applied():
-            limit = self.actuator_limits[name]
-            excess[name] = np.maximum(peaks[name] - limit, 0.0) / limit
+            if name in peaks:  # the torque rate is the limit check's (``_check_torque``)
+                excess[name] = relative_excess(peaks[name], self.actuator_limits[name])
         metrics = {
             "duration_s": duration,
             "energy_J": work,
@@ -410,7 +410,8 @@ class Problem:
             "f3_over_bound": np.divide(power_sq, bound, out=np.full_like(bound, np.nan), where=bound > 0),
         }
         for name in self.actuator_limits.applied():
-            metrics[f"{name}_limit_violation"] = excess[name].max(axis=1)
+            if name in excess:
+                metrics[f"{name}_limit_violation"] = excess[name].max(axis=1)
         axis_angles = None
         if relative is not None:
             axis_angles = xyz_angles(relative)
@@ -476,16 +477,31 @@ class Problem:
     def _check_torque(self, run: KernelRun, metrics: dict, rows: np.ndarray) -> None:
         """Raise the rows' ``peak_torque_Nm`` to their peaks on the limit check's ``CHECK_INSTANTS``
         equally spaced instants and the knots (where the jerk, so the torque's slope, jumps: their
-        union with the run's samples), and the torque-limit excess with them."""
+        union with the run's samples), and the torque-limit excess with them; where the torque rate
+        is limited, its peaks ``peak_torque_rate_Nm_s`` there (a one-sided difference, also just
+        before each knot) and its excess (rows not checked: nan, which no verdict reads as broken)."""
         peaks = metrics["peak_torque_Nm"]
+        rate_limit = self.actuator_limits["torque_rate"]
+        rates = np.full(peaks.shape, np.nan)
         for b in rows:
-            instants = np.union1d(np.linspace(0.0, run.times[b, -1], CHECK_INSTANTS), run.times[b])
-            motion = JointSpline(run.times[b], run.positions[b]).sample(instants)
-            torque = self.evaluator.torques(motion.q, motion.qd, motion.qdd)
-            peaks[b] = np.maximum(peaks[b], np.abs(torque).max(axis=0))
+            duration = run.times[b, -1]
+            spline = JointSpline(run.times[b], run.positions[b])
+
+            def torque_at(t: np.ndarray, spline=spline) -> np.ndarray:
+                motion = spline.sample(t)
+                return self.evaluator.torques(motion.q, motion.qd, motion.qdd)
+
+            instants = np.union1d(np.linspace(0.0, duration, CHECK_INSTANTS), run.times[b])
+            peaks[b] = np.maximum(peaks[b], np.abs(torque_at(instants)).max(axis=0))
+            if rate_limit is not None:
+                before = np.maximum(run.times[b] - 2 * RATE_STEP * duration, 0.0)
+                rates[b] = np.abs(torque_rates(torque_at, np.union1d(instants, before), duration)).max(axis=0)
         limit = self.actuator_limits["torque"]
         if limit is not None:
-            metrics["torque_limit_violation"] = (np.maximum(peaks - limit, 0.0) / limit).max(axis=1)
+            metrics["torque_limit_violation"] = relative_excess(peaks, limit).max(axis=1)
+        if rate_limit is not None:
+            metrics["peak_torque_rate_Nm_s"] = rates
+            metrics["torque_rate_limit_violation"] = relative_excess(rates, rate_limit).max(axis=1)
 
     def _mesh_clearance(self, qs: np.ndarray, centres: np.ndarray | None,
                         rotations: np.ndarray | None = None) -> np.ndarray:
@@ -582,11 +598,13 @@ class Problem:
         row_goals = None if goals is None else np.broadcast_to(goals, (len(batch), 3))
         row_centres, row_rotations = self._obstacle_poses(len(batch), centres, rotations)
         nested = span % grid == 0 and batch.raw.distances.shape[1] == grid + 1
-        if self.actuator_limits["torque"] is not None or (obstacles and not nested):
+        limits = self.actuator_limits
+        if limits["torque"] is not None or limits["torque_rate"] is not None or (obstacles and not nested):
             run = self._run(batch.x, self.dense_samples, 1, row_centres, row_goals, designed=True,
                             rotations=row_rotations)
             measured = self._measure(run, row_goals, goal_rotations)[2]
-            self._check_torque(run, measured, np.flatnonzero(self._near_torque_limit(run.raw.torque) & run.valid))
+            near = self._near_torque_limit(run.raw.torque, run.raw.t)
+            self._check_torque(run, measured, np.flatnonzero(near & run.valid))
             metrics.update({k: v for k, v in measured.items() if np.ndim(v) == 1})
         elif obstacles:
             # the dense grid nests the collision grid: refine only where the minimum can be
@@ -605,16 +623,22 @@ class Problem:
         return violation_masks(metrics, self.goal_tolerance)
 
 
-    def _near_torque_limit(self, torque: np.ndarray) -> np.ndarray:
-        """Which rows of dense-grid torques (B, S, n) are within the limits but could break one
-        between samples (see ``violations``)."""
-        limit = self.actuator_limits["torque"]
-        if limit is None:
-            return np.zeros(len(torque), dtype=bool)
-        allowed = limit * (1.0 + RELATIVE_TOLERANCE)
-        peak = np.abs(torque).max(axis=1)
-        step = np.abs(np.diff(torque, axis=1)).max(axis=1)
-        return np.any((peak <= allowed) & (peak + step > allowed), axis=1)
+    def _near_torque_limit(self, torque: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """Which rows of dense-grid torques (B, S, n) at ``times`` (B, S) are within the torque
+        limits but could break one between samples, and which could break a torque-rate limit
+        (the secants' largest, raised by their largest step; see ``violations``)."""
+        near = np.zeros(len(torque), dtype=bool)
+        limit, rate_limit = self.actuator_limits["torque"], self.actuator_limits["torque_rate"]
+        if limit is not None:
+            allowed = limit * (1.0 + RELATIVE_TOLERANCE)
+            peak = np.abs(torque).max(axis=1)
+            step = np.abs(np.diff(torque, axis=1)).max(axis=1)
+            near |= np.any((peak <= allowed) & (peak + step > allowed), axis=1)
+        if rate_limit is not None:
+            secants = np.diff(torque, axis=1) / np.diff(times, axis=1)[:, :, None]
+            rise = np.abs(np.diff(secants, axis=1)).max(axis=1)
+            near |= np.any(np.abs(secants).max(axis=1) + rise > rate_limit * (1.0 + RELATIVE_TOLERANCE), axis=1)
+        return near
 
     # -- gradients --------------------------------------------------------------------
     def gradient(self, x: np.ndarray, *, weights: Mapping[str, float] | None = None,

@@ -228,6 +228,7 @@ class Variant(_Strict):
     acceleration_limits: list[Positive] | None = None
     jerk_limits: list[Positive] | None = None
     torque_limits: list[Positive] | None = None
+    torque_rate_limits: list[Positive] | None = None
 
     @field_validator("weights")
     @classmethod
@@ -287,6 +288,7 @@ class Scenario(_Strict):
     acceleration_limits: list[Positive] | None = None
     jerk_limits: list[Positive] | None = None
     torque_limits: list[Positive] | None = None
+    torque_rate_limits: list[Positive] | None = None
 
     @field_validator("goal", mode="before")
     @classmethod

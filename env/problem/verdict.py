@@ -14,10 +14,12 @@ environment's ``info``: it is judged on the dense grid, with these tolerances.
   without tolerances).  ``goal_error_ratio`` is the largest error over its tolerance.
 - ``joint_limit``: a joint leaves its limits anywhere on the spline (exact
   extrema of each cubic) by more than ``JOINT_TOLERANCE``.
-- ``velocity_limit`` / ``acceleration_limit`` / ``jerk_limit`` / ``torque_limit``: where
-  the problem has such limits (``limits``), a joint's exact peak speed, acceleration or
-  jerk over the spline, or its peak torque on the limit check's ``CHECK_INSTANTS``
-  instants, exceeds the limit by more than ``RELATIVE_TOLERANCE`` of it.
+- ``velocity_limit`` / ``acceleration_limit`` / ``jerk_limit`` / ``torque_limit`` /
+  ``torque_rate_limit``: where the problem has such limits (``limits``), a joint's exact peak
+  speed, acceleration or jerk over the spline, or its peak torque or torque rate (a one-sided
+  difference over 1e-7 T, so the rate on each side of a knot) on the limit check's
+  ``CHECK_INSTANTS`` instants and the knots, exceeds the limit by more than
+  ``RELATIVE_TOLERANCE`` of it.
 """
 
 from __future__ import annotations
@@ -45,9 +47,9 @@ __all__ = [
 ]
 
 VIOLATIONS = ("collision", "goal", "joint_limit", "velocity_limit", "acceleration_limit", "jerk_limit",
-              "torque_limit")
+              "torque_limit", "torque_rate_limit")
 #: Actuator limits the verdict checks, by violation.
-ACTUATOR_VIOLATIONS = ("velocity_limit", "acceleration_limit", "jerk_limit", "torque_limit")
+ACTUATOR_VIOLATIONS = ("velocity_limit", "acceleration_limit", "jerk_limit", "torque_limit", "torque_rate_limit")
 #: rad: the smooth limit penalty lets an optimum pressed on a limit overshoot it by about 1e-6 rad.
 JOINT_TOLERANCE = 1e-5
 #: Share of an actuator limit an excess may have.
@@ -179,7 +181,8 @@ def judge(dense: Mapping, goal_tolerance: GoalTolerance | float, cost_grid: Mapp
 
 #: The metric holding each actuator limit's peaks per joint, and its unit.
 _PEAKS = {"velocity_limit": ("peak_velocity_rad_s", "rad/s"), "acceleration_limit": ("peak_acceleration_rad_s2",
-          "rad/s²"), "jerk_limit": ("peak_jerk_rad_s3", "rad/s³"), "torque_limit": ("peak_torque_Nm", "N m")}
+          "rad/s²"), "jerk_limit": ("peak_jerk_rad_s3", "rad/s³"), "torque_limit": ("peak_torque_Nm", "N m"),
+          "torque_rate_limit": ("peak_torque_rate_Nm_s", "N m/s")}
 
 
 def _worst_joint(name: str, dense: Mapping, limits: Mapping | None) -> str:

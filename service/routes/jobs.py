@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import csv
 import functools
+import hashlib
 import io
 import json
 import math
@@ -319,6 +320,27 @@ async def animation_gif(job_id: str, store: StoreDep) -> Response:
     return Response(await _rendered(_result(store, job_id), "gif"), media_type="image/gif")
 
 
+@router.get("/{job_id}/robot.urdf", dependencies=[ReadAccess], response_class=Response,
+            responses={200: {"content": {"application/xml": {}}}})
+def robot_urdf(job_id: str, store: StoreDep) -> Response:
+    """The URDF the result was planned with (for a DH robot the file generated from its table; for
+    the Panda pybullet_data's with the published inertials written over), rebuilt from the request
+    and served only when its SHA-256 is the one the result's provenance records (409 when the
+    model has changed since; meshes are named relative to the robot's folder in pybullet_data)."""
+    job = _result(store, job_id)
+    recorded = ((job["result"].get("provenance") or {}).get("robot") or {}).get("urdf_sha256")
+    if recorded is None:
+        raise HTTPException(409, f"job {job_id}'s result records no robot model (computed before provenance)")
+    scenario = SolveRequest.model_validate(job["request"]).load_scenario()
+    text = scenario.robot_spec().urdf()[0].encode()
+    if hashlib.sha256(text).hexdigest() != recorded:
+        raise HTTPException(409, f"the robot model has changed since job {job_id} was computed "
+                                 f"(its URDF's SHA-256 was {recorded[:16]}…): solve it again")
+    name = f"{scenario.robot_spec().name}-{recorded[:16]}.urdf"
+    return Response(text, media_type="application/xml",
+                    headers={"Content-Disposition": f'attachment; filename="{name}"'})
+
+
 #: The most numbers one HTTP export holds (instants × (1 + 4 joints)): about 40 MB of CSV.
 EXPORT_NUMBERS = 2_000_000
 
@@ -341,7 +363,10 @@ async def export_job(job_id: str, store: StoreDep,
                                  f"for {dof} joints; ask a lower rate")
     if timing == "retimed" and metrics.get("time_optimal_duration_s") is None:
         raise HTTPException(422, "timing: this result's problem has no limits to retime under")
-    body = await asyncio.get_running_loop().run_in_executor(_RENDERER, _export, job, rate, kind, timing)
+    try:
+        body = await asyncio.get_running_loop().run_in_executor(_RENDERER, _export, job, rate, kind, timing)
+    except ValueError as error:  # a jerk-bounded retiming longer than T_toppra, over the size
+        raise HTTPException(422, f"{str(error).replace('rate_hz:', 'rate:')}; ask a lower rate") from None
     name = f"trajectory-{job_id}-{timing}-{rate:g}hz.{kind}"
     return Response(body, media_type="text/csv" if kind == "csv" else "application/json",
                     headers={"Content-Disposition": f'attachment; filename="{name}"'})
@@ -353,7 +378,9 @@ def _export(job: dict, rate: float, kind: str, timing: str) -> bytes:
     from viapoint.env.motion.export import export_trajectory
 
     with SolveRequest.model_validate(job["request"]).problem() as problem:
-        exported = export_trajectory(problem, np.asarray(job["result"]["design_vector"]), rate, timing)
+        points = EXPORT_NUMBERS // (1 + 4 * problem.dof)
+        exported = export_trajectory(problem, np.asarray(job["result"]["design_vector"]), rate, timing,
+                                     max_points=points)
     return (exported.csv() if kind == "csv" else exported.json()).encode()
 
 

@@ -301,7 +301,8 @@ function downloads(id) {
     h("button", { id: "export-csv", onclick: save(`/jobs/${id}/export?rate=1000&format=csv`, `trajectory-${id}-1000hz.csv`) },
       "Export 1 kHz CSV"), " ",
     h("button", { id: "export-ros", onclick: save(`/jobs/${id}/export?rate=1000&format=json`, `trajectory-${id}-1000hz.json`) },
-      "Export 1 kHz ROS JSON")];
+      "Export 1 kHz ROS JSON"), " ",
+    h("button", { id: "export-urdf", onclick: save(`/jobs/${id}/robot.urdf`, `robot-${id}.urdf`) }, "Robot URDF")];
 }
 
 // ---- Batches --------------------------------------------------------------------------

@@ -103,7 +103,8 @@ def test_limit_penalties():
                                                            "jerk_limits": [7.5] * 7})
     scenario = scenario.model_copy(update={"variants": {**scenario.variants, "tight": tight}})
     with Problem(scenario, variant="tight", final="free") as problem:
-        assert problem.actuator_limits.applied() == ["velocity", "acceleration", "jerk", "torque"]
+        # the torque rate is the verdict's alone: not in the cost, so not in its gradient
+        assert problem.actuator_limits.applied() == ["velocity", "acceleration", "jerk", "torque", "torque_rate"]
         layout = problem.layout
         z = layout.encode(problem.initial_x)
         # a swing with no symmetry (symmetric segments tie for the fastest point: a kink)
@@ -115,6 +116,7 @@ def test_limit_penalties():
         for name in ("joint_limit_violation_rad", "velocity_limit_violation", "acceleration_limit_violation",
                      "jerk_limit_violation", "torque_limit_violation"):
             assert metrics[name][0] > 0, name
+        assert "torque_rate_limit_violation" not in metrics
         _assert_gradient(problem, x, h=1e-6)
 
 

@@ -73,10 +73,11 @@ def test_binding_limits_set_the_minimum_time(scenario):
 def test_the_limits_applied_say_where_they_come_from():
     with Problem("panda-shelf", variant="avoid") as panda:
         limits = panda.actuator_limits.as_dict()
-        assert panda.actuator_limits.applied() == ["velocity", "acceleration", "jerk", "torque"]
+        assert panda.actuator_limits.applied() == ["velocity", "acceleration", "jerk", "torque", "torque_rate"]
         assert all(limits[q]["source"].startswith("robot data: franka-panda.yaml, Franka") for q in limits)
         assert limits["acceleration"]["values"] == [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]
         assert limits["jerk"]["unit"] == "rad/s^3"
+        assert limits["torque_rate"]["values"] == [1000.0] * 7 and limits["torque_rate"]["unit"] == "N m/s"
     with Problem("iiwa-reach") as iiwa:
         assert iiwa.actuator_limits.applied() == ["velocity", "torque"]  # KUKA publishes no acceleration limits
         assert iiwa.actuator_limits.sources["torque"].startswith("robot data: kuka-iiwa.yaml")
@@ -152,3 +153,30 @@ def test_torque_limits_are_checked_between_the_dense_samples():
     with Problem(scenario, variant="between", via_points=2, final="free") as problem:
         assert "torque_limit" in problem.judge(problem.report(x)).violations
         assert problem.violations(problem.evaluate_batch(x[None]))["torque_limit"][0]
+
+
+def test_the_torque_rate_is_checked_on_both_sides_of_every_knot():
+    """The report's peak torque rates against an independent reading: PyBullet's torques on a grid
+    ten times finer than the check, differenced; a limit between that peak and 0.9 of it is broken,
+    in the report's verdict and in the environment's alike, and a limit above it is not."""
+    scenario = load_scenario("panda-shelf")
+    with Problem(scenario, variant="avoid", via_points=2) as problem:
+        x = problem.layout.retimed(problem.initial_x, problem.layout.duration_range[0])
+        times = problem.layout.knots(x, problem.start)[0]
+        t = np.union1d(np.linspace(0.0, times[-1], 10 * CHECK_INSTANTS), times)
+        motion = problem.spline(x).sample(t)
+        torque = problem.scene.inverse_dynamics(motion.q, motion.qd, motion.qdd)
+        independent = np.abs(np.diff(torque, axis=0) / np.diff(t)[:, None]).max(axis=0)
+        metrics = problem.report(x).metrics
+        np.testing.assert_allclose(metrics["peak_torque_rate_Nm_s"], independent, rtol=1e-4)
+        assert metrics["torque_rate_limit_violation"] == 0.0  # 1000 N m/s: far above this motion's
+    peak = np.asarray(metrics["peak_torque_rate_Nm_s"])
+    for share, broken in ((0.95, True), (1.01, False)):
+        variant = scenario.variants["avoid"].model_copy(update={"torque_rate_limits": (share * peak).tolist()})
+        limited = scenario.model_copy(update={"variants": {"rate": variant}})
+        with Problem(limited, variant="rate", via_points=2) as problem:
+            verdict = problem.judge(problem.report(x))
+            assert ("torque_rate_limit" in verdict.violations) is broken
+            assert problem.violations(problem.evaluate_batch(x[None]))["torque_rate_limit"][0] == broken
+            if broken:
+                assert "N m/s against" in verdict.reasons[verdict.violations.index("torque_rate_limit")]

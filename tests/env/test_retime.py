@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -98,3 +99,56 @@ def test_retime_from_the_command_line(tmp_path, limited_plan):
     assert document["duration_over_time_optimal"] >= 1 - 1e-3 and document["converged"]
     bad = run_cli("retime", str(result), "--acceleration", "1,x")
     assert bad.returncode == 2 and "--acceleration" in bad.stderr
+
+
+def test_an_averaged_timing_is_consistent_and_at_rest_at_both_ends():
+    """The window average of toppra's trapezoid: each of σ, σ̇, σ̈ differenced on a fine grid gives
+    the next between the timing's breakpoints (the closed forms are exact), it runs from rest to rest in T + w and ends
+    where the path ends, and its jerk is bounded by 2 max|s̈| / w."""
+    retiming = retime(np.array([0.0, 5.0]), np.array([[0.0], [3.0]]), velocity=np.array([1.0]),
+                      acceleration=np.array([2.0]))
+    window = 0.3
+    timing = retiming.timing.averaged(window)
+    assert timing.duration == pytest.approx(retiming.timing.toppra_duration + window)
+    t = np.linspace(0.0, timing.duration, 200001)
+    values = timing.path_state(t)
+    smooth = np.searchsorted(timing.breakpoints(), t[:-1], side="right") == np.searchsorted(
+        timing.breakpoints(), t[1:], side="right")  # intervals without a breakpoint inside
+    for lower, higher in itertools.pairwise(values):
+        slope, middle = np.diff(lower) / np.diff(t), 0.5 * (higher[1:] + higher[:-1])
+        assert np.max(np.abs(slope - middle)[smooth]) <= 1e-6 * np.abs(higher).max()
+    sigma, speed, acceleration, jerk = values
+    assert sigma[0] == pytest.approx(0.0, abs=1e-12)
+    assert sigma[-1] == pytest.approx(3.0, rel=1e-9)  # the path is parameterised by its length, 3 rad
+    assert max(abs(speed[0]), abs(speed[-1]), abs(acceleration[0]), abs(acceleration[-1])) <= 1e-9
+    assert np.abs(jerk).max() <= 2 * np.abs(retiming.timing.path_state(t)[2]).max() / window * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("scenario", ["panda-shelf", "iiwa-reach"])
+def test_the_jerk_bounded_retiming_keeps_every_limit(scenario):
+    """On the Panda (jerk and torque-rate limits from the datasheet) the retiming a controller runs
+    keeps all five limits on an independent grid 20 times finer than the check, PyBullet's torques
+    differenced for the torque rate and q̈ for the jerk, and starts and ends at rest; it is slower than
+    toppra's, whose jerk is unbounded.  The iiwa, with no jerk or torque-rate limits, runs toppra's."""
+    from viapoint.env.motion.retime import executable
+
+    with Problem(scenario, variant="avoid") as problem:
+        x = problem.initial_x
+        reference = retime_plan(problem, x)
+        runnable = executable(problem, reference)
+        limits = problem.actuator_limits
+        if limits["jerk"] is None:
+            assert runnable is reference
+            return
+        assert runnable.window_s > 0 and runnable.duration_s > reference.duration_s
+        t = np.linspace(0.0, runnable.duration_s, 400001)
+        q, qd, qdd = runnable.state(t)
+        torque = problem.scene.inverse_dynamics(q, qd, qdd)
+        jerk = np.diff(qdd, axis=0) / np.diff(t)[:, None]
+        rate = np.diff(torque, axis=0) / np.diff(t)[:, None]
+        uses = {"velocity": qd, "acceleration": qdd, "jerk": jerk, "torque": torque, "torque_rate": rate}
+        for name, value in uses.items():
+            assert np.max(np.abs(value) / limits[name]) <= 1 + 1e-4, name
+        assert max(max(v) for v in limit_use(problem, runnable).values()) >= 1 - 1e-4  # one binds
+        np.testing.assert_allclose(q[[0, -1]], problem.layout.knots(x, problem.start)[1][[0, -1]], atol=1e-9)
+        assert np.abs(np.concatenate([qd[[0, -1]], qdd[[0, -1]]])).max() <= 1e-9

@@ -76,6 +76,23 @@ def test_a_job_exports_its_trajectory_as_the_cli_does(server, tmp_path):
                               ({"rate": 20000}, "rate")):  # 20 kHz over ~11 s of two joints: too many numbers
             refused = client.get(f"/jobs/{job_id}/export", params=params)
             assert refused.status_code == 422 and field in refused.text, refused.text
+        robot = client.get(f"/jobs/{job_id}/robot.urdf")
+    # the model the result was planned with, as its provenance names it, and PyBullet loads it
+    import hashlib
+
+    import pybullet
+
+    assert robot.status_code == 200 and robot.headers["content-type"].startswith("application/xml")
+    assert hashlib.sha256(robot.content).hexdigest() == json.loads(result.read_text())["provenance"]["robot"][
+        "urdf_sha256"]
+    urdf = tmp_path / "robot.urdf"
+    urdf.write_bytes(robot.content)
+    client_id = pybullet.connect(pybullet.DIRECT)
+    try:
+        body_id = pybullet.loadURDF(str(urdf), physicsClientId=client_id)
+        assert pybullet.getNumJoints(body_id, physicsClientId=client_id) >= 2
+    finally:
+        pybullet.disconnect(client_id)
 
 
 def test_a_running_job_deleted_is_gone_at_once(server):

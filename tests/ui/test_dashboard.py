@@ -154,6 +154,7 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
     assert verdict.split(":")[0] == ("feasible" if result["feasible"] else "infeasible")
     assert _css(browser, "#ended")[0].text == f"{batch['jobs'][0]['optimizer']} ended: {result['message']}"
     assert _css(browser, "#export-csv") and _css(browser, "#export-ros")  # the controller-rate exports
+    assert _css(browser, "#export-urdf")  # and the robot model the plan was made with
     exported = browser.execute_async_script(
         "const done = arguments[arguments.length - 1];"
         f"fetch('/jobs/{job_id}/export?rate=1000&format=json').then((r) => r.json()).then((m) => done(m.joint_names));")

@@ -21,7 +21,8 @@ import numpy as np
 
 from viapoint.env.problem.scenario import ScenarioError
 
-__all__ = ["QUANTITIES", "RATE_STEP", "UNITS", "ActuatorLimits", "relative_excess", "resolve_limits", "torque_rates"]
+__all__ = ["QUANTITIES", "RATE_STEP", "UNITS", "ActuatorLimits", "fastest_rest_to_rest", "relative_excess",
+           "resolve_limits", "torque_rates"]
 
 QUANTITIES = ("velocity", "acceleration", "jerk", "torque", "torque_rate")
 UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3", "torque": "N m",
@@ -39,6 +40,24 @@ def torque_rates(torque_at: Callable[[np.ndarray], np.ndarray], t: np.ndarray, d
     step = RATE_STEP * duration
     start = np.minimum(t, duration - step)
     return (torque_at(start + step) - torque_at(start)) / step
+
+
+def fastest_rest_to_rest(distance: np.ndarray, velocity: np.ndarray | None,
+                         acceleration: np.ndarray | None) -> float | None:
+    """The least time in which joints can each move ``distance`` (n,) from rest to rest with
+    |q̇| <= velocity and |q̈| <= acceleration (either None: unlimited): the slowest joint's
+    bang-coast-bang (D / v + v / a, or 2 sqrt(D / a) when it never reaches v).  No motion
+    between the two configurations is quicker, along whatever path.  None without either limit."""
+    if velocity is None and acceleration is None:
+        return None
+    distance = np.abs(np.asarray(distance, dtype=float))
+    if acceleration is None:
+        return float(np.max(distance / velocity))
+    if velocity is None:
+        return float(np.max(2.0 * np.sqrt(distance / acceleration)))
+    cruising = distance >= velocity**2 / acceleration
+    times = np.where(cruising, distance / velocity + velocity / acceleration, 2.0 * np.sqrt(distance / acceleration))
+    return float(np.max(times))
 
 
 def relative_excess(peaks: np.ndarray, limit: np.ndarray) -> np.ndarray:

@@ -27,7 +27,14 @@ from viapoint.env.problem.criteria import (
 from viapoint.env.problem.evaluation import BatchEvaluation, Evaluation
 from viapoint.env.problem.gradient import CostTerms, design_gradient
 from viapoint.env.problem.layout import DesignLayout
-from viapoint.env.problem.limits import RATE_STEP, ActuatorLimits, relative_excess, resolve_limits, torque_rates
+from viapoint.env.problem.limits import (
+    RATE_STEP,
+    ActuatorLimits,
+    fastest_rest_to_rest,
+    relative_excess,
+    resolve_limits,
+    torque_rates,
+)
 from viapoint.env.problem.scenario import Scenario, ScenarioError, load_scenario
 from viapoint.env.problem.spline import JointSpline
 from viapoint.env.problem.verdict import (
@@ -136,6 +143,8 @@ class Problem:
         self.start = self._start_configuration()
         self._start_energy = float(self.evaluator.potential_energy(self.start[None])[0])  # the start is fixed
         self.scaling, self.initial_x = self.plan(self.goal)
+        self.duration_range = self._duration_range()
+        self.layout = replace(self.layout, duration_range=self.duration_range)
 
     # -- set-up -----------------------------------------------------------------------
     def _resolve_variant(self, variant, weights, via_points) -> tuple[dict[str, float], int]:
@@ -153,6 +162,22 @@ class Problem:
         if not 0 <= m <= 20:
             raise ValueError(f"via_points: must be between 0 and 20, got {via_points}")
         return merged, m
+
+    def _duration_range(self) -> tuple[float, float]:
+        """The bounds of the duration T: the scenario's ``duration_bounds`` where it gives them;
+        else up to 2 T_ref, and from half of T_ref or, on an arm with velocity or acceleration
+        limits, from half the least time those limits allow between the start and the initial
+        plan's final configuration (``limits.fastest_rest_to_rest``) where that is less.  The
+        study's arms, without limits, keep its box [0.5, 2] T_ref; an arm with limits is held
+        to them by the penalty and the verdict, not by T_ref."""
+        low, high = self.scenario.duration_range()
+        if self.scenario.duration_bounds is not None:
+            return low, high
+        fastest = fastest_rest_to_rest(self.initial_x[-self.dof:] - self.start, self.actuator_limits["velocity"],
+                                       self.actuator_limits["acceleration"])
+        if fastest is None:
+            return low, high
+        return 0.5 * min(fastest, self.scenario.reference_duration), high
 
     def _actuator_limits(self) -> ActuatorLimits:
         """The limits applied and their sources (``limits.resolve_limits``)."""
@@ -185,10 +210,10 @@ class Problem:
 
     def hold_duration(self, duration: float | None) -> None:
         """Hold the total duration T at ``duration`` (the points of an epsilon-constraint front;
-        T stays in the design vector, fixed), or let it range over the scenario's bounds
+        T stays in the design vector, fixed), or let it range over ``duration_range``
         again (None).  The scale references do not change, so costs stay comparable."""
         if duration is None:
-            bounds = self.scenario.duration_range()
+            bounds = self.duration_range
         elif not (np.isfinite(duration) and duration > 0):
             raise ValueError(f"duration: must be a positive number of seconds, got {duration}")
         else:

@@ -161,7 +161,7 @@ def test_the_torque_rate_is_checked_on_both_sides_of_every_knot():
     in the report's verdict and in the environment's alike, and a limit above it is not."""
     scenario = load_scenario("panda-shelf")
     with Problem(scenario, variant="avoid", via_points=2) as problem:
-        x = problem.layout.retimed(problem.initial_x, problem.layout.duration_range[0])
+        x = problem.layout.retimed(problem.initial_x, 0.5 * problem.scenario.reference_duration)
         times = problem.layout.knots(x, problem.start)[0]
         t = np.union1d(np.linspace(0.0, times[-1], 10 * CHECK_INSTANTS), times)
         motion = problem.spline(x).sample(t)
@@ -180,3 +180,48 @@ def test_the_torque_rate_is_checked_on_both_sides_of_every_knot():
             assert problem.violations(problem.evaluate_batch(x[None]))["torque_rate_limit"][0] == broken
             if broken:
                 assert "N m/s against" in verdict.reasons[verdict.violations.index("torque_rate_limit")]
+
+
+def test_the_fastest_rest_to_rest_motion_is_a_lower_bound_toppra_meets_on_a_straight_line():
+    """fastest_rest_to_rest is the slowest joint's bang-coast-bang: toppra's timing of the straight
+    line between the two configurations is never quicker, and equals it when one joint binds
+    both its velocity and its acceleration first."""
+    from viapoint.env.motion.retime import retime
+    from viapoint.env.problem.limits import fastest_rest_to_rest
+
+    rng = np.random.default_rng(4)
+    velocity, acceleration = np.array([1.0, 2.0, 1.5]), np.array([3.0, 8.0, 4.0])
+    for distance in (rng.uniform(0.2, 2.0, 3), np.array([2.0, 0.5, 0.3]), np.array([0.05, 0.01, 0.02])):
+        bound = fastest_rest_to_rest(-distance, velocity, acceleration)
+        line = retime(np.array([0.0, 1.0]), np.vstack([np.zeros(3), distance]), velocity=velocity,
+                      acceleration=acceleration)
+        assert bound <= line.duration_s * (1 + 1e-9)
+        if np.argmax(distance / velocity) == np.argmax(distance / acceleration) and distance[0] == 2.0:
+            assert bound == pytest.approx(2.0 / 1.0 + 1.0 / 3.0) and line.duration_s == pytest.approx(bound, rel=2e-3)
+    assert fastest_rest_to_rest(np.array([0.2]), None, np.array([2.0])) == pytest.approx(2 * np.sqrt(0.1))
+    assert fastest_rest_to_rest(np.array([0.2]), np.array([0.5]), None) == pytest.approx(0.4)
+    assert fastest_rest_to_rest(np.array([0.2]), None, None) is None
+
+
+def test_a_limited_arm_is_bounded_by_its_limits_and_the_study_by_its_box():
+    """The Panda's shortest duration is half the fastest its limits allow between start and goal,
+    well under 0.5 T_ref, and its avoid plan ends below 0.5 T_ref within every limit; the study's
+    arms, without limits, keep [0.5, 2] T_ref, and a scenario's own duration_bounds stay its own."""
+    from viapoint.env.problem.limits import fastest_rest_to_rest
+
+    with Problem("panda-table", variant="avoid") as panda:
+        reference = panda.scenario.reference_duration
+        limits = panda.actuator_limits
+        fastest = fastest_rest_to_rest(panda.initial_x[-7:] - panda.start, limits["velocity"], limits["acceleration"])
+        assert panda.layout.duration_range == pytest.approx((0.5 * fastest, 2.0 * reference))
+        assert panda.layout.duration_range[0] < 0.25 * reference
+        x = minimize(panda, "cmaes", seed=0).x
+        assert panda.layout.split(x)[2] < 0.5 * reference
+        assert panda.judge(panda.report(x), panda.evaluate(x)).feasible
+    for variant in ("test1", "test2", "test3"):
+        with Problem("paper-two-link", variant=variant) as study:
+            reference = study.scenario.reference_duration
+            assert study.layout.duration_range == (0.5 * reference, 2.0 * reference)
+    bounded = load_scenario("panda-table").model_copy(update={"duration_bounds": (3.0, 6.0)})
+    with Problem(bounded, variant="avoid") as problem:
+        assert problem.layout.duration_range == (3.0, 6.0)

@@ -24,8 +24,8 @@ def test_it_is_the_default_of_the_api_the_cli_and_the_service():
 
 
 @pytest.fixture(scope="module")
-def iiwa_avoid():
-    with Problem("iiwa-reach", variant="avoid") as problem:
+def shelf_avoid():
+    with Problem("panda-shelf", variant="avoid") as problem:
         yield problem
 
 
@@ -33,16 +33,16 @@ def _verdict(problem: Problem, x: np.ndarray):
     return problem.judge(problem.report(x), problem.evaluate(x))
 
 
-def test_where_bfgs_alone_ends_in_a_collision_it_ends_feasible_and_cheaper(iiwa_avoid):
-    """iiwa-reach avoid: BFGS from the initial trajectory converges in the collision basin of
+def test_where_bfgs_alone_ends_in_a_collision_it_ends_feasible_and_cheaper(shelf_avoid):
+    """panda-shelf avoid: BFGS from the initial trajectory converges in the collision basin of
     the obstacle-free route; the search finds the routes around, the polish ends on one, the
     same for the same seed."""
-    alone = minimize(iiwa_avoid, "bfgs")
-    assert "collision" in _verdict(iiwa_avoid, alone.x).violations
-    first, again = (minimize(iiwa_avoid, "cmaes-bfgs", seed=0) for _ in range(2))
+    alone = minimize(shelf_avoid, "bfgs")
+    assert "collision" in _verdict(shelf_avoid, alone.x).violations
+    first, again = (minimize(shelf_avoid, "cmaes-bfgs", seed=0) for _ in range(2))
     np.testing.assert_array_equal(first.x, again.x)
     assert first.history == again.history
-    assert _verdict(iiwa_avoid, first.x).feasible
+    assert _verdict(shelf_avoid, first.x).feasible
     assert first.objective < alone.objective / 100
     assert first.status == "converged" and "round(s) of search and polish" in first.message
 

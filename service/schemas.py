@@ -72,6 +72,7 @@ class JobSummary(_JobState):
     objective: float | None
     feasible: bool | None
     wall_time_s: float | None
+    evaluations: int | None = Field(description="the result's evaluations (a running job's: its progress)")
 
 
 class JobPage(BaseModel):

@@ -151,7 +151,8 @@ _SUMMARY = ("id, idempotency_key, batch_id, status, scenario, optimizer, progres
 #: A listing's row: the summary, what the request names and what the result scored.
 _LISTING = _SUMMARY + (", COALESCE(request ->> '$.label', request ->> '$.variant') AS variant, "
                        "request ->> '$.seed' AS seed, result ->> '$.objective' AS objective, "
-                       "result ->> '$.feasible' AS feasible, result ->> '$.wall_time_s' AS wall_time_s")
+                       "result ->> '$.feasible' AS feasible, result ->> '$.wall_time_s' AS wall_time_s, "
+                       "result ->> '$.evaluations' AS evaluations")
 _RESULT_SUMMARY = "CASE WHEN result IS NULL THEN NULL ELSE json_object(" + ", ".join(
     f"'{field}', result -> '$.{field}'" for field in
     ("scenario", "variant", "optimizer", "seed", "status", "feasible", "violations", "objective", "evaluations",
@@ -425,7 +426,8 @@ class JobStore:
         return _decode(row)
 
     def jobs(self, *, status: str | None = None, scenario: str | None = None, optimizer: str | None = None,
-             batch_id: str | None = None, limit: int = 50, offset: int = 0) -> tuple[list[dict], int]:
+             batch_id: str | None = None, limit: int = 50, offset: int = 0,
+             newest_first: bool = False) -> tuple[list[dict], int]:
         clauses, values = ["delete_requested = 0"], []  # a job deleted while running is gone already
         for column, value in (("status", status), ("scenario", scenario), ("optimizer", optimizer),
                               ("batch_id", batch_id)):
@@ -438,8 +440,9 @@ class JobStore:
         try:
             total = db.execute(f"SELECT COUNT(*) FROM jobs {where}", values).fetchone()[0]
             # the page's rows picked on the index first, then only those read whole
+            order = "created DESC, position DESC" if newest_first else "created, position"
             rows = db.execute(f"SELECT {_LISTING} FROM jobs WHERE rowid IN (SELECT rowid FROM jobs {where} "
-                              "ORDER BY created, position LIMIT ? OFFSET ?) ORDER BY created, position",
+                              f"ORDER BY {order} LIMIT ? OFFSET ?) ORDER BY {order}",
                               [*values, limit, offset]).fetchall()
         finally:
             db.execute("COMMIT")

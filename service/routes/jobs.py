@@ -165,9 +165,11 @@ async def submit(body: SolveRequest, submitter: SubmitterDep,
 def list_jobs(store: StoreDep, status: Status | None = None, scenario: str | None = None,
               optimizer: str | None = None, batch: str | None = None,
               limit: Annotated[int, Query(ge=1, le=200)] = 50,
-              offset: Annotated[int, Query(ge=0, le=2**31)] = 0) -> JobPage:
+              offset: Annotated[int, Query(ge=0, le=2**31)] = 0,
+              order: Annotated[Literal["oldest", "newest"], Query(description="by submission")] = "oldest",
+              ) -> JobPage:
     items, total = store.jobs(status=status, scenario=scenario, optimizer=optimizer, batch_id=batch,
-                              limit=limit, offset=offset)
+                              limit=limit, offset=offset, newest_first=order == "newest")
     return JobPage(items=[_public(j) for j in items], total=total, limit=limit, offset=offset)
 
 

@@ -135,7 +135,7 @@ window.addEventListener("hashchange", route);
 async function jobsView(params) {
   const offset = Number(params.get("offset") || 0);
   const filters = Object.fromEntries(["status", "scenario", "optimizer"].map((k) => [k, params.get(k) || ""]));
-  const query = new URLSearchParams({ limit: PAGE, offset });
+  const query = new URLSearchParams({ limit: PAGE, offset, order: "newest" });
   for (const [k, v] of Object.entries(filters)) if (v) query.set(k, v);
   const [page, scenarios, optimizers] = await Promise.all([
     api.get(`/jobs?${query}`), api.get("/scenarios"), api.get("/optimizers")]);
@@ -178,8 +178,8 @@ async function jobsView(params) {
 }
 
 function jobRow(job) {
-  const stateCell = h("td", {}, state(job.status));
-  const progressCell = h("td", { class: "num" }, progressText(job.progress));
+  const stateCell = h("td", {}, jobState(job.status, job.feasible));
+  const progressCell = h("td", { class: "num" }, progressText(job.progress, job.evaluations));
   const actions = h("td", {});
   const tr = h("tr", { "data-job": job.id },
     h("td", {}, h("a", { href: `#/jobs/${job.id}` }, job.scenario)), h("td", {}, job.variant ?? "–"),
@@ -188,23 +188,34 @@ function jobRow(job) {
     h("td", { class: "num" }, job.wall_time_s == null ? "–" : job.wall_time_s.toFixed(2)), actions);
   function setActions(status) {
     actions.replaceChildren(TERMINAL.has(status)
-      ? h("button", { onclick: () => act("del", `/jobs/${job.id}`), "aria-label": `delete job ${job.id}` }, "Delete")
+      ? h("button", { onclick: () => { if (confirm(`Delete this ${job.scenario} job and its result? This cannot be undone.`)) act("del", `/jobs/${job.id}`); },
+                      "aria-label": `delete job ${job.id}`, "data-delete": job.id }, "Delete")
       : h("button", { onclick: () => act("post", `/jobs/${job.id}/cancel`), "aria-label": `cancel job ${job.id}`,
                       "data-cancel": job.id }, "Cancel"));
   }
   setActions(job.status);
   return {
     tr, status: job.status,
-    update(event) {
-      stateCell.replaceChildren(state(event.status));
-      progressCell.textContent = progressText(event.progress);
+    update(event) {  // the verdict and the count are the listing's until the state moves on (then refreshed)
+      const same = event.status === job.status;
+      stateCell.replaceChildren(jobState(event.status, same ? job.feasible : null));
+      progressCell.textContent = progressText(event.progress, same ? job.evaluations : null);
       setActions(event.status);
     },
   };
 }
 
-function progressText(progress) {
-  return progress && progress.evaluations ? `${progress.evaluations} evals` : "–";
+// a finished job's count is its result's; a running one's its last progress report
+function progressText(progress, evaluations) {
+  const count = evaluations ?? progress?.evaluations;
+  return count ? `${count} evals` : "–";
+}
+
+// "succeeded" says the run finished; a plan that breaks a limit or collides is marked so beside it
+function jobState(status, feasible) {
+  if (status !== "succeeded" || feasible !== false) return state(status);
+  return h("span", { class: "state state-infeasible", "data-state": status, title: "the run finished; its plan is infeasible" },
+    "succeeded · infeasible");
 }
 
 async function act(method, path) {

@@ -151,6 +151,15 @@ def test_listing_filters_and_paginates(server):
         page = client.get("/jobs", params={"scenario": "paper-two-link", "limit": 2}).json()
         rest = client.get("/jobs", params={"scenario": "paper-two-link", "limit": 2, "offset": 2}).json()
         assert page["total"] == 3 and len(page["items"]) == 2 and len(rest["items"]) == 1
+        # oldest first by default; newest first on request (the dashboard's order), the same jobs
+        assert [j["seed"] for j in page["items"] + rest["items"]] == [0, 1, 2]
+        newest = client.get("/jobs", params={"scenario": "paper-two-link", "order": "newest"}).json()
+        assert [j["seed"] for j in newest["items"]] == [2, 1, 0]
+        assert client.get("/jobs", params={"order": "sideways"}).status_code == 422
+        # a finished job's row carries its result's evaluation count (its progress is its last report)
+        done = wait_for(lambda: (rows := client.get("/jobs", params={"scenario": "paper-elbow"}).json()["items"])
+                        and rows[0]["status"] == "succeeded" and rows[0], 60)
+        assert done["evaluations"] == client.get(f"/jobs/{done['id']}").json()["result"]["evaluations"] == 20
         assert client.get("/jobs", params={"optimizer": "bfgs"}).json()["total"] == 0
         assert client.get("/jobs", params={"status": "exploded"}).status_code == 422
 

@@ -180,10 +180,42 @@ def test_a_running_job_is_cancelled_from_the_jobs_table(server, browser):
     browser.get(f"{server.url}/ui#/jobs?status=running")
     row = f'#jobs-table tr[data-job="{job_id}"]'
     wait_for(lambda: _css(browser, f"{row} [data-state=running]") or browser.refresh(), timeout=60, interval=1)
-    _shot(browser, "jobs")
     _css(browser, f'{row} button[data-cancel="{job_id}"]')[0].click()
     wait_for(lambda: _css(browser, f"{row} [data-state=cancelled]"), timeout=60)  # live, without a reload
     assert httpx.get(f"{server.url}/jobs/{job_id}").json()["status"] == "cancelled"
+    # Delete asks first: dismissed, the job stays; accepted, it goes
+    delete = f'{row} button[data-delete="{job_id}"]'
+    wait_for(lambda: _css(browser, delete), timeout=20)
+    _css(browser, delete)[0].click()
+    assert "cannot be undone" in browser.switch_to.alert.text
+    browser.switch_to.alert.dismiss()
+    assert httpx.get(f"{server.url}/jobs/{job_id}").status_code == 200
+    _css(browser, delete)[0].click()
+    browser.switch_to.alert.accept()
+    wait_for(lambda: httpx.get(f"{server.url}/jobs/{job_id}").status_code == 404, timeout=20)
+    _no_console_errors(browser)
+
+
+def test_the_jobs_table_lists_newest_first_and_marks_an_infeasible_plan(server, browser):
+    """A finished job shows its result's evaluation count; a plan that collides says
+    ``succeeded · infeasible``, not a green ``succeeded``; the newest job is the first row."""
+    bodies = [{"scenario": "paper-two-link", "variant": "test1", "optimizer": {"name": "random"}, "budget": 2},
+              {"scenario": "paper-two-link", "variant": "test2", "optimizer": {"name": "cmaes"}, "budget": 150}]
+    ids = [httpx.post(f"{server.url}/jobs", json=body).json()["id"] for body in bodies]
+    for job_id in ids:
+        wait_for(lambda job_id=job_id: httpx.get(f"{server.url}/jobs/{job_id}").json()["status"] == "succeeded",
+                 timeout=120)
+    results = [httpx.get(f"{server.url}/jobs/{job_id}").json()["result"] for job_id in ids]
+    assert results[0]["feasible"] is False and results[1]["feasible"] is True
+    browser.get(f"{server.url}/ui#/jobs")
+    wait_for(lambda: _css(browser, f'#jobs-table tr[data-job="{ids[1]}"]'), timeout=20)
+    first = _css(browser, "#jobs-table tbody tr")[0]
+    assert first.get_attribute("data-job") == ids[1]
+    cells = lambda job_id: [c.text for c in _css(browser, f'#jobs-table tr[data-job="{job_id}"] td')]  # noqa: E731
+    assert cells(ids[0])[4] == "succeeded · infeasible" and cells(ids[1])[4] == "succeeded"
+    assert cells(ids[0])[5] == f"{results[0]['evaluations']} evals"
+    assert cells(ids[1])[5] == f"{results[1]['evaluations']} evals"
+    _shot(browser, "jobs")
     _no_console_errors(browser)
 
 

@@ -23,7 +23,7 @@ PREFIX = "ng:"
 
 
 class NevergradOptions(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)  # as methods._Options
     batch: int = Field(16, ge=1, le=1024, description="candidates asked per batched evaluation (num_workers)")
     sigma: float = Field(0.2, gt=0, le=2, description="initial mutation scale in box units")
 

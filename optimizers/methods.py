@@ -34,7 +34,8 @@ __all__ = [
 
 
 class _Options(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    # strict: an integer option takes an integer, not "8", 8.0 or true (a float option takes an integer too)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
 class _WarmStart(_Options):

@@ -92,6 +92,13 @@ def test_without_the_key_nothing_is_read(server_factory):
         ('{"scenario": "paper-two-link", "budget": "10"}', "budget"),
         ('{"scenario": "paper-two-link", "budget": true}', "budget"),
         ('{"scenario": "paper-two-link", "optimizer": {"name": "cmaes", "options": {"workers": 999}}}', "workers"),
+        ('{"scenario": "paper-two-link", "optimizer": {"name": "cmaes", "options": {"popsize": "8"}}}',
+         "cmaes.popsize: Input should be a valid integer"),
+        ('{"scenario": "paper-two-link", "optimizer": {"name": "cmaes", "options": {"popsize": true}}}',
+         "cmaes.popsize: Input should be a valid integer"),
+        ('{"scenario": "paper-two-link", "optimizer": {"name": "cmaes-bfgs", "options": {"rounds": 2.5}}}',
+         "cmaes-bfgs.rounds: Input should be a valid integer"),
+        ('{"scenario": "paper-two-link", "budget": 10.0}', "budget"),
     ],
 )
 def test_non_numbers_and_hostile_numbers_are_422(server, text, field):

@@ -295,7 +295,7 @@ def service(requests_per_client: int = 60) -> list[dict]:
             for t in threads:
                 t.join()
             wall = time.perf_counter() - started
-            rows.append({"clients": clients, "submissions": len(latencies),
+            rows.append({"clients": clients, "submissions": len(latencies), "load_1min_after": os.getloadavg()[0],
                          "per_second": len(latencies) / wall,
                          "p50_ms": 1e3 * float(np.percentile(latencies, 50)),
                          "p99_ms": 1e3 * float(np.percentile(latencies, 99))})
@@ -394,6 +394,35 @@ def cluster_throughput(jobs: int = 16) -> list[dict]:
             process.wait(timeout=30)
 
 
+def durations(seeds: int = 1) -> list[dict]:
+    """Per 7-DoF scenario and variant, the default optimiser's plan (seed 0 ...): its duration T,
+    its path's time-optimal T_toppra and the jerk-bounded retiming, the verdict and the planning
+    time; the shortest duration the problem allows beside them (issue 31's table)."""
+    from viapoint.env.motion.retime import executable, retime_plan
+    from viapoint.optimizers.registry import DEFAULT_OPTIMIZER
+
+    rows = []
+    for scenario in ("panda-shelf", "panda-table", "panda-can", "iiwa-reach"):
+        for variant in ("avoid", "balanced"):
+            with Problem(scenario, variant=variant) as problem:
+                for seed in range(seeds):
+                    started = time.perf_counter()
+                    x = minimize(problem, DEFAULT_OPTIMIZER, seed=seed).x
+                    planning = time.perf_counter() - started
+                    verdict = problem.judge(problem.report(x), problem.evaluate(x))
+                    reference = retime_plan(problem, x)
+                    runnable = executable(problem, reference)
+                    duration = problem.layout.split(x)[2]
+                    rows.append({"scenario": scenario, "variant": variant, "optimizer": DEFAULT_OPTIMIZER,
+                                 "seed": seed, "duration_range_s": list(problem.layout.duration_range),
+                                 "duration_s": duration, "time_optimal_duration_s": reference.duration_s,
+                                 "duration_over_time_optimal": duration / reference.duration_s,
+                                 "jerk_bounded_duration_s": None if runnable is reference else runnable.duration_s,
+                                 "feasible": verdict.feasible, "violations": verdict.violations,
+                                 "planning_s": planning})
+    return rows
+
+
 def _free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
@@ -401,7 +430,7 @@ def _free_port() -> int:
 
 
 SECTIONS = ("evaluation_cost", "batch_throughput", "link_geometry", "time_to_solution", "no_stall", "scaling",
-            "env_steps", "service", "cluster_throughput")
+            "env_steps", "service", "cluster_throughput", "durations")
 
 
 def main() -> int:
@@ -421,9 +450,13 @@ def main() -> int:
         "env_steps": lambda: env_steps(500 if quick else 2000),
         "service": lambda: service(10 if quick else 40),
         "cluster_throughput": lambda: cluster_throughput(8 if quick else 16),
+        "durations": durations,
     }
+    results["load_average"] = {}  # the machine is shared: what else ran beside each section
     for name in wanted:
+        before = os.getloadavg()
         results[name] = runs[name]()
+        results["load_average"][name] = {"before_1_5_15_min": list(before), "after_1_5_15_min": list(os.getloadavg())}
     results["bench_wall_s"] = time.perf_counter() - started
     if only:
         print(json.dumps(results, indent=1))
@@ -476,9 +509,14 @@ def table(results: dict) -> str:
               + ", ".join(f"{r['dof']}: {1e3 * r['median_s']:.2f} ms" for r in s["by_dof"]),
               "CMA-ES population (24) on 2 workers vs 1: " + ", ".join(
                   f"{k} {v['speedup']:.2f}x" for k, v in s["cmaes_population"].items()), "",
-              "service (loopback)  clients  submissions/s  p50 (ms)  p99 (ms)"]
+              "service (loopback)  clients  submissions/s  p50 (ms)  p99 (ms)  load (1 min)"]
+    for r in results.get("durations", []):
+        lines.append(f"  {r['scenario']} {r['variant']}: T {r['duration_s']:.3f} s, T_toppra "
+                     f"{r['time_optimal_duration_s']:.3f} s (T / T_toppra {r['duration_over_time_optimal']:.2f}), "
+                     f"{'feasible' if r['feasible'] else 'infeasible'}, planned in {r['planning_s']:.1f} s")
     for r in results["service"]:
-        lines.append(f"  {r['clients']:24d} {r['per_second']:14.1f} {r['p50_ms']:9.1f} {r['p99_ms']:9.1f}")
+        lines.append(f"  {r['clients']:24d} {r['per_second']:14.1f} {r['p50_ms']:9.1f} {r['p99_ms']:9.1f} "
+                     f"{r.get('load_1min_after', float('nan')):13.2f}")
     return "\n".join(lines)
 
 

@@ -24,7 +24,7 @@ from viapoint.env.core.structures import KnotAdjoint, Seeds, Spline
 from viapoint.env.problem.criteria import LIMIT_PENALTY
 from viapoint.env.problem.evaluation import BatchEvaluation
 from viapoint.env.problem.layout import DesignLayout
-from viapoint.env.problem.limits import ActuatorLimits
+from viapoint.env.problem.limits import ActuatorLimits, relative_excess
 
 __all__ = ["CostTerms", "design_gradient"]
 
@@ -162,7 +162,7 @@ def _power_bar(raw, duration: float, power_criterion: float, c_power: float, tau
 def _torque_limit_bar(torque: np.ndarray, limit: np.ndarray, tau_bar: np.ndarray) -> None:
     """Add the torque-limit penalty's adjoint at each joint's largest sampled |torque|."""
     peaks = np.abs(torque)
-    excess = np.maximum(peaks.max(axis=0) - limit, 0.0) / limit
+    excess = relative_excess(peaks.max(axis=0), limit)
     for i in np.flatnonzero(excess > 0):
         s = int(np.argmax(peaks[:, i]))
         tau_bar[s, i] += 2.0 * LIMIT_PENALTY * excess[i] / limit[i] * np.sign(torque[s, i])
@@ -205,7 +205,7 @@ def design_gradient(terms: CostTerms, batch: BatchEvaluation, coefficients: np.n
     if joint_excess.any():
         _joint_range_bar(coefficients_0, times, positions, joint_excess, lo, hi, knot.coefficients, knot.positions)
     limit = terms.limits_applied
-    excess = {name: np.maximum(peak[0] - limit[name], 0.0) / limit[name] for name, peak in (
+    excess = {name: relative_excess(peak[0], limit[name]) for name, peak in (
         ("velocity", summary.top_speed), ("acceleration", summary.top_acceleration), ("jerk", summary.top_jerk))
         if limit[name] is not None}
     if "velocity" in excess:

@@ -25,9 +25,9 @@ from viapoint.env.envs.tasks import (
     TaskSampler,
     as_actions,
     check_arguments,
+    out_of_space,
     score,
 )
-from viapoint.env.problem.criteria import INFEASIBLE_COST
 from viapoint.env.problem.evaluation import column_row
 from viapoint.env.problem.problem import Problem
 from viapoint.env.problem.scenario import ScenarioError, load_scenario
@@ -85,6 +85,7 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         goal_orientation_spread: Likewise a pose goal's tool frame, about its own axes
             (drawn with the goal; a warning and no effect for a position goal).
         render_mode: ``None`` or ``"rgb_array"``.
+        reward: ``"cost"`` (-f, the default) or ``"log"`` (-log(1 + f), bounded: ``tasks.REWARDS``).
 
     ``reset(options={"goal": [x, y, z], "goal_orientation": [qx, qy, qz, qw], "obstacles":
     [[x, y, z], ...], "obstacle_orientations": [[qx, qy, qz, qw], ...]})`` fixes the episode's
@@ -94,7 +95,8 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
     Observation: ``[q0 (n), goal (3), goal quaternion (4, pose goals only), obstacles
     (MAX_OBSTACLES x 11: kind, centre, half sizes, quaternion)]`` as float32.
     Action: ``Box(-1, 1, (D,), float32)``, the normalised design vector
-    ``[t1..tm, q1..qm, T, qf]``; every action is a valid trajectory.
+    ``[t1..tm, q1..qm, T, qf]``; every action is a valid trajectory.  An action outside the box
+    is scored clipped to it, with a warning (gymnasium's logger).
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -115,11 +117,13 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         render_mode: str | None = None,
         obstacle_rotation_spread: float = 0.0,
         goal_orientation_spread: float = 0.0,
+        reward: str = "cost",
     ) -> None:
         self._kwargs = check_arguments(dict(
             scenario=scenario, variant=variant, via_points=via_points, weights=dict(weights or {}) or None,
             samples=samples, obstacle_spread=obstacle_spread, goal_spread=goal_spread, render_mode=render_mode,
             obstacle_rotation_spread=obstacle_rotation_spread, goal_orientation_spread=goal_orientation_spread,
+            reward=reward,
         ))
         self.problem, self.tasks = build_problem(self._kwargs)
         self.render_mode = render_mode
@@ -141,10 +145,11 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: np.ndarray):
         action = as_actions(action, self.action_space.shape)
-        rewards, columns, finite = score(self.problem, action[None], [self.task])
+        out_of_space(action)
+        rewards, columns, finite = score(self.problem, action[None], [self.task], self._kwargs["reward"])
         if not finite[0]:
             # a broken action scores as infeasible rather than ending a learner's run
-            return self._observation(), -INFEASIBLE_COST, True, False, {"infeasible": INFEASIBLE_ACTION}
+            return self._observation(), float(rewards[0]), True, False, {"infeasible": INFEASIBLE_ACTION}
         self._last_action = action
         return self._observation(), float(rewards[0]), True, False, info_row(columns, 0)
 
@@ -192,6 +197,8 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         z = np.clip(action, -1.0, 1.0)
         batch = self.problem.evaluate_batch_normalized(z[None], clip=False, **self.task.rows())
         gradient = -self.problem.gradient_at_normalized(batch, z, **self.task.single())
+        if self._kwargs["reward"] == "log":  # d(-log(1 + f)) = -df / (1 + f)
+            gradient /= 1.0 + float(batch.objective[0])
         gradient[z != action] = 0.0
         return gradient
 

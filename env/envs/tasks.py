@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from gymnasium import logger
 from scipy.spatial.transform import Rotation
 
 from viapoint.env.problem.criteria import CRITERIA, INFEASIBLE_COST
@@ -26,10 +27,13 @@ __all__ = [
     "OBSERVATION_BOUND",
     "OBSTACLE_FEATURES",
     "RENDER_MODES",
+    "REWARDS",
     "Task",
     "TaskSampler",
     "as_actions",
     "check_arguments",
+    "out_of_space",
+    "reward_of",
     "score",
 ]
 
@@ -41,6 +45,10 @@ OBSERVATION_BOUND = 100.0
 #: (a sphere's radius in each of the three, a box's half extents).
 OBSTACLE_FEATURES = 11
 RENDER_MODES = ("rgb_array",)
+#: ``reward="cost"``: -f, the cost itself; ``"log"``: -log(1 + f), f capped at INFEASIBLE_COST, in
+#: [-34.5, 0] for any action (random actions' costs span 3e2 to 5e11 on the 7-DoF scenes):
+#: the same order of actions, on a scale a learner's value function can hold.
+REWARDS = ("cost", "log")
 #: Goals drawn before a reset falls back to the nominal goal (counted in ``info``).
 GOAL_DRAWS = 20
 #: ``reset(options=...)`` keys.
@@ -122,6 +130,8 @@ def check_arguments(kwargs: dict) -> dict:
         out[name] = _distance(name, kwargs[name])
     for name in ("obstacle_rotation_spread", "goal_orientation_spread"):
         out[name] = _angle(name, kwargs[name])
+    if kwargs.get("reward", "cost") not in REWARDS:
+        raise ValueError(f"reward: must be one of {list(REWARDS)}, got {kwargs['reward']!r}")
     mode = kwargs["render_mode"]
     if mode is not None and mode not in RENDER_MODES:
         raise ValueError(f"render_mode: must be None or one of {list(RENDER_MODES)}, got {mode!r}")
@@ -329,9 +339,22 @@ def as_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
     return array
 
 
-def score(problem: Problem, actions: np.ndarray, tasks: list[Task]) -> tuple[np.ndarray, dict, np.ndarray]:
-    """Rewards (B,), info columns and which rows were finite, for valid actions (B, D), each
-    scored on its own task in one batched evaluation.
+def reward_of(cost: np.ndarray | float, reward: str = "cost") -> np.ndarray:
+    """The reward of costs f: -f, or -log(1 + min(f, INFEASIBLE_COST)) (``REWARDS``)."""
+    cost = np.asarray(cost, dtype=float)
+    return -cost if reward == "cost" else -np.log1p(np.minimum(cost, INFEASIBLE_COST))
+
+
+def out_of_space(actions: np.ndarray) -> None:
+    """Warn (gymnasium's logger) when finite actions leave the action box: they are scored clipped to it."""
+    if np.any(np.abs(actions[np.isfinite(actions)]) > 1.0):
+        logger.warn("action: outside the action space [-1, 1]; it is scored clipped to the box")
+
+
+def score(problem: Problem, actions: np.ndarray, tasks: list[Task], reward: str = "cost",
+          ) -> tuple[np.ndarray, dict, np.ndarray]:
+    """Rewards (B,) (``reward_of``), info columns and which rows were finite, for valid actions
+    (B, D), each scored on its own task in one batched evaluation.
 
     The columns are ``BatchEvaluation.columns()`` (the cost-grid metrics) under
     ``metrics``, with ``criteria``, ``scaled`` and ``penalty`` beside them and the
@@ -348,4 +371,4 @@ def score(problem: Problem, actions: np.ndarray, tasks: list[Task]) -> tuple[np.
     violations[:] = [[name for name, hit in zip(masks, row, strict=True) if hit] for row in broken.tolist()]
     columns = {"criteria": metrics["criteria"], "scaled": metrics["scaled"], "penalty": metrics["penalty"],
                "metrics": metrics, "feasible": ~broken.any(axis=1), "violations": violations}
-    return np.where(finite, -batch.objective, -INFEASIBLE_COST), columns, finite
+    return reward_of(np.where(finite, batch.objective, INFEASIBLE_COST), reward), columns, finite

@@ -20,7 +20,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from viapoint.env.envs.path_env import INFEASIBLE_ACTION, build_problem, info_row
-from viapoint.env.envs.tasks import OBSERVATION_BOUND, RENDER_MODES, as_actions, check_arguments, score
+from viapoint.env.envs.tasks import (
+    OBSERVATION_BOUND,
+    RENDER_MODES,
+    as_actions,
+    check_arguments,
+    out_of_space,
+    score,
+)
 
 __all__ = ["PathPlanningVectorEnv", "make_vector_env"]
 
@@ -39,7 +46,7 @@ class PathPlanningVectorEnv(VectorEnv):
             raise ValueError(f"num_envs: must be an integer >= 1, got {num_envs!r}")
         arguments = dict(scenario="paper-two-link", variant=None, via_points=None, weights=None, samples=None,
                          obstacle_spread=0.0, goal_spread=0.0, render_mode=None, obstacle_rotation_spread=0.0,
-                         goal_orientation_spread=0.0)
+                         goal_orientation_spread=0.0, reward="cost")
         unknown = sorted(set(kwargs) - set(arguments))
         if unknown:
             raise ValueError(f"{unknown[0]}: not an argument of the path-planning env")
@@ -76,7 +83,8 @@ class PathPlanningVectorEnv(VectorEnv):
 
     def step(self, actions: np.ndarray):
         actions = as_actions(actions, self.action_space.shape)
-        rewards, columns, finite = score(self.problem, actions, self._tasks)
+        out_of_space(actions)
+        rewards, columns, finite = score(self.problem, actions, self._tasks, self._kwargs["reward"])
         final_obs = np.empty(self.num_envs, dtype=object)
         final_obs[:] = list(self._observations())
         final_info = self._final_info(columns, finite)

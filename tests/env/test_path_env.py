@@ -165,6 +165,7 @@ def test_metadata_is_shared_not_mutated():
         ({"weights": {"time": -1.0}}, "weights.time"),
         ({"render_mode": "ansi"}, "render_mode"),
         ({"obstacle_spread": -0.1}, "obstacle_spread"),
+        ({"reward": "exp"}, "reward"),
     ],
 )
 def test_bad_kwargs_name_the_argument(kwargs, argument):
@@ -182,10 +183,52 @@ def test_readme_example_runs():
     assert namespace["info"]["metrics"]["clearance_m"] > 0
 
 
-@pytest.mark.parametrize("scenario", ["paper-two-link", "iiwa-reach"])
-def test_reward_gradient_is_the_derivative_of_the_reward(scenario):
+def test_the_log_reward_is_bounded_and_orders_actions_as_the_cost_does():
+    """reward="log" gives -log(1 + f) of the same cost: random actions on the iiwa, whose costs
+    span orders of magnitude, score within [-log(1 + 1e15), 0], in the same order; a broken
+    action scores the bound, and the native vector env gives the same rewards."""
+    plain = gym.make("viapoint/IiwaReach-v0")
+    logged = gym.make("viapoint/IiwaReach-v0", reward="log")
+    try:
+        plain.reset(seed=0)
+        logged.reset(seed=0)
+        rng = np.random.default_rng(1)
+        actions = rng.uniform(-1, 1, size=(40, *plain.action_space.shape))
+        costs = -np.array([plain.step(a)[1] for a in actions])
+        rewards = np.array([logged.step(a)[1] for a in actions])
+        assert costs.max() / costs.min() > 100  # a wide span of costs
+        np.testing.assert_allclose(rewards, -np.log1p(costs), rtol=1e-12)
+        assert np.all((rewards <= 0) & (rewards >= -np.log1p(env.INFEASIBLE_COST)))
+        np.testing.assert_array_equal(np.argsort(rewards), np.argsort(-costs))
+        assert logged.step(np.full(actions.shape[1], np.nan))[1] == pytest.approx(-np.log1p(env.INFEASIBLE_COST))
+        vector = make_vec("viapoint/IiwaReach-v0", 4, vectorization_mode="vector_entry_point", reward="log")
+        try:
+            vector.reset(seed=0)
+            np.testing.assert_allclose(vector.step(actions[:4])[1], rewards[:4], rtol=1e-12)
+        finally:
+            vector.close()
+    finally:
+        plain.close()
+        logged.close()
+
+
+def test_an_action_outside_the_box_is_scored_clipped_with_a_warning(two_link_env):
+    two_link_env.reset(seed=0)
+    action = two_link_env.unwrapped.initial_action()
+    beyond = action.copy()
+    beyond[0] = 5.0
+    clipped = np.clip(beyond, -1.0, 1.0)
+    with pytest.warns(UserWarning, match="outside the action space"):
+        reward = two_link_env.step(beyond)[1]
+    assert reward == two_link_env.step(clipped)[1]
+
+
+@pytest.mark.parametrize(("scenario", "reward"), [("paper-two-link", "cost"), ("iiwa-reach", "cost"),
+                                                  ("paper-two-link", "log")])
+def test_reward_gradient_is_the_derivative_of_the_reward(scenario, reward):
     """On an episode whose goal and obstacles were drawn (the task's own references too)."""
-    environment = gym.make("viapoint/PathPlanning-v0", scenario=scenario, obstacle_spread=0.05, goal_spread=0.05)
+    environment = gym.make("viapoint/PathPlanning-v0", scenario=scenario, obstacle_spread=0.05, goal_spread=0.05,
+                           reward=reward)
     env = environment.unwrapped
     try:
         env.reset(seed=3)

@@ -10,7 +10,7 @@ import numpy as np
 
 from viapoint.experiments.benchmark import EPSILONS, Run, performance_profile
 
-__all__ = ["write_benchmark_report"]
+__all__ = ["median_to_target", "write_benchmark_report"]
 
 TAUS = np.logspace(0, 3, 121)
 
@@ -104,9 +104,25 @@ def _figures(runs: list[Run], out_dir: Path) -> list[tuple[str, str]]:
     return figures
 
 
+def _number(value: float) -> str:
+    """3 significant digits below 1000, whole numbers with thousands separators above (2,000, not 2e+03)."""
+    return f"{value:,.0f}" if abs(value) >= 1000 else f"{value:.3g}"
+
+
 def _median(values) -> str:
     values = [v for v in values if v is not None]
-    return "–" if not values else f"{np.median(values):.3g}"
+    return "–" if not values else _number(float(np.median(values)))
+
+
+def median_to_target(runtimes: list[float | None]) -> float | None:
+    """The median runtime to a target over all runs, a run that never reaches it counted as
+    infinitely slow: None when fewer than half reach it.  Taken over every run, so that the
+    medians of two targets compare (over the runs that reach each, a harder target's median
+    can come out lower than an easier one's)."""
+    if not runtimes:
+        return None
+    median = float(np.median([np.inf if t is None else t for t in runtimes]))
+    return None if not np.isfinite(median) else median
 
 
 def _tables(runs: list[Run]) -> list[str]:
@@ -119,23 +135,34 @@ def _tables(runs: list[Run]) -> list[str]:
         excess = [r.excess for r in mine]
         reached = [f"{np.mean([r.to_target[e] is not None for r in mine]):.0%}" for e in EPSILONS]
         lines.append(f"| {optimizer} | {len(mine)} | {np.mean([r.feasible for r in mine]):.0%} | "
-                     f"{np.median(excess):.3g} | {_median([r.evaluations for r in mine])} | "
+                     f"{_number(float(np.median(excess)))} | {_median([r.evaluations for r in mine])} | "
                      f"{_median([r.seconds for r in mine])} | " + " | ".join(reached) + " |")
-    lines += ["", "Median evaluations / wall seconds to each target, over the runs that reach it:", "",
-              "| optimizer | " + " | ".join(f"eps {e:g}" for e in EPSILONS) + " |", "|---|" + "---|" * len(EPSILONS)]
+    lines += ["", "Median evaluations / wall seconds to each target over all of an optimiser's runs, a run that "
+              "never reaches it counted as infinitely slow (– where fewer than half reach it), and how many reach it:",
+              "", "| optimizer | " + " | ".join(f"eps {e:g}" for e in EPSILONS) + " |",
+              "|---|" + "---|" * len(EPSILONS)]
     for optimizer in optimizers:
         mine = [r for r in runs if r.optimizer == optimizer]
         cells = []
         for e in EPSILONS:
-            hits = [r.to_target[e] for r in mine if r.to_target[e] is not None]
-            cells.append("–" if not hits else f"{_median([h[0] for h in hits])} / {_median([h[1] for h in hits])} s")
+            times = [r.to_target[e] for r in mine]
+            evaluations = median_to_target([None if t is None else t[0] for t in times])
+            seconds = median_to_target([None if t is None else t[1] for t in times])
+            reached = f"{sum(t is not None for t in times)}/{len(times)}"
+            cells.append(f"– ({reached})" if evaluations is None else
+                         f"{_number(evaluations)} / {_number(seconds)} s ({reached})")
         lines.append(f"| {optimizer} | " + " | ".join(cells) + " |")
     return lines
 
 
 def _winners(runs: list[Run]) -> list[str]:
     """Per family: the optimiser with most feasible results, ties broken by the median excess."""
-    lines = ["| family | instances | best optimiser | its feasible share | its median excess | runner-up |",
+    seeds = max((len({r.seed for r in runs if r.optimizer == o and r.instance == i})
+                 for o, i in {(r.optimizer, r.instance) for r in runs}), default=0)
+    lines = [f"Over {seeds} seed(s) per instance and optimiser"
+             + ("; with one seed a win can be one lucky run: read it with the profiles below." if seeds < 2 else
+                ": the medians are over the seeds and the family's instances."), "",
+             "| family | instances | best optimiser | its feasible share | its median excess | runner-up |",
              "|---|---|---|---|---|---|"]
     families = list(dict.fromkeys(r.family for r in runs))
     for family in families:

@@ -428,6 +428,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     planned = benchmark_jobs(suite, optimizers, args.budget, args.seeds, args.quick)
     out = Path(args.out or Path("results") / f"benchmark-{suite.name}{'-quick' if args.quick else ''}")
     jobs = [p.job for p in planned]
+    load_before = os.getloadavg()  # wall times are the machine's: what else ran beside them goes in the report
     if args.service:
         from viapoint.service.client import run_remote_jobs
 
@@ -450,7 +451,10 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
               f"Targets f_best (1 + eps), eps = {', '.join(f'{e:g}' for e in EPSILONS)}; f_best from "
               f"`{references.name}` ({len(known)} instances) or these runs, the lower.",
               f"Machine: {machine.pop('cpu')}, {machine.pop('cores')} cores, {machine.pop('platform')}; versions: "
-              + ", ".join(f"{k} {v}" for k, v in machine.items()) + "."]
+              + ", ".join(f"{k} {v}" for k, v in machine.items()) + ".",
+              "Load average (1, 5, 15 min) before the runs: " + ", ".join(f"{v:.2f}" for v in load_before)
+              + "; after: " + ", ".join(f"{v:.2f}" for v in os.getloadavg())
+              + f" (with {args.workers} run(s) at a time on {os.cpu_count()} cores)."]
     report = write_benchmark_report(runs, out, title=f"Benchmark: suite {suite.name}", header=header)
     print(f"{len(results)} of {len(jobs)} runs done; report: {report}")
     for job, error in failures:

@@ -20,7 +20,7 @@ from viapoint.experiments.benchmark import (
     runs_of,
     update_references,
 )
-from viapoint.experiments.benchmark_report import ecdf
+from viapoint.experiments.benchmark_report import ecdf, median_to_target
 from viapoint.experiments.suite import load_suite
 
 
@@ -103,8 +103,24 @@ def test_a_benchmark_runs_resumes_and_reports(tmp_path):
         if float(row["objective"]) == references[row["instance"]]["objective"]:
             assert row["eps_0.0001_evaluations"]  # the best run reaches every target
     report = (out / "report.md").read_text()
+    assert "Load average (1, 5, 15 min) before the runs:" in report  # wall times beside the machine's load
+    assert "e+0" not in report  # counts as 2,000, never 2e+03
+    assert "Over 2 seed(s) per instance" in report
     for figure in ("ecdf.png", "profiles.png", "families.png"):
         assert f"]({figure})" in report and (out / figure).stat().st_size > 10_000
     second = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert second.returncode == 0, second.stderr
     assert [p.stat().st_mtime_ns for p in jobs] == stamps  # resumed: nothing ran again
+
+
+def test_the_median_to_a_target_counts_every_run():
+    """Runs that miss a target count as never reaching it: the median is over all of them, so a
+    harder target's median cannot come out below an easier one's (over the runs that reach each
+    it did: 551 evaluations for eps = 0.1 but 175 for eps = 0.01)."""
+    easy = [100, 300, 551, 600, 900]
+    hard = [175, None, None, 200, 800]  # the fast runs reach it, the slow ones never do
+    assert median_to_target(easy) == 551
+    assert median_to_target(hard) == 800  # not 200, the median of the three that reach it
+    assert median_to_target(hard) >= median_to_target(easy)
+    assert median_to_target([None, None, 5]) is None  # fewer than half reach it
+    assert median_to_target([]) is None

@@ -223,14 +223,26 @@ def _poses_figure(scenario: str, variants: list[str], optimizers: list[str], gro
     return save_figure(figure, path)
 
 
+#: Panels per row of a per-variant figure: a sweep of seven variants wraps onto three rows
+#: instead of one strip 9 times as wide as it is high.
+PANEL_COLUMNS = 3
+
+
+def _panel_figure(panels: int, width: float, height: float) -> tuple[Figure, int, int]:
+    """A figure for ``panels`` panels of ``width`` x ``height`` inches, at most ``PANEL_COLUMNS`` a row."""
+    columns = min(panels, PANEL_COLUMNS)
+    rows = -(-panels // columns)
+    return Figure(figsize=(width * columns, height * rows + 0.4)), rows, columns
+
+
 def _joints_figure(scenario: str, variants: list[str], optimizers: list[str], groups: dict, path: Path) -> Path:
-    figure = Figure(figsize=(4.5 * len(variants), 3.8))
+    figure, rows, columns = _panel_figure(len(variants), 4.5, 3.8)
     styles = ["-", ":", "-.", (0, (5, 1))]
     axes: dict = {}
     for row, col, v, o, result, problem in _representatives(scenario, variants, optimizers, groups):
         ax = axes.get(col)
         if ax is None:
-            ax = axes[col] = figure.add_subplot(1, len(variants), col + 1)
+            ax = axes[col] = figure.add_subplot(rows, columns, col + 1)
             motion = problem.spline(problem.initial_x).sample_uniform(200)
             for j in range(problem.dof):
                 ax.plot(motion.t, motion.q[:, j], "--", color=f"C{j}", alpha=0.6, label=f"q{j + 1} initial")
@@ -261,9 +273,9 @@ def _log_axes(ax, xlabel: str, ylabel: str, title: str) -> None:
 
 def _convergence_figure(scenario: str, variants: list[str], optimizers: list[str], groups: dict,
                         path: Path) -> Path:
-    figure = Figure(figsize=(4.5 * len(variants), 3.6))
+    figure, rows, columns = _panel_figure(len(variants), 4.5, 3.6)
     for col, v in enumerate(variants):
-        ax = figure.add_subplot(1, len(variants), col + 1)
+        ax = figure.add_subplot(rows, columns, col + 1)
         for k, o in enumerate(optimizers):
             for n, result in enumerate(groups.get((scenario, v, o), [])):
                 history = np.asarray(result["history"] + [[result["evaluations"], result["history"][-1][1]]])

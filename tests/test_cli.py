@@ -89,7 +89,10 @@ def plt_image(path):
         (["--scenario", "paper-two-link", "--samples", "2"], "--samples"),
         (["--scenario", "paper-two-link", "--seed", "-3"], "--seed"),
         (["--scenario", "paper-two-link", "--seed", "abc"], "--seed"),
-        (["--scenario", "paper-two-link", "--optimizer", "cmaes", "--options", "popsize=0"], "popsize"),
+        (["--scenario", "paper-two-link", "--optimizer", "cmaes", "--options", "popsize=0"],
+         "--options: cmaes.popsize"),  # the option's flag, not --optimizer's
+        (["--scenario", "paper-two-link", "--optimizer", "cmaes", "--options", "popsiz=8"],
+         "--options: cmaes.popsiz: Extra inputs are not permitted"),
     ],
 )
 def test_solve_bad_arguments_exit_2_with_one_line(args, flag):

@@ -173,7 +173,10 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     except ValidationError as error:
         first = error.errors()[0]
         flag = "--" + str(first["loc"][0]).replace("_", "-") if first["loc"] else "arguments"
-        raise UsageError(f"{flag}: {first['msg'].removeprefix('Value error, ')}") from None
+        message = first["msg"].removeprefix("Value error, ")
+        if flag == "--optimizer" and message.startswith("optimizer options: "):  # an option's, not the name's
+            flag, message = "--options", message.removeprefix("optimizer options: ")
+        raise UsageError(f"{flag}: {message}") from None
     problem = request.problem()
     setup = time.perf_counter() - started
     progress = _ProgressLine(request.budget)

@@ -12,6 +12,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
+from matplotlib.ticker import MaxNLocator
 
 from viapoint.env.problem.problem import Problem
 from viapoint.env.robot.model import quaternion_matrix
@@ -38,9 +39,12 @@ def workspace_axes(figure: Figure, problem: Problem, position: int | tuple = 111
         ax.set_ylabel("y (m)")
         return ax
     ax = figure.add_subplot(*spec, projection="3d")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
+    # four ticks an axis, smaller, the labels set off: matplotlib's default crowds a 3-D panel's ticks together
+    for axis, label in ((ax.xaxis, "x (m)"), (ax.yaxis, "y (m)"), (ax.zaxis, "z (m)")):
+        axis.set_major_locator(MaxNLocator(4))
+        axis.set_tick_params(labelsize=7, pad=0)
+        axis.set_label_text(label, fontsize=8)
+        axis.labelpad = 2
     return ax
 
 

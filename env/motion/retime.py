@@ -196,7 +196,8 @@ def limit_use(problem: Problem, retiming: Retiming, limits: ActuatorLimits | Non
     the check's instants: the largest |value| / limit per joint (1 where a limit binds).  None
     without that limit, and for the jerk and torque rate of toppra's own timing (unbounded)."""
     limits = limits or problem.actuator_limits
-    t, q, qd, qdd, qddd = (retiming.check_instants(), *retiming.state(retiming.check_instants(), jerk=True))
+    t = retiming.check_instants()
+    q, qd, qdd, qddd = retiming.state(t, jerk=True)
     peaks = {"velocity": qd, "acceleration": qdd, "torque": problem.evaluator.torques(q, qd, qdd)}
     if retiming.window_s > 0.0:
         peaks["jerk"] = qddd

@@ -67,11 +67,7 @@ def _uses(timing: PathTiming, t: np.ndarray, s: float, limits: Mapping[str, np.n
     values = {"velocity": qd / s, "acceleration": qdd / s**2}
     if timing.window > 0.0:
         values["jerk"] = qddd / s**3
-
-    def torque_at(instants: np.ndarray) -> np.ndarray:
-        q, qd, qdd = timing.state(instants)
-        return inverse_dynamics(q, qd / s, qdd / s**2)
-
+    torque_at = _slowed_torques(timing, s, inverse_dynamics)
     if limits.get("torque") is not None:
         values["torque"] = inverse_dynamics(q, qd / s, qdd / s**2)
     if limits.get("torque_rate") is not None:
@@ -130,14 +126,20 @@ def _least_stretch_on(timing: PathTiming, t: np.ndarray, limits: Mapping[str, np
 def _measured_worst(timing: PathTiming, t: np.ndarray, s: float, torque_limit, rate_limit,
                     inverse_dynamics: InverseDynamics) -> float:
     """The largest torque and torque-rate use of ``timing`` slowed by s, from the torques themselves."""
-
-    def torque_at(instants: np.ndarray) -> np.ndarray:
-        q, qd, qdd = timing.state(instants)
-        return inverse_dynamics(q, qd / s, qdd / s**2)
-
+    torque_at = _slowed_torques(timing, s, inverse_dynamics)
     ratios = [0.0]
     if torque_limit is not None:
         ratios.append(np.max(np.abs(torque_at(t)) / torque_limit))
     if rate_limit is not None:
         ratios.append(np.max(np.abs(torque_rates(torque_at, t, timing.duration)) / s / rate_limit))
     return float(max(ratios))
+
+
+def _slowed_torques(timing: PathTiming, s: float, inverse_dynamics: InverseDynamics):
+    """instants (S,) of ``timing``'s own time -> its torques (S, n) once slowed by s."""
+
+    def torque_at(instants: np.ndarray) -> np.ndarray:
+        q, qd, qdd = timing.state(instants)
+        return inverse_dynamics(q, qd / s, qdd / s**2)
+
+    return torque_at

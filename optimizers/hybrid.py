@@ -122,19 +122,21 @@ def _restore(objective: Objective, options: CMAESBFGSOptions) -> str:
     weights = objective.problem.weights
     message = ""
     if "collision" in objective.best_violations() and weights["obstacle"] > 0:
-        stage = _stage(objective, {**weights, "obstacle": weights["obstacle"] * options.restoration_weight}, options)
+        stage = _stage(objective, {**weights, "obstacle": weights["obstacle"] * options.restoration_weight}, options,
+                       "restoration (clearance)")
         if stage is not None:
             message = "restored clearance: " + quasi_newton(objective, stage, options, bounded=False)
     if objective.best_violations():
-        stage = _stage(objective, {k: w / options.restoration_weight for k, w in weights.items()}, options)
+        stage = _stage(objective, {k: w / options.restoration_weight for k, w in weights.items()}, options,
+                       "restoration (limits)")
         if stage is not None and objective.settle_on(stage):
             message = "settled on a plan within the limits"
     return message
 
 
-def _stage(objective: Objective, weights: dict, options: CMAESBFGSOptions) -> np.ndarray | None:
+def _stage(objective: Objective, weights: dict, options: CMAESBFGSOptions, name: str) -> np.ndarray | None:
     """BFGS from the best point on ``weights`` for at most half the budget left: its end."""
-    stage = objective.stage((objective.budget - objective.evaluations) // 2, weights)
+    stage = objective.stage((objective.budget - objective.evaluations) // 2, weights, name)
     try:
         stage(objective.best_z)
         quasi_newton(stage, objective.best_z, options, bounded=False)

@@ -20,7 +20,7 @@ from viapoint.env.problem.evaluation import BatchEvaluation
 from viapoint.optimizers.pool import evaluate_in_worker
 from viapoint.optimizers.scoring import safe_costs
 
-__all__ = ["Objective", "Progress", "Stop"]
+__all__ = ["MAIN_STAGE", "Objective", "Progress", "Stop"]
 
 log = logging.getLogger("viapoint.optimizers")
 
@@ -33,14 +33,33 @@ GRADIENT_STEP = 1e-6
 GRADIENT_EVALUATIONS = 2
 
 
+#: The stage a run is in when it is not in a preparatory one.
+MAIN_STAGE = "main"
+
+
 @dataclass(frozen=True)
 class Progress:
-    """What a progress callback is told after each optimiser iteration."""
+    """What a progress callback is told after each optimiser iteration.
+
+    Attributes:
+        iteration: Iterations so far (generations for CMA-ES).
+        evaluations: Evaluations so far, the stage's included.
+        best_objective: The run's best cost so far (on the problem's own weights).
+        best_metrics: Cost-grid metrics of that plan.
+        stage: What the method is doing: ``"main"``, or a preparatory stage on other
+            weights (``"warm start (obstacle-free)"``, ``"restoration"``).
+        stage_share: The share of the whole budget the stage may use.
+        stage_best: The stage's best score on its own weights (None in the main stage:
+            it is ``best_objective``).
+    """
 
     iteration: int
     evaluations: int
     best_objective: float
     best_metrics: dict = field(default_factory=dict)
+    stage: str = MAIN_STAGE
+    stage_share: float = 1.0
+    stage_best: float | None = None
 
 
 class Stop(Exception):
@@ -113,6 +132,7 @@ class Objective:
         self.failures = 0
         self.weights = weights
         self.started = time.perf_counter()
+        self.main_from = 0  # evaluations spent before the main stage (in preparatory ones)
 
     def _evaluate(self, Z: np.ndarray) -> tuple[np.ndarray, list]:
         """Scores of Z (inside the extended box), recording every in-box point, with each
@@ -262,27 +282,34 @@ class Objective:
         ahead, behind = values[1 : size + 1], values[size + 1 :]
         return float(values[0]), (ahead - behind) / (2.0 * step), (ahead - 2.0 * values[0] + behind) / step**2
 
-    def iteration_done(self, stage_evaluations: int = 0) -> None:
+    def iteration_done(self, stage: Progress | None = None, name: str = MAIN_STAGE, budget: int = 0) -> None:
         """Tell the callback; raises ``Stop("cancelled")`` if it asks to stop.
 
-        ``stage_evaluations`` are those a running stage has spent so far (see ``stage``).
+        ``stage`` is the progress of a running stage ``name`` allotted ``budget`` evaluations
+        (see ``stage``), reported as this run's.
         """
         self.iterations += 1
         if self.callback is None:
             return
-        evaluations = self.evaluations + stage_evaluations
-        progress = Progress(self.iterations, evaluations, self.best_objective, self.best_metrics)
+        if stage is None:
+            evaluations, stage_best = self.evaluations, None
+            share = (self.budget - self.main_from) / self.budget
+        else:
+            evaluations, stage_best, share = self.evaluations + stage.evaluations, stage.best_objective, \
+                budget / self.budget
+        progress = Progress(self.iterations, evaluations, self.best_objective, self.best_metrics, name, share,
+                            stage_best)
         if self.callback(progress):
             raise Stop("cancelled")
 
-    def stage(self, budget: int, weights: dict) -> Objective:
-        """A sub-objective on modified weights whose evaluations count against this one.
+    def stage(self, budget: int, weights: dict, name: str) -> Objective:
+        """A sub-objective ``name`` on modified weights whose evaluations count against this one.
 
-        Its iterations report this objective's progress (and can cancel it).
+        Its iterations report this objective's progress, naming the stage (and can cancel it).
         """
         budget = min(budget, self.budget - self.evaluations)
         return Objective(
-            self.problem, budget, lambda p: self.iteration_done(p.evaluations), self.executor, self.box_penalty,
+            self.problem, budget, lambda p: self.iteration_done(p, name, budget), self.executor, self.box_penalty,
             weights,
         )
 

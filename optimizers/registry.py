@@ -133,24 +133,37 @@ def validate_options(name: str, options: Mapping | None) -> BaseModel:
         raise ValueError(f"optimizer options: {name}.{where}: {first['msg']}") from None
 
 
+#: The obstacle-free stage's name in progress reports.
+WARM_STAGE = "warm start (obstacle-free)"
+
+
 def _warm_start(spec: OptimizerSpec, objective: Objective, z0: np.ndarray, settings, seed: int) -> np.ndarray:
-    """Run the obstacle-free stage where the method asks for it; returns the next start."""
+    """Run the obstacle-free stage where the method asks for it; returns the next start.
+
+    A run cancelled in the stage keeps the stage's best plan where the full cost likes it
+    better than the start (it is scored once more, on the full weights)."""
     weights = objective.problem.weights
     if not getattr(settings, "warm_start", False) or weights["obstacle"] == 0:
         return z0
     if not objective.problem.scene.obstacles:
         return z0
-    stage = objective.stage(int(settings.warm_share * objective.budget), {**weights, "obstacle": 0.0})
+    stage = objective.stage(int(settings.warm_share * objective.budget), {**weights, "obstacle": 0.0}, WARM_STAGE)
     if isinstance(settings, LBFGSBOptions):  # the stage finds a route; polishing it is the main run's job
         settings = settings.model_copy(update={"restarts": 0})
+    cancelled = None
     try:
         stage(z0)
         spec.run(stage, z0, settings, seed)
     except Stop as stop:
         if stop.reason != "budget":
-            raise
+            cancelled = stop
     finally:
         objective.absorb(stage)
+    if cancelled is not None:
+        with contextlib.suppress(Stop):  # no budget left to score it: the run keeps what it has
+            objective(stage.best_z)
+        raise cancelled
+    objective.main_from = objective.evaluations
     # The obstacle-free plan is a start only if the full cost likes it better: a plan
     # driven through an obstacle can sit in a basin of collision that no local step leaves.
     warm_cost = objective(stage.best_z)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
 import signal
@@ -36,6 +37,17 @@ def _allow_pools() -> None:
         process.daemon = False
 
 
+def _finite(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def _snapshot(progress) -> dict:
+    """A progress report as stored and streamed: JSON numbers only (no Infinity)."""
+    return {"iteration": progress.iteration, "evaluations": progress.evaluations,
+            "best_objective": _finite(progress.best_objective), "stage": progress.stage,
+            "stage_share": round(progress.stage_share, 4), "stage_best": _finite(progress.stage_best)}
+
+
 def run_job(job_id: str, attempt: int, request: dict, channel: StoreChannel | DaskChannel,
             time_limit_s: float) -> dict:
     """Solve one job, reporting through ``channel``; returns ``{"status", "result", "error"}``
@@ -57,9 +69,7 @@ def run_job(job_id: str, attempt: int, request: dict, channel: StoreChannel | Da
             return True
         if now - state["last"] >= PROGRESS_INTERVAL:
             state["last"] = now
-            snapshot = {"iteration": progress.iteration, "evaluations": progress.evaluations,
-                        "best_objective": progress.best_objective}
-            if channel.progress(job_id, attempt, snapshot):
+            if channel.progress(job_id, attempt, _snapshot(progress)):
                 state["stop"] = "cancelled"
                 return True
         return False

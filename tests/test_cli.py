@@ -161,3 +161,14 @@ def test_a_closed_pipe_ends_quietly():
     stderr = process.stderr.read().decode()
     assert process.wait(timeout=120) == 0
     assert "Traceback" not in stderr and "BrokenPipe" not in stderr, stderr
+
+
+def test_the_progress_line_names_a_preparatory_stage_and_its_share():
+    from viapoint.cli import progress_line
+    from viapoint.optimizers import Progress
+
+    warm = Progress(3, 56, 780.0, {}, "warm start (obstacle-free)", 0.4, 1.30145)
+    line = progress_line(warm, 5000)
+    assert "evaluations     56/5000" in line and "best 780" in line
+    assert line.endswith("[warm start (obstacle-free): 40% of the budget, best 1.30145]")
+    assert "[" not in progress_line(Progress(9, 900, 2.5), 5000)  # the main stage reports the run's best alone

@@ -62,6 +62,16 @@ def _parse_pairs(text: str | None, what: str) -> dict[str, Any]:
     return out
 
 
+def progress_line(progress, budget: int | None) -> str:
+    """One progress report in words: the stage (and its share of the budget) where it is not the main one."""
+    total = f"/{budget}" if budget else ""
+    line = f"  iteration {progress.iteration:5d}  evaluations {progress.evaluations:6d}{total}" \
+           f"  best {progress.best_objective:.6g}"
+    if progress.stage_best is not None:  # a preparatory stage (the main one reports the run's best)
+        line += f"  [{progress.stage}: {progress.stage_share:.0%} of the budget, best {progress.stage_best:.6g}]"
+    return line
+
+
 class _ProgressLine:
     """A one-line progress display on a terminal; silent otherwise."""
 
@@ -71,11 +81,7 @@ class _ProgressLine:
 
     def __call__(self, progress) -> None:
         if self.enabled:
-            total = f"/{self.budget}" if self.budget else ""
-            self.stream.write(
-                f"\r  iteration {progress.iteration:5d}  evaluations {progress.evaluations:6d}{total}"
-                f"  best {progress.best_objective:.6g}   "
-            )
+            self.stream.write("\r" + progress_line(progress, self.budget) + "   ")
             self.stream.flush()
 
     def close(self) -> None:

@@ -205,10 +205,18 @@ function jobRow(job) {
   };
 }
 
-// a finished job's count is its result's; a running one's its last progress report
+// a finished job's count is its result's; a running one's its last progress report, with its stage
 function progressText(progress, evaluations) {
   const count = evaluations ?? progress?.evaluations;
-  return count ? `${count} evals` : "–";
+  if (!count) return "–";
+  return evaluations == null && progress?.stage ? `${count} evals · ${progress.stage}` : `${count} evals`;
+}
+
+// "warm start (obstacle-free), 40 % of the budget: 812 evaluations, its best 3.12"
+function stageText(progress) {
+  const share = `${Math.round(100 * progress.stage_share)} % of the budget`;
+  const best = progress.stage_best == null ? "" : `, its best ${num(progress.stage_best)}`;
+  return `stage: ${progress.stage}, ${share}: ${progress.evaluations} evaluations${best}`;
 }
 
 // "succeeded" says the run finished; a plan that breaks a limit or collides is marked so beside it
@@ -255,8 +263,11 @@ async function jobView(id) {
   draw();
   const header = h("p", {}, `${job.scenario} · ${result?.variant ?? job.request?.variant ?? "–"} · ${job.optimizer}`
     + ` · seed ${job.request?.seed ?? 0} · `, state(job.status),
-    TERMINAL.has(job.status) ? null : h("button", { onclick: () => act("post", `/jobs/${id}/cancel`) }, "Cancel"));
+    TERMINAL.has(job.status) ? null : h("button", { id: "cancel-job", onclick: () => act("post", `/jobs/${id}/cancel`) },
+      "Cancel"));
+  const stage = h("p", { id: "stage" }, job.progress?.stage ? stageText(job.progress) : "");
   const parts = [h("h1", {}, `Job ${id.slice(0, 8)}`), header];
+  if (!TERMINAL.has(job.status)) parts.push(stage);
   if (job.error) parts.push(h("p", {}, `Error: ${job.error}`));
   const grid = h("div", { class: "grid" }, curve);
   parts.push(grid);
@@ -289,6 +300,7 @@ async function jobView(id) {
   view.replaceChildren(...parts);
   if (!TERMINAL.has(job.status)) {
     cleanup.push(api.stream(`/jobs/${id}/events`, (name, data) => {
+      if (name === "progress" && data.stage) stage.textContent = stageText(data);
       if (name === "progress" && data.best_objective != null) { live.push([data.evaluations, data.best_objective]); draw(); }
       if (name === "state" && TERMINAL.has(data.status)) route();
     }));

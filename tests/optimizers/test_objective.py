@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from viapoint.env import INFEASIBLE_COST, Problem
-from viapoint.optimizers import Objective, Stop, minimize, validate_options
+from viapoint.optimizers import Objective, Stop, minimize, safe_costs, validate_options
+from viapoint.optimizers.objective import MAIN_STAGE
+from viapoint.optimizers.registry import WARM_STAGE
 
 
 class FlakyProblem(Problem):
@@ -68,12 +70,45 @@ def test_callback_can_cancel(two_link):
         seen.append(progress)
         return progress.iteration >= 3
 
-    result = minimize(two_link, "cmaes", budget=5000, seed=0, callback=callback)
+    result = minimize(two_link, "cmaes", budget=5000, seed=0, callback=callback, options={"warm_start": False})
     assert result.status == "cancelled"
     assert [p.iteration for p in seen] == [1, 2, 3]
     assert seen[-1].evaluations == result.evaluations
     assert seen[-1].best_objective == pytest.approx(result.objective)
     assert "duration_s" in seen[-1].best_metrics
+
+
+def test_a_run_cancelled_in_its_warm_start_keeps_the_stages_plan(two_link):
+    """The initial two-link trajectory runs through an obstacle (cost 780); a run cancelled in its
+    obstacle-free stage ends with that stage's plan, scored on the full cost, not with the start."""
+    seen = []
+
+    def callback(progress):
+        seen.append(progress)
+        return len(seen) >= 3
+
+    result = minimize(two_link, "cmaes", budget=5000, seed=0, callback=callback, options={"workers": 1})
+    assert result.status == "cancelled"
+    assert {p.stage for p in seen} == {WARM_STAGE}
+    assert [p.stage_share for p in seen] == [0.4] * 3  # the warm share of the budget
+    stage_best = [p.stage_best for p in seen]
+    assert stage_best == sorted(stage_best, reverse=True)
+    initial = seen[0].best_objective  # the run's best is still the start while the stage runs
+    assert all(p.best_objective == initial for p in seen)
+    assert result.evaluations == seen[-1].evaluations + 1  # the stage's plan scored once on the full weights
+    assert result.objective < initial / 100
+    assert result.objective == pytest.approx(float(safe_costs(two_link, result.z[None])[0][0]), rel=1e-12)
+
+
+def test_progress_names_the_main_stage_and_its_share(two_link):
+    seen = []
+    minimize(two_link, "bfgs", budget=3000, seed=0, callback=seen.append)
+    warm = [p for p in seen if p.stage == WARM_STAGE]
+    main = [p for p in seen if p.stage == MAIN_STAGE]
+    assert warm and main and seen.index(main[0]) == len(warm)  # the warm stage first, then the main one
+    assert all(p.stage_best is None for p in main)
+    main_from = 3000 * (1 - main[0].stage_share)  # evaluations spent before the main stage
+    assert warm[-1].evaluations <= main_from < main[0].evaluations
 
 
 def test_history_is_monotone_and_ends_at_the_result(two_link):

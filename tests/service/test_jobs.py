@@ -120,17 +120,27 @@ def test_progress_events_while_running(server):
     assert len(progress) >= 2
     evaluations = [p["evaluations"] for p in progress]
     assert evaluations == sorted(evaluations) and evaluations[-1] > 0
+    reported = [p for p in progress if p["iteration"] > 0]  # the attempt's first report precedes any stage
+    assert reported and {p["stage"] for p in reported} <= {"warm start (obstacle-free)", "main"}
+    assert all(0 < p["stage_share"] <= 1 for p in reported)
 
 
 def test_cancel_a_running_job(server):
     body = {"scenario": "paper-elbow", "variant": "test3", "optimizer": {"name": "cmaes"}, "budget": 500_000}
     with server.client() as client:
         job_id = client.post("/jobs", json=body).json()["id"]
-        wait_for(lambda: (client.get(f"/jobs/{job_id}").json()["progress"] or {}).get("evaluations", 0) > 0)
+        progress = wait_for(lambda: (p := client.get(f"/jobs/{job_id}").json()["progress"] or {}).get("evaluations")
+                            and p)
         assert client.post(f"/jobs/{job_id}/cancel").status_code == 202
         job = wait_for(lambda: (j := client.get(f"/jobs/{job_id}").json())["status"] == "cancelled" and j, 60)
+    # 200,000 evaluations of obstacle-free warm start: the cancel lands in it
+    assert progress["stage"] == "warm start (obstacle-free)" and progress["stage_share"] == 0.4
+    assert progress["stage_best"] < progress["best_objective"]  # the stage's own score, free of the collision
     assert job["error"] == "cancelled while running"
-    assert job["result"]["status"] == "cancelled"  # the best point so far is kept
+    result = job["result"]
+    assert result["status"] == "cancelled"
+    # the stage's plan is kept, not the colliding start (cost 1450)
+    assert result["objective"] < result["initial_objective"] / 100
 
 
 def test_time_limit(server_factory):

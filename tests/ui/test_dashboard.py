@@ -196,6 +196,22 @@ def test_a_running_job_is_cancelled_from_the_jobs_table(server, browser):
     _no_console_errors(browser)
 
 
+def test_a_running_jobs_page_names_its_stage_and_a_cancel_keeps_the_stages_plan(server, browser):
+    """CMA-ES's 200,000-evaluation obstacle-free warm start, followed live on the job's page and
+    in the table; cancelled from the page, the job keeps the stage's plan, not the colliding start."""
+    body = {"scenario": "paper-elbow", "variant": "test3", "optimizer": {"name": "cmaes"}, "budget": 500_000}
+    job_id = httpx.post(f"{server.url}/jobs", json=body).json()["id"]
+    wait_for(lambda: (httpx.get(f"{server.url}/jobs/{job_id}").json()["progress"] or {}).get("stage"), timeout=60)
+    browser.get(f"{server.url}/ui#/jobs/{job_id}")
+    wait_for(lambda: "evaluations" in (_css(browser, "#stage") or [None])[0].text, timeout=30)
+    assert _css(browser, "#stage")[0].text.startswith("stage: warm start (obstacle-free), 40 % of the budget: ")
+    _css(browser, "#cancel-job")[0].click()
+    wait_for(lambda: httpx.get(f"{server.url}/jobs/{job_id}").json()["status"] == "cancelled", timeout=60)
+    result = httpx.get(f"{server.url}/jobs/{job_id}").json()["result"]
+    assert result["objective"] < result["initial_objective"] / 100
+    _no_console_errors(browser)
+
+
 def test_the_jobs_table_lists_newest_first_and_marks_an_infeasible_plan(server, browser):
     """A finished job shows its result's evaluation count; a plan that collides says
     ``succeeded · infeasible``, not a green ``succeeded``; the newest job is the first row."""

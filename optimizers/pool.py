@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import multiprocessing
 import os
@@ -9,6 +10,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -70,10 +72,26 @@ def evaluate_in_worker(Z: np.ndarray, weights: dict | None = None) -> tuple[np.n
     return values, [batch.item(row).metrics if batch is not None else {} for batch, row in batches]
 
 
-def problem_pool(problem: Problem, workers: int) -> ProcessPoolExecutor:
-    """A pool of ``workers`` processes, each with a rebuilt copy of ``problem``.
+@contextlib.contextmanager
+def problem_pool(problem: Problem, workers: int) -> Iterator[ProcessPoolExecutor]:
+    """A pool of ``workers`` processes, each with a rebuilt copy of ``problem``, ended at once on exit.
 
     Workers are spawned, not forked, so that a pool is safe to start from a
-    threaded process (the job service) and never shares a PyBullet client.
+    threaded process (the job service) and never shares a PyBullet client.  They hold
+    nothing but that copy, so on exit they are terminated rather than asked to wind
+    down (an orderly exit of each interpreter took about a second: a cancelled job waited on it).
     """
-    return spawned_pool(workers, _install, (problem,))
+    pool = spawned_pool(workers, _install, (problem,))
+    try:
+        yield pool
+    finally:
+        _terminate(pool)
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    processes = list((pool._processes or {}).values())  # the executor offers no public handle on them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=10)

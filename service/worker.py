@@ -16,7 +16,7 @@ from viapoint.service.channels import DaskChannel, StoreChannel
 __all__ = ["HARD_GRACE_S", "run_job"]
 
 #: Seconds between progress writes (and cancellation checks).
-PROGRESS_INTERVAL = 0.25
+PROGRESS_INTERVAL = 0.1
 #: An attempt still running this long after its time limit (an iteration that does not end)
 #: is killed, with its whole process tree.
 HARD_GRACE_S = 2.0

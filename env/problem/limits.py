@@ -33,13 +33,21 @@ UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3", "tor
 RATE_STEP = 1e-7
 
 
-def torque_rates(torque_at: Callable[[np.ndarray], np.ndarray], t: np.ndarray, duration: float) -> np.ndarray:
+def torque_rates(torque_at: Callable[[np.ndarray], np.ndarray], t: np.ndarray, duration: float,
+                 known: np.ndarray | None = None) -> np.ndarray:
     """dτ/dt (S, n) at instants t (S,) in [0, T] by a forward difference of ``torque_at(t) -> (S, n)``
     over ``RATE_STEP`` T (a backward one at the end): one-sided, so at an instant where the jerk
-    jumps it is the rate just after it."""
+    jumps it is the rate just after it.  ``known``, the torques at t, saves evaluating them again."""
     step = RATE_STEP * duration
     start = np.minimum(t, duration - step)
-    return (torque_at(start + step) - torque_at(start)) / step
+    if known is None:
+        base = torque_at(start)
+    else:
+        base = np.array(known, dtype=float)
+        moved = start != t  # the instants within a step of the end
+        if moved.any():
+            base[moved] = torque_at(start[moved])
+    return (torque_at(start + step) - base) / step
 
 
 def fastest_rest_to_rest(distance: np.ndarray, velocity: np.ndarray | None,

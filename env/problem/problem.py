@@ -61,6 +61,9 @@ _MAX_CANDIDATES = 8
 FINAL_MODES = ("free", "on-goal")
 #: Central-difference step, relative to each variable's range (box units: half of it).
 FD_STEP = 1e-6
+#: The mesh check asks PyBullet at the samples whose shapes come this close (m) to their closest
+#: approach: the fitted hulls are within 5 mm of the meshes, so twice that (see ``_mesh_clearance``).
+MESH_CHECK_MARGIN = 0.01
 
 
 class KernelRun(NamedTuple):
@@ -487,7 +490,7 @@ class Problem:
                         goals, rotations=rotations, goal_rotations=goal_rotations)
         criteria, excess, metrics = self._measure(run, goals, goal_rotations)
         if mesh_check:
-            metrics["mesh_clearance_m"] = self._mesh_clearance(run.raw.q, centres, rotations)
+            metrics["mesh_clearance_m"] = self._mesh_clearance(run.raw.q, centres, rotations, run.raw.distances)
             self._check_torque(run, metrics, np.arange(len(X)))
         coefficients = np.broadcast_to(self.coefficients(weights, references), (X.shape[0], len(CRITERIA)))
         scaled = {
@@ -504,7 +507,8 @@ class Problem:
         equally spaced instants and the knots (where the jerk, so the torque's slope, jumps: their
         union with the run's samples), and the torque-limit excess with them; where the torque rate
         is limited, its peaks ``peak_torque_rate_Nm_s`` there (a one-sided difference, also just
-        before each knot) and its excess (rows not checked: nan, which no verdict reads as broken)."""
+        before each knot, where the torque peaks are read too) and its excess (rows not checked: nan,
+        which no verdict reads as broken)."""
         peaks = metrics["peak_torque_Nm"]
         rate_limit = self.actuator_limits["torque_rate"]
         rates = np.full(peaks.shape, np.nan)
@@ -517,10 +521,15 @@ class Problem:
                 return self.evaluator.torques(motion.q, motion.qd, motion.qdd)
 
             instants = np.union1d(np.linspace(0.0, duration, CHECK_INSTANTS), run.times[b])
-            peaks[b] = np.maximum(peaks[b], np.abs(torque_at(instants)).max(axis=0))
-            if rate_limit is not None:
-                before = np.maximum(run.times[b] - 2 * RATE_STEP * duration, 0.0)
-                rates[b] = np.abs(torque_rates(torque_at, np.union1d(instants, before), duration)).max(axis=0)
+            if rate_limit is None:
+                peaks[b] = np.maximum(peaks[b], np.abs(torque_at(instants)).max(axis=0))
+                continue
+            # the rates' own instants hold the peaks' (and a few more, as valid): one torque evaluation for both
+            before = np.maximum(run.times[b] - 2 * RATE_STEP * duration, 0.0)
+            points = np.union1d(instants, before)
+            torques = torque_at(points)
+            peaks[b] = np.maximum(peaks[b], np.abs(torques).max(axis=0))
+            rates[b] = np.abs(torque_rates(torque_at, points, duration, torques)).max(axis=0)
         limit = self.actuator_limits["torque"]
         if limit is not None:
             metrics["torque_limit_violation"] = relative_excess(peaks, limit).max(axis=1)
@@ -529,10 +538,16 @@ class Problem:
             metrics["torque_rate_limit_violation"] = relative_excess(rates, rate_limit).max(axis=1)
 
     def _mesh_clearance(self, qs: np.ndarray, centres: np.ndarray | None,
-                        rotations: np.ndarray | None = None) -> np.ndarray:
+                        rotations: np.ndarray | None = None, shapes: np.ndarray | None = None) -> np.ndarray:
         """PyBullet's smallest distance from the meshes to any obstacle over each candidate's
         samples qs (B, S, n); nan without obstacles.  The scene's obstacles stay where they are
-        unless ``centres`` (B, K, 3) or ``rotations`` (B, K, 3, 3) move them (then they are put back)."""
+        unless ``centres`` (B, K, 3) or ``rotations`` (B, K, 3, 3) move them (then they are put back).
+
+        With ``shapes`` (B, S, K), the hot path's distances at each sample, PyBullet is asked
+        only where those come within ``MESH_CHECK_MARGIN`` of their closest approach: the shapes
+        contain the meshes, so a sample farther than that has its meshes farther too, and the
+        minimum is the same as over every sample.  Should the meshes there be farther than the
+        margin (the shapes' containment not holding), every sample is asked."""
         if not self.scene.obstacles:
             return np.full(len(qs), np.nan)
         home = self.scene.obstacles
@@ -545,12 +560,22 @@ class Problem:
                 if moved:
                     for k in range(len(home)):
                         self.scene.move_obstacle(k, centres[b, k], quaternions[b, k])
-                out[b] = self.scene.distances(q).min()
+                out[b] = self._mesh_minimum(q, None if shapes is None else shapes[b])
         finally:
             if moved:
                 for k, obstacle in enumerate(home):
                     self.scene.move_obstacle(k, obstacle.position, obstacle.orientation)
         return out
+
+    def _mesh_minimum(self, q: np.ndarray, shapes: np.ndarray | None) -> float:
+        """PyBullet's smallest distance over the samples q (S, n), asked where ``shapes`` (S, K) say it can be."""
+        if shapes is not None and shapes.size and np.all(np.isfinite(shapes)):
+            shapes = shapes.min(axis=1)
+            within = shapes.min() + MESH_CHECK_MARGIN
+            nearest = self.scene.distances(q[shapes <= within]).min()
+            if nearest <= within:
+                return float(nearest)
+        return float(self.scene.distances(q).min())
 
     def evaluate_batch_normalized(self, Z: np.ndarray, *, clip: bool = True, **kwargs) -> BatchEvaluation:
         """``evaluate_batch`` for points of the normalised [-1, 1] box (rows that are not finite score infeasible)."""

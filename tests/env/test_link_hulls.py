@@ -249,3 +249,19 @@ def test_separating_axis_bounds_never_exceed_the_hull_distance(robot_name):
     assert max(below) <= 1e-9
     assert len(exact) > 50 and np.max(np.abs(exact)) < 1e-7 and np.max(direction) < 1e-6
     assert close > 0.6 * pairs
+
+
+@pytest.mark.parametrize("scenario", ["panda-shelf", "panda-table", "panda-can", "iiwa-reach"])
+def test_the_reports_mesh_check_equals_pybullets_minimum_over_every_sample(scenario):
+    """The report asks PyBullet only where the shapes come near their closest approach; over
+    random plans (some in collision, some clear), its minimum is PyBullet's over every sample."""
+    from viapoint.env import Problem
+
+    rng = np.random.default_rng(7)
+    with Problem(scenario) as problem:
+        designs = [problem.initial_x] + [problem.layout.decode(rng.uniform(-0.6, 0.6, problem.layout.size))
+                                         for _ in range(3)]
+        for x in designs:
+            report = problem.report(x)
+            everywhere = problem.scene.distances(report.motion.q).min()
+            assert report.metrics["mesh_clearance_m"] == pytest.approx(everywhere, abs=1e-12)

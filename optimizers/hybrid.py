@@ -13,23 +13,28 @@ polishes the result.  Every random choice comes from the seed.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import cma
 import numpy as np
-from pydantic import Field
+from pydantic import BaseModel, Field
 
 from viapoint.optimizers.methods import (
     RESTART_GAIN,
-    BFGSOptions,
+    BFGSStepOptions,
+    QuasiNewtonOptions,
     cma_generations,
     default_popsize,
     quasi_newton,
 )
 from viapoint.optimizers.objective import Objective, Stop
 
-__all__ = ["CMAESBFGSOptions", "run_cmaes_bfgs"]
+Method = Callable[[Objective, np.ndarray, BaseModel, int], str]
+
+__all__ = ["MOVE_MINIMUM", "CMAESBFGSOptions", "run_cmaes_bfgs", "with_global_move"]
 
 
-class CMAESBFGSOptions(BFGSOptions):
+class CMAESBFGSOptions(BFGSStepOptions):
     """The global phase's options (CMA-ES) beside the polish's (BFGS, inherited)."""
 
     popsize: int | None = Field(None, ge=2, le=512, description="first population, default 2 (4 + 3 ln D)")
@@ -146,3 +151,28 @@ def _stage(objective: Objective, weights: dict, options: CMAESBFGSOptions, name:
     finally:
         objective.absorb(stage)
     return stage.best_z
+
+
+#: Fewest evaluations left for which a local method's global move is worth making (a few
+#: CMA-ES generations and a polish).
+MOVE_MINIMUM = 1000
+
+
+def with_global_move(run: Method) -> Method:
+    """``run`` (a local method), and where it ends with a plan the verdict rejects and at least
+    ``MOVE_MINIMUM`` evaluations left, a global move: ``cmaes-bfgs`` from its end on the budget
+    left, with the local method's gradient settings.  Its option ``global_move`` turns it off;
+    a preparatory stage (on other weights) never makes one."""
+
+    def run_with_move(objective: Objective, z0: np.ndarray, options: QuasiNewtonOptions, seed: int) -> str:
+        message = run(objective, z0, options, seed)
+        if not options.global_move or objective.weights is not None or not objective.best_violations():
+            return message
+        left = objective.budget - objective.evaluations
+        if left < MOVE_MINIMUM:
+            return f"{message}; the plan is infeasible and {left} evaluations are too few for a global move"
+        shared = {k: v for k, v in options.model_dump().items() if k in CMAESBFGSOptions.model_fields}
+        moved = run_cmaes_bfgs(objective, objective.best_z, CMAESBFGSOptions(**{**shared, "warm_start": False}), seed)
+        return f"{message}; the plan was infeasible, so a global move (cmaes-bfgs from there): {moved}"
+
+    return run_with_move

@@ -18,9 +18,11 @@ from viapoint.optimizers.objective import Objective
 __all__ = [
     "RESTART_GAIN",
     "BFGSOptions",
+    "BFGSStepOptions",
     "CMAESOptions",
     "LBFGSBOptions",
     "NelderMeadOptions",
+    "QuasiNewtonOptions",
     "RandomSearchOptions",
     "cma_generations",
     "default_popsize",
@@ -52,7 +54,7 @@ class _WarmStart(_Options):
     warm_share: float = Field(0.4, gt=0, lt=1, description="budget share of the warm start")
 
 
-class LBFGSBOptions(_WarmStart):
+class QuasiNewtonOptions(_WarmStart):
     """Quasi-Newton options.  The gradient is exact by default: reverse mode through the
     spline, the dynamics, the distances and the on-goal projection, counted as three
     evaluations (the point and about two more of arithmetic).  ``gradient="central"``
@@ -74,10 +76,26 @@ class LBFGSBOptions(_WarmStart):
     restarts: int = Field(20, ge=0, le=1000, description="fresh starts from the best point while it improves")
 
 
-class BFGSOptions(LBFGSBOptions):
+class BFGSStepOptions(QuasiNewtonOptions):
     """BFGS adds the length of its first step (L-BFGS-B's line search sets its own)."""
 
     initial_step: float = Field(0.05, gt=0, le=2, description="length of the first step in box units")
+
+
+class _GlobalMove(_Options):
+    """A local method that ends with an infeasible plan and budget left makes a global move
+    (``hybrid.with_global_move``): cmaes-bfgs from where it ended, on the budget left."""
+
+    global_move: bool = Field(True, description="when the plan ends infeasible with budget left, search "
+                              "globally from it (cmaes-bfgs on the budget left)")
+
+
+class LBFGSBOptions(_GlobalMove, QuasiNewtonOptions):
+    pass
+
+
+class BFGSOptions(_GlobalMove, BFGSStepOptions):
+    pass
 
 
 class NelderMeadOptions(_WarmStart):
@@ -114,7 +132,7 @@ def _scipy_callback(objective: Objective):
     return callback
 
 
-def quasi_newton(objective: Objective, z0: np.ndarray, options: LBFGSBOptions, bounded: bool) -> str:
+def quasi_newton(objective: Objective, z0: np.ndarray, options: QuasiNewtonOptions, bounded: bool) -> str:
     """BFGS or L-BFGS-B on the exact (or central-difference) gradient, restarted from the
     best point while that improves.
 

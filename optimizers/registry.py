@@ -14,12 +14,13 @@ from pydantic import BaseModel, ValidationError
 
 from viapoint.env import Problem
 from viapoint.optimizers.external import PREFIX, NevergradOptions, check_name, run_nevergrad
-from viapoint.optimizers.hybrid import CMAESBFGSOptions, run_cmaes_bfgs
+from viapoint.optimizers.hybrid import CMAESBFGSOptions, run_cmaes_bfgs, with_global_move
 from viapoint.optimizers.methods import (
     BFGSOptions,
     CMAESOptions,
     LBFGSBOptions,
     NelderMeadOptions,
+    QuasiNewtonOptions,
     RandomSearchOptions,
     default_popsize,
     run_bfgs,
@@ -59,8 +60,10 @@ _SPECS = (
     ("cmaes-bfgs", "CMA-ES search with IPOP restarts, then exact-gradient BFGS polish of the distinct basins it "
      "found, in rounds while they improve; restores feasibility (the default)", CMAESBFGSOptions, run_cmaes_bfgs,
      False, 4000, True),
-    ("bfgs", "scipy BFGS quasi-Newton (the study's method)", BFGSOptions, run_bfgs, False, GRADIENT_BUDGET),
-    ("lbfgsb", "scipy L-BFGS-B with the box as bounds", LBFGSBOptions, run_lbfgsb, False, GRADIENT_BUDGET),
+    ("bfgs", "scipy BFGS quasi-Newton (the study's method); ending infeasible with budget left, a global move",
+     BFGSOptions, with_global_move(run_bfgs), False, GRADIENT_BUDGET),
+    ("lbfgsb", "scipy L-BFGS-B with the box as bounds; ending infeasible with budget left, a global move",
+     LBFGSBOptions, with_global_move(run_lbfgsb), False, GRADIENT_BUDGET),
     ("cmaes", "pycma CMA-ES, IPOP restarts, worker processes", CMAESOptions, run_cmaes, False, 6000, True),
     ("nelder-mead", "scipy Nelder-Mead simplex", NelderMeadOptions, run_nelder_mead, True),
     ("random", "uniform random search (baseline)", RandomSearchOptions, run_random_search, False, 3000, True),
@@ -148,7 +151,7 @@ def _warm_start(spec: OptimizerSpec, objective: Objective, z0: np.ndarray, setti
     if not objective.problem.scene.obstacles:
         return z0
     stage = objective.stage(int(settings.warm_share * objective.budget), {**weights, "obstacle": 0.0}, WARM_STAGE)
-    if isinstance(settings, LBFGSBOptions):  # the stage finds a route; polishing it is the main run's job
+    if isinstance(settings, QuasiNewtonOptions):  # the stage finds a route; polishing it is the main run's job
         settings = settings.model_copy(update={"restarts": 0})
     cancelled = None
     try:

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from viapoint.env import Problem
-from viapoint.optimizers import DEFAULT_OPTIMIZER, OptimizerChoice, SolveRequest, minimize
+from viapoint.optimizers import DEFAULT_OPTIMIZER, OPTIMIZERS, OptimizerChoice, SolveRequest, minimize
+from viapoint.optimizers.hybrid import MOVE_MINIMUM
 from viapoint.optimizers.objective import Objective
 
 
@@ -33,11 +34,16 @@ def _verdict(problem: Problem, x: np.ndarray):
     return problem.judge(problem.report(x), problem.evaluate(x))
 
 
-def test_where_bfgs_alone_ends_in_a_collision_it_ends_feasible_and_cheaper(shelf_avoid):
+@pytest.fixture(scope="module")
+def bfgs_alone(shelf_avoid):
+    return minimize(shelf_avoid, "bfgs", options={"global_move": False})
+
+
+def test_where_bfgs_alone_ends_in_a_collision_it_ends_feasible_and_cheaper(shelf_avoid, bfgs_alone):
     """panda-shelf avoid: BFGS from the initial trajectory converges in the collision basin of
     the obstacle-free route; the search finds the routes around, the polish ends on one, the
     same for the same seed."""
-    alone = minimize(shelf_avoid, "bfgs")
+    alone = bfgs_alone
     assert "collision" in _verdict(shelf_avoid, alone.x).violations
     first, again = (minimize(shelf_avoid, "cmaes-bfgs", seed=0) for _ in range(2))
     np.testing.assert_array_equal(first.x, again.x)
@@ -45,6 +51,19 @@ def test_where_bfgs_alone_ends_in_a_collision_it_ends_feasible_and_cheaper(shelf
     assert _verdict(shelf_avoid, first.x).feasible
     assert first.objective < alone.objective / 100
     assert first.status == "converged" and "round(s) of search and polish" in first.message
+
+
+def test_bfgs_ending_in_a_collision_with_budget_left_makes_a_global_move(shelf_avoid, bfgs_alone):
+    """The same BFGS run with its global move (the default) goes on from where it ended, and
+    ends feasible on the budget it had left; the message says what happened."""
+    assert "collision" in _verdict(shelf_avoid, bfgs_alone.x).violations
+    assert bfgs_alone.evaluations + MOVE_MINIMUM <= OPTIMIZERS["bfgs"].default_budget  # budget was left
+    moved = minimize(shelf_avoid, "bfgs")
+    assert moved.history[: len(bfgs_alone.history)] == bfgs_alone.history  # the same run up to its end
+    assert "the plan was infeasible, so a global move (cmaes-bfgs from there)" in moved.message
+    assert moved.message.startswith(bfgs_alone.message)
+    assert _verdict(shelf_avoid, moved.x).feasible and moved.objective < bfgs_alone.objective / 100
+    assert moved.evaluations <= OPTIMIZERS["bfgs"].default_budget
 
 
 def test_a_feasible_plan_is_preferred_to_a_cheaper_infeasible_one():

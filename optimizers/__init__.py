@@ -14,7 +14,7 @@ from viapoint.optimizers.registry import (
 )
 from viapoint.optimizers.request import OptimizerChoice, SolveRequest
 from viapoint.optimizers.scoring import safe_costs
-from viapoint.optimizers.solve import machine_info, result_document, software_versions, solve
+from viapoint.optimizers.solve import ProblemCache, machine_info, result_document, software_versions, solve
 
 __all__ = [
     "DEFAULT_BUDGET",
@@ -23,6 +23,7 @@ __all__ = [
     "Objective",
     "OptimizeResult",
     "OptimizerChoice",
+    "ProblemCache",
     "Progress",
     "SolveRequest",
     "Stop",

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import cma
 import numpy as np
 from pydantic import BaseModel, Field
 
@@ -28,6 +27,7 @@ from viapoint.optimizers.methods import (
     quasi_newton,
 )
 from viapoint.optimizers.objective import Objective, Stop
+from viapoint.optimizers.pycma import cma
 
 Method = Callable[[Objective, np.ndarray, BaseModel, int], str]
 

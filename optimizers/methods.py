@@ -8,12 +8,12 @@ from __future__ import annotations
 
 from typing import Literal
 
-import cma
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.optimize import minimize
 
 from viapoint.optimizers.objective import Objective
+from viapoint.optimizers.pycma import cma
 
 __all__ = [
     "RESTART_GAIN",

@@ -3,6 +3,7 @@ the sweep runner and the job service; ``solve`` runs it."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -69,10 +70,17 @@ class SolveRequest(BaseModel):
             return load_scenario(self.scenario)
         return parse_scenario(self.scenario, "scenario")
 
-    def problem(self) -> Problem:
+    def problem_key(self, scenario: Scenario | None = None) -> str:
+        """What defines the job's problem (the scenario's content, not its name: a file edited
+        between two jobs is another problem), as one string: equal keys, equal problems."""
+        scenario = scenario or self.load_scenario()
+        fields = self.model_dump(mode="json", include={"variant", "weights", "via_points", "samples", "final"})
+        return scenario.model_dump_json() + json.dumps(fields, sort_keys=True)
+
+    def problem(self, scenario: Scenario | None = None) -> Problem:
         """The job's problem, its kernels warmed up (``Problem.warm_up``: part of the set-up)."""
         problem = Problem(
-            self.load_scenario(),
+            scenario or self.load_scenario(),
             variant=self.variant,
             weights=self.weights,
             via_points=self.via_points,

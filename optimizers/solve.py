@@ -5,6 +5,7 @@ The CLI, the sweep runner and the job service all run jobs through ``solve``.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import os
 import platform
@@ -19,7 +20,7 @@ from viapoint.optimizers.objective import Progress
 from viapoint.optimizers.registry import minimize, optimizer_spec
 from viapoint.optimizers.request import SolveRequest
 
-__all__ = ["grid_warnings", "machine_info", "result_document", "software_versions", "solve"]
+__all__ = ["ProblemCache", "grid_warnings", "machine_info", "result_document", "software_versions", "solve"]
 
 
 def machine_info() -> dict:
@@ -173,6 +174,37 @@ def result_document(
         "versions": software_versions(),
         "request": request.model_dump(),
     }
+
+
+class ProblemCache:
+    """The last few problems built, by ``SolveRequest.problem_key``: a long-lived process (a job
+    service's worker) starts a job on a problem it built before without building it again
+    (its inverse kinematics, scale references and kernels: most of a study arm's job).
+
+    Reuse is safe because a run leaves its problem as it found it (the obstacles the mesh
+    check moves are put back; nothing else is written), and tested: equal requests give
+    equal results either way.
+    """
+
+    def __init__(self, size: int = 2) -> None:
+        self.size = size
+        self._problems: collections.OrderedDict[str, Problem] = collections.OrderedDict()
+
+    def get(self, request: SolveRequest) -> Problem:
+        scenario = request.load_scenario()
+        key = request.problem_key(scenario)
+        if key in self._problems:
+            self._problems.move_to_end(key)
+            return self._problems[key]
+        problem = request.problem(scenario)
+        self._problems[key] = problem
+        while len(self._problems) > self.size:
+            self._problems.popitem(last=False)[1].close()
+        return problem
+
+    def close(self) -> None:
+        while self._problems:
+            self._problems.popitem()[1].close()
 
 
 def solve(

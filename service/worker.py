@@ -10,13 +10,16 @@ import socket
 import threading
 import time
 
-from viapoint.optimizers import SolveRequest, solve
+from viapoint.optimizers import ProblemCache, SolveRequest, solve
 from viapoint.service.channels import DaskChannel, StoreChannel
 
 __all__ = ["HARD_GRACE_S", "run_job"]
 
 #: Seconds between progress writes (and cancellation checks).
 PROGRESS_INTERVAL = 0.1
+#: Each worker thread's last problems (a PyBullet client serves one thread): a warm worker
+#: skips a problem's set-up.
+_LOCAL = threading.local()
 #: An attempt still running this long after its time limit (an iteration that does not end)
 #: is killed, with its whole process tree.
 HARD_GRACE_S = 2.0
@@ -35,6 +38,12 @@ def _allow_pools() -> None:
     process = multiprocessing.current_process()
     if process.daemon:
         process.daemon = False
+
+
+def _problems() -> ProblemCache:
+    if not hasattr(_LOCAL, "problems"):
+        _LOCAL.problems = ProblemCache(size=2)
+    return _LOCAL.problems
 
 
 def _finite(value: float | None) -> float | None:
@@ -75,7 +84,8 @@ def run_job(job_id: str, attempt: int, request: dict, channel: StoreChannel | Da
         return False
 
     try:
-        result = solve(SolveRequest.model_validate(request), callback=callback)
+        parsed = SolveRequest.model_validate(request)
+        result = solve(parsed, callback=callback, problem=_problems().get(parsed))
         if state["stop"] == "cancelled":
             outcome = {"status": "cancelled", "result": result, "error": "cancelled while running"}
         elif state["stop"] is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -172,3 +173,27 @@ def test_the_progress_line_names_a_preparatory_stage_and_its_share():
     assert "evaluations     56/5000" in line and "best 780" in line
     assert line.endswith("[warm start (obstacle-free): 40% of the budget, best 1.30145]")
     assert "[" not in progress_line(Progress(9, 900, 2.5), 5000)  # the main stage reports the run's best alone
+
+
+def test_solve_says_where_its_time_went():
+    result = run_cli("solve", "--scenario", "paper-elbow", "--variant", "test2", "--optimizer", "bfgs")
+    assert result.returncode == 0, result.stderr
+    line = result.stdout.splitlines()[-1]
+    assert line.startswith("  time: start-up ")
+    parts = dict(re.findall(r"([a-z-]+) (\d+\.\d+) s", line))
+    assert set(parts) == {"start-up", "set-up", "optimisation", "result", "output"}
+    total = float(line.rsplit("; ", 1)[1].split(" s since")[0])
+    assert sum(map(float, parts.values())) <= total + 0.02  # the parts are of the whole, which they nearly fill
+    assert float(parts["optimisation"]) == pytest.approx(float(result.stdout.split("optimisation took ")[1][:4]),
+                                                         abs=0.006)
+
+
+def test_the_optimisers_load_pycma_without_its_plotting_and_statistics():
+    """``import cma`` pulls in pyplot and scipy.stats (1.2 s); viapoint's does not, and both still import after."""
+    code = ("import sys; import viapoint.optimizers as o; from viapoint.optimizers.pycma import cma; "
+            "assert callable(cma.CMAEvolutionStrategy); "
+            "print(sorted(m for m in ('matplotlib', 'matplotlib.pyplot', 'scipy.stats') if m in sys.modules)); "
+            "import matplotlib.pyplot, scipy.stats; print(callable(matplotlib.pyplot.figure))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["[]", "True"]

@@ -89,6 +89,27 @@ class _ProgressLine:
             self.stream.write("\n")
 
 
+def _process_age() -> float | None:
+    """Seconds since this process started (Linux's /proc; None elsewhere)."""
+    try:
+        with open("/proc/self/stat") as stat, open("/proc/uptime") as uptime:
+            ticks = int(stat.read().rsplit(")", 1)[1].split()[19])
+            return float(uptime.read().split()[0]) - ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _times_line(times: dict[str, float | None], total: float | None) -> str:
+    """Where a solve's wall time went: "time: start-up 0.80 s (interpreter and imports), …"."""
+    words = {"start-up": "interpreter and imports", "set-up": "the problem: IK, references, kernels",
+             "optimisation": None, "result": "dense-grid report, verdict, T_toppra",
+             "output": "files and figures asked for"}
+    parts = [f"{name} {value:.2f} s" + (f" ({words[name]})" if words[name] else "")
+             for name, value in times.items() if value is not None]
+    end = "" if total is None else f"; {total:.2f} s since the process started"
+    return "  time: " + ", ".join(parts) + end
+
+
 def _summary(result: dict, setup_s: float) -> str:
     m, m0 = result["metrics"], result["initial_metrics"]
 
@@ -160,6 +181,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     from viapoint.optimizers import SolveRequest, solve
 
     started = time.perf_counter()
+    start_up = _process_age()
     out = _writable_file("--out", args.out)
     plot = _writable_file("--plot", args.plot, ".png")
     animation = _writable_file("--animate", args.animate, ".gif")
@@ -186,10 +208,13 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     problem = request.problem()
     setup = time.perf_counter() - started
     progress = _ProgressLine(request.budget)
+    solving = time.perf_counter()
     try:
         result = solve(request, callback=progress, problem=problem)
     finally:
         progress.close()
+    times = {"start-up": start_up, "set-up": setup, "optimisation": result["wall_time_s"],
+             "result": time.perf_counter() - solving - result["wall_time_s"]}
     robot_file = None
     if out:
         out.write_text(json.dumps(result, indent=1))
@@ -207,7 +232,9 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
         write_gif(problem, np.asarray(result["design_vector"]), animation)
     problem.close()
+    times["output"] = time.perf_counter() - solving - times["optimisation"] - times["result"]
     print(_summary(result, setup))
+    print(_times_line(times, _process_age()))
     for label, path in (("result", out), ("robot model", robot_file), ("figure", plot), ("animation", animation)):
         if path:
             print(f"  {label}: {path}")

@@ -119,6 +119,8 @@ def retime(knot_times: np.ndarray, knot_positions: np.ndarray, *, velocity: np.n
         ValueError: If toppra finds no feasible parameterisation (a limit the path itself breaks,
             e.g. a torque limit below what holding a pose against gravity takes).
     """
+    if velocity is None and acceleration is None and torque is None:
+        return None  # before importing toppra (and the matplotlib it imports): 0.8 s of a study arm's run
     import toppra
     import toppra.algorithm as algorithm
     import toppra.constraint as constraint
@@ -139,8 +141,6 @@ def retime(knot_times: np.ndarray, knot_positions: np.ndarray, *, velocity: np.n
 
         limits.append(constraint.JointTorqueConstraint(one_state, _symmetric(torque),
                                                        np.zeros(len(torque)), discretization_scheme=interpolation))
-    if not limits:
-        return None
     path = _by_arc_length(toppra, np.asarray(knot_times, dtype=float), np.asarray(knot_positions, dtype=float))
     times = path.ss_waypoints
     durations, grids, timing = [], [], None

@@ -125,6 +125,22 @@ def test_progress_events_while_running(server):
     assert all(0 < p["stage_share"] <= 1 for p in reported)
 
 
+def test_a_warm_worker_gives_the_result_a_cold_one_gives(server_factory):
+    """One worker: the second of two equal jobs runs on the problem the first built; its result is the same."""
+    server = server_factory("--workers", "1")
+    body = {"scenario": "paper-elbow", "variant": "test2", "optimizer": {"name": "bfgs"}}
+    results = []
+    with server.client() as client:
+        for _ in range(2):
+            job_id = client.post("/jobs", json=body).json()["id"]
+            job = wait_for(lambda job_id=job_id: (j := client.get(f"/jobs/{job_id}").json())["status"] == "succeeded"
+                           and j, 120)
+            results.append(job["result"])
+    cold, warm = results
+    assert warm["design_vector"] == cold["design_vector"] and warm["history"] == cold["history"]
+    assert warm["metrics"] == cold["metrics"]
+
+
 def test_cancel_a_running_job(server):
     body = {"scenario": "paper-elbow", "variant": "test3", "optimizer": {"name": "cmaes"}, "budget": 500_000}
     with server.client() as client:

@@ -423,6 +423,58 @@ def durations(seeds: int = 1) -> list[dict]:
     return rows
 
 
+def latency(repeats: int = 3) -> dict:
+    """What a user waits for a study variant (paper-elbow test2), by default optimiser and BFGS:
+    ``viapoint solve`` from process start to exit, split as its own ``time:`` line splits it,
+    and ``POST /jobs`` to ``succeeded`` on a warm service (one worker, its problem built by a
+    first job), split into the queue, the optimisation and the rest (result, store, poll)."""
+    import re
+    import tempfile
+
+    import httpx
+
+    out: dict = {"cli": [], "service": []}
+    for optimizer in (None, "bfgs"):
+        for _ in range(repeats):
+            command = [sys.executable, "-m", "viapoint.cli", "solve", "--scenario", "paper-elbow", "--variant",
+                       "test2", *(["--optimizer", optimizer] if optimizer else [])]
+            started = time.perf_counter()
+            printed = subprocess.run(command, capture_output=True, text=True, check=True).stdout
+            wall = time.perf_counter() - started
+            line = printed.splitlines()[-1]
+            parts = {name: float(value) for name, value in re.findall(r"([a-z-]+) (\d+\.\d+) s", line)}
+            out["cli"].append({"optimizer": optimizer or "default", "wall_s": wall, "parts_s": parts,
+                               "exit_s": wall - float(line.rsplit("; ", 1)[1].split(" s since")[0])})
+    folder, port = tempfile.mkdtemp(), _free_port()
+    process = subprocess.Popen([sys.executable, "-m", "viapoint.cli", "serve", "--port", str(port), "--db",
+                                f"{folder}/latency.db", "--workers", "1"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=60) as client:
+            for _ in range(200):
+                try:
+                    client.get("/health")
+                    break
+                except httpx.HTTPError:
+                    time.sleep(0.1)
+            for optimizer in ("cmaes-bfgs", "bfgs"):
+                body = {"scenario": "paper-elbow", "variant": "test2", "optimizer": {"name": optimizer}}
+                for attempt in range(repeats + 1):  # the first builds the worker's problem: not counted
+                    started = time.perf_counter()
+                    job_id = client.post("/jobs", json=body).json()["id"]
+                    while (job := client.get(f"/jobs/{job_id}").json())["status"] not in ("succeeded", "failed"):
+                        time.sleep(0.005)
+                    wall = time.perf_counter() - started
+                    if attempt:
+                        queued = job["started"] - job["created"] if job.get("started") else None
+                        out["service"].append({"optimizer": optimizer, "post_to_succeeded_s": wall,
+                                               "queued_s": queued, "optimisation_s": job["result"]["wall_time_s"]})
+    finally:
+        process.terminate()
+        process.wait(timeout=30)
+    return out
+
+
 def _free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
@@ -430,7 +482,7 @@ def _free_port() -> int:
 
 
 SECTIONS = ("evaluation_cost", "batch_throughput", "link_geometry", "time_to_solution", "no_stall", "scaling",
-            "env_steps", "service", "cluster_throughput", "durations")
+            "env_steps", "service", "cluster_throughput", "durations", "latency")
 
 
 def main() -> int:
@@ -451,6 +503,7 @@ def main() -> int:
         "service": lambda: service(10 if quick else 40),
         "cluster_throughput": lambda: cluster_throughput(8 if quick else 16),
         "durations": durations,
+        "latency": lambda: latency(2 if quick else 3),
     }
     results["load_average"] = {}  # the machine is shared: what else ran beside each section
     for name in wanted:
@@ -510,13 +563,29 @@ def table(results: dict) -> str:
               "CMA-ES population (24) on 2 workers vs 1: " + ", ".join(
                   f"{k} {v['speedup']:.2f}x" for k, v in s["cmaes_population"].items()), "",
               "service (loopback)  clients  submissions/s  p50 (ms)  p99 (ms)  load (1 min)"]
+    for r in results["service"]:
+        lines.append(f"  {r['clients']:24d} {r['per_second']:14.1f} {r['p50_ms']:9.1f} {r['p99_ms']:9.1f} "
+                     f"{r.get('load_1min_after', float('nan')):13.2f}")
+    if results.get("durations"):
+        lines += ["", "durations of the default optimiser's 7-DoF plans"]
     for r in results.get("durations", []):
         lines.append(f"  {r['scenario']} {r['variant']}: T {r['duration_s']:.3f} s, T_toppra "
                      f"{r['time_optimal_duration_s']:.3f} s (T / T_toppra {r['duration_over_time_optimal']:.2f}), "
                      f"{'feasible' if r['feasible'] else 'infeasible'}, planned in {r['planning_s']:.1f} s")
-    for r in results["service"]:
-        lines.append(f"  {r['clients']:24d} {r['per_second']:14.1f} {r['p50_ms']:9.1f} {r['p99_ms']:9.1f} "
-                     f"{r.get('load_1min_after', float('nan')):13.2f}")
+    if results.get("latency"):
+        lines += ["", "latency, paper-elbow test2 (median s)   wall   start-up  set-up  optimisation  result  exit"]
+        for optimizer in ("default", "bfgs"):
+            rows = [r for r in results["latency"]["cli"] if r["optimizer"] == optimizer]
+            median = {key: statistics.median(r["parts_s"].get(key, 0.0) for r in rows)
+                      for key in ("start-up", "set-up", "optimisation", "result")}
+            lines.append(f"  viapoint solve, {optimizer:19s} {statistics.median(r['wall_s'] for r in rows):6.2f} "
+                         f"{median['start-up']:9.2f} {median['set-up']:7.2f} {median['optimisation']:13.2f} "
+                         f"{median['result']:7.2f} {statistics.median(r['exit_s'] for r in rows):5.2f}")
+        for optimizer in ("cmaes-bfgs", "bfgs"):
+            rows = [r for r in results["latency"]["service"] if r["optimizer"] == optimizer]
+            lines.append(f"  warm service POST -> succeeded, {optimizer:10s} "
+                         f"{statistics.median(r['post_to_succeeded_s'] for r in rows):6.2f}  (optimisation "
+                         f"{statistics.median(r['optimisation_s'] for r in rows):.2f})")
     return "\n".join(lines)
 
 

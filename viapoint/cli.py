@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import json
 import os
 import sys
@@ -647,6 +648,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         status = args.handler(args)
         sys.stdout.flush()  # here, where a closed pipe can still be handled
+        # the interpreter's last collection would walk every object the command left (0.5 s
+        # after a solve): they die with the process, so it is spared them
+        gc.freeze()
         return status
     except (UsageError, ValueError, KeyError, FileNotFoundError) as error:
         message = str(error).splitlines()[0] if str(error) else type(error).__name__

@@ -52,7 +52,7 @@ from viapoint.env.robot.kinematics import ik_solutions
 from viapoint.env.robot.model import quaternion_matrix
 from viapoint.env.robot.scene import Scene
 
-__all__ = ["DEFAULT_WEIGHTS", "FINAL_MODES", "Problem"]
+__all__ = ["DEFAULT_WEIGHTS", "FINAL_MODES", "Problem", "robot_and_scene"]
 
 DEFAULT_WEIGHTS = {name: 1.0 for name in CRITERIA}
 #: Most IK solutions of the goal kept as candidate final configurations.
@@ -64,6 +64,19 @@ FD_STEP = 1e-6
 #: The mesh check asks PyBullet at the samples whose shapes come this close (m) to their closest
 #: approach: the fitted hulls are within 5 mm of the meshes, so twice that (see ``_mesh_clearance``).
 MESH_CHECK_MARGIN = 0.01
+
+
+def robot_and_scene(scenario: Scenario) -> tuple[Scene, TrajectoryEvaluator]:
+    """A scenario's PyBullet scene and its kernels (the tool frame as the scenario puts it): all
+    a problem's kinematics and geometry, before any planning."""
+    robot = scenario.robot_spec()
+    scene = Scene(robot, scenario.obstacle_list(), scenario.gravity)
+    tool = scenario.ee_offset
+    tool_point = scene.ee_offset if tool is None else np.asarray(tool.position, dtype=float)
+    tool_rotation = None if tool is None or tool.orientation is None else quaternion_matrix(tool.quaternion())
+    evaluator = TrajectoryEvaluator(robot, scene.joint_names, scene.ee_link_name, tool_point, scene.obstacles,
+                                    scenario.gravity, scene.actuator_inertia, tool_rotation, scene.friction)
+    return scene, evaluator
 
 
 class KernelRun(NamedTuple):
@@ -123,15 +136,7 @@ class Problem:
         # coarsens it: reported metrics do not depend on the optimiser's sampling.
         self.dense_samples = (max(self.samples, self.scenario.samples) - 1) * self.scenario.dense_factor + 1
         self.robot = self.scenario.robot_spec()
-        self.scene = Scene(self.robot, self.scenario.obstacle_list(), self.scenario.gravity)
-        tool = self.scenario.ee_offset
-        tool_point = self.scene.ee_offset if tool is None else np.asarray(tool.position, dtype=float)
-        tool_rotation = None if tool is None or tool.orientation is None else quaternion_matrix(tool.quaternion())
-        self.evaluator = TrajectoryEvaluator(
-            self.robot, self.scene.joint_names, self.scene.ee_link_name, tool_point,
-            self.scene.obstacles, self.scenario.gravity, self.scene.actuator_inertia, tool_rotation,
-            self.scene.friction,
-        )
+        self.scene, self.evaluator = robot_and_scene(self.scenario)
         self.layout = DesignLayout(
             m, self.scene.joint_limits, self.scenario.duration_range(), self.scenario.min_gap_fraction
         )
@@ -282,7 +287,13 @@ class Problem:
         It does not depend on the weights, so every variant shares it.
         """
         rotation = self._goal_rotations(rotation)
-        finals = self._ik(goal, [self.start], _MAX_CANDIDATES)
+        seeds = [self.start]
+        if self.scenario.goal.ik_seed is not None:
+            hint = np.asarray(self.scenario.goal.ik_seed, dtype=float)
+            if hint.shape != (self.dof,):
+                raise ScenarioError(f"goal.ik_seed: needs {self.dof} values, got {hint.size}")
+            seeds.append(hint)
+        finals = self._ik(goal, seeds, _MAX_CANDIDATES)
         if rotation is not None:  # on to the pose: the position solutions are its seeds
             finals = [q for q in self._project(np.array(finals).reshape(-1, self.dof), goal, rotation)
                       if self._pose_reached(q, goal, rotation)] if finals else []

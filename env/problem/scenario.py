@@ -101,6 +101,9 @@ class GoalModel(PoseModel):
     position: tuple[Finite, Finite, Finite]
     position_tolerance: tuple[Positive, Positive, Positive] | None = None
     orientation_tolerance: tuple[Positive, Positive, Positive] | None = None
+    #: A configuration known to reach the goal (as a MotionBenchMaker import grounds it): the
+    #: inverse-kinematics search starts from it too.
+    ik_seed: list[Finite] | None = Field(None, max_length=64)
 
     @model_validator(mode="after")
     def _tolerances(self) -> GoalModel:

@@ -153,3 +153,13 @@ def test_the_env_observes_the_goal_orientation(tmp_path):
         assert "goal" not in step_info["violations"]
     finally:
         environment.close()
+
+
+def test_an_ik_seed_of_the_wrong_size_is_refused_and_a_right_one_is_a_start_of_the_search():
+    base = load_scenario("panda-shelf").model_dump(exclude_none=True)
+    with pytest.raises(ScenarioError, match=r"goal\.ik_seed: needs 7 values, got 3"):
+        Problem(parse_scenario(base | {"goal": base["goal"] | {"ik_seed": [0.0, 0.1, 0.2]}}))
+    with Problem(load_scenario("panda-shelf")) as plain:
+        reached = plain.initial_x[-plain.dof:]
+    with Problem(parse_scenario(base | {"goal": base["goal"] | {"ik_seed": list(reached)}})) as seeded:
+        np.testing.assert_allclose(seeded.end_effector(seeded.initial_x[-seeded.dof:]), seeded.goal, atol=1e-6)

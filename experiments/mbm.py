@@ -31,7 +31,6 @@ Only primitive scenes (box, sphere, cylinder) and single-arm robots in ``ROBOTS`
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,6 +41,7 @@ from scipy.spatial.transform import Rotation
 from viapoint.env import parse_scenario
 from viapoint.env.problem.problem import robot_and_scene
 from viapoint.env.problem.validation import read_yaml
+from viapoint.experiments.suite import stable_seed
 
 __all__ = ["AS_CODED", "ROBOTS", "Draws", "MBMError", "MBMProblem", "draw_scenarios", "load_problem", "sample_scene"]
 
@@ -393,7 +393,7 @@ def draw_scenarios(problem: MBMProblem, count: int, family: str,
         while len(out) < count:
             if draws.drawn >= most_draws:
                 raise MBMError(f"{family}: {len(out)} valid problems in {most_draws} draws ({draws.summary()})")
-            rng = np.random.default_rng([draws.drawn, _stable(family)])
+            rng = np.random.default_rng([draws.drawn, stable_seed(family)])
             scenario, target = scenario_of(problem, rng, f"{problem.name}~{family}-{draws.drawn}")
             grounding = grounding or _Grounding(scenario)
             reason, q = grounding.ground(scenario, target, rng)
@@ -410,7 +410,3 @@ def draw_scenarios(problem: MBMProblem, count: int, family: str,
         if grounding is not None:
             grounding.close()
     return out, draws
-
-
-def _stable(text: str) -> int:
-    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "little")

@@ -25,7 +25,7 @@ from viapoint.env import Problem, load_scenario, parse_scenario
 from viapoint.env.envs.tasks import TaskSampler
 from viapoint.env.problem.validation import read_yaml, validate_mapping
 
-__all__ = ["SUITES", "Instance", "SuiteConfig", "SuiteError", "instances", "load_suite"]
+__all__ = ["SUITES", "Instance", "SuiteConfig", "SuiteError", "instances", "load_suite", "stable_seed"]
 
 SUITES = Path(__file__).resolve().parent / "suite"
 Spread = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
@@ -129,7 +129,7 @@ def _perturbed(scenario: str, variant: str, family: Family, seed: int) -> dict:
         return data
     with Problem(base, variant=variant) as problem:
         sampler = TaskSampler(problem, *family.spreads())
-        task = sampler.draw(np.random.default_rng([seed, _stable(family.name), _stable(scenario)]))
+        task = sampler.draw(np.random.default_rng([seed, stable_seed(family.name), stable_seed(scenario)]))
     data["name"] = f"{scenario}~{family.name}-{seed}"
     data["goal"] = data["goal"] | {"position": [float(v) for v in task.goal]}  # a pose keeps its orientation
     if task.goal_rotation is not None:
@@ -146,6 +146,6 @@ def _quaternion(rotation: np.ndarray) -> list[float]:
     return [float(v) for v in Rotation.from_matrix(rotation).as_quat()]
 
 
-def _stable(text: str) -> int:
+def stable_seed(text: str) -> int:
     """A seed from a name that does not change between runs (``hash`` of a str does)."""
     return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "little")

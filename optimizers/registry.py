@@ -14,7 +14,7 @@ from pydantic import BaseModel, ValidationError
 
 from viapoint.env import Problem
 from viapoint.optimizers.external import PREFIX, NevergradOptions, check_name, run_nevergrad
-from viapoint.optimizers.hybrid import CMAESBFGSOptions, run_cmaes_bfgs, with_global_move
+from viapoint.optimizers.hybrid import CMAESBFGSOptions, Method, run_cmaes_bfgs, with_global_move
 from viapoint.optimizers.methods import (
     BFGSOptions,
     CMAESOptions,
@@ -50,7 +50,7 @@ class OptimizerSpec:
     name: str
     description: str
     options: type[BaseModel]
-    run: Callable[[Objective, np.ndarray, BaseModel, int], str]
+    run: Method
     box_penalty: bool
     default_budget: int = DEFAULT_BUDGET
     stochastic: bool = False

@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from viapoint.env import Problem, parse_scenario
 from viapoint.experiments import mbm
+from viapoint.experiments.suite import stable_seed
 
 PROBLEMS = Path(mbm.__file__).parent / "suite" / "mbm" / "configs" / "problems"
 FILES = ["bookshelf_small_panda", "box_panda", "cage_panda", "table_pick_panda"]
@@ -82,7 +83,7 @@ def test_a_drawn_problem_reaches_its_query_as_mbm_accepts_it_checked_in_pybullet
     assert summary["valid"] == 1 and summary["drawn"] == 1 + sum(summary["skipped"].values())
     scenario = scenarios[0]
     index = int(scenario["name"].rsplit("-", 1)[1])
-    _, target = mbm.scenario_of(box, np.random.default_rng([index, mbm._stable(family)]), "again")
+    _, target = mbm.scenario_of(box, np.random.default_rng([index, stable_seed(family)]), "again")
     ee_offset = _pose([0, 0, -0.08], [-0.653, -0.271, -0.653, 0.271])  # box_panda.yaml's
     q = np.asarray(scenario["goal"]["ik_seed"])
     with Problem(parse_scenario(scenario, "drawn"), variant="avoid") as problem:

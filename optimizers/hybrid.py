@@ -31,7 +31,7 @@ from viapoint.optimizers.pycma import cma
 
 Method = Callable[[Objective, np.ndarray, BaseModel, int], str]
 
-__all__ = ["MOVE_MINIMUM", "CMAESBFGSOptions", "run_cmaes_bfgs", "with_global_move"]
+__all__ = ["MOVE_MINIMUM", "CMAESBFGSOptions", "Method", "run_cmaes_bfgs", "with_global_move"]
 
 
 class CMAESBFGSOptions(BFGSStepOptions):

@@ -165,16 +165,32 @@ async function jobsView(params) {
     h("div", { class: "scroll" }, h("table", { id: "jobs-table" },
       h("thead", {}, h("tr", {}, ["scenario", "variant", "optimiser", "seed", "state", "progress", "objective",
         "feasible", "wall time (s)", ""].map((c) => h("th", { scope: "col" }, c)))), body)), pager);
+  // A job that ends is re-read in place, not by listing again: under a state filter it would leave the
+  // page the moment it is cancelled, with its Delete button.
   follow([...rows.keys()], (event) => {
     const row = rows.get(event.id);
     if (!row) return;
     row.update(event);
-    if (TERMINAL.has(event.status) && row.status !== event.status) refreshSoon();
+    if (TERMINAL.has(event.status) && row.status !== event.status) reread(event.id);
     row.status = event.status;
   });
-  let timer = null;
-  function refreshSoon() { clearTimeout(timer); timer = setTimeout(() => { if (location.hash.startsWith("#/jobs") && !location.hash.startsWith("#/jobs/")) route(); }, 800); }
-  cleanup.push(() => clearTimeout(timer));
+  async function reread(id) {
+    let job;
+    try { job = await api.get(`/jobs/${id}`); } catch { return; }  // deleted meanwhile: the row says so already
+    const old = rows.get(id);
+    if (!old || !old.tr.isConnected) return;
+    const fresh = jobRow(asListed(job));
+    old.tr.replaceWith(fresh.tr);
+    rows.set(id, fresh);
+  }
+}
+
+// GET /jobs/{id}'s job as a row of GET /jobs lists it
+function asListed(job) {
+  const result = job.result ?? {};
+  return { ...job, variant: job.request?.label ?? job.request?.variant ?? null, seed: job.request?.seed ?? null,
+           objective: result.objective ?? null, feasible: result.feasible ?? null,
+           wall_time_s: result.wall_time_s ?? null, evaluations: result.evaluations ?? null };
 }
 
 function jobRow(job) {

@@ -182,7 +182,12 @@ def test_a_running_job_is_cancelled_from_the_jobs_table(server, browser):
     wait_for(lambda: _css(browser, f"{row} [data-state=running]") or browser.refresh(), timeout=60, interval=1)
     _css(browser, f'{row} button[data-cancel="{job_id}"]')[0].click()
     wait_for(lambda: _css(browser, f"{row} [data-state=cancelled]"), timeout=60)  # live, without a reload
-    assert httpx.get(f"{server.url}/jobs/{job_id}").json()["status"] == "cancelled"
+    cancelled = httpx.get(f"{server.url}/jobs/{job_id}").json()
+    assert cancelled["status"] == "cancelled"
+    # the ended job is re-read in place: it stays on this running-only page, with the plan it kept
+    objective = f"{row} td:nth-child(7)"
+    wait_for(lambda: _css(browser, objective) and _css(browser, objective)[0].text != "–", timeout=20)
+    assert float(_css(browser, objective)[0].text) == pytest.approx(cancelled["result"]["objective"], rel=1e-3)
     # Delete asks first: dismissed, the job stays; accepted, it goes
     delete = f'{row} button[data-delete="{job_id}"]'
     wait_for(lambda: _css(browser, delete), timeout=20)

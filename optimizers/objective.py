@@ -205,6 +205,21 @@ class Objective:
             self.first_feasible = (self.evaluations, self.wall_time)
         return True
 
+    def adopt(self, z: Sequence[float], message: str) -> str:
+        """Make box point z the run's answer whatever it costs (a planner's answer is its plan, not
+        the cheapest point it scored): one evaluation; returns ``message``."""
+        z = np.asarray(z, dtype=float)
+        if self.evaluations >= self.budget:
+            raise Stop("budget")
+        values, batches = safe_costs(self.problem, z[None], self.weights)
+        self.evaluations += 1
+        self.best_objective, self.best_z, self._best_source = float(values[0]), z.copy(), batches[0]
+        self.history.append([self.evaluations, self.best_objective])
+        self.history_seconds.append(self.wall_time)
+        if self.track_feasible:  # the answer's, not the start's
+            self.first_feasible = (self.evaluations, self.wall_time) if self._feasible(z, *batches[0]) else None
+        return message
+
     def problem_cost(self, z: Sequence[float]) -> float:
         """The score of a point already evaluated, without counting it again (the start's)."""
         values, _ = safe_costs(self.problem, np.asarray(z, dtype=float)[None], self.weights)

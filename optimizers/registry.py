@@ -30,11 +30,13 @@ from viapoint.optimizers.methods import (
     run_random_search,
 )
 from viapoint.optimizers.objective import Objective, Progress, Stop
+from viapoint.optimizers.peers.ompl import PREFIX as OMPL_PREFIX
+from viapoint.optimizers.peers.ompl import OMPLOptions, check_planner, run_ompl
 from viapoint.optimizers.pool import problem_pool
 from viapoint.optimizers.scoring import safe_costs
 
-__all__ = ["DEFAULT_BUDGET", "DEFAULT_OPTIMIZER", "OPTIMIZERS", "OptimizeResult", "OptimizerSpec", "minimize",
-           "optimizer_spec", "validate_options"]
+__all__ = ["DEFAULT_BUDGET", "DEFAULT_OPTIMIZER", "OPTIMIZERS", "PEER_VIA_POINTS", "OptimizeResult", "OptimizerSpec",
+           "minimize", "optimizer_spec", "validate_options"]
 
 DEFAULT_BUDGET = 3000
 #: Gradient methods count each gradient as evaluations (3 an exact one, 2 D + 1 by
@@ -54,6 +56,7 @@ class OptimizerSpec:
     box_penalty: bool
     default_budget: int = DEFAULT_BUDGET
     stochastic: bool = False
+    via_points: int | None = None  # where the method wants its own (a request's via_points overrides)
 
 
 _SPECS = (
@@ -80,7 +83,10 @@ def optimizer_spec(name: str) -> OptimizerSpec:
         return OPTIMIZERS[name]
     if isinstance(name, str) and name.startswith(PREFIX):
         return _external_spec(name)
-    raise ValueError(f"unknown optimizer {name!r}; choose from {sorted(OPTIMIZERS)} or ng:NAME (Nevergrad)")
+    if isinstance(name, str) and name.startswith(OMPL_PREFIX):
+        return _ompl_spec(name)
+    raise ValueError(f"unknown optimizer {name!r}; choose from {sorted(OPTIMIZERS)}, ng:NAME (Nevergrad) "
+                     "or ompl:NAME (OMPL)")
 
 
 @functools.cache
@@ -134,6 +140,17 @@ def validate_options(name: str, options: Mapping | None) -> BaseModel:
         first = error.errors()[0]
         where = ".".join(str(p) for p in first["loc"])
         raise ValueError(f"optimizer options: {name}.{where}: {first['msg']}") from None
+
+
+#: The via points a peer's plan follows its timing with (``peers.motion``): the most a request may ask for.
+PEER_VIA_POINTS = 20
+
+
+@functools.cache
+def _ompl_spec(name: str) -> OptimizerSpec:
+    check_planner(name)
+    return OptimizerSpec(name, f"OMPL's {name[len(OMPL_PREFIX):]}, path simplification, toppra's timing",
+                         OMPLOptions, functools.partial(run_ompl, name), False, 2, True, PEER_VIA_POINTS)
 
 
 #: The obstacle-free stage's name in progress reports.

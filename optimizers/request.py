@@ -70,11 +70,17 @@ class SolveRequest(BaseModel):
             return load_scenario(self.scenario)
         return parse_scenario(self.scenario, "scenario")
 
+    @property
+    def problem_via_points(self) -> int | None:
+        """The request's via points, or where it names none, the ones its method wants (a peer's)."""
+        return self.via_points if self.via_points is not None else optimizer_spec(self.optimizer.name).via_points
+
     def problem_key(self, scenario: Scenario | None = None) -> str:
         """What defines the job's problem (the scenario's content, not its name: a file edited
         between two jobs is another problem), as one string: equal keys, equal problems."""
         scenario = scenario or self.load_scenario()
-        fields = self.model_dump(mode="json", include={"variant", "weights", "via_points", "samples", "final"})
+        fields = self.model_dump(mode="json", include={"variant", "weights", "samples", "final"})
+        fields["via_points"] = self.problem_via_points
         return scenario.model_dump_json() + json.dumps(fields, sort_keys=True)
 
     def problem(self, scenario: Scenario | None = None) -> Problem:
@@ -83,7 +89,7 @@ class SolveRequest(BaseModel):
             scenario or self.load_scenario(),
             variant=self.variant,
             weights=self.weights,
-            via_points=self.via_points,
+            via_points=self.problem_via_points,
             samples=self.samples,
             final=self.final,
         )

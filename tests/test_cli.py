@@ -197,3 +197,15 @@ def test_the_optimisers_load_pycma_without_its_plotting_and_statistics():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == ["[]", "True"]
+
+
+def test_retiming_loads_toppra_without_pyplot():
+    """toppra imports pyplot at load (0.7 s) for its plots: a retiming runs without it, and the
+    module toppra holds is the real pyplot once something uses it."""
+    code = ("import sys, numpy as np; from viapoint.env.motion.retime import retime; "
+            "r = retime(np.array([0.0, 1.0]), np.array([[0.0], [1.0]]), velocity=np.array([1.0])); "
+            "print(round(r.duration_s, 2), 'matplotlib.pyplot' in sys.modules); "
+            "import toppra.algorithm.algorithm as a; print(callable(a.plt.figure))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["1.0", "False", "True"]

@@ -542,6 +542,8 @@ class _Parser(argparse.ArgumentParser):
 def _cmd_optimizers(args: argparse.Namespace) -> int:
     from viapoint.optimizers import OPTIMIZERS
     from viapoint.optimizers.external import NevergradOptions
+    from viapoint.optimizers.peers import OMPL_PLANNERS, OMPLOptions
+    from viapoint.optimizers.registry import PEER_VIA_POINTS
 
     for name, spec in OPTIMIZERS.items():
         options = ", ".join(f"{k}={v.default}" for k, v in spec.options.model_fields.items())
@@ -549,6 +551,9 @@ def _cmd_optimizers(args: argparse.Namespace) -> int:
     options = ", ".join(f"{k}={v.default}" for k, v in NevergradOptions.model_fields.items())
     print(f"{'ng:NAME':12s} Nevergrad's optimiser NAME (e.g. ng:CMA, ng:TwoPointsDE, ng:NGOpt) on the env's action "
           f"box, the nevergrad extra\n  options: {options}")
+    options = ", ".join(f"{k}={v.default}" for k, v in OMPLOptions.model_fields.items())
+    print(f"{'ompl:NAME':12s} OMPL's planner NAME ({', '.join(OMPL_PLANNERS)}), path simplification, toppra's "
+          f"timing, as a {PEER_VIA_POINTS}-via-point plan (a peer), the peers extra\n  options: {options}")
     return 0
 
 
@@ -559,7 +564,7 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--scenario", required=True, help="shipped scenario name or a scenario file")
     solve.add_argument("--variant", help="a variant of the scenario (e.g. test2)")
     solve.add_argument("--optimizer", help=f"{DEFAULT_OPTIMIZER} (the default), bfgs, lbfgsb, cmaes, nelder-mead, "
-                       "random, or ng:NAME (Nevergrad's)")
+                       "random, ng:NAME (Nevergrad's) or ompl:NAME (OMPL's planner, a peer)")
     solve.add_argument("--options", help="optimizer options, e.g. popsize=16,sigma0=0.3")
     solve.add_argument("--via-points", type=int, help="number of via points (default: the variant's, or 1)")
     solve.add_argument("--samples", type=int, help="samples N for the cost (default: the scenario's)")
@@ -582,7 +587,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("benchmark", help="run optimisers on a benchmark suite: ECDFs, profiles, report")
     bench.add_argument("suite", help="a shipped suite's name (default) or a suite file (YAML)")
     bench.add_argument("--optimizers", default="bfgs,lbfgsb,cmaes,nelder-mead,random",
-                       help="comma-separated, built-in or ng:NAME (Nevergrad), e.g. bfgs,cmaes,ng:DE")
+                       help="comma-separated, built-in, ng:NAME (Nevergrad) or ompl:NAME (OMPL), "
+                       "e.g. bfgs,cmaes,ng:DE,ompl:RRTConnect")
     bench.add_argument("--budget", type=_positive_int, default=3000, help="evaluations per run (default 3000)")
     bench.add_argument("--seeds", type=_positive_int, default=1, help="seeds per stochastic optimiser (default 1)")
     bench.add_argument("--quick", action="store_true", help="only the suite's quick subset")

@@ -25,7 +25,10 @@ limits the same way: its duration, above T_toppra, is what a jerk-limited contro
 
 from __future__ import annotations
 
+import importlib
 import logging
+import sys
+import types
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
@@ -121,9 +124,8 @@ def retime(knot_times: np.ndarray, knot_positions: np.ndarray, *, velocity: np.n
     """
     if velocity is None and acceleration is None and torque is None:
         return None  # before importing toppra (and the matplotlib it imports): 0.8 s of a study arm's run
-    import toppra
-    import toppra.algorithm as algorithm
-    import toppra.constraint as constraint
+    toppra = _import_toppra()
+    algorithm, constraint = toppra.algorithm, toppra.constraint
 
     logging.getLogger("toppra").setLevel(logging.WARNING)
     interpolation = constraint.DiscretizationType.Interpolation
@@ -136,11 +138,7 @@ def retime(knot_times: np.ndarray, knot_positions: np.ndarray, *, velocity: np.n
     if torque is not None:
         assert inverse_dynamics is not None, "a torque limit needs the inverse dynamics"
 
-        def one_state(q, qd, qdd):
-            return inverse_dynamics(q[None], qd[None], qdd[None])[0]
-
-        limits.append(constraint.JointTorqueConstraint(one_state, _symmetric(torque),
-                                                       np.zeros(len(torque)), discretization_scheme=interpolation))
+        limits.append(_batched_torque(constraint, inverse_dynamics, torque))
     path = _by_arc_length(toppra, np.asarray(knot_times, dtype=float), np.asarray(knot_positions, dtype=float))
     times = path.ss_waypoints
     durations, grids, timing = [], [], None
@@ -227,6 +225,54 @@ def _by_arc_length(toppra, knot_times: np.ndarray, knot_positions: np.ndarray):
     points = own(u)
     length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
     return toppra.SplineInterpolator(length, points, bc_type="not-a-knot")
+
+
+class _Deferred(types.ModuleType):
+    """A module that imports itself on first use: toppra imports pyplot at load (0.7 s) for
+    plots viapoint never asks for."""
+
+    def __getattr__(self, name: str):
+        return getattr(importlib.import_module(self.__name__), name)
+
+
+def _import_toppra():
+    if "toppra" in sys.modules:
+        return sys.modules["toppra"]
+    deferred = "matplotlib.pyplot" not in sys.modules
+    if deferred:
+        sys.modules["matplotlib.pyplot"] = _Deferred("matplotlib.pyplot")
+    try:
+        import toppra
+        import toppra.algorithm
+        import toppra.constraint
+    finally:
+        if deferred:
+            del sys.modules["matplotlib.pyplot"]  # the next import of it is the real one
+    return toppra
+
+
+def _batched_torque(constraint, inverse_dynamics: InverseDynamics, torque: np.ndarray):
+    """toppra's joint-torque constraint with its inverse dynamics asked once per grid, not once per
+    grid point and coefficient (the same a(s) s̈ + b(s) ṡ² + c(s), friction taken at ṡ = 1)."""
+
+    class BatchedTorque(constraint.JointTorqueConstraint):
+        def compute_constraint_params(self, path, gridpoints):
+            if path.dof != self.get_dof():
+                raise ValueError(f"Wrong dimension: constraint dof ({self.get_dof()}) not equal to path dof "
+                                 f"({path.dof})")
+            p, ps, pss = path.eval(gridpoints), path.evald(gridpoints), path.evaldd(gridpoints)
+            rest = np.zeros_like(p)
+            c = inverse_dynamics(p, rest, rest)
+            a = inverse_dynamics(p, rest, ps) - c
+            b = inverse_dynamics(p, ps, pss) - c
+            dof = path.dof
+            F = np.vstack([np.eye(dof), -np.eye(dof)])
+            g = np.concatenate([self.tau_lim[:, 1], -self.tau_lim[:, 0]])
+            return constraint.linear_constraint.canlinear_colloc_to_interpolate(
+                a, b, c, F, g, None, None, gridpoints, identical=True)
+
+    return BatchedTorque(None, _symmetric(torque), np.zeros(len(torque)),
+                         discretization_scheme=constraint.DiscretizationType.Interpolation)
 
 
 def _symmetric(limit: np.ndarray) -> np.ndarray:

@@ -152,3 +152,31 @@ def test_the_jerk_bounded_retiming_keeps_every_limit(scenario):
         assert max(max(v) for v in limit_use(problem, runnable).values()) >= 1 - 1e-4  # one binds
         np.testing.assert_allclose(q[[0, -1]], problem.layout.knots(x, problem.start)[1][[0, -1]], atol=1e-9)
         assert np.abs(np.concatenate([qd[[0, -1]], qdd[[0, -1]]])).max() <= 1e-9
+
+
+def test_the_batched_torque_constraint_is_toppras_own():
+    """toppra's JointTorqueConstraint asks the inverse dynamics point by point; ours asks once per
+    grid: on a Panda path the constraint's coefficients must be the same numbers."""
+    import toppra
+    import toppra.constraint as constraint
+
+    from viapoint.env.motion.retime import _batched_torque, _symmetric
+
+    problem = Problem("panda-shelf", variant="balanced")
+    times, positions = problem.layout.knots(problem.initial_x, problem.start)
+    path = toppra.SplineInterpolator(times / times[-1], positions)
+    limit = problem.actuator_limits["torque"]
+    torques = problem.evaluator.torques
+
+    def one_state(q, qd, qdd):
+        return torques(q[None], qd[None], qdd[None])[0]
+
+    stock = constraint.JointTorqueConstraint(one_state, _symmetric(limit), np.zeros(len(limit)),
+                                             discretization_scheme=constraint.DiscretizationType.Interpolation)
+    grid = np.linspace(0.0, 1.0, 41)
+    ours = _batched_torque(constraint, torques, limit).compute_constraint_params(path, grid)
+    for mine, theirs in zip(ours, stock.compute_constraint_params(path, grid), strict=True):
+        if theirs is None:
+            assert mine is None
+        else:
+            np.testing.assert_allclose(mine, theirs, rtol=1e-12, atol=1e-9)

@@ -1,0 +1,84 @@
+"""Peers (ompl:NAME): another tool's path, timed by toppra and judged as viapoint's own plans."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from viapoint.env import Problem
+from viapoint.env.motion.retime import retime
+from viapoint.optimizers import SolveRequest, optimizer_spec, solve
+from viapoint.optimizers.peers import path_clearance, peer_design
+from viapoint.optimizers.peers.motion import _chord
+
+
+@pytest.fixture(scope="module")
+def shelf():
+    with Problem("panda-shelf", variant="balanced", via_points=20) as problem:
+        yield problem
+
+
+def test_peers_are_named_checked_and_get_their_via_points():
+    with pytest.raises(ValueError, match=r"OMPL planners offered: .*RRTConnect"):
+        optimizer_spec("ompl:NoSuchPlanner")
+    with pytest.raises(ValueError, match="ompl:NAME"):
+        SolveRequest(scenario="panda-shelf", optimizer={"name": "RRTConnect"})
+    with pytest.raises(ValueError, match=r"optimizer options: ompl:RRTConnect\.time_limit_s"):
+        SolveRequest(scenario="panda-shelf", optimizer={"name": "ompl:RRTConnect",
+                                                        "options": {"time_limit_s": float("nan")}})
+    request = SolveRequest(scenario="panda-shelf", optimizer={"name": "ompl:RRTConnect"})
+    assert request.problem_via_points == 20  # the peer's spline follows toppra's timing with 20
+    assert SolveRequest(scenario="panda-shelf", via_points=4,
+                        optimizer={"name": "ompl:RRTConnect"}).problem_via_points == 4
+    assert SolveRequest(scenario="panda-shelf").problem_via_points is None  # the variant's own
+
+
+def test_a_peers_plan_is_toppras_timing_of_its_path_followed_by_the_spline(shelf):
+    """Start -> halfway raised -> final: the plan passes through toppra's states at its knots, stays
+    within 0.02 rad of toppra's timing between them, keeps every limit, and is slower than
+    toppra by exactly the stretch it reports."""
+    final = shelf.initial_x[-shelf.dof:]
+    middle = 0.5 * (shelf.start + final)
+    middle[1] -= 0.4  # shoulder back: up and over the shelf's board
+    waypoints = np.array([shelf.start, middle, final])
+    assert path_clearance(shelf, waypoints) > 0
+    motion = peer_design(shelf, waypoints)
+    limits = shelf.actuator_limits
+    timing = retime(_chord(waypoints), waypoints, velocity=limits["velocity"],
+                    acceleration=limits["acceleration"], torque=limits["torque"],
+                    inverse_dynamics=shelf.evaluator.torques)
+    assert motion.toppra_duration_s == pytest.approx(timing.duration_s, rel=1e-9)
+    duration = shelf.layout.split(motion.x)[2]
+    assert motion.spline_stretch >= 1.0
+    assert duration == pytest.approx(motion.spline_stretch * timing.duration_s, rel=1e-9)
+    # the plan at time s t is toppra's timing at t
+    t = np.linspace(0.0, timing.duration_s, 2001)
+    planned = shelf.spline(motion.x).sample(t * motion.spline_stretch).q
+    assert np.max(np.abs(planned - timing.state(t)[0])) < 0.02
+    report = shelf.report(motion.x)
+    verdict = shelf.judge(report)
+    assert verdict.feasible, verdict.summary()
+    assert report.metrics["mesh_clearance_m"] > 0  # PyBullet's meshes
+    assert 1.0 <= motion.spline_stretch < 1.3
+
+
+def test_a_peer_needs_limits_to_time_its_path():
+    with Problem("paper-two-link", variant="test2", via_points=20) as problem:
+        final = problem.initial_x[-problem.dof:]
+        with pytest.raises(ValueError, match="no velocity, acceleration or torque limits"):
+            peer_design(problem, np.array([problem.start, final]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("planner", ["ompl:RRTConnect", "ompl:BITstar"])
+def test_an_ompl_planners_result_is_a_viapoint_result(planner):
+    result = solve(SolveRequest(scenario="panda-shelf", variant="balanced",
+                                optimizer={"name": planner, "options": {"time_limit_s": 2.0}}))
+    assert result["feasible"], result["verdict"]["summary"]
+    assert result["via_points"] == 20 and result["evaluations"] == 2  # the start, then the plan
+    assert result["first_feasible"]["evaluations"] == 2
+    metrics = result["metrics"]
+    assert metrics["mesh_clearance_m"] > 0
+    # toppra's timing of the same path, slowed only as much as the spline needs
+    assert 1.0 - 1e-3 <= metrics["duration_over_time_optimal"] < 1.3
+    assert planner.removeprefix("ompl:") in result["message"] and "toppra" in result["message"]

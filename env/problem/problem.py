@@ -7,7 +7,7 @@ scaled terms, penalties and the metrics of docs/problem.md.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from itertools import product
 from typing import NamedTuple
@@ -293,11 +293,8 @@ class Problem:
             if hint.shape != (self.dof,):
                 raise ScenarioError(f"goal.ik_seed: needs {self.dof} values, got {hint.size}")
             seeds.append(hint)
-        finals = self._ik(goal, seeds, _MAX_CANDIDATES)
-        if rotation is not None:  # on to the pose: the position solutions are its seeds
-            finals = [q for q in self._project(np.array(finals).reshape(-1, self.dof), goal, rotation)
-                      if self._pose_reached(q, goal, rotation)] if finals else []
-        if not finals:
+        finals = self.goal_configurations(goal, rotation, seeds)
+        if not len(finals):
             raise ScenarioError("goal: no inverse-kinematics solution inside the joint limits")
         designs = np.array([self._initial_design(q) for q in finals])
         run = self._run(designs, self.samples, 1, goals=goal, goal_rotations=rotation)
@@ -310,6 +307,17 @@ class Problem:
             "position": self.goal_tolerance.position_scale**2,
         }
         return Scaling(self.weights, references), designs[best]
+
+    def goal_configurations(self, goal: np.ndarray, rotation: np.ndarray | None = None,
+                            seeds: Sequence[np.ndarray] = (), wanted: int | None = _MAX_CANDIDATES) -> np.ndarray:
+        """Distinct inverse-kinematics solutions (C, n) of ``goal`` (and, for a pose goal, the tool
+        frame's ``rotation``) inside the joint limits, from ``seeds`` and the problem's own; the
+        obstacles are not asked (C may be 0)."""
+        finals = self._ik(np.asarray(goal, dtype=float), [np.asarray(q, dtype=float) for q in seeds], wanted)
+        if rotation is not None and finals:  # on to the pose: the position solutions are its seeds
+            finals = [q for q in self._project(np.array(finals).reshape(-1, self.dof), goal, rotation)
+                      if self._pose_reached(q, goal, rotation)]
+        return np.array(finals, dtype=float).reshape(-1, self.dof)
 
     # -- evaluation -------------------------------------------------------------------
     def spline(self, x: np.ndarray) -> JointSpline:

@@ -1,13 +1,14 @@
 """OMPL's planners as peers: ``ompl:NAME`` plans a collision-free path, simplifies it, times it.
 
 The planner searches the joint box from the problem's start to its final configuration
-(the initial plan's: the goal's collision-free inverse-kinematics solution every method
-starts from), with a state validity checker on the geometry viapoint plans with (the
-hot path's shapes: ``TrajectoryEvaluator.distances`` > 0; like viapoint, it ignores
-self-contact) at OMPL's motion resolution. The path is shortened by OMPL's
-``PathSimplifier`` and made a plan by ``motion.peer_design`` (toppra, then the problem's
-spline). RRT-Connect stops at its first path; the asymptotically optimal planners
-(RRT*, BIT*, ...) minimise path length for their whole time limit.
+(``goal_configuration``: the initial plan's, which every method starts from, or where that
+collides, the nearest collision-free inverse-kinematics solution of the goal), with a state
+validity checker on the geometry viapoint plans with (the hot path's shapes:
+``TrajectoryEvaluator.distances`` > 0; like viapoint, it ignores self-contact) at OMPL's
+motion resolution. The path is shortened by OMPL's ``PathSimplifier`` and made a plan by
+``motion.peer_design`` (toppra, then the problem's spline). RRT-Connect stops at its first
+path; the asymptotically optimal planners (RRT*, BIT*, ...) minimise path length for their
+whole time limit.
 
 The ``ompl`` wheel is the ``peers`` extra. OMPL seeds its one random generator once per
 process: a run is reproducible from its seed in a fresh process only.
@@ -24,7 +25,8 @@ from viapoint.env import Problem
 from viapoint.optimizers.objective import Objective
 from viapoint.optimizers.peers.motion import peer_design
 
-__all__ = ["OMPL_PLANNERS", "PREFIX", "OMPLOptions", "check_planner", "plan_path", "run_ompl"]
+__all__ = ["OMPL_PLANNERS", "PREFIX", "OMPLOptions", "check_planner", "collision_free", "goal_configuration",
+           "plan_path", "run_ompl"]
 
 PREFIX = "ompl:"
 #: The planners offered, and whether each is asymptotically optimal (it spends its whole time).
@@ -58,10 +60,13 @@ def plan_path(problem: Problem, planner: str, options: OMPLOptions, seed: int) -
     None, with OMPL's word on how it went."""
     from ompl import base, geometric, util
 
-    util.setLogLevel(util.LogLevel.LOG_WARN)
+    util.setLogLevel(util.LogLevel.LOG_NONE)  # its words come back in the message
     util.RNG.setSeed(seed + 1)  # OMPL refuses 0
+    seeded = util.RNG.getSeed() == seed + 1
     n, limits = problem.dof, problem.limits
-    centres, rotations = problem.obstacle_centres(), problem.obstacle_rotations()
+    goal = goal_configuration(problem)
+    if goal is None:
+        return None, f"{planner}: no collision-free inverse-kinematics solution of the goal"
     space = base.RealVectorStateSpace(n)
     bounds = base.RealVectorBounds(n)
     for i in range(n):
@@ -71,15 +76,11 @@ def plan_path(problem: Problem, planner: str, options: OMPLOptions, seed: int) -
     setup = geometric.SimpleSetup(space)
 
     def valid(state) -> bool:
-        q = np.fromiter((state[i] for i in range(n)), float, n)
-        return bool(problem.evaluator.distances(q[None], centres, rotations).min() > 0.0)
+        return bool(collision_free(problem, np.fromiter((state[i] for i in range(n)), float, n)[None])[0])
 
-    if problem.scene.obstacles:
-        setup.setStateValidityChecker(valid)
-    else:
-        setup.setStateValidityChecker(lambda state: True)
+    setup.setStateValidityChecker(valid)
     ends = space.allocState(), space.allocState()
-    for state, q in zip(ends, (problem.start, problem.initial_x[-n:]), strict=True):
+    for state, q in zip(ends, (problem.start, goal), strict=True):
         for i in range(n):
             state[i] = float(q[i])
     setup.setStartAndGoalStates(*ends)
@@ -89,13 +90,36 @@ def plan_path(problem: Problem, planner: str, options: OMPLOptions, seed: int) -
         setup.setOptimizationObjective(base.PathLengthOptimizationObjective(information))
     setup.setPlanner(getattr(geometric, planner)(information))
     status = setup.solve(options.time_limit_s)
+    unseeded = "" if seeded else " (OMPL took its seed in this process's first run: not reproducible from it)"
     if not setup.haveExactSolutionPath():
-        return None, f"{planner}: no path in {options.time_limit_s:g} s ({status})"
+        return None, f"{planner}: no path in {options.time_limit_s:g} s ({status}){unseeded}"
     if options.simplify_s > 0:
         setup.simplifySolution(options.simplify_s)
     path = setup.getSolutionPath()
     waypoints = np.array([[path.getState(k)[i] for i in range(n)] for k in range(path.getStateCount())])
-    return waypoints, f"{planner}: a path of {len(waypoints)} waypoints ({status})"
+    return waypoints, f"{planner}: a path of {len(waypoints)} waypoints ({status}){unseeded}"
+
+
+def collision_free(problem: Problem, configurations: np.ndarray) -> np.ndarray:
+    """Which configurations (S, n) keep off every obstacle on the hot path's shapes (S,)."""
+    if not problem.scene.obstacles:
+        return np.ones(len(configurations), dtype=bool)
+    distances = problem.evaluator.distances(configurations, problem.obstacle_centres(), problem.obstacle_rotations())
+    return distances.min(axis=1) > 0.0
+
+
+def goal_configuration(problem: Problem) -> np.ndarray | None:
+    """The configuration a planner heads for: the initial plan's final one (every method's start)
+    where it is collision-free, else the collision-free inverse-kinematics solution of the goal
+    nearest the start; None where the solutions found all collide."""
+    final = problem.initial_x[-problem.dof:]
+    if collision_free(problem, final[None])[0]:
+        return final
+    solutions = problem.goal_configurations(problem.goal, problem.goal_rotation, [final], wanted=None)
+    free = solutions[collision_free(problem, solutions)] if len(solutions) else solutions
+    if not len(free):
+        return None
+    return free[np.argmin(np.linalg.norm(free - problem.start, axis=1))]
 
 
 def run_ompl(name: str, objective: Objective, z0: np.ndarray, options: OMPLOptions, seed: int) -> str:

@@ -7,9 +7,11 @@ import pytest
 
 from viapoint.env import Problem
 from viapoint.env.motion.retime import retime
+from viapoint.experiments.suite import instances, load_suite
 from viapoint.optimizers import SolveRequest, optimizer_spec, solve
 from viapoint.optimizers.peers import path_clearance, peer_design
 from viapoint.optimizers.peers.motion import _chord
+from viapoint.optimizers.peers.ompl import collision_free, goal_configuration
 
 
 @pytest.fixture(scope="module")
@@ -82,3 +84,15 @@ def test_an_ompl_planners_result_is_a_viapoint_result(planner):
     # toppra's timing of the same path, slowed only as much as the spline needs
     assert 1.0 - 1e-3 <= metrics["duration_over_time_optimal"] < 1.3
     assert planner.removeprefix("ompl:") in result["message"] and "toppra" in result["message"]
+
+
+def test_a_planner_heads_for_a_collision_free_goal_configuration():
+    """On this instance the initial plan's final configuration is inside an obstacle; the planner's
+    goal is another inverse-kinematics solution, on the goal and clear."""
+    instance = next(i for i in instances(load_suite("default"), quick=True) if i.family == "iiwa-easy")
+    with instance.problem() as problem:
+        assert not collision_free(problem, problem.initial_x[-problem.dof:][None])[0]
+        goal = goal_configuration(problem)
+        assert collision_free(problem, goal[None])[0]
+        assert np.linalg.norm(problem.end_effector(goal) - problem.goal) < 1e-6
+        assert np.all((goal >= problem.limits[:, 0]) & (goal <= problem.limits[:, 1]))

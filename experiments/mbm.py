@@ -43,15 +43,20 @@ from viapoint.env.problem.problem import robot_and_scene
 from viapoint.env.problem.validation import read_yaml
 from viapoint.experiments.suite import stable_seed
 
-__all__ = ["AS_CODED", "ROBOTS", "Draws", "MBMError", "MBMProblem", "draw_scenarios", "load_problem", "sample_scene"]
+__all__ = ["AS_CODED", "ROBOTS", "Draws", "MBMError", "MBMProblem", "draw_scenarios", "load_problem", "mbm_distance",
+           "sample_scene"]
 
 #: MBM's variations as its code runs them (the labels swapped), not as they read.
 AS_CODED = True
 #: MBM robot files viapoint can plan for: the catalogue robot, its IK tip link's pose in the
 #: catalogue robot's end-effector link (the tip is panda_link8; the catalogue's tool link
-#: panda_grasptarget is 0.105 m along it, turned -pi/4 about z) and its joints in order.
+#: panda_grasptarget is 0.105 m along it, turned -pi/4 about z), its joints in order, and the
+#: unplanned joints the robot state holds with the most the URDF allows each: MBM's state opens
+#: the fingers 0.065 m, past the URDF's 0.04 (MoveIt's start-state adapter takes a state that
+#: far out back onto the bound), so they are held open at 0.04 (``held_joints``).
 ROBOTS = {"panda": ("franka-panda", ((0.0, 0.0, 0.105), (0.0, 0.0, -np.pi / 4)),
-                    tuple(f"panda_joint{i}" for i in range(1, 8)))}
+                    tuple(f"panda_joint{i}" for i in range(1, 8)),
+                    {"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04})}
 #: viapoint's weights and via points for an imported problem (MBM's problems are feasibility problems).
 VARIANTS = {"avoid": {"weights": {"obstacle": 1, "time": 1, "power": 0, "position": 1}, "via_points": 2},
             "balanced": {"weights": {"obstacle": 1, "time": 1, "power": 1, "position": 1}, "via_points": 2}}
@@ -92,6 +97,7 @@ class MBMProblem:
     robot: str
     start: np.ndarray
     tool_offset: np.ndarray  # (4, 4): the tool frame in the catalogue robot's end-effector link
+    held: dict[str, float]  # unplanned joints (the fingers) at the robot state's positions
     base_offset: np.ndarray
     objects: dict[str, tuple[Primitive, ...]]
     variations: tuple[Variation, ...]
@@ -159,14 +165,16 @@ def load_problem(path: str | Path) -> MBMProblem:
     robot_file = _file(root, spec["robot_description"], f"{path.name}: robot_description")
     if robot_file.stem not in ROBOTS:
         raise MBMError(f"{path.name}: robot {robot_file.stem!r} cannot be imported (supported: {sorted(ROBOTS)})")
-    robot, (tip_position, tip_rpy), joints = ROBOTS[robot_file.stem]
+    robot, (tip_position, tip_rpy), joints, held = ROBOTS[robot_file.stem]
     if isinstance(spec["ee_offset"], list):
         raise MBMError(f"{path.name}: ee_offset: a list (several end-effectors) cannot be imported")
+    start, held = _start(robot_file, joints, held)
     tip_in_tool_link = np.linalg.inv(_transform(tip_position, Rotation.from_euler("xyz", tip_rpy).as_matrix()))
     return MBMProblem(
         name=path.stem,
         robot=robot,
-        start=_start(robot_file, joints),
+        start=start,
+        held=held,
         tool_offset=tip_in_tool_link @ _pose(spec["ee_offset"], f"{path.name}: ee_offset"),
         base_offset=_pose(spec["base_offset"], f"{path.name}: base_offset"),
         objects=_objects(_file(root, spec["scene"], f"{path.name}: scene")),
@@ -175,14 +183,16 @@ def load_problem(path: str | Path) -> MBMProblem:
     )
 
 
-def _start(path: Path, joints: tuple[str, ...]) -> np.ndarray:
+def _start(path: Path, joints: tuple[str, ...], held: dict[str, float]) -> tuple[np.ndarray, dict[str, float]]:
+    """The planned joints' start and the held joints' positions (each at most its bound in ``held``)."""
     state = (_yaml(path) or {}).get("robot_state", {}).get("joint_state", {})
     names, positions = state.get("name", []), state.get("position", [])
     missing = [j for j in joints if j not in names]
     if missing or len(names) != len(positions):
         wanted = missing[0] if missing else "a position per name"
         raise MBMError(f"{path.name}: robot_state.joint_state: needs {wanted}")
-    return np.array([float(positions[names.index(j)]) for j in joints])
+    at = {name: float(position) for name, position in zip(names, positions, strict=True)}
+    return np.array([at[j] for j in joints]), {j: min(max(at.get(j, 0.0), 0.0), most) for j, most in held.items()}
 
 
 def _objects(path: Path) -> dict[str, tuple[Primitive, ...]]:
@@ -305,6 +315,7 @@ def scenario_of(problem: MBMProblem, rng: np.random.Generator, name: str) -> tup
                  "orientation": [float(v) for v in Rotation.from_matrix(target[:3, :3]).as_quat()],
                  "position_tolerance": list(goal.position_tolerance),
                  "orientation_tolerance": list(goal.orientation_tolerance)},
+        "held_joints": dict(problem.held),
         "ee_offset": {"position": [float(v) for v in problem.tool_offset[:3, 3]],
                       "orientation": [float(v) for v in Rotation.from_matrix(problem.tool_offset[:3, :3]).as_quat()]},
         "reference_duration": 4.0,
@@ -316,13 +327,27 @@ def scenario_of(problem: MBMProblem, rng: np.random.Generator, name: str) -> tup
 
 
 #: MBM's IK acceptance (``ProblemGenerator::setStateFromQuery``: approximate solutions whose
-#: MoveIt constraint distance, |position error| + the |X-Y-Z Euler angles| of the orientation
-#: error, is at most ``valid_distance`` = 0.05, clear of the scene) and its attempts.
-IK_DISTANCE, IK_ATTEMPTS = 0.05, 200
-#: Gauss-Newton steps per attempt (the projection's own default for a pose).
+#: MoveIt constraint distance is at most ``valid_distance`` = 0.05, clear of the scene).  The
+#: distance is the constraint set's sum of weighted distances (robowflex ``IKQuery::getMessage``:
+#: the position constraint weighs 1, the orientation one 1/2): the position error's length + 1/2
+#: the sum of the X-Y-Z Euler angles of the orientation error, each folded as MoveIt folds them,
+#: min(|a|, pi - |a|) (``mbm_distance``).
+IK_DISTANCE, ORIENTATION_WEIGHT = 0.05, 0.5
+#: MBM makes 200 IK attempts, each a 10 ms search that MoveIt's collision check steers; viapoint's
+#: projection is batched and blind to obstacles, so it starts from many more seeds, checked after.
+IK_SEEDS = 2000
+#: Gauss-Newton steps per seed (the projection's own default for a pose).
 IK_ITERATIONS = 100
-#: The attempts nearest the pose polished by least squares.
-IK_POLISHED = 40
+#: Where no seed reaches the pose, the nearest few go on by least squares of the error itself
+#: (a pose out of reach stops the projection short; MBM accepts approximate solutions).
+IK_POLISHED = 10
+
+
+def mbm_distance(offsets: np.ndarray, relative: np.ndarray) -> np.ndarray:
+    """MoveIt's constraint distance (S,) of tool poses off the query's by ``offsets`` (S, 3) and
+    turned by ``relative`` = R_query^T R_tool (S, 3, 3) (``IK_DISTANCE``)."""
+    angles = np.abs(Rotation.from_matrix(relative).as_euler("XYZ"))
+    return np.linalg.norm(offsets, axis=-1) + ORIENTATION_WEIGHT * np.minimum(angles, np.pi - angles).sum(axis=-1)
 
 
 class _Grounding:
@@ -340,46 +365,46 @@ class _Grounding:
         for k, obstacle in enumerate(scenario["obstacles"]):
             self.scene.move_obstacle(k, obstacle["position"], obstacle.get("orientation", [0, 0, 0, 1]))
 
-    def _clear(self, q: np.ndarray) -> bool:
-        return bool(self.scene.distances(q[None]).min() >= 0.0)
+    def _clear(self, qs: np.ndarray) -> np.ndarray:
+        return self.scene.distances(qs).min(axis=1) >= 0.0
 
     def tool(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The tool frame's position and orientation at configuration q."""
         return self.evaluator.end_effector(q)[0], self.evaluator.tool_rotations(q)[0]
 
-    def _distance(self, q: np.ndarray, position: np.ndarray, rotation: np.ndarray) -> float:
-        point, turn = self.tool(q)
-        angles = Rotation.from_matrix(rotation.T @ turn).as_euler("XYZ")
-        return float(np.linalg.norm(point - position) + np.abs(angles).sum())
+    def _distances(self, qs: np.ndarray, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        relative = np.einsum("ji,sjk->sik", rotation, self.evaluator.tool_rotations(qs))
+        return mbm_distance(self.evaluator.end_effector(qs) - position, relative)
 
     def ground(self, scenario: dict, target: np.ndarray, rng: np.random.Generator) -> tuple[str | None, np.ndarray]:
         """``(None, configuration)`` for a valid draw, or ``(reason, start)``."""
         self._place(scenario)
         start = np.asarray(scenario["start"]["configuration"], dtype=float)
-        if not self._clear(start):
+        if not self._clear(start[None])[0]:
             return "start in collision", start
         position, rotation = target[:3, 3], target[:3, :3]
         lo, hi = self.limits[:, 0], self.limits[:, 1]
-        # all attempts at once: damped Gauss-Newton onto the pose (``project_on_pose``, as the on-goal
+        # all seeds at once: damped Gauss-Newton onto the pose (``project_on_pose``, as the on-goal
         # projection), from the start and uniform draws of the joint box
-        seeds = np.vstack([np.clip(start, lo, hi), rng.uniform(lo, hi, size=(IK_ATTEMPTS - 1, len(lo)))])
+        seeds = np.vstack([np.clip(start, lo, hi), rng.uniform(lo, hi, size=(IK_SEEDS - 1, len(lo)))])
         solved = self.evaluator.project_on_pose(seeds, position, rotation, self.limits, IK_ITERATIONS)
-        distances = np.array([self._distance(q, position, rotation) for q in solved])
-        # a pose out of reach stops the projection short: the nearest few go on by least squares of
-        # the error itself (MBM accepts approximate solutions)
+        distances = self._distances(solved, position, rotation)
+        if not np.any(distances <= IK_DISTANCE):
 
-        def error(q: np.ndarray) -> np.ndarray:
-            point, turn = self.tool(q)
-            return np.concatenate([point - position, Rotation.from_matrix(rotation.T @ turn).as_rotvec()])
+            def error(q: np.ndarray) -> np.ndarray:
+                point, turn = self.tool(q)
+                return np.concatenate([point - position,
+                                       ORIENTATION_WEIGHT * Rotation.from_matrix(rotation.T @ turn).as_rotvec()])
 
-        for index in np.argsort(distances, kind="stable")[:IK_POLISHED]:
-            solved[index] = least_squares(error, solved[index], bounds=(lo, hi), max_nfev=100).x
-            distances[index] = self._distance(solved[index], position, rotation)
+            for index in np.argsort(distances, kind="stable")[:IK_POLISHED]:
+                solved[index] = least_squares(error, solved[index], bounds=(lo, hi), max_nfev=100).x
+            distances = self._distances(solved, position, rotation)
         near = np.flatnonzero(distances <= IK_DISTANCE)
-        for index in near[np.argsort(distances[near], kind="stable")]:
-            if self._clear(solved[index]):
-                return None, solved[index]
-        return ("goal in collision" if len(near) else "goal unreachable"), start
+        if not len(near):
+            return "goal unreachable", start
+        near = near[np.argsort(distances[near], kind="stable")]
+        clear = near[self._clear(solved[near])]
+        return (None, solved[clear[0]]) if len(clear) else ("goal in collision", start)
 
 
 def draw_scenarios(problem: MBMProblem, count: int, family: str,

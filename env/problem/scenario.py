@@ -8,6 +8,7 @@ the goal position, the reference duration, the obstacles and named variants
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -273,6 +274,10 @@ class Scenario(_Strict):
     #: The tool frame in the end-effector link's frame (a pose): where the goal's position and
     #: orientation apply.  Without it, the robot's own end-effector point and the link's axes.
     ee_offset: PoseModel | None = None
+    #: Unplanned joints held at a position (m or rad; e.g. a gripper's fingers open); the others
+    #: stand at 0.  Only for a URDF robot.
+    held_joints: dict[Annotated[str, Field(min_length=1, max_length=NAME_LENGTH)], Finite] = Field(
+        default_factory=dict, max_length=16)
     #: The renders' viewpoint (default: yaw 50, pitch -28; planar arms are drawn from above).
     camera: CameraModel | None = None
     reference_duration: Annotated[float, Field(gt=0, le=3600, allow_inf_nan=False)]
@@ -321,7 +326,17 @@ class Scenario(_Strict):
         return (self.camera or CameraModel()).view()
 
     def robot_spec(self) -> RobotSpec:
-        return CATALOGUE[self.robot] if isinstance(self.robot, str) else self.robot.to_spec()
+        spec = CATALOGUE[self.robot] if isinstance(self.robot, str) else self.robot.to_spec()
+        if not self.held_joints:
+            return spec
+        if not isinstance(spec, URDFRobot):
+            raise ScenarioError("held_joints: only a URDF robot has joints to hold")
+        spec = dataclasses.replace(spec, held=tuple(sorted(self.held_joints.items())))
+        try:
+            spec.urdf()
+        except ValueError as error:
+            raise ScenarioError(f"held_joints: {error}") from None
+        return spec
 
     def obstacle_list(self) -> list[Obstacle]:
         return [o.to_obstacle() for o in self.obstacles]

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pybullet_data
 
+from viapoint.env.robot.held import held_urdf
 from viapoint.env.robot.identified import load_model_data, materialised_urdf, patched_urdf
 
 __all__ = [
@@ -185,6 +186,8 @@ class URDFRobot(RobotSpec):
         actuator_inertia: Rotor inertia per controlled joint (kg m^2).
         model_data: The name of a data file in ``env/robot/data`` whose inertials and joint
             limits replace the URDF's ("": the URDF as it is).
+        held: Unplanned joints held at a position, ``((joint, position), ...)`` (``held_urdf``);
+            the others stand at 0.
     """
 
     name: str
@@ -194,6 +197,7 @@ class URDFRobot(RobotSpec):
     actuator_inertia: tuple[float, ...] = ()
     description: str = ""
     model_data: str = ""
+    held: tuple[tuple[str, float], ...] = ()
 
     def resolved_path(self) -> str:
         path = Path(self.urdf_path)
@@ -208,11 +212,14 @@ class URDFRobot(RobotSpec):
         text = path.read_text()
         if self.model_data:
             text = patched_urdf(text, load_model_data(self.model_data), self.joints)
-        return text, path.parent
+        planned = sorted(set(self.joints) & {name for name, _ in self.held})
+        if planned:
+            raise ValueError(f"robot {self.name!r}: held joint {planned[0]!r} is a planned joint")
+        return held_urdf(text, dict(self.held)), path.parent
 
     @contextlib.contextmanager
     def urdf_file(self) -> Iterator[str]:
-        if not self.model_data:
+        if not self.model_data and not self.held:
             yield self.resolved_path()
             return
         text, folder = self.urdf()

@@ -33,6 +33,8 @@ def test_every_vendored_family_loads_with_the_robot_files_start(name):
     problem = mbm.load_problem(PROBLEMS / f"{name}.yaml")
     assert problem.robot == "franka-panda"
     np.testing.assert_array_equal(problem.start, [0, -0.785, 0, -2.356, 0, 1.571, 0.785])  # panda.yaml's arm joints
+    # panda.yaml opens the fingers 0.065 m, past the URDF's 0.04: held open at the bound
+    assert problem.held == {"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}
     assert problem.goals and problem.objects
 
 
@@ -93,8 +95,11 @@ def test_a_drawn_problem_reaches_its_query_as_mbm_accepts_it_checked_in_pybullet
             scene.body))]
         state = scene.client.getLinkState(scene.body, names.index("panda_link8"), computeForwardKinematics=True)
         tool = _pose(state[4], state[5]) @ ee_offset
-        angles = Rotation.from_matrix(target[:3, :3].T @ tool[:3, :3]).as_euler("XYZ")
-        assert np.linalg.norm(tool[:3, 3] - target[:3, 3]) + np.abs(angles).sum() <= mbm.IK_DISTANCE
+        # MoveIt's constraint distance: position weight 1, orientation 1/2 (robowflex's IKQuery),
+        # Euler X-Y-Z angles folded into [0, pi/2]
+        angles = np.abs(Rotation.from_matrix(target[:3, :3].T @ tool[:3, :3]).as_euler("XYZ"))
+        folded = np.minimum(angles, np.pi - angles)
+        assert np.linalg.norm(tool[:3, 3] - target[:3, 3]) + 0.5 * folded.sum() <= 0.05
         np.testing.assert_allclose(tool[:3, 3], scenario["goal"]["position"], atol=1e-9)
         np.testing.assert_allclose(tool[:3, :3], Rotation.from_quat(scenario["goal"]["orientation"]).as_matrix(),
                                    atol=1e-9)

@@ -31,6 +31,9 @@ Only primitive scenes (box, sphere, cylinder) and single-arm robots in ``ROBOTS`
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,8 +46,8 @@ from viapoint.env.problem.problem import robot_and_scene
 from viapoint.env.problem.validation import read_yaml
 from viapoint.experiments.suite import stable_seed
 
-__all__ = ["AS_CODED", "ROBOTS", "Draws", "MBMError", "MBMProblem", "draw_scenarios", "load_problem", "mbm_distance",
-           "sample_scene"]
+__all__ = ["AS_CODED", "DRAWN", "ROBOTS", "VARIANTS", "Draws", "MBMError", "MBMProblem", "draw_scenarios",
+           "drawn_scenarios", "load_problem", "mbm_distance", "sample_scene"]
 
 #: MBM's variations as its code runs them (the labels swapped), not as they read.
 AS_CODED = True
@@ -61,6 +64,8 @@ ROBOTS = {"panda": ("franka-panda", ((0.0, 0.0, 0.105), (0.0, 0.0, -np.pi / 4)),
 VARIANTS = {"avoid": {"weights": {"obstacle": 1, "time": 1, "power": 0, "position": 1}, "via_points": 2},
             "balanced": {"weights": {"obstacle": 1, "time": 1, "power": 1, "position": 1}, "via_points": 2}}
 PACKAGE = "package://motion_bench_maker/"
+#: Where the vendored families' draws are kept (``drawn_scenarios``).
+DRAWN = Path(__file__).resolve().parent / "suite" / "mbm" / "drawn"
 
 
 class MBMError(ValueError):
@@ -102,6 +107,7 @@ class MBMProblem:
     objects: dict[str, tuple[Primitive, ...]]
     variations: tuple[Variation, ...]
     goals: tuple[GoalQuery, ...]
+    digest: str = ""  # of the files read and of this importer: what its draws depend on
 
 
 @dataclass
@@ -169,6 +175,8 @@ def load_problem(path: str | Path) -> MBMProblem:
     if isinstance(spec["ee_offset"], list):
         raise MBMError(f"{path.name}: ee_offset: a list (several end-effectors) cannot be imported")
     start, held = _start(robot_file, joints, held)
+    read = [path, robot_file] + [_file(root, spec[k], f"{path.name}: {k}") for k in ("scene", "queries", "variation")]
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in [*read, Path(__file__)])).hexdigest()
     tip_in_tool_link = np.linalg.inv(_transform(tip_position, Rotation.from_euler("xyz", tip_rpy).as_matrix()))
     return MBMProblem(
         name=path.stem,
@@ -180,6 +188,7 @@ def load_problem(path: str | Path) -> MBMProblem:
         objects=_objects(_file(root, spec["scene"], f"{path.name}: scene")),
         variations=_variations(_file(root, spec["variation"], f"{path.name}: variation")),
         goals=_goals(_file(root, spec["queries"], f"{path.name}: queries")),
+        digest=digest,
     )
 
 
@@ -435,3 +444,22 @@ def draw_scenarios(problem: MBMProblem, count: int, family: str,
         if grounding is not None:
             grounding.close()
     return out, draws
+
+
+def drawn_scenarios(problem: MBMProblem, count: int, family: str, folder: Path | None = None) -> list[dict]:
+    """``draw_scenarios``' first ``count`` valid draws, kept in ``folder`` (default: ``drawn`` beside
+    the vendored tree) as ``<family>.json`` with the draws' record: a family is drawn once (a valid
+    draw takes 10 to 100 draws of its scene, each a second or two), and again only when its MBM
+    files, this importer or ``count`` outgrow what was kept."""
+    path = (folder or DRAWN) / f"{family}.json"
+    if path.is_file():
+        kept = json.loads(path.read_text())
+        if kept.get("digest") == problem.digest and len(kept.get("scenarios", [])) >= count:
+            return kept["scenarios"][:count]
+    scenarios, draws = draw_scenarios(problem, count, family)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_suffix(f".{os.getpid()}.part")
+    partial.write_text(json.dumps({"family": family, "problem": problem.name, "digest": problem.digest,
+                                   "draws": draws.summary(), "scenarios": scenarios}, indent=1))
+    os.replace(partial, path)
+    return scenarios

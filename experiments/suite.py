@@ -39,7 +39,10 @@ class SuiteError(ValueError):
 class Family(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     name: str = Field(min_length=1, pattern=r"^[a-z0-9-]+$")
-    scenarios: list[str] = Field(min_length=1)
+    scenarios: list[str] = Field(default_factory=list)
+    #: A MotionBenchMaker problem file (relative to the suites' folder): the family is its first
+    #: ``seeds`` valid draws (``mbm``), in place of ``scenarios``.
+    mbm: str | None = None
     variants: list[str] = Field(min_length=1)
     obstacle_spread: Spread = 0.0
     goal_spread: Spread = 0.0
@@ -53,6 +56,10 @@ class Family(BaseModel):
 
     @model_validator(mode="after")
     def _known(self) -> Family:
+        if self.mbm is not None:
+            return self._known_mbm()
+        if not self.scenarios:
+            raise ValueError(f"{self.name}: name scenarios, or an mbm problem file")
         for scenario in self.scenarios:
             own = load_scenario(scenario).variants
             missing = [v for v in self.variants if v not in own]
@@ -62,6 +69,23 @@ class Family(BaseModel):
             raise ValueError(f"{self.name}: several seeds need a spread (obstacle_spread, goal_spread, "
                              "obstacle_rotation_spread or goal_orientation_spread)")
         return self
+
+
+    def _known_mbm(self) -> Family:
+        from viapoint.experiments.mbm import VARIANTS
+
+        if self.scenarios or any(self.spreads()):
+            raise ValueError(f"{self.name}: an mbm family draws its scenes as MBM does: no scenarios or spreads")
+        if not self.mbm_path.is_file():
+            raise ValueError(f"{self.name}: mbm: no such problem file {self.mbm!r} under {SUITES}")
+        unknown = [v for v in self.variants if v not in VARIANTS]
+        if unknown:
+            raise ValueError(f"{self.name}: {unknown[0]!r} is not an imported variant ({sorted(VARIANTS)})")
+        return self
+
+    @property
+    def mbm_path(self) -> Path:
+        return SUITES / self.mbm if self.mbm is not None else SUITES
 
 
 class SuiteConfig(BaseModel):
@@ -111,6 +135,9 @@ def instances(suite: SuiteConfig, *, quick: bool = False, plan: bool = True) -> 
     only names them (no goal is drawn, nothing is built)."""
     out = []
     for family in suite.families:
+        if family.mbm is not None:
+            out += _mbm_instances(family, suite.quick if quick else None, plan)
+            continue
         for scenario in family.scenarios:
             for variant in family.variants:
                 for seed in range(family.seeds):
@@ -120,6 +147,19 @@ def instances(suite: SuiteConfig, *, quick: bool = False, plan: bool = True) -> 
                     data = _perturbed(scenario, variant, family, seed) if plan else {}
                     out.append(Instance(name, family.name, variant, seed, data))
     return out
+
+
+def _mbm_instances(family: Family, quick: list[str] | None, plan: bool) -> list[Instance]:
+    from viapoint.experiments.mbm import drawn_scenarios, load_problem
+
+    stem = Path(family.mbm).stem
+    names = [(f"{family.name}/{stem}/{variant}/{k}", variant, k) for variant in family.variants
+             for k in range(family.seeds)]
+    names = [n for n in names if quick is None or n[0] in quick]
+    if not plan or not names:
+        return [Instance(name, family.name, variant, k, {}) for name, variant, k in names]
+    scenarios = drawn_scenarios(load_problem(family.mbm_path), family.seeds, family.name)
+    return [Instance(name, family.name, variant, k, scenarios[k]) for name, variant, k in names]
 
 
 def _perturbed(scenario: str, variant: str, family: Family, seed: int) -> dict:

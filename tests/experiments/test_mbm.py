@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from viapoint.env import Problem, parse_scenario
 from viapoint.experiments import mbm
-from viapoint.experiments.suite import stable_seed
+from viapoint.experiments.suite import instances, load_suite, stable_seed
 
 PROBLEMS = Path(mbm.__file__).parent / "suite" / "mbm" / "configs" / "problems"
 FILES = ["bookshelf_small_panda", "box_panda", "cage_panda", "table_pick_panda"]
@@ -142,3 +143,41 @@ def test_a_problem_file_outside_a_tree_or_without_a_field_is_refused(tmp_path):
                                             if not line.startswith("queries")))
     with pytest.raises(mbm.MBMError, match=r"box\.yaml: field 'queries' is missing"):
         mbm.load_problem(tree / "box.yaml")
+
+
+def test_the_mbm_suite_names_its_hundred_problems_and_a_quick_four():
+    suite = load_suite("mbm")
+    named = instances(suite, plan=False)
+    assert len(named) == 100 and {i.family for i in named} == {"mbm-bookshelf", "mbm-box", "mbm-cage",
+                                                               "mbm-table-pick"}
+    assert [i.name for i in instances(suite, quick=True, plan=False)] == suite.quick
+
+
+def test_the_kept_draws_are_the_vendored_families_as_the_importer_draws_them_now():
+    """The draws kept in mbm/drawn/ must be this importer's of these files: a changed importer or
+    MBM file makes them stale (instances(load_suite("mbm")) then draws the families again)."""
+    for family in load_suite("mbm").families:
+        kept = json.loads((mbm.DRAWN / f"{family.name}.json").read_text())
+        assert kept["digest"] == mbm.load_problem(family.mbm_path).digest, f"{family.name}: stale draws"
+        assert len(kept["scenarios"]) >= family.seeds
+        assert kept["draws"]["valid"] == len(kept["scenarios"])
+        assert sum(kept["draws"]["skipped"].values()) == kept["draws"]["drawn"] - kept["draws"]["valid"]
+
+
+def test_a_family_is_drawn_once_and_again_only_when_its_files_change(tmp_path, monkeypatch):
+    cage = mbm.load_problem(PROBLEMS / "cage_panda.yaml")
+    first = mbm.drawn_scenarios(cage, 2, "test-cage", tmp_path)
+    assert len(first) == 2 and (tmp_path / "test-cage.json").is_file()
+
+    def no_drawing(*args, **kwargs):
+        raise AssertionError("drew again")
+
+    monkeypatch.setattr(mbm, "draw_scenarios", no_drawing)
+    assert mbm.drawn_scenarios(cage, 1, "test-cage", tmp_path) == first[:1]  # kept: not drawn again
+    with pytest.raises(AssertionError, match="drew again"):  # more than were kept
+        mbm.drawn_scenarios(cage, 3, "test-cage", tmp_path)
+    with pytest.raises(AssertionError, match="drew again"):  # another importer or file
+        mbm.drawn_scenarios(dataclasses.replace(cage, digest="other"), 2, "test-cage", tmp_path)
+    monkeypatch.undo()
+    (tmp_path / "test-cage.json").unlink()
+    assert mbm.drawn_scenarios(cage, 2, "test-cage", tmp_path) == first  # drawn again: the same draws

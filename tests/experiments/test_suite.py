@@ -48,6 +48,12 @@ def test_perturbations_stay_within_their_spread_and_keep_the_goal_reachable(quic
     ({"families": [{"name": "x", "scenarios": ["paper-two-link"], "variants": ["test1"], "seeds": 3}]},
      "need a spread"),
     ({"quick": ["nothing/at/all/0"]}, "field 'quick'"),
+    ({"families": [{"name": "x", "variants": ["test1"]}]}, "name scenarios, or an mbm problem file"),
+    ({"families": [{"name": "x", "mbm": "mbm/configs/problems/box_panda.yaml", "scenarios": ["paper-two-link"],
+                    "variants": ["balanced"]}]}, "no scenarios or spreads"),
+    ({"families": [{"name": "x", "mbm": "mbm/nothing.yaml", "variants": ["balanced"]}]}, "no such problem file"),
+    ({"families": [{"name": "x", "mbm": "mbm/configs/problems/box_panda.yaml", "variants": ["test1"]}]},
+     "not an imported variant"),
 ])
 def test_bad_suites_name_the_field(tmp_path, change, message):
     data = {"name": "s", "families": [{"name": "study", "scenarios": ["paper-two-link"], "variants": ["test1"]}]}

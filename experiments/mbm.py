@@ -23,6 +23,8 @@ is MBM's C++ (KavrakiLab/motion_bench_maker f505427, over robowflex), followed h
   uniformly, the start is the robot file's state.
 - **Validity**: a sample whose start collides, or whose goal has no inverse-kinematics
   solution (viapoint's own, from the planned start) clear of the scene, is not a problem;
+  "clear" on the shapes viapoint plans with, which contain the meshes MBM checks (a few
+  millimetres more: MBM would take a few goals no viapoint plan could end at);
   it is counted with its reason (``Draws``), never dropped silently.  MBM also keeps only
   samples its planner solves within 60 s; that filter is not applied here.
 
@@ -375,7 +377,12 @@ class _Grounding:
             self.scene.move_obstacle(k, obstacle["position"], obstacle.get("orientation", [0, 0, 0, 1]))
 
     def _clear(self, qs: np.ndarray) -> np.ndarray:
-        return self.scene.distances(qs).min(axis=1) >= 0.0
+        """Clear of the scene on the shapes viapoint plans with (the hot path's, which contain the
+        meshes MBM checks: a goal only they clear would be infeasible for every viapoint verdict)."""
+        obstacles = self.scene.obstacles
+        centres = np.array([o.position for o in obstacles], dtype=float)
+        rotations = np.array([Rotation.from_quat(o.orientation).as_matrix() for o in obstacles])
+        return self.evaluator.distances(qs, centres, rotations).min(axis=1) >= 0.0
 
     def tool(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The tool frame's position and orientation at configuration q."""

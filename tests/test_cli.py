@@ -194,9 +194,7 @@ def test_the_optimisers_load_pycma_without_its_plotting_and_statistics():
             "assert callable(cma.CMAEvolutionStrategy); "
             "print(sorted(m for m in ('matplotlib', 'matplotlib.pyplot', 'scipy.stats') if m in sys.modules)); "
             "import matplotlib.pyplot, scipy.stats; print(callable(matplotlib.pyplot.figure))")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.split() == ["[]", "True"]
+    assert _printed_by(code) == ["[]", "True"]
 
 
 def test_retiming_loads_toppra_without_pyplot():
@@ -206,6 +204,11 @@ def test_retiming_loads_toppra_without_pyplot():
             "r = retime(np.array([0.0, 1.0]), np.array([[0.0], [1.0]]), velocity=np.array([1.0])); "
             "print(round(r.duration_s, 2), 'matplotlib.pyplot' in sys.modules); "
             "import toppra.algorithm.algorithm as a; print(callable(a.plt.figure))")
+    assert _printed_by(code) == ["1.0", "False", "True"]
+
+
+def _printed_by(code: str) -> list[str]:
+    """The words a fresh interpreter prints running ``code`` (what it imports is its own)."""
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.split() == ["1.0", "False", "True"]
+    return result.stdout.split()

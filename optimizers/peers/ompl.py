@@ -36,8 +36,8 @@ OMPL_PLANNERS = {"RRTConnect": False, "RRT": False, "KPIECE1": False, "RRTstar":
 
 class OMPLOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
-    time_limit_s: float = Field(2.0, gt=0, le=600, description="the planner's time (a feasible planner stops "
-                                "at its first path)")
+    time_limit_s: float = Field(5.0, gt=0, le=600, description="the planner's time: RRT-Connect, RRT and "
+                                "KPIECE stop at their first path, the asymptotically optimal ones use all of it")
     simplify_s: float = Field(1.0, ge=0, le=60, description="the path simplifier's time (0: none)")
     resolution: float = Field(0.001, gt=0, le=0.1, description="motion checks' spacing, a share of the "
                               "joint box's extent (OMPL's state validity checking resolution)")
@@ -115,7 +115,9 @@ def goal_configuration(problem: Problem) -> np.ndarray | None:
     final = problem.initial_x[-problem.dof:]
     if collision_free(problem, final[None])[0]:
         return final
-    solutions = problem.goal_configurations(problem.goal, problem.goal_rotation, [final], wanted=None)
+    hint = problem.scenario.goal.ik_seed  # a scenario's own word on where the goal is reached (MBM's)
+    seeds = [final] if hint is None else [np.asarray(hint, dtype=float), final]
+    solutions = problem.goal_configurations(problem.goal, problem.goal_rotation, seeds, wanted=None)
     free = solutions[collision_free(problem, solutions)] if len(solutions) else solutions
     if not len(free):
         return None

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from viapoint.env import Problem
-from viapoint.optimizers import machine_info, minimize
+from viapoint.optimizers import machine_info, minimize, optimizer_spec
 
 OUT = Path(__file__).resolve().parent
 STUDY_CPU_S = {"paper-two-link": {"test1": 81, "test2": 83, "test3": 129},
@@ -394,32 +394,41 @@ def cluster_throughput(jobs: int = 16) -> list[dict]:
             process.wait(timeout=30)
 
 
+#: The baseline beside the default optimiser in ``durations``: OMPL + toppra (issue 31 item 4).
+PEER = "ompl:RRTConnect"
+
+
 def durations(seeds: int = 1) -> list[dict]:
-    """Per 7-DoF scenario and variant, the default optimiser's plan (seed 0 ...): its duration T,
-    its path's time-optimal T_toppra and the jerk-bounded retiming, the verdict and the planning
-    time; the shortest duration the problem allows beside them (issue 31's table)."""
+    """Per 7-DoF scenario and variant, the default optimiser's plan (seed 0 ...) and the OMPL +
+    toppra peer's (``PEER``): the duration T, its path's time-optimal T_toppra and the
+    jerk-bounded retiming, the energy, the verdict and the planning time; the shortest duration
+    the problem allows beside them (issue 31's table)."""
     from viapoint.env.motion.retime import executable, retime_plan
     from viapoint.optimizers.registry import DEFAULT_OPTIMIZER
 
     rows = []
     for scenario in ("panda-shelf", "panda-table", "panda-can", "iiwa-reach"):
         for variant in ("avoid", "balanced"):
-            with Problem(scenario, variant=variant) as problem:
-                for seed in range(seeds):
-                    started = time.perf_counter()
-                    x = minimize(problem, DEFAULT_OPTIMIZER, seed=seed).x
-                    planning = time.perf_counter() - started
-                    verdict = problem.judge(problem.report(x), problem.evaluate(x))
-                    reference = retime_plan(problem, x)
-                    runnable = executable(problem, reference)
-                    duration = problem.layout.split(x)[2]
-                    rows.append({"scenario": scenario, "variant": variant, "optimizer": DEFAULT_OPTIMIZER,
-                                 "seed": seed, "duration_range_s": list(problem.layout.duration_range),
-                                 "duration_s": duration, "time_optimal_duration_s": reference.duration_s,
-                                 "duration_over_time_optimal": duration / reference.duration_s,
-                                 "jerk_bounded_duration_s": None if runnable is reference else runnable.duration_s,
-                                 "feasible": verdict.feasible, "violations": verdict.violations,
-                                 "planning_s": planning})
+            for optimizer in (DEFAULT_OPTIMIZER, PEER):
+                with Problem(scenario, variant=variant, via_points=optimizer_spec(optimizer).via_points) as problem:
+                    for seed in range(seeds):
+                        started = time.perf_counter()
+                        x = minimize(problem, optimizer, seed=seed).x
+                        planning = time.perf_counter() - started
+                        report = problem.report(x)
+                        verdict = problem.judge(report, problem.evaluate(x))
+                        reference = retime_plan(problem, x)
+                        runnable = executable(problem, reference)
+                        duration = problem.layout.split(x)[2]
+                        rows.append({
+                            "scenario": scenario, "variant": variant, "optimizer": optimizer, "seed": seed,
+                            "duration_range_s": list(problem.layout.duration_range), "duration_s": duration,
+                            "time_optimal_duration_s": reference.duration_s,
+                            "duration_over_time_optimal": duration / reference.duration_s,
+                            "jerk_bounded_duration_s": None if runnable is reference else runnable.duration_s,
+                            "energy_J": float(report.metrics["energy_J"]),
+                            "power_sq_integral": float(report.criteria["power"]),
+                            "feasible": verdict.feasible, "violations": verdict.violations, "planning_s": planning})
     return rows
 
 
@@ -567,10 +576,11 @@ def table(results: dict) -> str:
         lines.append(f"  {r['clients']:24d} {r['per_second']:14.1f} {r['p50_ms']:9.1f} {r['p99_ms']:9.1f} "
                      f"{r.get('load_1min_after', float('nan')):13.2f}")
     if results.get("durations"):
-        lines += ["", "durations of the default optimiser's 7-DoF plans"]
+        lines += ["", f"durations of the 7-DoF plans: the default optimiser's and {PEER}'s (OMPL + toppra)"]
     for r in results.get("durations", []):
-        lines.append(f"  {r['scenario']} {r['variant']}: T {r['duration_s']:.3f} s, T_toppra "
+        lines.append(f"  {r['scenario']} {r['variant']} {r.get('optimizer', '')}: T {r['duration_s']:.3f} s, T_toppra "
                      f"{r['time_optimal_duration_s']:.3f} s (T / T_toppra {r['duration_over_time_optimal']:.2f}), "
+                     f"energy {r.get('energy_J', float('nan')):.1f} J, "
                      f"{'feasible' if r['feasible'] else 'infeasible'}, planned in {r['planning_s']:.1f} s")
     if results.get("latency"):
         lines += ["", "latency, paper-elbow test2 (median s)   wall   start-up  set-up  optimisation  result  exit"]

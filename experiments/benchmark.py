@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,11 +24,13 @@ from viapoint.optimizers import OptimizerChoice, SolveRequest, optimizer_spec
 
 __all__ = [
     "EPSILONS",
+    "MOTION",
     "BenchmarkJob",
     "Run",
     "benchmark_jobs",
     "best_known",
     "load_references",
+    "motion_of",
     "performance_profile",
     "references_path",
     "runs_of",
@@ -124,6 +126,7 @@ class Run:
     seconds: float
     to_feasible: tuple[int, float] | None
     to_target: dict[float, tuple[int, float] | None]
+    motion: dict = field(default_factory=dict)  # ``motion_of``: what the plan's motion measures
 
     @property
     def excess(self) -> float:
@@ -148,8 +151,24 @@ def runs_of(results: list[dict], families: dict[str, str], best: dict[str, float
             to_target[eps] = None if hit is None or not result["feasible"] else (int(history[hit][0]), seconds[hit])
         out.append(Run(name, families.get(name, name.split("/")[0]), result["optimizer"]["name"], result["seed"],
                        bool(result["feasible"]), float(result["objective"]), f_best, int(result["evaluations"]),
-                       float(result["wall_time_s"]), _to_feasible(result), to_target))
+                       float(result["wall_time_s"]), _to_feasible(result), to_target, motion_of(result)))
     return out
+
+
+#: The motion measures a benchmark compares beside the cost (``motion_of``), as the report names them.
+MOTION = {"duration_s": "duration (s)", "duration_over_time_optimal": "T / T_toppra", "energy_J": "energy (J)",
+          "power_sq_integral": "f3", "clearance_m": "clearance (mm)", "path_length_rad": "joint path (rad)"}
+
+
+def motion_of(result: dict) -> dict:
+    """A result's ``MOTION`` measures: its metrics, and the joint-space path length, the sum of
+    |q_{k+1} - q_k| over the cost grid's samples (a chord sum: at most the curve's length)."""
+    metrics = result.get("metrics", {})
+    out = {key: metrics.get(key) for key in MOTION if key in metrics}
+    q = (result.get("samples") or {}).get("q")
+    if q:
+        out["path_length_rad"] = float(np.linalg.norm(np.diff(np.asarray(q, dtype=float), axis=0), axis=1).sum())
+    return {key: float(value) for key, value in out.items() if value is not None and np.isfinite(value)}
 
 
 def _to_feasible(result: dict) -> tuple[int, float] | None:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from viapoint.experiments.benchmark import EPSILONS, Run, performance_profile
+from viapoint.experiments.benchmark import EPSILONS, MOTION, Run, performance_profile
 
 __all__ = ["median_to_target", "write_benchmark_report"]
 
@@ -155,6 +155,50 @@ def _tables(runs: list[Run]) -> list[str]:
     return lines
 
 
+def _motions(runs: list[Run]) -> list[str]:
+    """Per family and optimiser, the medians of the feasible runs' motions; then, for each pair
+    of optimisers, their ratios on the instances both solve."""
+    def value(run: Run, key: str) -> float | None:
+        v = run.motion.get(key)
+        return None if v is None else 1e3 * v if key == "clearance_m" else v
+
+    lines = ["Medians over each optimiser's feasible runs (time to feasible: over all its runs, – where under "
+             "half get there):", "",
+             "| family | optimizer | feasible | time to feasible (s) | " + " | ".join(MOTION.values()) + " |",
+             "|---|---|---|---|" + "---|" * len(MOTION)]
+    for family in dict.fromkeys(r.family for r in runs):
+        for optimizer in sorted({r.optimizer for r in runs if r.family == family}):
+            mine = [r for r in runs if r.family == family and r.optimizer == optimizer]
+            solved = [r for r in mine if r.feasible]
+            first = median_to_target([None if r.to_feasible is None else r.to_feasible[1] for r in mine])
+            lines.append(f"| {family} | {optimizer} | {len(solved)}/{len(mine)} | "
+                         f"{'–' if first is None else _number(first)} | "
+                         + " | ".join(_median([value(r, k) for r in solved]) for k in MOTION) + " |")
+    optimizers = sorted({r.optimizer for r in runs})
+    pairs = [(a, b) for i, a in enumerate(optimizers) for b in optimizers[i + 1:]]
+    if pairs:
+        lines += ["", "Head to head on the instances both solve (median of the per-instance ratio a / b over "
+                  "their seeds' medians):", "",
+                  "| a | b | both solve | duration | energy | f3 | joint path |", "|---|---|---|---|---|---|---|"]
+    for a, b in pairs:
+        both = [i for i in dict.fromkeys(r.instance for r in runs)
+                if any(r.feasible for r in runs if r.instance == i and r.optimizer == a)
+                and any(r.feasible for r in runs if r.instance == i and r.optimizer == b)]
+
+        def ratio(key: str, a=a, b=b, both=both) -> str:
+            values = []
+            for instance in both:
+                mine, theirs = ([r.motion.get(key) for r in runs if r.instance == instance and r.optimizer == o
+                                 and r.feasible and r.motion.get(key) is not None] for o in (a, b))
+                if mine and theirs and np.median(theirs) > 0:
+                    values.append(float(np.median(mine) / np.median(theirs)))
+            return _median(values)
+
+        lines.append(f"| {a} | {b} | {len(both)} | {ratio('duration_s')} | {ratio('energy_J')} | "
+                     f"{ratio('power_sq_integral')} | {ratio('path_length_rad')} |")
+    return lines
+
+
 def _winners(runs: list[Run]) -> list[str]:
     """Per family: the optimiser with most feasible results, ties broken by the median excess."""
     seeds = max((len({r.seed for r in runs if r.optimizer == o and r.instance == i})
@@ -183,13 +227,13 @@ def _write_csv(runs: list[Run], out_dir: Path) -> None:
         writer = csv.writer(handle)
         writer.writerow(["instance", "family", "optimizer", "seed", "feasible", "objective", "f_best", "excess",
                          "evaluations", "wall_time_s", "feasible_at_evaluations", "feasible_at_s"]
-                        + [f"eps_{e:g}_{unit}" for e in EPSILONS for unit in ("evaluations", "s")])
+                        + [f"eps_{e:g}_{unit}" for e in EPSILONS for unit in ("evaluations", "s")] + list(MOTION))
         for r in runs:
             row = [r.instance, r.family, r.optimizer, r.seed, r.feasible, r.objective, r.f_best, r.excess,
                    r.evaluations, r.seconds, *(r.to_feasible or ("", ""))]
             for e in EPSILONS:
                 row += list(r.to_target[e] or ("", ""))
-            writer.writerow(row)
+            writer.writerow(row + [r.motion.get(key, "") for key in MOTION])
     with (out_dir / "ecdf.csv").open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["optimizer", "axis", "x", "share_reached"])
@@ -208,7 +252,8 @@ def write_benchmark_report(runs: list[Run], out_dir: str | Path, *, title: str, 
     if not runs:
         lines.append("No finished runs yet.")
     else:
-        lines += ["## Summary", "", *_tables(runs), "", "## Where each wins", "", *_winners(runs), ""]
+        lines += ["## Summary", "", *_tables(runs), "", "## Where each wins", "", *_winners(runs), "",
+                  "## The motions", "", *_motions(runs), ""]
         for name, caption in _figures(runs, out_dir):
             lines += [f"### {caption}", "", f"![{caption}]({name})", ""]
         lines += ["The numbers: `runs.csv` (a row per run, runtimes to each target), `ecdf.csv` (the curves).", ""]

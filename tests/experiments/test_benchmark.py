@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import subprocess
 import sys
@@ -16,11 +17,12 @@ from viapoint.experiments.benchmark import (
     Run,
     best_known,
     load_references,
+    motion_of,
     performance_profile,
     runs_of,
     update_references,
 )
-from viapoint.experiments.benchmark_report import ecdf, median_to_target
+from viapoint.experiments.benchmark_report import _motions, ecdf, median_to_target
 from viapoint.experiments.suite import load_suite
 
 
@@ -94,6 +96,9 @@ def test_a_benchmark_runs_resumes_and_reports(tmp_path):
     stamps = [p.stat().st_mtime_ns for p in jobs]
     rows = list(csv.DictReader((out / "runs.csv").open()))
     assert len(rows) == len(jobs) and {r["family"] for r in rows} == {"study", "moved"}
+    assert all(float(r["path_length_rad"]) > 0 for r in rows)  # the motion columns
+    durations = sorted(float(r["duration_s"]) for r in rows)
+    assert durations == sorted(json.loads(p.read_text())["metrics"]["duration_s"] for p in jobs)
     references = json.loads((tmp_path / "tiny.references.json").read_text())["instances"]
     feasible = [r for r in rows if r["feasible"] == "True"]
     for name, entry in references.items():  # the reference is the best feasible run of its instance
@@ -124,3 +129,24 @@ def test_the_median_to_a_target_counts_every_run():
     assert median_to_target(hard) >= median_to_target(easy)
     assert median_to_target([None, None, 5]) is None  # fewer than half reach it
     assert median_to_target([]) is None
+
+
+def test_a_runs_motion_is_its_metrics_and_the_chord_length_of_its_joint_path():
+    result = _result("i", "a", [[1, 2.0]]) | {
+        "metrics": {"duration_s": 2.0, "energy_J": 5.0, "clearance_m": 0.004, "power_sq_integral": float("nan")},
+        "samples": {"q": [[0.0, 0.0], [3.0, 4.0], [3.0, 4.0], [0.0, 0.0]]}}
+    motion = motion_of(result)
+    assert motion == {"duration_s": 2.0, "energy_J": 5.0, "clearance_m": 0.004, "path_length_rad": 10.0}  # 5 + 0 + 5
+
+
+def test_head_to_head_compares_only_what_both_solve():
+    def run(instance, optimizer, feasible, duration, energy):
+        return dataclasses.replace(_run(instance, optimizer, 1.0, feasible),
+                                   motion={"duration_s": duration, "energy_J": energy})
+
+    runs = [run("p", "a", True, 2.0, 10.0), run("p", "b", True, 1.0, 20.0),
+            run("q", "a", True, 4.0, 10.0), run("q", "b", True, 1.0, 40.0),
+            run("r", "a", True, 9.0, 9.0), run("r", "b", False, 1.0, 1.0)]  # r: only a solves it
+    row = [line for line in _motions(runs) if line.startswith("| a | b |")][-1]  # under the header
+    # duration ratios 2 and 4 (median 3), energy 0.5 and 0.25 (median 0.375); r left out
+    assert row == "| a | b | 2 | 3 | 0.375 | – | – |"

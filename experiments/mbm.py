@@ -46,7 +46,7 @@ from scipy.spatial.transform import Rotation
 from viapoint.env import parse_scenario
 from viapoint.env.problem.problem import robot_and_scene
 from viapoint.env.problem.validation import read_yaml
-from viapoint.experiments.suite import stable_seed
+from viapoint.experiments.seeding import stable_seed
 
 __all__ = ["AS_CODED", "DRAWN", "ROBOTS", "VARIANTS", "Draws", "MBMError", "MBMProblem", "draw_scenarios",
            "drawn_scenarios", "load_problem", "mbm_distance", "sample_scene"]

@@ -12,7 +12,6 @@ the gymnasium API can run it.
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
@@ -24,6 +23,7 @@ from scipy.spatial.transform import Rotation
 from viapoint.env import Problem, load_scenario, parse_scenario
 from viapoint.env.envs.tasks import TaskSampler
 from viapoint.env.problem.validation import read_yaml, validate_mapping
+from viapoint.experiments.seeding import stable_seed
 
 __all__ = ["SUITES", "Instance", "SuiteConfig", "SuiteError", "instances", "load_suite", "stable_seed"]
 
@@ -184,8 +184,3 @@ def _perturbed(scenario: str, variant: str, family: Family, seed: int) -> dict:
 
 def _quaternion(rotation: np.ndarray) -> list[float]:
     return [float(v) for v in Rotation.from_matrix(rotation).as_quat()]
-
-
-def stable_seed(text: str) -> int:
-    """A seed from a name that does not change between runs (``hash`` of a str does)."""
-    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "little")

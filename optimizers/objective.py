@@ -187,20 +187,29 @@ class Objective:
         """What the dense-grid verdict finds wrong with the best point so far (not counted)."""
         return ["none evaluated"] if self.best_z is None else self._violations(self.best_z, *self._best_source)
 
+    def _score_once(self, z: np.ndarray) -> tuple[float, tuple]:
+        """One counted evaluation of z outside the search (not taken as a best by itself)."""
+        if self.evaluations >= self.budget:
+            raise Stop("budget")
+        values, batches = safe_costs(self.problem, z[None], self.weights)
+        self.evaluations += 1
+        return float(values[0]), batches[0]
+
+    def _answer(self, z: np.ndarray, value: float, source: tuple) -> None:
+        """Make z the run's answer; the history records it."""
+        self.best_objective, self.best_z, self._best_source = value, z.copy(), source
+        self.history.append([self.evaluations, self.best_objective])
+        self.history_seconds.append(self.wall_time)
+
     def settle_on(self, z: Sequence[float]) -> bool:
         """Make box point z the run's answer where it passes the verdict and the best point so far
         does not (a plan a little costlier, but feasible, over a cheaper one that is not): one
         evaluation; the history records it.  Returns whether it did."""
         z = np.asarray(z, dtype=float)
-        if self.evaluations >= self.budget:
-            raise Stop("budget")
-        values, batches = safe_costs(self.problem, z[None], self.weights)  # judged here, not as a best
-        self.evaluations += 1
-        if not self.best_violations() or values[0] >= INFEASIBLE_COST or self._violations(z, *batches[0]):
+        value, source = self._score_once(z)
+        if not self.best_violations() or value >= INFEASIBLE_COST or self._violations(z, *source):
             return False
-        self.best_objective, self.best_z, self._best_source = float(values[0]), z.copy(), batches[0]
-        self.history.append([self.evaluations, self.best_objective])
-        self.history_seconds.append(self.wall_time)
+        self._answer(z, value, source)
         if self.track_feasible and self.first_feasible is None:
             self.first_feasible = (self.evaluations, self.wall_time)
         return True
@@ -209,15 +218,10 @@ class Objective:
         """Make box point z the run's answer whatever it costs (a planner's answer is its plan, not
         the cheapest point it scored): one evaluation; returns ``message``."""
         z = np.asarray(z, dtype=float)
-        if self.evaluations >= self.budget:
-            raise Stop("budget")
-        values, batches = safe_costs(self.problem, z[None], self.weights)
-        self.evaluations += 1
-        self.best_objective, self.best_z, self._best_source = float(values[0]), z.copy(), batches[0]
-        self.history.append([self.evaluations, self.best_objective])
-        self.history_seconds.append(self.wall_time)
+        value, source = self._score_once(z)
+        self._answer(z, value, source)
         if self.track_feasible:  # the answer's, not the start's
-            self.first_feasible = (self.evaluations, self.wall_time) if self._feasible(z, *batches[0]) else None
+            self.first_feasible = (self.evaluations, self.wall_time) if self._feasible(z, *source) else None
         return message
 
     def problem_cost(self, z: Sequence[float]) -> float:

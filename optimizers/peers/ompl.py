@@ -75,8 +75,10 @@ def plan_path(problem: Problem, planner: str, options: OMPLOptions, seed: int) -
     space.setBounds(bounds)
     setup = geometric.SimpleSetup(space)
 
+    poses = problem.obstacle_centres(), problem.obstacle_rotations()  # once: OMPL asks state by state
+
     def valid(state) -> bool:
-        return bool(collision_free(problem, np.fromiter((state[i] for i in range(n)), float, n)[None])[0])
+        return bool(collision_free(problem, np.fromiter((state[i] for i in range(n)), float, n)[None], poses)[0])
 
     setup.setStateValidityChecker(valid)
     ends = space.allocState(), space.allocState()
@@ -100,12 +102,14 @@ def plan_path(problem: Problem, planner: str, options: OMPLOptions, seed: int) -
     return waypoints, f"{planner}: a path of {len(waypoints)} waypoints ({status}){unseeded}"
 
 
-def collision_free(problem: Problem, configurations: np.ndarray) -> np.ndarray:
-    """Which configurations (S, n) keep off every obstacle on the hot path's shapes (S,)."""
+def collision_free(problem: Problem, configurations: np.ndarray,
+                   poses: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Which configurations (S, n) keep off every obstacle on the hot path's shapes (S,);
+    ``poses``: the obstacles' centres and rotations, where the caller holds them already."""
     if not problem.scene.obstacles:
         return np.ones(len(configurations), dtype=bool)
-    distances = problem.evaluator.distances(configurations, problem.obstacle_centres(), problem.obstacle_rotations())
-    return distances.min(axis=1) > 0.0
+    centres, rotations = poses or (problem.obstacle_centres(), problem.obstacle_rotations())
+    return problem.evaluator.distances(configurations, centres, rotations).min(axis=1) > 0.0
 
 
 def goal_configuration(problem: Problem) -> np.ndarray | None:

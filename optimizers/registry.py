@@ -30,6 +30,8 @@ from viapoint.optimizers.methods import (
     run_random_search,
 )
 from viapoint.optimizers.objective import Objective, Progress, Stop
+from viapoint.optimizers.peers.drake import PREFIX as DRAKE_PREFIX
+from viapoint.optimizers.peers.drake import DrakeOptions, check_drake, run_drake
 from viapoint.optimizers.peers.ompl import PREFIX as OMPL_PREFIX
 from viapoint.optimizers.peers.ompl import OMPLOptions, check_planner, run_ompl
 from viapoint.optimizers.pool import problem_pool
@@ -85,8 +87,10 @@ def optimizer_spec(name: str) -> OptimizerSpec:
         return _external_spec(name)
     if isinstance(name, str) and name.startswith(OMPL_PREFIX):
         return _ompl_spec(name)
-    raise ValueError(f"unknown optimizer {name!r}; choose from {sorted(OPTIMIZERS)}, ng:NAME (Nevergrad) "
-                     "or ompl:NAME (OMPL)")
+    if isinstance(name, str) and name.startswith(DRAKE_PREFIX):
+        return _drake_spec(name)
+    raise ValueError(f"unknown optimizer {name!r}; choose from {sorted(OPTIMIZERS)}, ng:NAME (Nevergrad), "
+                     "ompl:NAME (OMPL) or drake:kto (Drake)")
 
 
 @functools.cache
@@ -151,6 +155,13 @@ def _ompl_spec(name: str) -> OptimizerSpec:
     check_planner(name)
     return OptimizerSpec(name, f"OMPL's {name[len(OMPL_PREFIX):]}, path simplification, toppra's timing",
                          OMPLOptions, functools.partial(run_ompl, name), False, 2, True, PEER_VIA_POINTS)
+
+
+@functools.cache
+def _drake_spec(name: str) -> OptimizerSpec:
+    check_drake(name)
+    return OptimizerSpec(name, "Drake's KinematicTrajectoryOptimization: least duration, SNOPT", DrakeOptions,
+                         functools.partial(run_drake, name), False, 2, False, PEER_VIA_POINTS)
 
 
 #: The obstacle-free stage's name in progress reports.

@@ -542,7 +542,7 @@ class _Parser(argparse.ArgumentParser):
 def _cmd_optimizers(args: argparse.Namespace) -> int:
     from viapoint.optimizers import OPTIMIZERS
     from viapoint.optimizers.external import NevergradOptions
-    from viapoint.optimizers.peers import OMPL_PLANNERS, OMPLOptions
+    from viapoint.optimizers.peers import OMPL_PLANNERS, DrakeOptions, OMPLOptions
     from viapoint.optimizers.registry import PEER_VIA_POINTS
 
     for name, spec in OPTIMIZERS.items():
@@ -554,6 +554,9 @@ def _cmd_optimizers(args: argparse.Namespace) -> int:
     options = ", ".join(f"{k}={v.default}" for k, v in OMPLOptions.model_fields.items())
     print(f"{'ompl:NAME':12s} OMPL's planner NAME ({', '.join(OMPL_PLANNERS)}), path simplification, toppra's "
           f"timing, as a {PEER_VIA_POINTS}-via-point plan (a peer), the peers extra\n  options: {options}")
+    options = ", ".join(f"{k}={v.default}" for k, v in DrakeOptions.model_fields.items())
+    print(f"{'drake:kto':12s} Drake's KinematicTrajectoryOptimization, least duration under the velocity and "
+          f"acceleration limits, as a {PEER_VIA_POINTS}-via-point plan (a peer), the peers extra\n  options: {options}")
     return 0
 
 
@@ -564,7 +567,8 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--scenario", required=True, help="shipped scenario name or a scenario file")
     solve.add_argument("--variant", help="a variant of the scenario (e.g. test2)")
     solve.add_argument("--optimizer", help=f"{DEFAULT_OPTIMIZER} (the default), bfgs, lbfgsb, cmaes, nelder-mead, "
-                       "random, ng:NAME (Nevergrad's) or ompl:NAME (OMPL's planner, a peer)")
+                       "random, ng:NAME (Nevergrad's), ompl:NAME (OMPL's planner, a peer) or drake:kto "
+                       "(Drake's, a peer)")
     solve.add_argument("--options", help="optimizer options, e.g. popsize=16,sigma0=0.3")
     solve.add_argument("--via-points", type=int, help="number of via points (default: the variant's, or 1)")
     solve.add_argument("--samples", type=int, help="samples N for the cost (default: the scenario's)")
@@ -587,8 +591,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("benchmark", help="run optimisers on a benchmark suite: ECDFs, profiles, report")
     bench.add_argument("suite", help="a shipped suite's name (default) or a suite file (YAML)")
     bench.add_argument("--optimizers", default="bfgs,lbfgsb,cmaes,nelder-mead,random",
-                       help="comma-separated, built-in, ng:NAME (Nevergrad) or ompl:NAME (OMPL), "
-                       "e.g. bfgs,cmaes,ng:DE,ompl:RRTConnect")
+                       help="comma-separated, built-in, ng:NAME (Nevergrad), ompl:NAME (OMPL) or drake:kto "
+                       "(Drake), e.g. bfgs,cmaes,ng:DE,ompl:RRTConnect,drake:kto")
     bench.add_argument("--budget", type=_positive_int, default=3000, help="evaluations per run (default 3000)")
     bench.add_argument("--seeds", type=_positive_int, default=1, help="seeds per stochastic optimiser (default 1)")
     bench.add_argument("--quick", action="store_true", help="only the suite's quick subset")

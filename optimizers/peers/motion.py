@@ -15,6 +15,7 @@ The result is then judged, costed and exported as any optimiser's.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +24,7 @@ from viapoint.env import Problem
 from viapoint.env.motion.retime import retime
 from viapoint.env.problem.verdict import ACTUATOR_VIOLATIONS
 
-__all__ = ["PeerMotion", "path_clearance", "peer_design"]
+__all__ = ["PeerMotion", "TimedDesign", "path_clearance", "peer_design", "timed_design"]
 
 #: Samples of a path's clearance check, per waypoint interval.
 CHECK_SAMPLES = 400
@@ -108,13 +109,29 @@ def peer_design(problem: Problem, waypoints: np.ndarray) -> PeerMotion:
                     torque=limits["torque"], inverse_dynamics=problem.evaluator.torques)
     if timing is None:
         raise ValueError("the problem has no velocity, acceleration or torque limits to time a path under")
-    instants = np.linspace(0.0, timing.duration_s, problem.layout.via_points + 2)
-    states = timing.state(instants)[0]
-    states[0], states[-1] = waypoints[0], waypoints[-1]
-    x = problem.layout.join(instants[1:-1], states[1:-1], timing.duration_s, states[-1])
+    timed = timed_design(problem, timing.duration_s, lambda t: timing.state(t)[0], waypoints[-1])
+    return PeerMotion(timed.x, waypoints, timing.duration_s, timed.spline_stretch, clearance)
+
+
+@dataclass(frozen=True)
+class TimedDesign:
+    """A timed motion as the problem's spline: the design and the slow-down it needed (>= 1)."""
+
+    x: np.ndarray
+    spline_stretch: float
+
+
+def timed_design(problem: Problem, duration: float, state: Callable[[np.ndarray], np.ndarray],
+                 final: np.ndarray) -> TimedDesign:
+    """The problem's spline through a motion's states ``state(t)`` ((len(t), n)) at ``via_points + 2``
+    equally spaced instants of its ``duration``, ending at ``final`` exactly (the motion's end,
+    which its timing reaches to rounding), slowed uniformly until the verdict finds every limit
+    kept."""
+    instants = np.linspace(0.0, duration, problem.layout.via_points + 2)
+    states = np.array(state(instants), dtype=float)
+    x = problem.layout.join(instants[1:-1], states[1:-1], duration, np.asarray(final, dtype=float))
     stretch = _least_stretch(problem, x)
-    return PeerMotion(problem.layout.retimed(x, timing.duration_s * stretch), waypoints, timing.duration_s,
-                      stretch, clearance)
+    return TimedDesign(problem.layout.retimed(x, duration * stretch), stretch)
 
 
 def _least_stretch(problem: Problem, x: np.ndarray) -> float:

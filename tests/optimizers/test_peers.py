@@ -96,3 +96,56 @@ def test_a_planner_heads_for_a_collision_free_goal_configuration():
         assert collision_free(problem, goal[None])[0]
         assert np.linalg.norm(problem.end_effector(goal) - problem.goal) < 1e-6
         assert np.all((goal >= problem.limits[:, 0]) & (goal <= problem.limits[:, 1]))
+
+
+def test_drake_is_named_and_checked():
+    with pytest.raises(ValueError, match="Drake planners offered: kto"):
+        optimizer_spec("drake:gcs")
+    with pytest.raises(ValueError, match=r"optimizer options: drake:kto\.margin_m"):
+        SolveRequest(scenario="panda-shelf", optimizer={"name": "drake:kto", "options": {"margin_m": -1.0}})
+    request = SolveRequest(scenario="panda-shelf", optimizer={"name": "drake:kto"})
+    assert request.problem_via_points == 20
+    assert not optimizer_spec("drake:kto").stochastic  # SNOPT has no seed
+
+
+@pytest.mark.parametrize("scenario", ["panda-shelf", "panda-can", "iiwa-reach"])
+def test_drakes_scene_is_the_hot_paths_robot_and_obstacles(scenario):
+    """Drake's own kinematics and distance queries (FCL), on the plant built from the same URDF and
+    the hot path's shapes, against the hot path's kernels: the tool point to 1e-9 m, and every
+    distance to 0.5 mm (Drake adds the largest hull rounding to all links, so it is never farther,
+    to its GJK's 1e-6 m),
+    with the same sign wherever the margin is clear of that."""
+    from viapoint.optimizers.peers.drake_scene import drake_scene
+
+    with Problem(scenario) as problem:
+        scene = drake_scene(problem)
+        plant, context = scene.plant, scene.plant_context
+        tool = plant.GetFrameByName(problem.scene.ee_link_name)
+        rng = np.random.default_rng(7)
+        low, high = problem.limits.T
+        configurations = low + (high - low) * rng.random((100, problem.dof))
+        ours = problem.evaluator.distances(configurations, problem.obstacle_centres(),
+                                           problem.obstacle_rotations()).min(axis=1)
+        theirs = np.array([scene.distances(q).min() for q in configurations])
+        assert np.all(theirs <= ours + 1e-5)  # FCL's GJK stops at about 1e-6 m
+        assert np.all(theirs >= ours - 5e-4)
+        clear = np.abs(ours) > 1e-3
+        assert np.all((theirs[clear] > 0) == (ours[clear] > 0)) and 0 < np.mean(ours < 0) < 1
+        for q in configurations[:10]:
+            plant.SetPositions(context, scene.to_plant(q))
+            pose = plant.CalcRelativeTransform(context, plant.world_frame(), tool)
+            assert np.allclose(pose.multiply(problem.evaluator.kernel_model.ee_offset), problem.end_effector(q),
+                               atol=1e-9)
+
+
+@pytest.mark.slow
+def test_drake_kto_result_is_a_viapoint_result():
+    result = solve(SolveRequest(scenario="panda-shelf", variant="balanced", optimizer={"name": "drake:kto"}))
+    assert result["feasible"], result["verdict"]["summary"]
+    assert result["via_points"] == 20 and result["evaluations"] == 2
+    assert "SNOPT" in result["message"] and "kto" in result["message"]
+    # its own least duration, under the limits: well below the initial trajectory's
+    with Problem("panda-shelf", variant="balanced", via_points=20) as problem:
+        initial = problem.layout.split(problem.initial_x)[2]
+        duration = result["trajectory"]["knot_times"][-1]
+        assert problem.duration_range[0] <= duration < 0.5 * initial

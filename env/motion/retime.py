@@ -214,15 +214,21 @@ ARC_POINTS = 4001
 
 def _by_arc_length(toppra, knot_times: np.ndarray, knot_positions: np.ndarray):
     """The clamped cubic's path parameterised by its joint-space arc length: an interpolating cubic
-    through ``ARC_POINTS`` of its points (closer at the ends), within 1e-9 rad of it.  In its own
-    parameter the clamped cubic's tangent vanishes at both ends, where toppra then steps the path
-    acceleration up by orders of magnitude; harmless for toppra's timing, but averaging it would
-    carry those steps into the middle of the motion."""
+    through ``ARC_POINTS`` of its points equally spaced in arc length, within 1e-9 rad of it.  In
+    its own parameter the clamped cubic's tangent vanishes at both ends, where toppra then steps
+    the path acceleration up by orders of magnitude; harmless for toppra's timing, but averaging
+    it would carry those steps into the middle of the motion.  The arc length is measured on
+    points closer at the ends (where it grows as the parameter squared); the interpolating points
+    are not: 1e-14 rad apart there, their rounding would make the path's slope noisy in the
+    sixth digit, and a torque rate differenced over microseconds with it."""
     from scipy.interpolate import CubicSpline
 
     own = CubicSpline(knot_times, knot_positions, bc_type="clamped")
-    u = knot_times[0] + (knot_times[-1] - knot_times[0]) * 0.5 * (1 - np.cos(np.linspace(0.0, np.pi, ARC_POINTS)))
-    points = own(u)
+    u = knot_times[0] + (knot_times[-1] - knot_times[0]) * 0.5 * (1 - np.cos(np.linspace(0.0, np.pi, 4 * ARC_POINTS)))
+    fine = own(u)
+    measured = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(fine, axis=0), axis=1))])
+    even = np.interp(np.linspace(0.0, measured[-1], ARC_POINTS), measured, u)
+    points = own(even)
     length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
     return toppra.SplineInterpolator(length, points, bc_type="not-a-knot")
 

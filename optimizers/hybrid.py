@@ -7,8 +7,9 @@ the obstacle-free route.  So: the obstacle-free warm start (as the other methods
 with IPOP restarts for a share of the budget (each restart's best point a candidate
 basin), BFGS from the best distinct basins, and rounds of both, each restart's population
 doubled, while a round still improves the best.  Where the best plan is not feasible, a
-restoration stage minimises the cost with the obstacle term weighted up from it and
-polishes the result.  Every random choice comes from the seed.
+restoration stage moves a plan that misses the goal onto another inverse-kinematics
+solution of it, and minimises the cost with the obstacle term weighted up from a plan in
+collision and polishes the result.  Every random choice comes from the seed.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from collections.abc import Callable
 import numpy as np
 from pydantic import BaseModel, Field
 
+from viapoint.optimizers.goals import clear_goal_configurations
 from viapoint.optimizers.methods import (
     RESTART_GAIN,
     BFGSStepOptions,
@@ -126,6 +128,8 @@ def _restore(objective: Objective, options: CMAESBFGSOptions) -> str:
     criterion weighted down (the limit penalty, in effect, up) and settle on that plan."""
     weights = objective.problem.weights
     message = ""
+    if "goal" in objective.best_violations():
+        message = _restore_goal(objective, options)
     if "collision" in objective.best_violations() and weights["obstacle"] > 0:
         stage = _stage(objective, {**weights, "obstacle": weights["obstacle"] * options.restoration_weight}, options,
                        "restoration (clearance)")
@@ -139,12 +143,37 @@ def _restore(objective: Objective, options: CMAESBFGSOptions) -> str:
     return message
 
 
-def _stage(objective: Objective, weights: dict, options: CMAESBFGSOptions, name: str) -> np.ndarray | None:
-    """BFGS from the best point on ``weights`` for at most half the budget left: its end."""
+def _restore_goal(objective: Objective, options: CMAESBFGSOptions) -> str:
+    """A plan that misses the goal ends where the on-goal projection stops on a joint limit:
+    its end moved onto the nearest collision-free inverse-kinematics solution of the goal,
+    polished with the position term weighted up (which keeps it there), and settled on where
+    that passes the verdict, or the moved plan itself where it does."""
+    problem = objective.problem
+    x = problem.layout.decode(objective.best_z)
+    solutions = clear_goal_configurations(problem, x[-problem.dof:])
+    for final in solutions[:GOAL_CANDIDATES]:
+        x[-problem.dof:] = final
+        moved = problem.layout.encode(x)
+        weights = {**problem.weights, "position": problem.weights["position"] * options.restoration_weight}
+        polished = _stage(objective, weights, options, "restoration (goal)", moved)
+        if any(z is not None and objective.settle_on(z) for z in (polished, moved)):
+            return "restored the goal: a plan ending on another inverse-kinematics solution"
+    return ""
+
+
+#: The goal's solutions, nearest the plan's end first, that a goal restoration tries.
+GOAL_CANDIDATES = 2
+
+
+def _stage(objective: Objective, weights: dict, options: CMAESBFGSOptions, name: str,
+           start: np.ndarray | None = None) -> np.ndarray | None:
+    """BFGS on ``weights`` from ``start`` (default: the best point) for at most half the budget
+    left: its end."""
+    start = objective.best_z if start is None else start
     stage = objective.stage((objective.budget - objective.evaluations) // 2, weights, name)
     try:
-        stage(objective.best_z)
-        quasi_newton(stage, objective.best_z, options, bounded=False)
+        stage(start)
+        quasi_newton(stage, start, options, bounded=False)
     except Stop as stop:  # the stage's own budget ends the stage, not the run
         if stop.reason != "budget":
             raise

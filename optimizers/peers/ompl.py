@@ -22,6 +22,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from viapoint.env import Problem
+from viapoint.optimizers.goals import clear_goal_configurations, collision_free
 from viapoint.optimizers.objective import Objective
 from viapoint.optimizers.peers.motion import peer_design
 
@@ -102,16 +103,6 @@ def plan_path(problem: Problem, planner: str, options: OMPLOptions, seed: int) -
     return waypoints, f"{planner}: a path of {len(waypoints)} waypoints ({status}){unseeded}"
 
 
-def collision_free(problem: Problem, configurations: np.ndarray,
-                   poses: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
-    """Which configurations (S, n) keep off every obstacle on the hot path's shapes (S,);
-    ``poses``: the obstacles' centres and rotations, where the caller holds them already."""
-    if not problem.scene.obstacles:
-        return np.ones(len(configurations), dtype=bool)
-    centres, rotations = poses or (problem.obstacle_centres(), problem.obstacle_rotations())
-    return problem.evaluator.distances(configurations, centres, rotations).min(axis=1) > 0.0
-
-
 def goal_configuration(problem: Problem) -> np.ndarray | None:
     """The configuration a planner heads for: the initial plan's final one (every method's start)
     where it is collision-free, else the collision-free inverse-kinematics solution of the goal
@@ -119,13 +110,8 @@ def goal_configuration(problem: Problem) -> np.ndarray | None:
     final = problem.initial_x[-problem.dof:]
     if collision_free(problem, final[None])[0]:
         return final
-    hint = problem.scenario.goal.ik_seed  # a scenario's own word on where the goal is reached (MBM's)
-    seeds = [final] if hint is None else [np.asarray(hint, dtype=float), final]
-    solutions = problem.goal_configurations(problem.goal, problem.goal_rotation, seeds, wanted=None)
-    free = solutions[collision_free(problem, solutions)] if len(solutions) else solutions
-    if not len(free):
-        return None
-    return free[np.argmin(np.linalg.norm(free - problem.start, axis=1))]
+    free = clear_goal_configurations(problem, problem.start, [final])
+    return free[0] if len(free) else None
 
 
 def run_ompl(name: str, objective: Objective, z0: np.ndarray, options: OMPLOptions, seed: int) -> str:

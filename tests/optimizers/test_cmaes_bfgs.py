@@ -84,3 +84,24 @@ def test_a_feasible_plan_is_preferred_to_a_cheaper_infeasible_one():
         assert objective.history[-1] == [objective.evaluations, objective.best_objective]
         assert not objective.settle_on(start)  # infeasible, and the best is feasible now
         np.testing.assert_array_equal(objective.best_z, around)
+
+
+def test_a_plan_that_misses_the_goal_is_restored_onto_another_solution_of_it():
+    """With the final configuration free, a plan ending halfway to the goal (and through the
+    shelf) is infeasible; the restoration moves its end onto the nearest collision-free
+    inverse-kinematics solution of the goal and polishes: the answer passes the verdict and its
+    tool point is on the goal by forward kinematics."""
+    from viapoint.optimizers.hybrid import CMAESBFGSOptions, _restore
+
+    with Problem("panda-shelf", variant="balanced", final="free") as problem:
+        x = problem.initial_x.copy()
+        x[-problem.dof:] = 0.5 * (problem.start + x[-problem.dof:])
+        objective = Objective(problem, 2000)
+        objective(problem.layout.encode(x))
+        assert {"goal", "collision"} <= set(objective.best_violations())
+        message = _restore(objective, CMAESBFGSOptions())
+        assert "restored the goal" in message and objective.best_violations() == []
+        restored = problem.layout.decode(objective.best_z)
+        assert _verdict(problem, restored).feasible
+        assert np.linalg.norm(problem.end_effector(restored[-problem.dof:]) - problem.goal) < 1e-4
+        assert objective.evaluations <= 2000

@@ -89,6 +89,9 @@ def plan_path(problem: Problem, planner: str, options: OMPLOptions, seed: int) -
     setup.setStartAndGoalStates(*ends)
     information = setup.getSpaceInformation()
     information.setStateValidityCheckingResolution(options.resolution)
+    if planner not in _PARTIAL_MOTIONS:
+        validator = _batched_motions(base, information, space, problem, poses)  # held: C++ keeps a pointer
+        information.setMotionValidator(validator)
     if OMPL_PLANNERS[planner]:
         setup.setOptimizationObjective(base.PathLengthOptimizationObjective(information))
     setup.setPlanner(getattr(geometric, planner)(information))
@@ -101,6 +104,37 @@ def plan_path(problem: Problem, planner: str, options: OMPLOptions, seed: int) -
     path = setup.getSolutionPath()
     waypoints = np.array([[path.getState(k)[i] for i in range(n)] for k in range(path.getStateCount())])
     return waypoints, f"{planner}: a path of {len(waypoints)} waypoints ({status}){unseeded}"
+
+
+#: Planners that ask a motion check where a motion stops being valid, which a Python validator
+#: cannot answer (OMPL's binding drops that overload's answer): they keep OMPL's own, state by state.
+_PARTIAL_MOTIONS = {"KPIECE1"}
+
+
+#: A motion's states are checked every 32nd first, then every 4th, then all.
+_STRIDES = (32, 4, 1)
+
+
+def _batched_motions(base, information, space, problem: Problem, poses: tuple[np.ndarray, np.ndarray]):
+    """OMPL's discrete motion check (the motion's states at its valid-segment count, the end
+    included) with all of a motion's states checked in one call of the hot path's kernels."""
+    n = problem.dof
+
+    class BatchedMotions(base.MotionValidator):
+        def checkMotion(self, s1, s2) -> bool:
+            a = np.fromiter((s1[i] for i in range(n)), float, n)
+            b = np.fromiter((s2[i] for i in range(n)), float, n)
+            segments = max(space.validSegmentCount(s1, s2), 1)
+            states = a + (np.arange(1, segments + 1) / segments)[:, None] * (b - a)
+            index, checked = np.arange(1, segments + 1), np.zeros(segments, dtype=bool)
+            for stride in _STRIDES:  # coarse first: most motions a planner tries collide early
+                picked = ~checked & ((index % stride == 0) | (index == segments))
+                if picked.any() and not collision_free(problem, states[picked], poses).all():
+                    return False
+                checked |= picked
+            return True
+
+    return BatchedMotions(information)
 
 
 def goal_configuration(problem: Problem) -> np.ndarray | None:

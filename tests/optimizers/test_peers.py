@@ -149,3 +149,42 @@ def test_drake_kto_result_is_a_viapoint_result():
         initial = problem.layout.split(problem.initial_x)[2]
         duration = result["trajectory"]["knot_times"][-1]
         assert problem.duration_range[0] <= duration < 0.5 * initial
+
+
+def test_the_batched_motion_check_is_ompls_own(shelf):
+    """OMPL's DiscreteMotionValidator asks the validity checker state by state; ours checks a
+    motion's states in three batches. On 300 random motions of the shelf scene (some clear, some
+    not) both give the same answer."""
+    from ompl import base
+
+    from viapoint.optimizers.peers.ompl import _batched_motions
+
+    n, limits = shelf.dof, shelf.limits
+    poses = shelf.obstacle_centres(), shelf.obstacle_rotations()
+    space = base.RealVectorStateSpace(n)
+    bounds = base.RealVectorBounds(n)
+    for i in range(n):
+        bounds.setLow(i, float(limits[i, 0]))
+        bounds.setHigh(i, float(limits[i, 1]))
+    space.setBounds(bounds)
+    information = base.SpaceInformation(space)
+    information.setStateValidityChecker(lambda state: bool(collision_free(
+        shelf, np.fromiter((state[i] for i in range(n)), float, n)[None], poses)[0]))
+    information.setStateValidityCheckingResolution(0.001)
+    information.setup()
+    rng = np.random.default_rng(3)
+    final = shelf.initial_x[-n:]
+    ends = [(shelf.start, final)] + [(shelf.start + rng.normal(0, 0.3, n), final + rng.normal(0, 0.3, n))
+                                     for _ in range(299)]
+    states = []
+    for a, b in ends:
+        pair = space.allocState(), space.allocState()
+        for state, q in zip(pair, (np.clip(a, *limits.T), np.clip(b, *limits.T)), strict=True):
+            for i in range(n):
+                state[i] = float(q[i])
+        states.append(pair)
+    stock = [information.checkMotion(*pair) for pair in states if information.isValid(pair[0])]
+    validator = _batched_motions(base, information, space, shelf, poses)
+    ours = [validator.checkMotion(*pair) for pair in states if information.isValid(pair[0])]
+    assert ours == stock
+    assert 0.1 < np.mean(stock) < 0.9  # both kinds of motion were asked

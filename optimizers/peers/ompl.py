@@ -27,7 +27,7 @@ from viapoint.optimizers.objective import Objective
 from viapoint.optimizers.peers.motion import peer_design
 
 __all__ = ["OMPL_PLANNERS", "PREFIX", "OMPLOptions", "check_planner", "collision_free", "goal_configuration",
-           "plan_path", "run_ompl"]
+           "joint_space", "plan_path", "run_ompl"]
 
 PREFIX = "ompl:"
 #: The planners offered, and whether each is asymptotically optimal (it spends its whole time).
@@ -64,16 +64,11 @@ def plan_path(problem: Problem, planner: str, options: OMPLOptions, seed: int) -
     util.setLogLevel(util.LogLevel.LOG_NONE)  # its words come back in the message
     util.RNG.setSeed(seed + 1)  # OMPL refuses 0
     seeded = util.RNG.getSeed() == seed + 1
-    n, limits = problem.dof, problem.limits
+    n = problem.dof
     goal = goal_configuration(problem)
     if goal is None:
         return None, f"{planner}: no collision-free inverse-kinematics solution of the goal"
-    space = base.RealVectorStateSpace(n)
-    bounds = base.RealVectorBounds(n)
-    for i in range(n):
-        bounds.setLow(i, float(limits[i, 0]))
-        bounds.setHigh(i, float(limits[i, 1]))
-    space.setBounds(bounds)
+    space = joint_space(base, problem.limits)
     setup = geometric.SimpleSetup(space)
 
     poses = problem.obstacle_centres(), problem.obstacle_rotations()  # once: OMPL asks state by state
@@ -104,6 +99,17 @@ def plan_path(problem: Problem, planner: str, options: OMPLOptions, seed: int) -
     path = setup.getSolutionPath()
     waypoints = np.array([[path.getState(k)[i] for i in range(n)] for k in range(path.getStateCount())])
     return waypoints, f"{planner}: a path of {len(waypoints)} waypoints ({status}){unseeded}"
+
+
+def joint_space(base, limits: np.ndarray):
+    """OMPL's real vector space over the joint box ``limits`` (n, 2)."""
+    space = base.RealVectorStateSpace(len(limits))
+    bounds = base.RealVectorBounds(len(limits))
+    for i, (low, high) in enumerate(limits):
+        bounds.setLow(i, float(low))
+        bounds.setHigh(i, float(high))
+    space.setBounds(bounds)
+    return space
 
 
 #: Planners that ask a motion check where a motion stops being valid, which a Python validator

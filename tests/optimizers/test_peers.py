@@ -157,16 +157,11 @@ def test_the_batched_motion_check_is_ompls_own(shelf):
     not) both give the same answer."""
     from ompl import base
 
-    from viapoint.optimizers.peers.ompl import _batched_motions
+    from viapoint.optimizers.peers.ompl import _batched_motions, joint_space
 
     n, limits = shelf.dof, shelf.limits
     poses = shelf.obstacle_centres(), shelf.obstacle_rotations()
-    space = base.RealVectorStateSpace(n)
-    bounds = base.RealVectorBounds(n)
-    for i in range(n):
-        bounds.setLow(i, float(limits[i, 0]))
-        bounds.setHigh(i, float(limits[i, 1]))
-    space.setBounds(bounds)
+    space = joint_space(base, limits)
     information = base.SpaceInformation(space)
     information.setStateValidityChecker(lambda state: bool(collision_free(
         shelf, np.fromiter((state[i] for i in range(n)), float, n)[None], poses)[0]))

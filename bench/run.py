@@ -394,13 +394,14 @@ def cluster_throughput(jobs: int = 16) -> list[dict]:
             process.wait(timeout=30)
 
 
-#: The baseline beside the default optimiser in ``durations``: OMPL + toppra (issue 31 item 4).
-PEER = "ompl:RRTConnect"
+#: The peers beside the default optimiser in ``durations``: OMPL + toppra, and Drake's trajectory
+#: optimisation (issue 31 item 4).
+PEERS = ("ompl:RRTConnect", "drake:kto")
 
 
 def durations(seeds: int = 1) -> list[dict]:
     """Per 7-DoF scenario and variant, the default optimiser's plan (seed 0 ...) and the OMPL +
-    toppra peer's (``PEER``): the duration T, its path's time-optimal T_toppra and the
+    toppra and Drake peers' (``PEERS``): the duration T, its path's time-optimal T_toppra and the
     jerk-bounded retiming, the energy, the verdict and the planning time; the shortest duration
     the problem allows beside them (issue 31's table)."""
     from viapoint.env.motion.retime import executable, retime_plan
@@ -409,7 +410,7 @@ def durations(seeds: int = 1) -> list[dict]:
     rows = []
     for scenario in ("panda-shelf", "panda-table", "panda-can", "iiwa-reach"):
         for variant in ("avoid", "balanced"):
-            for optimizer in (DEFAULT_OPTIMIZER, PEER):
+            for optimizer in (DEFAULT_OPTIMIZER, *PEERS):
                 with Problem(scenario, variant=variant, via_points=optimizer_spec(optimizer).via_points) as problem:
                     for seed in range(seeds):
                         started = time.perf_counter()
@@ -576,7 +577,7 @@ def table(results: dict) -> str:
         lines.append(f"  {r['clients']:24d} {r['per_second']:14.1f} {r['p50_ms']:9.1f} {r['p99_ms']:9.1f} "
                      f"{r.get('load_1min_after', float('nan')):13.2f}")
     if results.get("durations"):
-        lines += ["", f"durations of the 7-DoF plans: the default optimiser's and {PEER}'s (OMPL + toppra)"]
+        lines += ["", f"durations of the 7-DoF plans: the default optimiser's and the peers' ({', '.join(PEERS)})"]
     for r in results.get("durations", []):
         lines.append(f"  {r['scenario']} {r['variant']} {r.get('optimizer', '')}: T {r['duration_s']:.3f} s, T_toppra "
                      f"{r['time_optimal_duration_s']:.3f} s (T / T_toppra {r['duration_over_time_optimal']:.2f}), "

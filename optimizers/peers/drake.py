@@ -89,19 +89,30 @@ def _solve(prog, options: DrakeOptions):
     return SnoptSolver().Solve(prog, None, solver_options)
 
 
-def plan_kto(problem: Problem, options: DrakeOptions):
+def plan_kto(problem: Problem, options: DrakeOptions) -> tuple[Callable | None, np.ndarray | None, str]:
     """KTO's motion (``t -> states`` in the problem's joint order, with its ``duration_s``) or
     None, the configuration it ends at, and Drake's word on how it went."""
-    from pydrake.planning import KinematicTrajectoryOptimization
-
-
     goal = goal_configuration(problem)
     if goal is None:
         return None, None, "kto: no collision-free inverse-kinematics solution of the goal"
     scene = drake_scene(problem)
+    trajopt = _program(problem, scene, goal, options)
+    result = _solve(trajopt.get_mutable_prog(), options)
+    if problem.scene.obstacles and result.is_success():
+        result = _avoid(problem, scene, trajopt, result, goal, options)
+    word = f"kto: SNOPT {result.get_solution_result().name} (exit {result.get_solver_details().info})"
+    if not result.is_success():
+        return None, goal, word
+    return _in_problem_order(scene, trajopt.ReconstructTrajectory(result)), goal, word
+
+
+def _program(problem: Problem, scene: DrakeScene, goal: np.ndarray, options: DrakeOptions):
+    """KTO without the obstacles: least duration from rest at the start to rest at ``goal``,
+    inside the joint box and the velocity and acceleration limits, from the initial trajectory."""
+    from pydrake.planning import KinematicTrajectoryOptimization
+
     n, limits = problem.dof, problem.actuator_limits
     trajopt = KinematicTrajectoryOptimization(n, options.control_points, _ORDER)
-    prog = trajopt.get_mutable_prog()
     trajopt.AddDurationCost(1.0)
     if options.path_length_weight > 0:
         trajopt.AddPathLengthCost(options.path_length_weight)
@@ -120,13 +131,7 @@ def plan_kto(problem: Problem, options: DrakeOptions):
     x0 = problem.initial_x.copy()
     x0[-n:] = goal
     trajopt.SetInitialGuess(_guess(problem, scene, trajopt, x0))
-    result = _solve(prog, options)
-    if problem.scene.obstacles and result.is_success():
-        result = _avoid(problem, scene, trajopt, result, goal, options)
-    word = f"kto: SNOPT {result.get_solution_result().name} (exit {result.get_solver_details().info})"
-    if not result.is_success():
-        return None, goal, word
-    return _in_problem_order(scene, trajopt.ReconstructTrajectory(result)), goal, word
+    return trajopt
 
 
 def _avoid(problem: Problem, scene: DrakeScene, trajopt, result, goal: np.ndarray, options: DrakeOptions):

@@ -33,7 +33,8 @@ def machine_info() -> dict:
 
 def software_versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
-    for name in ("viapoint", "pybullet", "numpy", "scipy", "numba", "cma", "toppra", "gymnasium", "nevergrad", "ompl"):
+    for name in ("viapoint", "pybullet", "numpy", "scipy", "numba", "cma", "toppra", "gymnasium", "nevergrad", "ompl",
+                 "drake"):
         try:
             out[name] = version(name)
         except PackageNotFoundError:

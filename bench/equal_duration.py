@@ -29,7 +29,7 @@ BUDGET = 4000
 
 def held_run(instance_name: str, suite: str, duration: float, budget: int) -> dict:
     """The default optimiser on one instance with its duration held at ``duration``: the plan's
-    verdict, energy and f3."""
+    verdict (and what it breaks), energy and f3."""
     from viapoint.experiments.suite import instances, load_suite
 
     (instance,) = [i for i in instances(load_suite(suite)) if i.name == instance_name]
@@ -40,7 +40,8 @@ def held_run(instance_name: str, suite: str, duration: float, budget: int) -> di
         result = minimize(problem, DEFAULT_OPTIMIZER, x0=start, budget=budget, seed=0)
         report = problem.report(result.x)
         verdict = problem.judge(report)
-        return {"held_feasible": verdict.feasible, "held_energy_J": report.metrics["energy_J"],
+        return {"held_feasible": verdict.feasible, "held_violations": " ".join(verdict.violations),
+                "held_energy_J": report.metrics["energy_J"],
                 "held_f3": report.metrics["power_sq_integral"], "held_wall_time_s": time.perf_counter() - started}
 
 

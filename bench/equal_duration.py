@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from viapoint.experiments.suite import Instance, instances, load_suite
 from viapoint.optimizers import DEFAULT_OPTIMIZER, minimize
 from viapoint.optimizers.pool import spawned_pool
 
@@ -27,12 +28,9 @@ from viapoint.optimizers.pool import spawned_pool
 BUDGET = 4000
 
 
-def held_run(instance_name: str, suite: str, duration: float, budget: int) -> dict:
+def held_run(instance: Instance, duration: float, budget: int) -> dict:
     """The default optimiser on one instance with its duration held at ``duration``: the plan's
     verdict (and what it breaks), energy and f3."""
-    from viapoint.experiments.suite import instances, load_suite
-
-    (instance,) = [i for i in instances(load_suite(suite)) if i.name == instance_name]
     started = time.perf_counter()
     with instance.problem() as problem:
         problem.hold_duration(duration)
@@ -48,8 +46,9 @@ def held_run(instance_name: str, suite: str, duration: float, budget: int) -> di
 def compare(folder: Path, suite: str, peers: list[str], workers: int, budget: int = BUDGET) -> pd.DataFrame:
     runs = pd.read_csv(folder / "runs.csv")
     solved = runs[runs.optimizer.isin(peers) & runs.feasible].copy()
+    by_name = {instance.name: instance for instance in instances(load_suite(suite))}  # drawn once
     with spawned_pool(workers) as pool:
-        futures = [pool.submit(held_run, row.instance, suite, float(row.duration_s), budget)
+        futures = [pool.submit(held_run, by_name[row.instance], float(row.duration_s), budget)
                    for row in solved.itertuples()]
         held = [future.result() for future in futures]
     return pd.concat([solved[["instance", "family", "optimizer", "duration_s", "energy_J", "power_sq_integral"]]

@@ -151,10 +151,10 @@ def _restore_goal(objective: Objective, options: CMAESBFGSOptions) -> str:
     problem = objective.problem
     x = problem.layout.decode(objective.best_z)
     solutions = clear_goal_configurations(problem, x[-problem.dof:])
+    weights = {**problem.weights, "position": problem.weights["position"] * options.restoration_weight}
     for final in solutions[:GOAL_CANDIDATES]:
         x[-problem.dof:] = final
         moved = problem.layout.encode(x)
-        weights = {**problem.weights, "position": problem.weights["position"] * options.restoration_weight}
         polished = _stage(objective, weights, options, "restoration (goal)", moved)
         if any(z is not None and objective.settle_on(z) for z in (polished, moved)):
             return "restored the goal: a plan ending on another inverse-kinematics solution"

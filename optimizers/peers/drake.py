@@ -153,11 +153,9 @@ def _avoid(problem: Problem, scene: DrakeScene, trajopt, result, goal: np.ndarra
         result = _solve(prog, options)
         if not result.is_success():
             return result
-        path = trajopt.ReconstructTrajectory(result)
+        path = _in_problem_order(scene, trajopt.ReconstructTrajectory(result))
         dense = np.linspace(0.0, 1.0, DENSE_CHECK)
-        start, duration = path.start_time(), path.end_time() - path.start_time()
-        close = np.array([scene.distances(scene.from_plant(path.value(start + s * duration)[:, 0])).min()
-                          for s in dense]) < keep
+        close = np.array([scene.distances(q).min() for q in path(dense * path.duration_s)]) < keep
         close[[0, -1]] = False
         if not close.any():
             return result
@@ -166,9 +164,12 @@ def _avoid(problem: Problem, scene: DrakeScene, trajopt, result, goal: np.ndarra
 
 
 def _in_problem_order(scene: DrakeScene, trajectory) -> Callable[[np.ndarray], np.ndarray]:
-    """A callable t -> (len(t), n) states of ``trajectory`` in the problem's joint order, with its duration."""
+    """A callable t -> (len(t), n) states of ``trajectory`` in the problem's joint order, t from its
+    start, with its duration."""
+    start = trajectory.start_time()
+
     def state(t: np.ndarray) -> np.ndarray:
-        return scene.from_plant(np.array([trajectory.value(float(ti))[:, 0] for ti in np.atleast_1d(t)]))
+        return scene.from_plant(trajectory.vector_values(list(start + np.atleast_1d(t))).T)
 
     state.duration_s = float(trajectory.end_time() - trajectory.start_time())
     return state

@@ -64,6 +64,9 @@ FD_STEP = 1e-6
 #: The mesh check asks PyBullet at the samples whose shapes come this close (m) to their closest
 #: approach: the fitted hulls are within 5 mm of the meshes, so twice that (see ``_mesh_clearance``).
 MESH_CHECK_MARGIN = 0.01
+#: The least T_lim, as a share of T_ref: a goal next to the start would otherwise scale the
+#: time criterion by a duration near zero.
+MIN_LIMITED_SHARE = 0.05
 
 
 def robot_and_scene(scenario: Scenario) -> tuple[Scene, TrajectoryEvaluator]:
@@ -181,11 +184,27 @@ class Problem:
         low, high = self.scenario.duration_range()
         if self.scenario.duration_bounds is not None:
             return low, high
-        fastest = fastest_rest_to_rest(self.initial_x[-self.dof:] - self.start, self.actuator_limits["velocity"],
+        limited = self.limited_duration(self.initial_x[-self.dof:])
+        return (low, high) if limited is None else (0.5 * limited, high)
+
+    def limited_duration(self, final: np.ndarray) -> float | None:
+        """T_lim: the least time the velocity and acceleration limits allow from the start to
+        ``final`` (``limits.fastest_rest_to_rest``), at most T_ref and at least
+        ``MIN_LIMITED_SHARE`` of it; None on an arm without either limit."""
+        fastest = fastest_rest_to_rest(np.asarray(final) - self.start, self.actuator_limits["velocity"],
                                        self.actuator_limits["acceleration"])
         if fastest is None:
-            return low, high
-        return 0.5 * min(fastest, self.scenario.reference_duration), high
+            return None
+        reference = self.scenario.reference_duration
+        return float(np.clip(fastest, MIN_LIMITED_SHARE * reference, reference))
+
+    def time_scale(self, final: np.ndarray) -> float:
+        """The duration the time criterion is scaled by (f2⁰ is its square): T_lim on an arm with
+        velocity or acceleration limits, where plans end near it, not near T_ref, so that time
+        weighs as much against the other criteria there as the study's T_ref does on its arms
+        without limits (which keep T_ref: the study unchanged)."""
+        limited = self.limited_duration(final)
+        return self.scenario.reference_duration if limited is None else limited
 
     def _actuator_limits(self) -> ActuatorLimits:
         """The limits applied and their sources (``limits.resolve_limits``)."""
@@ -302,7 +321,7 @@ class Problem:
         best = int(np.argmin(powers))
         references = {
             "obstacle": 1.0 / self.scenario.clearance_ref**2,
-            "time": self.scenario.reference_duration**2,
+            "time": self.time_scale(designs[best][-self.dof:]) ** 2,
             "power": float(powers[best]) or 1.0,
             "position": self.goal_tolerance.position_scale**2,
         }

@@ -203,10 +203,11 @@ def test_the_fastest_rest_to_rest_motion_is_a_lower_bound_toppra_meets_on_a_stra
     assert fastest_rest_to_rest(np.array([0.2]), None, None) is None
 
 
-def test_a_limited_arm_is_bounded_by_its_limits_and_the_study_by_its_box():
+def test_a_limited_arm_is_bounded_and_scaled_by_its_limits_and_the_study_by_its_box():
     """The Panda's shortest duration is half the fastest its limits allow between start and goal,
-    well under 0.5 T_ref, and its avoid plan ends below 0.5 T_ref within every limit; the study's
-    arms, without limits, keep [0.5, 2] T_ref, and a scenario's own duration_bounds stay its own."""
+    well under 0.5 T_ref, its time criterion is scaled by that fastest duration, and its avoid
+    plan ends below 0.5 T_ref within every limit; the study's arms, without limits, keep
+    [0.5, 2] T_ref and the scale T_ref², and a scenario's own duration_bounds stay its own."""
     from viapoint.env.problem.limits import fastest_rest_to_rest
 
     with Problem("panda-table", variant="avoid") as panda:
@@ -215,6 +216,7 @@ def test_a_limited_arm_is_bounded_by_its_limits_and_the_study_by_its_box():
         fastest = fastest_rest_to_rest(panda.initial_x[-7:] - panda.start, limits["velocity"], limits["acceleration"])
         assert panda.layout.duration_range == pytest.approx((0.5 * fastest, 2.0 * reference))
         assert panda.layout.duration_range[0] < 0.25 * reference
+        assert panda.scaling.references["time"] == pytest.approx(fastest**2, rel=1e-12)
         x = minimize(panda, "cmaes", seed=0).x
         assert panda.layout.split(x)[2] < 0.5 * reference
         assert panda.judge(panda.report(x), panda.evaluate(x)).feasible
@@ -222,6 +224,7 @@ def test_a_limited_arm_is_bounded_by_its_limits_and_the_study_by_its_box():
         with Problem("paper-two-link", variant=variant) as study:
             reference = study.scenario.reference_duration
             assert study.layout.duration_range == (0.5 * reference, 2.0 * reference)
+            assert study.scaling.references["time"] == reference**2
     bounded = load_scenario("panda-table").model_copy(update={"duration_bounds": (3.0, 6.0)})
     with Problem(bounded, variant="avoid") as problem:
         assert problem.layout.duration_range == (3.0, 6.0)

@@ -212,3 +212,36 @@ def _printed_by(code: str) -> list[str]:
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     return result.stdout.split()
+
+
+def test_bound_prints_and_writes_the_optimal_control_optimum(tmp_path):
+    out = tmp_path / "bound.json"
+    result = run_cli("bound", "--scenario", "paper-two-link", "--duration", "6,12", "--intervals", "40",
+                     "--starts", "1", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    lines = [line for line in result.stdout.splitlines() if line.startswith("T = ")]
+    assert [line.split(" s:")[0] for line in lines] == ["T = 6", "T = 12"]
+    bounds = json.loads(out.read_text())["bounds"]
+    assert [b["duration_s"] for b in bounds] == [6.0, 12.0]
+    for bound in bounds:
+        assert 0 < bound["f3_optimal_control"] < bound["f3_fine"] < bound["f3_coarse"]
+    assert bounds[1]["f3_optimal_control"] < bounds[0]["f3_optimal_control"]  # more time, less power
+
+
+@pytest.mark.parametrize(
+    ("args", "flag"),
+    [
+        (["--scenario", "paper-two-link", "--duration", "nan"], "--duration"),
+        (["--scenario", "paper-two-link", "--duration", "5,x"], "--duration"),
+        (["--scenario", "paper-two-link", "--duration", "-1"], "--duration"),
+        (["--scenario", "paper-two-link", "--duration", "5", "--intervals", "7"], "--intervals"),
+        (["--scenario", "paper-two-link", "--duration", "5", "--starts", "0"], "--starts"),
+        (["--scenario", "panda-table", "--duration", "1"], "obstacles must be points or spheres"),
+    ],
+)
+def test_bound_bad_arguments_exit_2_with_one_line(args, flag):
+    result = run_cli("bound", *args)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert flag in lines[0]

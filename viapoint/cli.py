@@ -361,6 +361,37 @@ def _cmd_retime(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bound(args: argparse.Namespace) -> int:
+    from viapoint.env import Problem
+    from viapoint.optimizers.peers.collocation import CollocationOptions, PowerBoundSolver
+
+    out = _writable_file("--out", args.out)
+    try:
+        durations = [float(v) for v in args.duration.split(",")]
+    except ValueError:
+        raise UsageError(f"--duration: expected seconds separated by commas, got {args.duration!r}") from None
+    if not durations or len(durations) > 50 or not all(np.isfinite(d) and 0 < d <= 3600 for d in durations):
+        raise UsageError("--duration: from 1 to 50 durations, each above 0 and at most 3600 s")
+    try:
+        options = CollocationOptions(intervals=args.intervals, starts=args.starts)
+    except ValueError as error:  # "intervals: ..." is the flag's
+        raise UsageError(f"--{error}") from None
+    with Problem(args.scenario, variant=args.variant) as problem:
+        solver = PowerBoundSolver(problem, options)
+        bounds = [solver.solve(duration) for duration in durations]
+    for bound in bounds:
+        print(f"T = {bound.duration_s:.4g} s: f3 >= {bound.f3:.6g} W²s (optimal control: {bound.f3_fine:.6g} on "
+              f"{bound.intervals} intervals, {bound.f3_coarse:.6g} on {bound.intervals // 2}, extrapolated by "
+              f"{100 * bound.discretisation_error:.2g} %; "
+              f"{bound.starts_converged} of {options.starts} starts solved; peak torques "
+              + ", ".join(f"{v:.3g}" for v in np.max(np.abs(bound.torque), axis=0)) + " N·m)")
+    if out:
+        out.write_text(json.dumps({"scenario": problem.scenario.name, "variant": args.variant,
+                                   "bounds": [bound.as_dict() for bound in bounds]}, indent=1))
+        print(f"  bounds: {out}")
+    return 0
+
+
 def _print_use(timing: str, use: dict) -> None:
     for name, values in use.items():
         if values is not None:
@@ -628,6 +659,17 @@ def build_parser() -> argparse.ArgumentParser:
     retime.add_argument("--rate", type=float, default=1000.0,
                         help="the trajectory's samples per second in --out (default 1000)")
     retime.set_defaults(handler=_cmd_retime)
+    bound = commands.add_parser("bound", help="the least power criterion f3 any smooth motion reaches at a duration "
+                                "(optimal control by direct collocation: CasADi + IPOPT)")
+    bound.add_argument("--scenario", required=True, help="shipped scenario name or a scenario file (study arms: "
+                       "capsule links, point or sphere obstacles)")
+    bound.add_argument("--variant", help="a variant of the scenario (its limits; the weights do not matter)")
+    bound.add_argument("--duration", required=True, help="T in seconds, or several separated by commas")
+    bound.add_argument("--intervals", type=int, default=400, help="collocation intervals (even, default 400; the "
+                       "starts are solved on half as many)")
+    bound.add_argument("--starts", type=int, default=4, help="starting motions (default 4)")
+    bound.add_argument("--out", help="write the bounds (JSON) here")
+    bound.set_defaults(handler=_cmd_bound)
     export = commands.add_parser("export", help="a result's trajectory at a controller rate: t, q, qd, qdd, tau")
     export.add_argument("result", help="a result JSON (viapoint solve --out)")
     export.add_argument("--rate", type=float, default=1000.0, help="samples per second (default 1000)")

@@ -97,11 +97,15 @@ def plt_image(path):
     ],
 )
 def test_solve_bad_arguments_exit_2_with_one_line(args, flag):
-    result = run_cli("solve", *args)
+    assert_usage_error(run_cli("solve", *args), flag)
+
+
+def assert_usage_error(result: subprocess.CompletedProcess, text: str) -> None:
+    """Exit status 2 and one line on stderr that says ``text``."""
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
-    assert flag in lines[0]
+    assert text in lines[0]
 
 
 def test_optimizers_lists_every_method_with_its_options():
@@ -240,8 +244,4 @@ def test_bound_prints_and_writes_the_optimal_control_optimum(tmp_path):
     ],
 )
 def test_bound_bad_arguments_exit_2_with_one_line(args, flag):
-    result = run_cli("bound", *args)
-    assert result.returncode == 2
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert flag in lines[0]
+    assert_usage_error(run_cli("bound", *args), flag)

@@ -33,7 +33,7 @@ from viapoint.optimizers.pycma import cma
 
 Method = Callable[[Objective, np.ndarray, BaseModel, int], str]
 
-__all__ = ["MOVE_MINIMUM", "CMAESBFGSOptions", "Method", "run_cmaes_bfgs", "with_global_move"]
+__all__ = ["MOVE_MINIMUM", "RATE_LIMITS", "CMAESBFGSOptions", "Method", "run_cmaes_bfgs", "with_global_move"]
 
 
 class CMAESBFGSOptions(BFGSStepOptions):
@@ -123,11 +123,12 @@ def run_cmaes_bfgs(objective: Objective, z0: np.ndarray, options: CMAESBFGSOptio
 
 
 def _restore(objective: Objective, options: CMAESBFGSOptions) -> str:
-    """From an infeasible best plan: in collision, minimise with the obstacle term weighted up,
+    """From an infeasible best plan: past rate limits only, run it slower (``_slow_down``); in
+    collision, minimise with the obstacle term weighted up,
     then polish there with the problem's weights; past a limit still, minimise with every
     criterion weighted down (the limit penalty, in effect, up) and settle on that plan."""
     weights = objective.problem.weights
-    message = ""
+    message = _slow_down(objective)
     if "goal" in objective.best_violations():
         message = _restore_goal(objective, options)
     if "collision" in objective.best_violations() and weights["obstacle"] > 0:
@@ -141,6 +142,34 @@ def _restore(objective: Objective, options: CMAESBFGSOptions) -> str:
         if stage is not None and objective.settle_on(stage):
             message = "settled on a plan within the limits"
     return message
+
+
+#: Verdicts a uniform slow-down can clear: rates, accelerations, jerks fall as 1/s, 1/s², 1/s³, and
+#: torques and their rates towards the static ones.
+RATE_LIMITS = frozenset({"velocity_limit", "acceleration_limit", "jerk_limit", "torque_limit", "torque_rate_limit"})
+#: The slow-downs tried, least first: a plan pressed on a limit overshoots it by what the
+#: quadratic penalty lets through (2e-4 of a velocity limit measured), not by per cents.
+SLOW_DOWNS = 1.0 + np.geomspace(1e-4, 0.05, 12)
+
+
+def _slow_down(objective: Objective) -> str:
+    """A best plan that breaks only rate limits, run uniformly slower (its path kept) by the least
+    of ``SLOW_DOWNS`` that passes the verdict, settled on; nothing where T is held or none does."""
+    problem = objective.problem
+    violations = set(objective.best_violations())
+    if problem.held_duration is not None or not violations or not violations <= RATE_LIMITS:
+        return ""
+    x = problem.layout.decode(objective.best_z)
+    duration, longest = problem.layout.split(x)[2], problem.layout.duration_range[1]
+    try:
+        for stretch in SLOW_DOWNS:
+            slowed = problem.layout.retimed(x, min(duration * stretch, longest))
+            if objective.settle_on(problem.layout.encode(slowed)):
+                return f"settled on the plan run {100 * (stretch - 1):.2g} % slower, within the limits"
+    except Stop as stop:
+        if stop.reason != "budget":
+            raise
+    return ""
 
 
 def _restore_goal(objective: Objective, options: CMAESBFGSOptions) -> str:

@@ -105,3 +105,29 @@ def test_a_plan_that_misses_the_goal_is_restored_onto_another_solution_of_it():
         assert _verdict(problem, restored).feasible
         assert np.linalg.norm(problem.end_effector(restored[-problem.dof:]) - problem.goal) < 1e-4
         assert objective.evaluations <= 2000
+
+
+def test_a_plan_past_a_rate_limit_only_is_settled_on_the_same_path_run_slower():
+    """The initial plan of a velocity-limited arm (its obstacles taken away), sped up until its
+    fastest joint runs 0.05 % past its limit, breaks that limit alone; the restoration settles on
+    the same design run the least of its slow-downs slower: within the limits, its path and joint
+    values unchanged."""
+    from viapoint.env import load_scenario
+    from viapoint.optimizers.hybrid import SLOW_DOWNS, CMAESBFGSOptions, _restore
+
+    clear = load_scenario("paper-two-link").model_copy(update={"obstacles": []})
+    with Problem(clear, variant="test1-limits") as problem:
+        x = problem.initial_x
+        peak = problem.report(x).metrics["peak_velocity_rad_s"] / problem.actuator_limits["velocity"]
+        duration = problem.layout.split(x)[2] * float(np.max(peak)) / 1.0005
+        fast = problem.layout.retimed(x, duration)
+        objective = Objective(problem, 100)
+        objective(problem.layout.encode(fast))
+        assert objective.best_violations() == ["velocity_limit"]
+        message = _restore(objective, CMAESBFGSOptions())
+        assert "slower, within the limits" in message and objective.best_violations() == []
+        settled = problem.layout.decode(objective.best_z)
+        assert _verdict(problem, settled).feasible
+        stretch = problem.layout.split(settled)[2] / duration
+        assert 1.0005 <= stretch <= float(SLOW_DOWNS[np.searchsorted(SLOW_DOWNS, 1.0005)]) + 1e-12
+        np.testing.assert_allclose(problem.layout.retimed(settled, duration), fast, atol=1e-9)

@@ -110,6 +110,9 @@ def table(data: dict) -> str:
                          f"{ratio(p['front_1via'], optimum)} | {ratio(p['front_2via'], optimum)} | "
                          + " | ".join(ratio(chain[m], optimum) for m in counts) + " |")
         lines.append("")
+    lines += ["Ratios of 50 and more are BFGS runs that ended far from any good plan (feasible, since the study",
+              "arms have no limits, but with f3 out of all proportion): a local method from two starts, kept as",
+              "measured. The fronts are the sweep's (BFGS and CMA-ES, warm-started along the durations).", ""]
     return "\n".join(lines)
 
 

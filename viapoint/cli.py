@@ -384,7 +384,7 @@ def _cmd_bound(args: argparse.Namespace) -> int:
               f"{bound.intervals} intervals, {bound.f3_coarse:.6g} on {bound.intervals // 2}, extrapolated by "
               f"{100 * bound.discretisation_error:.2g} %; "
               f"{bound.starts_converged} of {options.starts} starts solved; peak torques "
-              + ", ".join(f"{v:.3g}" for v in np.max(np.abs(bound.torque), axis=0)) + " N·m)")
+              + ", ".join(f"{v:.3g}" for v in bound.peak_torque) + " N·m)")
     if out:
         out.write_text(json.dumps({"scenario": problem.scenario.name, "variant": args.variant,
                                    "bounds": [bound.as_dict() for bound in bounds]}, indent=1))

@@ -90,12 +90,17 @@ class PowerBound:
     solve_s: float
     coarse_values: list[float] = field(default_factory=list)
 
+    @property
+    def peak_torque(self) -> np.ndarray:
+        """Each joint's largest |torque| on the fine grid (N m)."""
+        return np.max(np.abs(self.torque), axis=0)
+
     def as_dict(self) -> dict:
         return {"duration_s": self.duration_s, "f3_optimal_control": self.f3, "f3_fine": self.f3_fine,
                 "f3_coarse": self.f3_coarse,
                 "discretisation_error": self.discretisation_error, "intervals": self.intervals,
                 "starts_converged": self.starts_converged, "coarse_values": self.coarse_values,
-                "peak_torque_Nm": np.max(np.abs(self.torque), axis=0).tolist(), "solve_s": self.solve_s}
+                "peak_torque_Nm": self.peak_torque.tolist(), "solve_s": self.solve_s}
 
 
 def _casadi():

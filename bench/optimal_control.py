@@ -1,15 +1,15 @@
-"""How far the study's spline family is from the best any smooth motion does (issue 32).
+"""How far the spline family is from the best any smooth motion does, by via-point count (issue 32).
 
-At every duration of the epsilon-constraint fronts (``experiments/pareto.yaml``), for both
-study arms: the optimal-control optimum of f3 (``viapoint bound``'s collocation), the fronts'
-best feasible f3 with one and two via points (from a sweep's ``fronts.csv``), and BFGS's f3
-with 1 to ``MOST_VIA_POINTS`` via points, each count warm-started from the one below it
-embedded (``front.embedded``) and from the initial plan, the better kept.
+Reads a pareto sweep's results (``make run`` writes results/pareto; docs/pareto is a copy):
+at every duration of its fronts, the optimal-control optimum of f3 the sweep computed
+beside them (``experiments/pareto.yaml``'s ``optimal_control``), and each via-point
+count's best feasible f3 over its fronts.  Then times the design size: one BFGS solve per
+count and duration from the two-via-point front's plan, its spline resampled at
+Chebyshev-placed knots (``front.resampled``), as the fronts' seeds are.
 
     .venv/bin/python -m bench.optimal_control [RESULTS_DIR [OUT_STEM]]
 
-reads RESULTS_DIR/fronts.csv (default docs/pareto) and writes OUT_STEM.json and OUT_STEM.md
-(default docs/pareto/optimal-control).
+writes OUT_STEM.json and OUT_STEM.md (default docs/pareto/optimal-control).
 """
 
 from __future__ import annotations
@@ -21,98 +21,101 @@ import time
 from pathlib import Path
 
 from viapoint.env import Problem
-from viapoint.optimizers.front import embedded
-from viapoint.optimizers.peers.collocation import CollocationOptions, PowerBoundSolver
+from viapoint.optimizers.front import resampled
 from viapoint.optimizers.registry import minimize
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The fronts' weights: power, on the goal, the obstacle barrier only keeping plans clear.
 WEIGHTS = {"obstacle": 0.001, "time": 0.0, "power": 1.0, "position": 1.0}
-MOST_VIA_POINTS = 6
-#: Collocation intervals per arm: the elbow's program is four times the two-link arm's.
-INTERVALS = {"paper-two-link": 400, "paper-elbow": 200}
+#: The study's one and two via points: the others are timed from the two-via-point plan.
+SEED_VIA_POINTS = 2
 
 
-def front_best(rows: list[dict], scenario: str, via_points: int, duration: float) -> float | None:
-    """The fronts' least feasible dense-grid f3 at ``duration`` with ``via_points``."""
-    values = [float(r["power_sq_integral"]) for r in rows if r["scenario"] == scenario
-              and int(r["via_points"]) == via_points and r["feasible"] == "True"
-              and abs(float(r["duration_s"]) - duration) <= 1e-9 * duration]
-    return min(values) if values else None
+def _fronts(results: Path) -> tuple[list[dict], list[dict]]:
+    rows = list(csv.DictReader((results / "fronts.csv").open()))
+    documents = [json.loads(line) for line in (results / "results.jsonl").open()]
+    return rows, [d for d in documents if d.get("kind") == "front"]
 
 
-def spline_chain(scenario: str, duration: float) -> dict[int, float | None]:
-    """BFGS's feasible dense-grid f3 at ``duration`` for 1 .. MOST_VIA_POINTS via points."""
-    found, previous = {}, None
-    for m in range(1, MOST_VIA_POINTS + 1):
-        with Problem(scenario, variant="test2", weights=WEIGHTS, via_points=m) as problem:
-            problem.hold_duration(duration)
-            starts = [problem.layout.retimed(problem.initial_x, duration)]
-            if previous is not None:
-                with Problem(scenario, variant="test2", weights=WEIGHTS, via_points=m - 1) as lower:
-                    starts.append(embedded(lower, previous, problem, duration))
-            best = None
-            for x0 in starts:
-                x = minimize(problem, "bfgs", seed=0, x0=x0).x
-                report = problem.report(x)
-                if problem.judge(report, problem.evaluate(x)).feasible:
-                    f3 = float(report.criteria["power"])
-                    if best is None or f3 < best[0]:
-                        best = (f3, x)
-        found[m] = None if best is None else best[0]
-        previous = None if best is None else best[1]
-    return found
+def _same(a: float, b: float) -> bool:
+    return abs(a - b) <= 1e-9 * b
+
+
+def _seed_design(documents: list[dict], scenario: str, duration: float) -> list[float] | None:
+    """The two-via-point BFGS front's plan at ``duration``."""
+    for d in documents:
+        if d["scenario"] == scenario and d["via_points"] == SEED_VIA_POINTS and d["optimizer"]["name"] == "bfgs":
+            for point in d["points"]:
+                if _same(point["duration_s"], duration) and point["feasible"]:
+                    return point["design_vector"]
+    return None
+
+
+def _timed_solve(scenario: str, via_points: int, duration: float, seed: list[float]) -> dict:
+    with Problem(scenario, weights=WEIGHTS, via_points=SEED_VIA_POINTS) as lower, \
+            Problem(scenario, weights=WEIGHTS, via_points=via_points) as problem:
+        problem.hold_duration(duration)
+        x0 = resampled(lower, seed, problem, duration)
+        started = time.perf_counter()
+        outcome = minimize(problem, "bfgs", seed=0, x0=x0)
+        seconds = time.perf_counter() - started
+        report = problem.report(outcome.x)
+        feasible = problem.judge(report, problem.evaluate(outcome.x)).feasible
+        return {"f3": float(report.criteria["power"]), "feasible": feasible, "seconds": seconds,
+                "evaluations": outcome.evaluations, "samples": problem.samples}
 
 
 def measure(results: Path) -> dict:
-    rows = list(csv.DictReader((results / "fronts.csv").open()))
-    out = {"when": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "fronts": str(results), "arms": {}}
-    for scenario in ("paper-two-link", "paper-elbow"):
-        durations = sorted({float(r["duration_s"]) for r in rows if r["scenario"] == scenario})
-        started = time.perf_counter()
-        with Problem(scenario, variant="test2") as problem:
-            solver = PowerBoundSolver(problem, CollocationOptions(intervals=INTERVALS[scenario], starts=4))
-            points = []
-            for duration in durations:
-                bound = solver.solve(duration)
-                chain = spline_chain(scenario, duration)
-                points.append({**bound.as_dict(), "front_1via": front_best(rows, scenario, 1, duration),
-                               "front_2via": front_best(rows, scenario, 2, duration),
-                               "bfgs_by_via_points": chain})
-                print(scenario, f"{duration:.3f}", f"{bound.f3:.5g}",
-                      {m: None if v is None else round(v / bound.f3, 4) for m, v in chain.items()}, flush=True)
-        out["arms"][scenario] = {"intervals": INTERVALS[scenario], "points": points,
-                                 "wall_s": time.perf_counter() - started}
+    rows, documents = _fronts(results)
+    out = {"when": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "results": str(results), "arms": {}}
+    for scenario in dict.fromkeys(r["scenario"] for r in rows):
+        mine = [r for r in rows if r["scenario"] == scenario and r.get("f3_optimal_control")]
+        counts = sorted({int(r["via_points"]) for r in mine})
+        points = []
+        for duration in sorted({float(r["duration_s"]) for r in mine}):
+            here = [r for r in mine if _same(float(r["duration_s"]), duration)]
+            best = {m: min((float(r["power_sq_integral"]) for r in here if int(r["via_points"]) == m
+                            and r["feasible"] == "True"), default=None) for m in counts}
+            seed = _seed_design(documents, scenario, duration)
+            timed = {m: _timed_solve(scenario, m, duration, seed) for m in counts
+                     if m > SEED_VIA_POINTS and seed is not None}
+            points.append({"duration_s": duration, "f3_optimal_control": float(here[0]["f3_optimal_control"]),
+                           "front_best": best, "timed_bfgs": timed})
+            print(scenario, f"{duration:.3f}", {m: None if v is None else round(v / points[-1]["f3_optimal_control"], 4)
+                                                 for m, v in best.items()}, flush=True)
+        out["arms"][scenario] = {"via_points": counts, "points": points}
     return out
 
 
-def ratio(value: float | None, optimum: float) -> str:
-    return "–" if value is None else f"{value / optimum:.3f}"
+def _ratio(value: float | None, optimum: float) -> str:
+    return "–" if value is None else f"{value / optimum:.4f}"
 
 
 def table(data: dict) -> str:
-    lines = ["# The fronts against the optimal-control optimum", "",
-             f"`python -m bench.optimal_control` on {data['when']}, fronts from `{data['fronts']}`. Per duration:",
-             "the optimum of f3 (`viapoint bound`: collocation on N intervals, extrapolated from N/2 and N),",
-             "then f3 / optimum for the fronts' best one- and two-via-point plans and for BFGS with 1 to "
-             f"{MOST_VIA_POINTS} via points (each warm-started from the count below, embedded). – : no "
-             "feasible plan.", ""]
+    lines = ["# The fronts against the optimal-control optimum, by via points", "",
+             f"`python -m bench.optimal_control` on {data['when']}, from the sweep in `{data['results']}`. Per "
+             "duration: the optimum of f3 (the sweep's collocation, extrapolated from N/2 and N intervals), then "
+             "f3 / optimum of each via-point count's best feasible front point (BFGS and CMA-ES for 1 and 2, BFGS "
+             "for more), and for the larger counts one BFGS solve from the 2-via plan resampled at Chebyshev "
+             "knots: its f3 / optimum and wall time on this machine. – : no feasible plan.", ""]
     for scenario, arm in data["arms"].items():
-        counts = list(arm["points"][0]["bfgs_by_via_points"])
-        lines += [f"## {scenario} ({arm['intervals']} intervals, {arm['wall_s']:.0f} s)", "",
-                  "| T (s) | optimum f3 | extrapolated by | front 1 via | front 2 via | "
-                  + " | ".join(f"BFGS {m} via" for m in counts) + " |",
-                  "|---" * (5 + len(counts)) + "|"]
+        counts = arm["via_points"]
+        timed = [m for m in counts if m > SEED_VIA_POINTS]
+        lines += [f"## {scenario}", "",
+                  "| T (s) | optimum f3 | " + " | ".join(f"{m} via" for m in counts) + " | "
+                  + " | ".join(f"one solve, {m} via (s)" for m in timed) + " |",
+                  "|---" * (2 + len(counts) + len(timed)) + "|"]
         for p in arm["points"]:
             optimum = p["f3_optimal_control"]
-            chain = p["bfgs_by_via_points"]
-            lines.append(f"| {p['duration_s']:.2f} | {optimum:.5g} | {100 * p['discretisation_error']:.2f} % | "
-                         f"{ratio(p['front_1via'], optimum)} | {ratio(p['front_2via'], optimum)} | "
-                         + " | ".join(ratio(chain[m], optimum) for m in counts) + " |")
-        lines.append("")
-    lines += ["Ratios of 50 and more are BFGS runs that ended far from any good plan (feasible, since the study",
-              "arms have no limits, but with f3 out of all proportion): a local method from two starts, kept as",
-              "measured. The fronts are the sweep's (BFGS and CMA-ES, warm-started along the durations).", ""]
+            solves = [p["timed_bfgs"].get(str(m)) for m in timed]
+            lines.append(f"| {p['duration_s']:.2f} | {optimum:.5g} | "
+                         + " | ".join(_ratio(p["front_best"][str(m)], optimum) for m in counts) + " | "
+                         + " | ".join("–" if s is None else f"{s['f3'] / optimum:.4f} in {s['seconds']:.2f}"
+                                      for s in solves) + " |")
+        worst = {m: max(p["front_best"][str(m)] / p["f3_optimal_control"] for p in arm["points"]
+                        if p["front_best"].get(str(m)) is not None) for m in counts}
+        lines += ["", "Most above the optimum across the front: "
+                  + ", ".join(f"{m} via {100 * (v - 1):.2f} %" for m, v in worst.items()) + ".", ""]
     return "\n".join(lines)
 
 
@@ -120,7 +123,7 @@ def main() -> int:
     results = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "docs" / "pareto"
     stem = Path(sys.argv[2]) if len(sys.argv) > 2 else ROOT / "docs" / "pareto" / "optimal-control"
     data = measure(results)
-    # json keys are strings: the via-point counts too
+    # through JSON once, so the table reads what the file holds (its keys are strings)
     stem.with_suffix(".json").write_text(json.dumps(data, indent=1, default=float))
     stem.with_suffix(".md").write_text(table(json.loads(stem.with_suffix(".json").read_text())))
     print(f"written: {stem.with_suffix('.json')}, {stem.with_suffix('.md')}")

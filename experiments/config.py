@@ -18,10 +18,12 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validat
 
 from viapoint.env import CRITERIA, ScenarioError, list_scenarios, load_scenario
 from viapoint.env.problem.validation import read_yaml, validate_mapping
+from viapoint.experiments.optimal_control import BoundRequest
 from viapoint.optimizers import OptimizerChoice, SolveRequest, optimizer_spec
 from viapoint.optimizers.front import FrontRequest, duration_grid
 
-__all__ = ["ConfigError", "FrontSpec", "Job", "SweepConfig", "SweepVariant", "load_config", "parse_config"]
+__all__ = ["ConfigError", "FrontSpec", "Job", "OptimalControlSpec", "SweepConfig", "SweepVariant", "load_config",
+           "parse_config"]
 
 Weight = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
@@ -34,6 +36,29 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+class OptimalControlSpec(_Strict):
+    """How the sweep's optimal-control bound is computed (``viapoint bound``'s collocation)."""
+
+    intervals: int | dict[str, int] = Field(
+        200, description="collocation intervals N (even, 8-4000; N / 2 estimates the error), or N per scenario")
+    starts: int = Field(2, ge=1, le=16, description="starting motions tried")
+
+    @field_validator("intervals")
+    @classmethod
+    def _even(cls, value: int | dict[str, int]) -> int | dict[str, int]:
+        for count in value.values() if isinstance(value, dict) else [value]:
+            if not (8 <= count <= 4000 and count % 2 == 0):
+                raise ValueError(f"an even number of intervals from 8 to 4000, got {count}")
+        return value
+
+    def intervals_for(self, scenario: str) -> int:
+        if isinstance(self.intervals, int):
+            return self.intervals
+        if scenario not in self.intervals:
+            raise ValueError(f"optimal_control: intervals: no count for scenario {scenario!r}")
+        return self.intervals[scenario]
+
+
 class FrontSpec(_Strict):
     """An epsilon-constraint front: T held at each of ``points`` durations (evenly spaced in
     log T from the scenario's shortest duration to ``longest`` x its reference duration)
@@ -42,6 +67,10 @@ class FrontSpec(_Strict):
     points: int = Field(10, ge=2, le=64, description="durations on the grid")
     longest: float = Field(2.0, gt=0, le=100, allow_inf_nan=False, description="longest duration / T_ref")
     restarts: int = Field(1, ge=0, le=16, description="extra starts per point (perturbed warm starts)")
+    seeded_from: int | None = Field(None, ge=1, le=19,
+                                    description="the via-point count whose front seeds each point (default m - 1)")
+    optimal_control: OptimalControlSpec | None = Field(
+        None, description="the optimal-control optimum of f3 at each duration beside the front (needs casadi)")
 
 
 class SweepVariant(_Strict):
@@ -49,9 +78,15 @@ class SweepVariant(_Strict):
     weights: dict[str, Weight | list[Weight]] | None = None
     via_points: int | None = Field(None, ge=0, le=20)
     front: FrontSpec | None = Field(None, description="an epsilon-constraint front instead of one solve per job")
+    optimizers: list[OptimizerChoice] | None = Field(
+        None, min_length=1, max_length=16, description="the optimisers of this variant (default: the sweep's)")
 
     @model_validator(mode="after")
     def _front_has_fixed_weights(self) -> SweepVariant:
+        if self.front is not None and self.front.seeded_from is not None and not (
+                self.via_points or 1) > self.front.seeded_from:
+            raise ValueError(f"front: seeded_from {self.front.seeded_from} must be below the variant's via points "
+                             f"({self.via_points or 1})")
         if self.front is not None:
             if self.weights is None:
                 raise ValueError("front: needs the weights of the cost held at each duration")
@@ -135,6 +170,8 @@ class SweepConfig(_Strict):
                 if variant.front is not None:
                     try:
                         duration_grid(load_scenario(scenario), variant.front.points, variant.front.longest)
+                        if variant.front.optimal_control is not None:
+                            variant.front.optimal_control.intervals_for(scenario)
                     except ValueError as error:
                         raise ValueError(f"variant {variant.name!r} on {scenario!r}: front: {error}") from None
                 if variant.weights is None and variant.name not in own:
@@ -147,37 +184,65 @@ class SweepConfig(_Strict):
 
     def job_count(self) -> int:
         """How many jobs ``jobs`` makes, counted without making them."""
-        seeds = sum(self.seeds if optimizer_spec(o.name).stochastic else 1 for o in self.optimizers)
-        return len(self.scenarios) * sum(v.count() for v in self.variants) * seeds
+        def seeds(optimizers: list[OptimizerChoice]) -> int:
+            return sum(self.seeds if optimizer_spec(o.name).stochastic else 1 for o in optimizers)
+
+        solves = sum(v.count() * seeds(v.optimizers or self.optimizers) for v in self.variants)
+        return len(self.scenarios) * solves + len(self.bound_requests())
+
+    def bound_requests(self) -> list[BoundRequest]:
+        """One optimal-control request per scenario (and scenario variant) whose fronts ask for
+        it, over the union of those fronts' durations: computed once, beside every front."""
+        wanted: dict[tuple, set[float]] = {}
+        for scenario, variant in itertools.product(self.scenarios, self.variants):
+            spec = variant.front
+            if spec is None or spec.optimal_control is None:
+                continue
+            own = variant.name if variant.weights is None else None
+            key = (scenario, own, spec.optimal_control.intervals_for(scenario), spec.optimal_control.starts)
+            wanted.setdefault(key, set()).update(duration_grid(load_scenario(scenario), spec.points, spec.longest))
+        return [BoundRequest(scenario=scenario, variant=own, durations=sorted(durations), intervals=intervals,
+                             starts=starts) for (scenario, own, intervals, starts), durations in wanted.items()]
 
     def jobs(self) -> list[Job]:
+        out = [Job(request) for request in self.bound_requests()]  # first: the longest jobs start first
+        for scenario, variant in itertools.product(self.scenarios, self.variants):
+            for optimizer in variant.optimizers or self.optimizers:
+                out += self._variant_jobs(scenario, variant, optimizer)
+        return out
+
+    def _variant_jobs(self, scenario: str, variant: SweepVariant, optimizer: OptimizerChoice) -> list[Job]:
         out = []
-        for scenario, variant, optimizer in itertools.product(self.scenarios, self.variants, self.optimizers):
-            seeds = range(self.seeds) if optimizer_spec(optimizer.name).stochastic else range(1)
-            for (label, weights, via_points), seed in itertools.product(variant.expand(), seeds):
-                own = weights is None
-                fields = dict(scenario=scenario, variant=label if own else None, label=label, weights=weights,
-                              via_points=via_points, samples=self.samples, final=self.final, optimizer=optimizer,
-                              seed=seed, budget=self.budget)
-                if variant.front is None:
-                    out.append(Job(SolveRequest(**fields)))
-                else:
-                    spec = variant.front
-                    durations = duration_grid(load_scenario(scenario), spec.points, spec.longest)
-                    out.append(Job(FrontRequest(**fields, durations=durations, restarts=spec.restarts)))
+        seeds = range(self.seeds) if optimizer_spec(optimizer.name).stochastic else range(1)
+        for (label, weights, via_points), seed in itertools.product(variant.expand(), seeds):
+            own = weights is None
+            fields = dict(scenario=scenario, variant=label if own else None, label=label, weights=weights,
+                          via_points=via_points, samples=self.samples, final=self.final, optimizer=optimizer,
+                          seed=seed, budget=self.budget)
+            spec = variant.front
+            if spec is None:
+                out.append(Job(SolveRequest(**fields)))
+            else:
+                durations = duration_grid(load_scenario(scenario), spec.points, spec.longest)
+                out.append(Job(FrontRequest(**fields, durations=durations, restarts=spec.restarts,
+                                            seeded_from=spec.seeded_from)))
         return out
 
 
 class Job:
     """One sweep job: its request and a key that names its result file."""
 
-    def __init__(self, request: SolveRequest) -> None:
+    def __init__(self, request: SolveRequest | BoundRequest) -> None:
         self.request = request
-        self.kind = "front" if isinstance(request, FrontRequest) else "solve"
         digest = hashlib.sha256(json.dumps(request.model_dump(), sort_keys=True).encode()).hexdigest()[:10]
         r = request
-        scenario = r.scenario_name
-        self.key = f"{scenario}__{r.label}__{r.optimizer.name}__s{r.seed}__{digest}".replace("/", "_")
+        if isinstance(r, BoundRequest):
+            self.kind, self.title = "bound", f"{r.scenario} optimal control at {len(r.durations)} durations"
+            self.key = f"{r.scenario}__optimal-control__{digest}".replace("/", "_")
+            return
+        self.kind = "front" if isinstance(request, FrontRequest) else "solve"
+        self.title = f"{r.scenario_name} {r.label} {r.optimizer.name} s{r.seed}"
+        self.key = f"{r.scenario_name}__{r.label}__{r.optimizer.name}__s{r.seed}__{digest}".replace("/", "_")
 
     def __repr__(self) -> str:
         return f"Job({self.key})"

@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from viapoint.env.motion.figures import save_figure
+from viapoint.experiments.optimal_control import optimum_curve
 from viapoint.optimizers.front import non_dominated
 
 __all__ = ["Front", "draw_bound", "front_section", "fronts_of", "hypervolume"]
@@ -25,8 +26,10 @@ REFERENCE_MARGIN = 1.1
 class Front:
     """One front: a label and its feasible points (T, f3) with their metrics."""
 
-    def __init__(self, label: str, scenario: str, points: list[dict], kind: str) -> None:
+    def __init__(self, label: str, scenario: str, points: list[dict], kind: str, via_points: int,
+                 optimizer: str) -> None:
         self.label, self.scenario, self.kind = label, scenario, kind
+        self.via_points, self.optimizer = via_points, optimizer
         coordinates = np.array([[p["duration_s"], p["metrics"]["power_sq_integral"]] for p in points]).reshape(-1, 2)
         kept = non_dominated(coordinates) if len(points) else np.array([], dtype=int)
         self.points = [points[i] for i in kept]
@@ -55,12 +58,14 @@ def fronts_of(results: list[dict]) -> dict[str, list[Front]]:
         if r.get("kind") == "front":
             label = f"ε-constraint, {r['via_points']} via · {r['optimizer']['name']}"
             feasible = [p for p in r["points"] if p["feasible"]]
-            out[r["scenario"]].append(Front(label, r["scenario"], feasible, "epsilon"))
-        elif r["status"] == "succeeded" and r["feasible"]:
+            out[r["scenario"]].append(Front(label, r["scenario"], feasible, "epsilon", r["via_points"],
+                                            r["optimizer"]["name"]))
+        elif r.get("kind", "solve") == "solve" and r["status"] == "succeeded" and r["feasible"]:
             point = {"duration_s": r["metrics"]["duration_s"], "metrics": r["metrics"], "variant": r["variant"]}
             sums[r["scenario"], r["via_points"], r["optimizer"]["name"]].append(point)
     for (scenario, via, optimizer), points in sums.items():
-        out[scenario].append(Front(f"weighted sum, {via} via · {optimizer}", scenario, points, "weighted"))
+        out[scenario].append(Front(f"weighted sum, {via} via · {optimizer}", scenario, points, "weighted", via,
+                                   optimizer))
     return out
 
 
@@ -72,14 +77,14 @@ def _reference(fronts: list[Front]) -> tuple[float, float]:
     return REFERENCE_MARGIN * every[:, 0].max(), REFERENCE_MARGIN * every[:, 1].max()
 
 
-def _figure(scenario: str, fronts: list[Front], path: Path) -> Path:
+def _figure(scenario: str, fronts: list[Front], path: Path, optimum: np.ndarray) -> Path:
     figure = Figure(figsize=(7.0, 4.8))
     ax = figure.add_subplot(1, 1, 1)
     index_of: dict[str, int] = {}
     for front in fronts:
         if not len(front):
             continue
-        second = index_of.setdefault(front.label.rsplit("· ", 1)[-1], len(index_of)) % 2
+        second = index_of.setdefault(front.optimizer, len(index_of)) % 2
         if front.kind == "epsilon":  # one optimiser's front over another's: both must show
             style = dict(marker="ox"[second], linestyle="-" if not second else "--", linewidth=1.2,
                          markerfacecolor="none" if not second else None, markersize=7 if not second else 6)
@@ -87,6 +92,8 @@ def _figure(scenario: str, fronts: list[Front], path: Path) -> Path:
             style = dict(marker="sD"[second], linestyle="none", alpha=0.8)
         ax.plot(front.coordinates[:, 0], front.coordinates[:, 1], label=front.label, **style)
     draw_bound(ax, [p["metrics"] for f in fronts for p in f.points])
+    if len(optimum):
+        ax.plot(optimum[:, 0], optimum[:, 1], color="k", linewidth=1.6, label="optimal-control optimum (collocation)")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("duration T (s)")
@@ -149,15 +156,65 @@ def _weighted_against(fronts: list[Front], best: Front) -> list[str]:
 
 
 def _points_table(front: Front) -> list[str]:
-    lines = [f"**{front.label}**", "", "| T (s) | f3 (W²s) | energy (J) | f3 / bound | clearance (m) |",
-             "|---|---|---|---|---|"]
+    lines = [f"**{front.label}**", "", "| T (s) | f3 (W²s) | energy (J) | f3 / ΔPE bound | f3 / optimum | "
+             "clearance (m) |", "|---|---|---|---|---|---|"]
     for p in front.points:
         m = p["metrics"]
         ratio = "–" if m.get("f3_over_bound") is None else f"{m['f3_over_bound']:.2f}"
+        optimal = "–" if m.get("f3_over_optimal") is None else f"{m['f3_over_optimal']:.4f}"
         clearance = "–" if m.get("clearance_m") is None else f"{m['clearance_m']:.3f}"
         lines.append(f"| {p['duration_s']:.2f} | {m['power_sq_integral']:.4g} | {m['energy_J']:.4g} | {ratio} | "
-                     f"{clearance} |")
+                     f"{optimal} | {clearance} |")
     return [*lines, ""]
+
+
+def _over_optimal(front: Front) -> np.ndarray:
+    """(T, f3 / optimum) of the front's points that have an optimum beside them."""
+    rows = [(p["duration_s"], p["metrics"]["f3_over_optimal"]) for p in front.points
+            if p["metrics"].get("f3_over_optimal") is not None]
+    return np.array(rows).reshape(-1, 2)
+
+
+def _loss_section(scenario: str, fronts: list[Front], figures: Path, out_dir: Path) -> list[str]:
+    """What the spline family loses against the optimum: a table per front, and the curve of
+    f3 / optimum against the via points."""
+    measured = [(f, _over_optimal(f)) for f in fronts if f.kind == "epsilon" and len(_over_optimal(f))]
+    if not measured:
+        return []
+    lines = ["How far each ε-constraint front lies above the optimal-control optimum at its durations "
+             "(f3 / optimum; 1 is the best any smooth motion does):", "",
+             "| front | points | median | least | most | where most (T, s) |", "|---|---|---|---|---|---|"]
+    for front, ratios in measured:
+        worst = int(np.argmax(ratios[:, 1]))
+        lines.append(f"| {front.label} | {len(ratios)} | {np.median(ratios[:, 1]):.4f} | {ratios[:, 1].min():.4f} | "
+                     f"{ratios[worst, 1]:.4f} | {ratios[worst, 0]:.2f} |")
+    lines.append("")
+    if len({f.via_points for f, _ in measured}) > 1:
+        picture = _via_points_figure(scenario, measured, figures / f"{scenario}-via-points.png")
+        lines += [f"![f3 over the optimum against the via points]({picture.relative_to(out_dir)})", ""]
+    return lines
+
+
+def _via_points_figure(scenario: str, measured: list[tuple[Front, np.ndarray]], path: Path) -> Path:
+    figure = Figure(figsize=(6.0, 4.0))
+    ax = figure.add_subplot(1, 1, 1)
+    by_optimizer: dict[str, list[tuple[int, np.ndarray]]] = defaultdict(list)
+    for front, ratios in measured:
+        by_optimizer[front.optimizer].append((front.via_points, ratios[:, 1]))
+    for index, (optimizer, rows) in enumerate(sorted(by_optimizer.items())):
+        rows.sort(key=lambda row: row[0])
+        via = np.array([row[0] for row in rows])
+        median = np.array([np.median(row[1]) for row in rows])
+        spread = np.array([[m - row[1].min(), row[1].max() - m] for m, row in zip(median, rows, strict=True)]).T
+        ax.errorbar(via + 0.08 * index, median, yerr=spread, marker="os"[index % 2], capsize=3, label=optimizer)
+    ax.axhline(1.015, color="0.5", linestyle=":", linewidth=1, label="1.5 % above the optimum")
+    ax.set_xlabel("via points m")
+    ax.set_ylabel("f3 / optimal-control optimum\n(median; bars: least to most over the front)")
+    ax.set_title(f"{scenario}: what the spline family loses")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    figure.tight_layout()
+    return save_figure(figure, path)
 
 
 def trade_off(front: Front, reference_duration: float) -> str:
@@ -187,14 +244,18 @@ def front_section(results: list[dict], reference_durations: dict[str, float], fi
              "Each ε-constraint point holds the duration T and minimises the same cost (power, with the obstacle, "
              "goal and limit terms); a weighted-sum point is one solve of the weight sweep. Only feasible plans, "
              "and of those only the non-dominated ones, are shown. The dashed curve is the physical bound "
-             "f3 ≥ ΔPE²/(nT) (docs/problem.md): no motion between those configurations does better.", ""]
+             "f3 ≥ ΔPE²/(nT) (docs/problem.md): no motion between those configurations does better. Where the "
+             "sweep asks for it, the solid curve is the optimal-control optimum of f3 at each duration (direct "
+             "collocation with CasADi and IPOPT, `viapoint bound`): the least f3 of any twice-differentiable "
+             "motion from the start to the goal, clear of the obstacles, a bound the splines approach from "
+             "above.", ""]
     for scenario, fronts in by_scenario.items():
         fronts = sorted(fronts, key=lambda f: (f.kind != "epsilon", f.label))
         populated = [f for f in fronts if len(f)]
         if not populated:
             continue
         reference = _reference(populated)
-        picture = _figure(scenario, fronts, figures / f"{scenario}-fronts.png")
+        picture = _figure(scenario, fronts, figures / f"{scenario}-fronts.png", optimum_curve(results, scenario))
         lines += [f"### {scenario}", "", f"![fronts]({picture.relative_to(out_dir)})", "",
                   f"Hypervolume against the reference point (T, f3) = ({reference[0]:.3g} s, {reference[1]:.4g} W²s), "
                   f"{REFERENCE_MARGIN:g}× the largest T and f3 of the fronts below; the box runs from the shortest "
@@ -205,6 +266,7 @@ def front_section(results: list[dict], reference_durations: dict[str, float], fi
             best = max(epsilon, key=lambda f: hypervolume(f.coordinates, reference))
             lines += [trade_off(best, reference_durations[scenario]), ""]
             lines += _weighted_against(populated, best)
+            lines += _loss_section(scenario, epsilon, figures, out_dir)
         for front in epsilon:
             lines += _points_table(front)
     return lines

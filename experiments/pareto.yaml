@@ -3,11 +3,14 @@ description: >
   Time against mechanical power, two ways. The weighted sum sweeps the power weight
   over three decades (time and position weights 1, two via points); the
   epsilon-constraint fronts hold the duration at ten values from the shortest allowed
-  (0.5 T_ref) to 2 T_ref and minimise power there, with one and two via points. The
-  obstacle term is the same barrier in both (weight 0.001: it keeps plans clear of the
-  obstacles without trading clearance against power), and BFGS and CMA-ES each give
-  their own fronts. Every collision-free, on-target plan is a candidate point; the
-  non-dominated ones form the fronts, drawn beside the physical bound dPE^2/(nT).
+  (0.5 T_ref) to 2 T_ref and minimise power there, with one and two via points (BFGS and
+  CMA-ES each give their own) and with four and eight (BFGS, each point also started from
+  the two-via-point front's spline sampled at Chebyshev-placed knots). The obstacle term
+  is the same barrier in all of them (weight 0.001: it keeps plans clear of the obstacles
+  without trading clearance against power). Every collision-free, on-target plan is a
+  candidate point; the non-dominated ones form the fronts, drawn beside the physical bound
+  dPE^2/(nT) and the optimal-control optimum of f3 at each duration (collocation, extrapolated
+  from N/2 and N intervals, N = 400 on the two-link arm and 100 on the elbow; two starts).
 scenarios: [paper-two-link, paper-elbow]
 variants:
   - name: front
@@ -16,11 +19,26 @@ variants:
   - name: epsilon-1via
     weights: {obstacle: 0.001, time: 0, power: 1, position: 1}
     via_points: 1
-    front: {points: 10, longest: 2.0, restarts: 1}
+    front:
+      points: 10
+      longest: 2.0
+      restarts: 1
+      # the elbow's program is four times the two-link arm's; 100 intervals agree with 200 within 0.03 %
+      optimal_control: &optimum {intervals: {paper-two-link: 400, paper-elbow: 100}, starts: 2}
   - name: epsilon-2via
     weights: {obstacle: 0.001, time: 0, power: 1, position: 1}
     via_points: 2
-    front: {points: 10, longest: 2.0, restarts: 1}
+    front: {points: 10, longest: 2.0, restarts: 1, optimal_control: *optimum}
+  - name: epsilon-4via
+    weights: {obstacle: 0.001, time: 0, power: 1, position: 1}
+    via_points: 4
+    front: {points: 10, longest: 2.0, restarts: 1, seeded_from: 2, optimal_control: *optimum}
+    optimizers: [{name: bfgs}]
+  - name: epsilon-8via
+    weights: {obstacle: 0.001, time: 0, power: 1, position: 1}
+    via_points: 8
+    front: {points: 10, longest: 2.0, restarts: 1, seeded_from: 2, optimal_control: *optimum}
+    optimizers: [{name: bfgs}]
 optimizers:
   - {name: bfgs}
   - {name: cmaes}

@@ -355,7 +355,7 @@ def write_report(config: SweepConfig, results: list[dict], out_dir: str | Path, 
     """Write ``report.md`` and its figures; returns the report's path."""
     out_dir = Path(out_dir)
     figures = out_dir / "figures"
-    every, results = results, [r for r in results if r.get("kind") != "front"]
+    every, results = results, [r for r in results if r.get("kind", "solve") == "solve"]
     groups = _group(results)
     optimizers = _ordered(r["optimizer"]["name"] for r in results)
     versions = software_versions()

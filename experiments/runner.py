@@ -18,6 +18,7 @@ from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
 from viapoint.experiments.config import Job, SweepConfig
+from viapoint.experiments.optimal_control import BoundRequest, attach_optimal_control, solve_bounds
 from viapoint.optimizers import SolveRequest, solve
 from viapoint.optimizers.front import FrontRequest, solve_front
 from viapoint.optimizers.pool import spawned_pool
@@ -30,6 +31,8 @@ SCALAR_METRICS = (
     "potential_energy_change_J", "f3_lower_bound", "f3_over_bound",
     "time_optimal_duration_s", "duration_over_time_optimal",
 )
+#: A front point's metrics beyond a solve's: the optimal-control optimum beside it.
+FRONT_METRICS = ("f3_optimal_control", "f3_over_optimal")
 
 
 def result_path(out_dir: Path, job: Job) -> Path:
@@ -61,36 +64,37 @@ def _keep_generated_urdf(out_dir: Path, result: dict) -> Path | None:
 
 
 def _run_job(kind: str, request: dict) -> dict:
+    if kind == "bound":
+        return solve_bounds(BoundRequest.model_validate(request))
     if kind == "front":
         return solve_front(FrontRequest.model_validate(request))
     return solve(SolveRequest.model_validate(request))
 
 
-def _objective(result: dict) -> float:
-    """A solve's cost; a front's lowest (its shortest duration's is the highest)."""
+def _outcome(result: dict) -> str:
+    """A job's result in a few characters: a solve's cost, a front's lowest (its shortest
+    duration's is the highest), a bound's range."""
+    if result.get("kind") == "bound":
+        values = [p["f3_optimal_control"] for p in result["points"]]
+        return f"f3 >= {min(values):.4g}..{max(values):.4g}"
     if result.get("kind") == "front":
-        return min((p["objective"] for p in result["points"]), default=float("nan"))
-    return result["objective"]
+        return f"f={min((p['objective'] for p in result['points']), default=float('nan')):.4g}"
+    return f"f={result['objective']:.4g}"
 
 
 class _Progress:
-    """Job count and running best on one terminal line; a line per job otherwise."""
+    """Job count and each job's outcome on one terminal line; a line per job otherwise.  No
+    running best: the jobs' problems differ, and a least cost across them means nothing."""
 
     def __init__(self, total: int, done: int, stream=sys.stderr) -> None:
         self.total, self.done, self.stream = total, done, stream
-        self.best = float("inf")
         self.tty = stream.isatty()
 
     def update(self, job: Job, result: dict | None, seconds: float) -> None:
         self.done += 1
-        objective = None if result is None else _objective(result)
-        status = "FAILED" if result is None else f"f={objective:.4g}"
+        status = "FAILED" if result is None else _outcome(result)
         seconds = seconds if result is None else result["wall_time_s"]
-        if result is not None:
-            self.best = min(self.best, objective)
-        r = job.request
-        line = (f"[{self.done:4d}/{self.total}] best f={self.best:.4g} · {r.scenario_name} {r.label} "
-                f"{r.optimizer.name} s{r.seed}: {status} ({seconds:.1f} s)")
+        line = f"[{self.done:4d}/{self.total}] {job.title}: {status} ({seconds:.1f} s)"
         self.stream.write(("\r" + line.ljust(110)) if self.tty else line + "\n")
         self.stream.flush()
 
@@ -173,7 +177,7 @@ def load_results(out_dir: Path, jobs: Iterable[Job]) -> list[dict]:
         path = result_path(out_dir, job)
         if path.is_file():
             results.append(json.loads(path.read_text()) | {"job": job.key})
-    return results
+    return attach_optimal_control(results)
 
 
 def _row(result: dict) -> dict:
@@ -214,7 +218,7 @@ def _front_rows(result: dict) -> list[dict]:
                "duration_s": point["duration_s"], "feasible": point["feasible"],
                "non_dominated": index in result["front"], "violations": " ".join(point["violations"]),
                "objective": point["objective"], "dense_objective": point["metrics"]["dense_objective"]}
-        rows.append(row | {name: point["metrics"].get(name) for name in SCALAR_METRICS})
+        rows.append(row | {name: point["metrics"].get(name) for name in (*SCALAR_METRICS, *FRONT_METRICS)})
     return rows
 
 
@@ -232,7 +236,7 @@ def write_tables(results: list[dict], out_dir: str | Path) -> tuple[Path, Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path, jsonl_path = out_dir / "results.csv", out_dir / "results.jsonl"
-    _write_csv(csv_path, [_row(r) for r in results if r.get("kind") != "front"])
+    _write_csv(csv_path, [_row(r) for r in results if r.get("kind", "solve") == "solve"])
     fronts = [row for r in results if r.get("kind") == "front" for row in _front_rows(r)]
     if fronts:
         _write_csv(out_dir / "fronts.csv", fronts)

@@ -11,7 +11,9 @@ initial trajectory lives), then across in both directions; each point is started
 from its neighbour's best design (retimed), the initial trajectory retimed, a few
 perturbations, and with m >= 2 via points the m - 1 front's design at that duration
 (a knot added on a clamped cubic spline leaves it unchanged, so that design is one of
-this problem too).  A point keeps the best of its starts, feasible first, then by the
+this problem too), or, with ``seeded_from`` k < m - 1, the k front's spline sampled at m knots
+placed as Chebyshev points (dense near the rest-to-rest ends, where the optimal-control
+optimum spends its torque: docs/problem.md).  A point keeps the best of its starts, feasible first, then by the
 dense grid's cost: a point where one pass got stuck is repaired from the other side,
 and none is worse than a cold start.
 """
@@ -31,7 +33,7 @@ from viapoint.optimizers.registry import minimize, optimizer_spec
 from viapoint.optimizers.request import SolveRequest
 from viapoint.optimizers.solve import software_versions
 
-__all__ = ["FrontRequest", "duration_grid", "embedded", "non_dominated", "solve_front"]
+__all__ = ["FrontRequest", "duration_grid", "embedded", "non_dominated", "resampled", "solve_front"]
 
 #: Standard deviation (normalised box units) of the perturbed restarts.
 RESTART_SPREAD = 0.15
@@ -43,11 +45,16 @@ class FrontRequest(SolveRequest):
     durations: list[float] = Field(min_length=2, max_length=64, description="the durations T (s), each > 0")
     restarts: int = Field(1, ge=0, le=16, strict=True,
                           description="extra starts per point, perturbations of the warm start")
+    seeded_from: int | None = Field(None, ge=1, le=19, strict=True,
+                                    description="the via-point count whose front seeds each point (default m - 1)")
 
     def model_post_init(self, _context) -> None:
         bad = [t for t in self.durations if not (np.isfinite(t) and t > 0)]
         if bad:
             raise ValueError(f"durations: each must be a positive number of seconds, got {bad[0]}")
+        if self.seeded_from is not None and self.via_points is not None and not self.via_points > self.seeded_from:
+            raise ValueError(f"seeded_from: {self.seeded_from} must be below the front's via points "
+                             f"({self.via_points})")
 
 
 def duration_grid(scenario: Scenario, points: int, longest: float = 2.0) -> list[float]:
@@ -110,7 +117,7 @@ def solve_front(request: FrontRequest, callback: Callable[[Progress], bool | Non
     durations = sorted(request.durations)
     walk = _Walk(request, callback)
     try:
-        best = walk.designs(problem, durations)
+        best = walk.designs(problem, durations, request.seeded_from)
         points = [_point(problem, durations[k], x) for k, x in enumerate(best) if x is not None]
     finally:
         problem.close()
@@ -145,15 +152,21 @@ class _Walk:
         self.evaluations, self.cancelled = 0, False
         self.rng = np.random.default_rng(request.seed)
 
-    def designs(self, problem: Problem, durations: list[float]) -> list[np.ndarray | None]:
-        """The best design found per duration (None where cancelled before it)."""
+    def designs(self, problem: Problem, durations: list[float],
+                seeded_from: int | None = None) -> list[np.ndarray | None]:
+        """The best design found per duration (None where cancelled before it), each point also
+        started from the ``seeded_from`` (default m - 1) via-point front's design there."""
         seeds: list[np.ndarray | None] = [None] * len(durations)
-        if problem.layout.via_points >= 2:
+        m = problem.layout.via_points
+        if seeded_from is not None and not 1 <= seeded_from < m:
+            raise ValueError(f"seeded_from: {seeded_from} must be from 1 to the front's via points less one ({m - 1})")
+        if m >= 2:
             # a knot added on a clamped cubic spline leaves it unchanged, so the front with
             # one via point fewer is a front of this problem too: each point starts from it
-            lower = _with_via_points(problem, problem.layout.via_points - 1)
+            lower = _with_via_points(problem, seeded_from or m - 1)
+            seed = embedded if lower.layout.via_points == m - 1 else resampled
             try:
-                seeds = [None if x is None else embedded(lower, x, problem, t)
+                seeds = [None if x is None else seed(lower, x, problem, t)
                          for t, x in zip(durations, self.designs(lower, durations), strict=True)]
             finally:
                 lower.close()
@@ -211,6 +224,28 @@ def embedded(lower: Problem, x: np.ndarray, upper: Problem, duration: float) -> 
     # inside (the lower design already pays the limit penalty there)
     vias = np.clip(vias, upper.limits[:, 0], upper.limits[:, 1])
     return upper.layout.join(new_times, vias, duration, final)
+
+
+def resampled(lower: Problem, x: np.ndarray, upper: Problem, duration: float) -> np.ndarray:
+    """``upper``'s design through ``lower``'s spline ``x`` sampled at Chebyshev points: m knots
+    ``T (1 - cos(pi j / (m + 1))) / 2``, closest together at the ends."""
+    lower.hold_duration(duration)
+    m = upper.layout.via_points
+    times = _chebyshev_knots(m, upper.layout.min_gap) * duration
+    vias = np.clip(lower.spline(x).sample(times).q.reshape(m, -1), upper.limits[:, 0], upper.limits[:, 1])
+    return upper.layout.join(times, vias, duration, lower.layout.split(x)[3])
+
+
+def _chebyshev_knots(m: int, min_gap: float) -> np.ndarray:
+    """m interior Chebyshev points of [0, 1], blended towards even spacing just enough that
+    every gap keeps the layout's minimum (many via points would crowd the ends closer)."""
+    chebyshev = (1.0 - np.cos(np.pi * np.arange(1, m + 1) / (m + 1))) / 2.0
+    even = np.arange(1, m + 1) / (m + 1)
+    gaps_c, gaps_e = np.diff(chebyshev, prepend=0, append=1), np.diff(even, prepend=0, append=1)
+    needed = 1.05 * min_gap
+    short = gaps_c < needed
+    share = float(np.max((needed - gaps_c[short]) / (gaps_e[short] - gaps_c[short]), initial=0.0))
+    return (1.0 - share) * chebyshev + share * even
 
 
 def _point(problem: Problem, duration: float, x: np.ndarray) -> dict:

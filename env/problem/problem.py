@@ -7,6 +7,7 @@ scaled terms, penalties and the metrics of docs/problem.md.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from itertools import product
@@ -52,7 +53,7 @@ from viapoint.env.robot.kinematics import ik_solutions
 from viapoint.env.robot.model import quaternion_matrix
 from viapoint.env.robot.scene import Scene
 
-__all__ = ["DEFAULT_WEIGHTS", "FINAL_MODES", "Problem", "robot_and_scene"]
+__all__ = ["DEFAULT_WEIGHTS", "FINAL_MODES", "SAMPLES_PER_GAP", "SAMPLES_PER_INTERVAL", "Problem", "cost_grid_samples", "robot_and_scene"]
 
 DEFAULT_WEIGHTS = {name: 1.0 for name in CRITERIA}
 #: Most IK solutions of the goal kept as candidate final configurations.
@@ -67,6 +68,22 @@ MESH_CHECK_MARGIN = 0.01
 #: The least T_lim, as a share of T_ref: a goal next to the start would otherwise scale the
 #: time criterion by a duration near zero.
 MIN_LIMITED_SHARE = 0.05
+#: Beyond the study's via points, the default cost grid's least samples per knot interval on
+#: average, and in the narrowest interval the layout allows.  An optimiser given more via points
+#: than the grid resolves finds splines whose power peaks fall between samples (8 via points on
+#: the study's 50 samples: BFGS ended at 300x the f3 of its start on the dense grid, docs/problem.md).
+SAMPLES_PER_INTERVAL = 16
+SAMPLES_PER_GAP = 2
+
+
+def cost_grid_samples(scenario_samples: int, min_gap: float, via_points: int) -> int:
+    """The default cost grid for m via points: the scenario's samples, unless
+    ``SAMPLES_PER_INTERVAL (m + 1) + 1`` is more (m >= 3 for the shipped 50); then that many or
+    enough for ``SAMPLES_PER_GAP`` in a knot interval ``min_gap`` T wide, whichever is more."""
+    average = SAMPLES_PER_INTERVAL * (via_points + 1) + 1
+    if average <= scenario_samples:
+        return int(scenario_samples)
+    return max(average, math.ceil(SAMPLES_PER_GAP / min_gap - 1e-9) + 1)
 
 
 def robot_and_scene(scenario: Scenario) -> tuple[Scene, TrajectoryEvaluator]:
@@ -100,7 +117,8 @@ class Problem:
         variant: Name of one of the scenario's variants (weights and via points).
         weights: Criterion weights; they override the variant's, key by key.
         via_points: Number of via points (overrides the variant's; default 1).
-        samples: Samples N for the cost (default: the scenario's).
+        samples: Samples N for the cost (default: the scenario's, and at least
+            more with more via points than the study's; see ``cost_grid_samples``).
         final: ``"on-goal"`` (default: the design's final configuration is first
             moved onto the goal's inverse-kinematics set by damped Gauss–Newton
             steps, so the position term is met by construction wherever the goal
@@ -130,14 +148,17 @@ class Problem:
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         self.variant = variant
         self.weights, m = self._resolve_variant(variant, weights, via_points)
-        self.samples = int(self.scenario.samples if samples is None else samples)
+        default = cost_grid_samples(self.scenario.samples, self.scenario.min_gap_fraction, m)
+        self.samples = int(default if samples is None else samples)
         if not 3 <= self.samples <= 5000:
             raise ValueError(f"samples: must be between 3 and 5000, got {samples}")
         # What rebuilds this problem elsewhere (worker processes, pickled envs).
         self._arguments = (self.scenario, variant, dict(weights or {}), via_points, samples, final)
         # The dense grid holds the scenario's cost grid, and a coarser cost grid never
         # coarsens it: reported metrics do not depend on the optimiser's sampling.
-        self.dense_samples = (max(self.samples, self.scenario.samples) - 1) * self.scenario.dense_factor + 1
+        # The via-point rule above refines only the cost grid: the dense grid (already 20x the
+        # scenario's) resolves the shortest knot interval the layout allows.
+        self.dense_samples = (max(samples or 0, self.scenario.samples) - 1) * self.scenario.dense_factor + 1
         self.robot = self.scenario.robot_spec()
         self.scene, self.evaluator = robot_and_scene(self.scenario)
         self.layout = DesignLayout(

@@ -18,6 +18,7 @@ from fastapi.responses import JSONResponse, StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from viapoint.env import ScenarioError, list_scenarios, load_scenario
+from viapoint.env.problem.problem import cost_grid_samples
 from viapoint.env.problem.scenario import URDFRobotModel
 from viapoint.optimizers import SolveRequest
 from viapoint.service.deps import (
@@ -103,8 +104,9 @@ _planning: asyncio.Semaphore | None = None
 
 
 def _check_inline_grids(scenario, request: SolveRequest, prefix: str) -> None:
-    samples = max(request.samples or scenario.samples, scenario.samples)
-    dense = (samples - 1) * scenario.dense_factor + 1
+    via_points = request.problem_via_points or max((v.via_points or 1 for v in scenario.variants.values()), default=1)
+    samples = request.samples or cost_grid_samples(scenario.samples, scenario.min_gap_fraction, via_points)  # the collision grid's base
+    dense = (max(request.samples or 0, scenario.samples) - 1) * scenario.dense_factor + 1
     if dense > INLINE_DENSE_SAMPLES:
         raise unprocessable(f"{prefix}scenario.dense_factor", f"the dense grid would have {dense} samples "
                             f"((samples - 1) x dense_factor + 1); an inline scenario may have {INLINE_DENSE_SAMPLES}")

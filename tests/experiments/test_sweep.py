@@ -112,7 +112,8 @@ def test_shipped_configs_are_valid():
         sizes[name] = len(load_config(f"experiments/{name}.yaml").jobs())
     # BFGS is deterministic: one run per variant; CMA-ES and cmaes-bfgs run every seed.
     assert sizes["paper"] == 2 * 4 * (1 + 3 + 3)
-    assert sizes["pareto"] == 2 * (7 + 2) * 2  # scenarios x (weights + fronts) x optimisers
+    # scenarios x ((weights + two fronts) x optimisers + two BFGS-only fronts + the optimal control)
+    assert sizes["pareto"] == 2 * ((7 + 2) * 2 + 2 + 1)
 
 
 def test_weight_lists_expand_into_variants():
@@ -151,9 +152,47 @@ def test_a_front_sweep_writes_the_fronts_table_and_report(tmp_path):
     assert imread(figure)[..., :3].std() > 0.05 and figure.name in report
 
 
+def test_the_optimum_is_solved_once_and_set_beside_every_front_point(tmp_path):
+    """Two fronts ask for it: one collocation job, and each point's f3 / optimum is its own f3
+    over the bound's value at its duration."""
+    eps = FRONT["variants"][1]
+    front = eps["front"] | {"optimal_control": {"intervals": 16, "starts": 1}}
+    config = FRONT | {"variants": [eps | {"front": front},
+                                   eps | {"name": "eps2", "via_points": 3, "front": front | {"seeded_from": 1}}]}
+    assert [job.kind for job in parse_config(config).jobs()] == ["bound", "front", "front"]
+    (tmp_path / "front.yaml").write_text(yaml.safe_dump(config))
+    out = tmp_path / "out"
+    result = run_cli("sweep", str(tmp_path / "front.yaml"), "--out", str(out), "--workers", "2")
+    assert result.returncode == 0, result.stderr
+    bound = [json.loads(p.read_text()) for p in (out / "jobs").glob("*optimal-control*.json")]
+    assert len(bound) == 1 and bound[0]["kind"] == "bound"
+    optimum = {p["duration_s"]: p["f3_optimal_control"] for p in bound[0]["points"]}
+    rows = list(csv.DictReader((out / "fronts.csv").open()))
+    assert len(rows) == 6 and {r["via_points"] for r in rows} == {"1", "3"}
+    for row in rows:
+        expected = next(v for t, v in optimum.items() if t == pytest.approx(float(row["duration_s"]), rel=1e-9))
+        assert float(row["f3_optimal_control"]) == expected
+        assert float(row["f3_over_optimal"]) == pytest.approx(float(row["power_sq_integral"]) / expected)
+        assert float(row["f3_over_optimal"]) > 0.95  # a bound, up to 16 intervals' error
+    report = (out / "report.md").read_text()
+    assert "optimal-control optimum" in report and "f3 / optimum" in report
+    assert (out / "figures" / "paper-two-link-via-points.png").is_file()
+    assert "optimal control at 3 durations: f3 >= " in result.stderr
+
+
+def test_a_variant_runs_its_own_optimisers():
+    eps = FRONT["variants"][1] | {"optimizers": [{"name": "nelder-mead"}]}
+    config = parse_config(FRONT | {"optimizers": [{"name": "bfgs"}, {"name": "cmaes"}], "variants": [eps]})
+    assert [job.request.optimizer.name for job in config.jobs()] == ["nelder-mead"]
+    assert config.job_count() == 1
+
+
 @pytest.mark.parametrize(
     ("variant", "message"),
     [
+        ({"name": "e", "weights": {"power": 1}, "via_points": 2, "front": {"seeded_from": 2}}, "seeded_from"),
+        ({"name": "e", "weights": {"power": 1}, "front": {"optimal_control": {"intervals": 15}}}, "even"),
+        ({"name": "e", "weights": {"power": 1}, "optimizers": []}, "optimizers"),
         ({"name": "e", "front": {"points": 3}}, "needs the weights"),
         ({"name": "e", "weights": {"power": [1, 2]}, "front": {}}, "'power' is a list"),
         ({"name": "e", "weights": {"power": 1}, "front": {"points": 1}}, "points"),

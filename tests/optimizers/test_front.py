@@ -9,7 +9,7 @@ import pytest
 
 from viapoint.env import Problem
 from viapoint.experiments.fronts import hypervolume
-from viapoint.optimizers.front import FrontRequest, embedded, non_dominated, solve_front
+from viapoint.optimizers.front import FrontRequest, _chebyshev_knots, embedded, non_dominated, resampled, solve_front
 from viapoint.optimizers.registry import minimize
 
 WEIGHTS = {"obstacle": 0.001, "time": 0.0, "power": 1.0, "position": 1.0}
@@ -111,3 +111,40 @@ def test_hypervolume_of_a_staircase():
 def test_bad_durations_are_refused(durations):
     with pytest.raises(ValueError, match="durations"):
         FrontRequest(scenario="paper-two-link", durations=durations)
+
+
+@pytest.mark.parametrize(("m", "gap"), [(2, 0.01), (8, 0.01), (20, 0.01), (12, 0.06)])
+def test_chebyshev_knots_crowd_the_ends_and_keep_the_least_gap(m, gap):
+    knots = _chebyshev_knots(m, gap)
+    gaps = np.diff(knots, prepend=0.0, append=1.0)
+    assert gaps.min() >= gap and np.all(gaps > 0)
+    assert gaps[0] == pytest.approx(gaps[-1]) and gaps[0] < gaps[m // 2]  # symmetric, closest at the ends
+    if (1 - np.cos(np.pi / (m + 1))) / 2 >= 1.05 * gap:  # room enough: the Chebyshev points themselves
+        np.testing.assert_allclose(knots, (1 - np.cos(np.pi * np.arange(1, m + 1) / (m + 1))) / 2)
+
+
+def test_a_resampled_start_passes_through_the_lower_spline():
+    lower, upper = Problem("paper-elbow", via_points=2), Problem("paper-elbow", via_points=8)
+    try:
+        lower.hold_duration(None)
+        x = lower.initial_x
+        duration = lower.layout.split(x)[2]
+        y = resampled(lower, x, upper, duration)
+        upper.hold_duration(duration)
+        upper.layout.validate(y)
+        times = upper.layout.split(y)[0]
+        np.testing.assert_allclose(upper.spline(y).sample(times).q, lower.spline(x).sample(times).q, atol=1e-12)
+        assert np.max(np.abs(upper.spline(y).sample(np.linspace(0, duration, 201)).q
+                             - lower.spline(x).sample(np.linspace(0, duration, 201)).q)) < 0.05
+    finally:
+        lower.close()
+        upper.close()
+
+
+def test_a_front_seeded_from_a_count_at_or_above_its_own_is_refused():
+    with pytest.raises(ValueError, match="seeded_from"):
+        FrontRequest(scenario="paper-two-link", via_points=2, seeded_from=2, durations=[5.0, 10.0])
+    request = FrontRequest(scenario="paper-two-link", variant="test2", seeded_from=1, durations=[5.0, 10.0],
+                           budget=20)  # test2 has one via point: only the problem knows
+    with pytest.raises(ValueError, match="seeded_from"):
+        solve_front(request)

@@ -23,7 +23,8 @@ variants:
       points: 10
       longest: 2.0
       restarts: 1
-      # the elbow's program is four times the two-link arm's; 100 intervals agree with 200 within 0.03 %
+      # the elbow's program is four times the two-link arm's: on 100 intervals its optimum is within
+      # 0.03 % of 200's at 8 of the 10 durations, 0.3-0.6 % below it at 4.1 and 4.8 s (a bound the lower)
       optimal_control: &optimum {intervals: {paper-two-link: 400, paper-elbow: 100}, starts: 2}
   - name: epsilon-2via
     weights: {obstacle: 0.001, time: 0, power: 1, position: 1}

@@ -17,7 +17,8 @@ parametrization.random_state.seed(1)
 optimizer = ng.optimizers.registry["TwoPointsDE"](parametrization=parametrization, budget=4000)
 for _ in range(optimizer.budget):
     candidate = optimizer.ask()
-    optimizer.tell(candidate, -planner.step(candidate.value)[1])  # Nevergrad minimises the cost
-_, reward, _, _, info = planner.step(optimizer.recommend().value)
+    # Nevergrad minimises the cost; reward() scores on this episode's task without ending it
+    optimizer.tell(candidate, -planner.unwrapped.reward(candidate.value))
+_, reward, _, _, info = planner.step(optimizer.recommend().value)  # the episode's one step
 print(f"cost {-reward:.4f}  T {info['metrics']['duration_s']:.2f} s  "
       f"clearance {info['metrics']['clearance_m']:.3f} m  feasible {info['feasible']}")

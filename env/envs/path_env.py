@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode
 from scipy.spatial.transform import Rotation
 
@@ -97,6 +98,10 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
     Action: ``Box(-1, 1, (D,), float32)``, the normalised design vector
     ``[t1..tm, q1..qm, T, qf]``; every action is a valid trajectory.  An action outside the box
     is scored clipped to it, with a warning (gymnasium's logger).
+
+    An episode is one step (``terminated`` is always True); a second ``step`` without ``reset``
+    raises ``gymnasium.error.ResetNeeded``.  ``reward(action)`` scores an action on the
+    episode's task without ending it, for optimisers that try many (``examples/``).
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -132,6 +137,7 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = spaces.Box(-1.0, 1.0, (self.problem.layout.size,), np.float32)
         self.task: Task = self.tasks.nominal
         self._last_action: np.ndarray | None = None
+        self._ended = False  # an episode is one step: after it, only reset() goes on
         self._renderer = None
         spread = self.tasks.obstacle_spread + self.tasks.goal_spread
         assert np.all(np.abs(self._observation()) <= OBSERVATION_BOUND - spread), "scenario: coordinates too large"
@@ -140,18 +146,33 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self.task = self.tasks.draw(self.np_random, options)
-        self._last_action = None
+        self._last_action, self._ended = None, False
         return self._observation(), self.tasks.reset_info(self.task)
 
     def step(self, action: np.ndarray):
+        if self._ended:
+            raise ResetNeeded("step: the episode ended (every step terminates it); call reset() first, "
+                              "or score more actions on this task with reward(action)")
+        reward, info = self._score(action)
+        self._ended = True
+        if "infeasible" not in info:
+            self._last_action = as_actions(action, self.action_space.shape)
+        return self._observation(), reward, True, False, info
+
+    def reward(self, action: np.ndarray) -> float:
+        """The reward ``step(action)`` would give on this episode's task, without ending the
+        episode: for optimisers that score many actions on one task (``reward_gradient`` is
+        its derivative).  Same checks and warnings as ``step``."""
+        return self._score(action)[0]
+
+    def _score(self, action: np.ndarray) -> tuple[float, dict]:
         action = as_actions(action, self.action_space.shape)
         out_of_space(action)
         rewards, columns, finite = score(self.problem, action[None], [self.task], self._kwargs["reward"])
         if not finite[0]:
             # a broken action scores as infeasible rather than ending a learner's run
-            return self._observation(), float(rewards[0]), True, False, {"infeasible": INFEASIBLE_ACTION}
-        self._last_action = action
-        return self._observation(), float(rewards[0]), True, False, info_row(columns, 0)
+            return float(rewards[0]), {"infeasible": INFEASIBLE_ACTION}
+        return float(rewards[0]), info_row(columns, 0)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":

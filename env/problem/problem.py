@@ -53,7 +53,8 @@ from viapoint.env.robot.kinematics import ik_solutions
 from viapoint.env.robot.model import quaternion_matrix
 from viapoint.env.robot.scene import Scene
 
-__all__ = ["DEFAULT_WEIGHTS", "FINAL_MODES", "SAMPLES_PER_GAP", "SAMPLES_PER_INTERVAL", "Problem", "cost_grid_samples", "robot_and_scene"]
+__all__ = ["DEFAULT_WEIGHTS", "FINAL_MODES", "SAMPLES_PER_GAP", "SAMPLES_PER_INTERVAL", "Problem", "cost_grid_samples",
+           "robot_and_scene"]
 
 DEFAULT_WEIGHTS = {name: 1.0 for name in CRITERIA}
 #: Most IK solutions of the goal kept as candidate final configurations.

@@ -105,7 +105,8 @@ _planning: asyncio.Semaphore | None = None
 
 def _check_inline_grids(scenario, request: SolveRequest, prefix: str) -> None:
     via_points = request.problem_via_points or max((v.via_points or 1 for v in scenario.variants.values()), default=1)
-    samples = request.samples or cost_grid_samples(scenario.samples, scenario.min_gap_fraction, via_points)  # the collision grid's base
+    # the cost grid's samples, the collision grid's base
+    samples = request.samples or cost_grid_samples(scenario.samples, scenario.min_gap_fraction, via_points)
     dense = (max(request.samples or 0, scenario.samples) - 1) * scenario.dense_factor + 1
     if dense > INLINE_DENSE_SAMPLES:
         raise unprocessable(f"{prefix}scenario.dense_factor", f"the dense grid would have {dense} samples "

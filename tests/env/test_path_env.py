@@ -95,8 +95,23 @@ def test_randomised_goal_replans_the_initial_trajectory():
 def test_random_actions_never_give_non_finite_rewards(two_link_env):
     two_link_env.reset(seed=0)
     two_link_env.action_space.seed(0)
-    rewards = [two_link_env.step(two_link_env.action_space.sample())[1] for _ in range(1500)]
+    rewards = [two_link_env.unwrapped.reward(two_link_env.action_space.sample()) for _ in range(1500)]
     assert np.all(np.isfinite(rewards))
+
+
+def test_an_episode_is_one_step_and_reward_scores_without_ending_it(two_link_env):
+    """gymnasium's contract: after terminated=True only reset() goes on; reward(action) scores
+    more actions on the same task (what step would give) and ends nothing."""
+    two_link_env.reset(seed=0)
+    action = two_link_env.unwrapped.initial_action()
+    before = [two_link_env.unwrapped.reward(action) for _ in range(3)]
+    _, reward, terminated, *_ = two_link_env.step(action)
+    assert terminated and before == [reward] * 3
+    with pytest.raises(gym.error.ResetNeeded, match="call reset"):
+        two_link_env.step(action)
+    assert two_link_env.unwrapped.reward(action) == reward  # the task is still there to score
+    two_link_env.reset(seed=0)
+    assert two_link_env.step(action)[1] == reward
 
 
 def test_non_finite_action_scores_infeasible(two_link_env):
@@ -194,8 +209,8 @@ def test_the_log_reward_is_bounded_and_orders_actions_as_the_cost_does():
         logged.reset(seed=0)
         rng = np.random.default_rng(1)
         actions = rng.uniform(-1, 1, size=(40, *plain.action_space.shape))
-        costs = -np.array([plain.step(a)[1] for a in actions])
-        rewards = np.array([logged.step(a)[1] for a in actions])
+        costs = -np.array([plain.unwrapped.reward(a) for a in actions])
+        rewards = np.array([logged.unwrapped.reward(a) for a in actions])
         assert costs.max() / costs.min() > 100  # a wide span of costs
         np.testing.assert_allclose(rewards, -np.log1p(costs), rtol=1e-12)
         assert np.all((rewards <= 0) & (rewards >= -np.log1p(env.INFEASIBLE_COST)))
@@ -220,7 +235,7 @@ def test_an_action_outside_the_box_is_scored_clipped_with_a_warning(two_link_env
     clipped = np.clip(beyond, -1.0, 1.0)
     with pytest.warns(UserWarning, match="outside the action space"):
         reward = two_link_env.step(beyond)[1]
-    assert reward == two_link_env.step(clipped)[1]
+    assert reward == two_link_env.unwrapped.reward(clipped)
 
 
 @pytest.mark.parametrize(("scenario", "reward"), [("paper-two-link", "cost"), ("iiwa-reach", "cost"),
@@ -244,7 +259,7 @@ def test_reward_gradient_is_the_derivative_of_the_reward(scenario, reward):
             e[i] = 1.0
 
             def central(step, e=e):
-                return (env.step(action + step * e)[1] - env.step(action - step * e)[1]) / (2 * step)
+                return (env.reward(action + step * e) - env.reward(action - step * e)) / (2 * step)
 
             reference[i] = (4 * central(h / 2) - central(h)) / 3
         np.testing.assert_allclose(gradient, reference, rtol=0, atol=1e-5 * np.abs(reference).max())

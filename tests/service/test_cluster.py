@@ -79,14 +79,20 @@ class Cluster:
                             "--no-dashboard") for _ in range(count)]
 
     def stop(self) -> None:
-        for process in self.processes:  # a nanny stops its worker on SIGTERM
-            process.terminate()
-        for process in self.processes:
-            try:
-                process.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait(timeout=30)
+        # the workers first (a nanny stops its worker on SIGTERM), while the scheduler is there
+        # to hear them go: with it gone first, a closing worker waits out its connect timeout
+        kinds = [folder.name.split("-")[0] for folder in self.folders]
+        workers = [p for p, kind in zip(self.processes, kinds, strict=True) if kind == "worker"]
+        schedulers = [p for p, kind in zip(self.processes, kinds, strict=True) if kind != "worker"]
+        for group in (workers, schedulers):
+            for process in group:
+                process.terminate()
+            for process in group:
+                try:
+                    process.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait(timeout=30)
 
 
 @pytest.fixture

@@ -17,12 +17,13 @@ from matplotlib.figure import Figure
 
 from viapoint.env import load_scenario
 from viapoint.env.motion.figures import draw_workspace, save_figure, workspace_axes
+from viapoint.experiments.comparison import comparison_rows, ranking_rows, success
 from viapoint.experiments.config import SweepConfig
 from viapoint.experiments.fronts import draw_bound, front_section
 from viapoint.optimizers import SolveRequest, software_versions
 from viapoint.optimizers.front import non_dominated
 
-__all__ = ["STUDY_CHANGES", "STUDY_CPU_S", "comparison_rows", "success", "write_report"]
+__all__ = ["STUDY_CHANGES", "STUDY_CPU_S", "write_report"]
 
 #: Changes relative to the initial trajectory that the study reports: (time %, power %).
 STUDY_CHANGES = {
@@ -72,11 +73,6 @@ _ROWS = (
     ("f3 / bound ΔPE²/(nT)", "f3_over_bound", "{:.2f}"),
     ("T / T_toppra (time-optimal under the limits)", "duration_over_time_optimal", "{:.2f}"),
 )
-
-
-def success(result: dict) -> bool:
-    """A run that finished with a feasible plan: the result's verdict (docs/problem.md), nothing else."""
-    return result["status"] == "succeeded" and result["feasible"]
 
 
 def _median_spread(values: list[float], fmt: str) -> str:
@@ -309,41 +305,22 @@ def _pareto_figure(scenario_results: dict[str, list[dict]], path: Path) -> Path:
     return save_figure(figure, path)
 
 
-def _evaluations_to_reach(result: dict, fraction: float = 0.01) -> int:
-    """Evaluations until the best cost was within ``fraction`` of the final best."""
-    final = result["history"][-1][1]
-    for evaluations, cost in result["history"]:
-        if cost <= final + fraction * abs(final):
-            return int(evaluations)
-    return int(result["evaluations"])
-
-
-def comparison_rows(results: list[dict]) -> list[dict]:
-    """Per optimiser: jobs, success rate, median cost, evaluations (to 1 % and in all), wall time."""
-    rows = []
-    for o in _ordered(r["optimizer"]["name"] for r in results):
-        runs = [r for r in results if r["optimizer"]["name"] == o]
-        rows.append({
-            "optimizer": o,
-            "jobs": len(runs),
-            "success_rate": sum(map(success, runs)) / len(runs),
-            "median_objective": float(np.median([r["objective"] for r in runs])),
-            "median_evaluations_to_1pct": float(np.median([_evaluations_to_reach(r) for r in runs])),
-            "median_evaluations": float(np.median([r["evaluations"] for r in runs])),
-            "median_wall_time_s": float(np.median([r["wall_time_s"] for r in runs])),
-        })
-    return rows
-
-
 def _comparison(results: list[dict]) -> list[str]:
-    lines = ["| optimizer | jobs | feasible | median cost | median evaluations to 1 % of final | "
-             "median evaluations | median wall time (s) |", "|---|---|---|---|---|---|---|"]
+    lines = ["Per problem (costs of different problems are not comparable, so none is pooled):", "",
+             "| problem | optimizer | jobs | feasible | median cost | median excess over the problem's best | "
+             "median evaluations to 1 % of final | median evaluations | median wall time (s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for row in comparison_rows(results):
         lines.append(
-            f"| {row['optimizer']} | {row['jobs']} | {row['success_rate']:.0%} | {row['median_objective']:.4g} | "
-            f"{row['median_evaluations_to_1pct']:.0f} | {row['median_evaluations']:.0f} | "
-            f"{row['median_wall_time_s']:.2f} |"
-        )
+            f"| {row['scenario']} {row['variant']} | {row['optimizer']} | {row['jobs']} | {row['success_rate']:.0%} | "
+            f"{row['median_objective']:.4g} | {row['median_excess']:.2%} | {row['median_evaluations_to_1pct']:.0f} | "
+            f"{row['median_evaluations']:.0f} | {row['median_wall_time_s']:.2f} |")
+    lines += ["", "Over every problem, by scale-free measures only: each run's excess (f − f_best) / |f_best| "
+              "over its problem's best run, and the optimiser's rank by median cost within each problem:", "",
+              "| optimizer | problems | jobs | feasible | median excess | mean rank |", "|---|---|---|---|---|---|"]
+    for row in ranking_rows(results):
+        lines.append(f"| {row['optimizer']} | {row['problems']} | {row['jobs']} | {row['success_rate']:.0%} | "
+                     f"{row['median_excess']:.2%} | {row['mean_rank']:.2f} |")
     return [*lines, ""]
 
 

@@ -148,7 +148,8 @@ class BatchDetail(BaseModel):
     counts: dict[str, int]
     status: Literal["running", "finished"]
     jobs: list[BatchJob]
-    comparison: list[dict[str, Any]]
+    comparison: list[dict[str, Any]] = Field(description="a row per (scenario, variant, optimiser)")
+    ranking: list[dict[str, Any]] = Field(description="a row per optimiser over every problem, scale-free")
 
 
 class BatchDeleted(BaseModel):

@@ -7,8 +7,8 @@ from typing import Annotated, Any
 from fastapi import APIRouter, HTTPException, Query, Request
 from starlette.concurrency import run_in_threadpool
 
+from viapoint.experiments.comparison import comparison_rows, ranking_rows
 from viapoint.experiments.config import ConfigError, parse_config
-from viapoint.experiments.report import comparison_rows
 from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, SettingsDep, StoreDep, WriteAccess, unprocessable
 from viapoint.service.routes.jobs import check_request, non_finite
 from viapoint.service.runner import JobRunner
@@ -117,4 +117,5 @@ def get_batch(batch_id: str, store: StoreDep, request: Request) -> BatchDetail:
     done = counts["succeeded"] + counts["failed"] + counts["cancelled"]
     return BatchDetail(id=batch_id, config=batch["config"], counts=counts,
                        status="finished" if done == len(rows) else "running",
-                       jobs=rows, comparison=comparison_rows(results) if results else [])
+                       jobs=rows, comparison=comparison_rows(results) if results else [],
+                       ranking=ranking_rows(results) if results else [])

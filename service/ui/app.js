@@ -404,51 +404,74 @@ async function batchView(id) {
   const batch = await api.get(`/batches/${id}`);
   const rows = batch.jobs;
   const optimisers = [...new Set(rows.map((r) => r.optimizer))];
-  const comparison = h("table", { id: "comparison" }, h("thead", {}, h("tr", {}, ["optimiser", "jobs", "feasible",
-    "median cost", "median evaluations to 1 % of final", "≈ time to 1 % (s)", "median wall time (s)", "infeasible",
-    "failed or cancelled"].map((c) => h("th", { scope: "col" }, c)))),
-    h("tbody", {}, optimisers.map((o) => {
-      const row = batch.comparison.find((c) => c.optimizer === o);
-      const mine = rows.filter((r) => r.optimizer === o);
+  // a problem is a (scenario, variant): costs of different problems are never pooled
+  const problemOf = (r) => `${r.scenario} ${r.variant ?? "–"}`;
+  const finished = rows.filter((r) => r.status === "succeeded");
+  const best = {};
+  for (const r of finished) best[problemOf(r)] = Math.min(best[problemOf(r)] ?? Infinity, r.objective);
+  const excess = (r) => (r.objective - best[problemOf(r)]) / Math.max(Math.abs(best[problemOf(r)]), 1e-12);
+  const comparison = h("table", { id: "comparison" }, h("thead", {}, h("tr", {}, ["problem",
+    "optimiser", "jobs", "feasible", "median cost", "median excess over the problem's best",
+    "median evaluations to 1 % of final", "≈ time to 1 % (s)", "median wall time (s)", "infeasible"].map((c) =>
+    h("th", { scope: "col" }, c)))),
+    h("tbody", {}, batch.comparison.map((row) => {
+      const problem = `${row.scenario} ${row.variant}`;
+      const mine = finished.filter((r) => r.optimizer === row.optimizer && problemOf(r) === problem);
       const toOnePercent = mine.filter((r) => r.history?.length).map((r) => {
         const final = r.history[r.history.length - 1][1];
         const hit = r.history.find(([, c]) => c <= final + 0.01 * Math.abs(final)) || r.history[r.history.length - 1];
         return (r.wall_time_s * hit[0]) / Math.max(r.evaluations, 1);
       });
-      return h("tr", { "data-optimizer": o }, h("td", {}, o), h("td", { class: "num" }, mine.length),
-        h("td", { class: "num" }, row ? `${Math.round(100 * row.success_rate)} %` : "–"),
-        h("td", { class: "num" }, num(row?.median_objective)),
-        h("td", { class: "num" }, row ? row.median_evaluations_to_1pct.toFixed(0) : "–"),
+      return h("tr", { "data-optimizer": row.optimizer, "data-problem": problem }, h("td", {}, problem),
+        h("td", {}, row.optimizer), h("td", { class: "num" }, row.jobs),
+        h("td", { class: "num" }, `${Math.round(100 * row.success_rate)} %`),
+        h("td", { class: "num" }, num(row.median_objective)),
+        h("td", { class: "num" }, `${(100 * row.median_excess).toFixed(2)} %`),
+        h("td", { class: "num" }, row.median_evaluations_to_1pct.toFixed(0)),
         h("td", { class: "num" }, num(median(toOnePercent), 3)),
-        h("td", { class: "num" }, row ? row.median_wall_time_s.toFixed(2) : "–"),
-        h("td", { class: "num" }, mine.filter((r) => r.status === "succeeded" && r.feasible === false).length),
-        h("td", { class: "num" }, mine.filter((r) => r.status === "failed" || r.status === "cancelled").length));
+        h("td", { class: "num" }, row.median_wall_time_s.toFixed(2)),
+        h("td", { class: "num" }, mine.filter((r) => r.feasible === false).length));
     })));
-  const finished = rows.filter((r) => r.status === "succeeded");
+  const ranking = h("table", { id: "ranking" }, h("thead", {}, h("tr", {}, ["optimiser", "problems", "jobs",
+    "feasible", "median excess over each problem's best", "mean rank (1 = best median cost)",
+    "failed or cancelled"].map((c) => h("th", { scope: "col" }, c)))),
+    h("tbody", {}, batch.ranking.map((row) => h("tr", { "data-optimizer": row.optimizer },
+      h("td", {}, row.optimizer), h("td", { class: "num" }, row.problems), h("td", { class: "num" }, row.jobs),
+      h("td", { class: "num" }, `${Math.round(100 * row.success_rate)} %`),
+      h("td", { class: "num" }, `${(100 * row.median_excess).toFixed(2)} %`),
+      h("td", { class: "num" }, row.mean_rank.toFixed(2)),
+      h("td", { class: "num" }, rows.filter((r) => r.optimizer === row.optimizer
+        && (r.status === "failed" || r.status === "cancelled")).length)))));
   const curves = Plots.lines(finished.filter((r) => r.history?.length).map((r) => ({ name: r.id, group: r.optimizer,
     points: r.history })), { title: "convergence of every job", xlabel: "evaluations", ylabel: "best cost", logy: true });
   const spread = Plots.boxes(optimisers.map((o) => {
     const mine = rows.filter((r) => r.optimizer === o);
     const lost = mine.filter((r) => r.status !== "succeeded").length, bad = mine.filter((r) => r.feasible === false).length;
-    return { name: o, values: mine.filter((r) => r.status === "succeeded").map((r) => r.objective),
+    return { name: o, values: mine.filter((r) => r.status === "succeeded").map((r) => 100 * excess(r)),
              note: `${bad} infeasible, ${lost} not finished` };
-  }), { title: "final cost per optimiser", ylabel: "final cost", logy: true });
+  }), { title: "final cost over its problem's best", ylabel: "excess over the problem's best (%)" });
   const targets = Plots.lines(ecdfSeries(finished), { title: "ECDF: (job, target) pairs reached",
     xlabel: "evaluations", ylabel: "share reached", logx: true });
   const feasible = finished.filter((r) => r.feasible && r.duration_s != null);
-  const points = feasible.map((r) => ({ x: r.duration_s, y: r.power_sq_integral, group: r.optimizer }));
-  const trade = Plots.scatter(points, { title: "time against power (feasible plans)", xlabel: "duration T (s)",
-    ylabel: "f3 (W²s)", logy: true, front: Plots.nonDominated(points) });
+  const fronts = [...new Set(feasible.map(problemOf))].map((problem) => {
+    const points = feasible.filter((r) => problemOf(r) === problem).map((r) => ({ x: r.duration_s,
+      y: r.power_sq_integral, group: r.optimizer }));
+    return h("div", { class: "front", "data-problem": problem }, Plots.scatter(points, {
+      title: `${problem}: time against power (feasible plans)`, xlabel: "duration T (s)", ylabel: "f3 (W²s)",
+      logy: true, front: Plots.nonDominated(points) }));
+  });
   const jobs = h("tbody", {}, rows.map((r) => h("tr", { "data-job": r.id }, h("td", {}, h("a", { href: `#/jobs/${r.id}` },
     r.scenario)), h("td", {}, r.variant ?? "–"), h("td", {}, r.optimizer), h("td", { class: "num" }, r.seed ?? "–"),
     h("td", {}, state(r.status)), h("td", { class: "num" }, num(r.objective)), h("td", {}, yesNo(r.feasible)))));
   view.replaceChildren(h("h1", {}, `Batch ${batch.config.name}`),
     h("p", { id: "batch-status" }, `${batch.status} · ` + STATES.filter((s) => batch.counts[s]).map((s) =>
       `${s} ${batch.counts[s]}`).join(", ")),
-    h("h2", {}, "Optimisers compared"), h("div", { class: "scroll" }, comparison),
+    h("h2", {}, "Optimisers compared, per problem"), h("div", { class: "scroll" }, comparison),
+    h("h2", {}, "Over every problem"), h("p", {}, "Scale-free only: each run's excess over its problem's best, "
+      + "and each optimiser's rank by median cost within each problem."), h("div", { class: "scroll" }, ranking),
     h("div", { class: "grid" }, h("div", { class: "panel", id: "batch-convergence" }, curves),
       h("div", { class: "panel", id: "batch-boxes" }, spread), h("div", { class: "panel", id: "batch-ecdf" }, targets),
-      h("div", { class: "panel", id: "batch-front" }, trade)),
+      h("div", { class: "panel", id: "batch-front" }, ...fronts)),
     h("h2", {}, "Jobs"), h("div", { class: "scroll" }, h("table", { id: "batch-jobs" }, h("thead", {}, h("tr", {},
       ["scenario", "variant", "optimiser", "seed", "state", "objective", "feasible"].map((c) => h("th", { scope: "col" }, c)))),
       jobs)));

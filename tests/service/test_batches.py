@@ -39,16 +39,24 @@ def test_batch_of_twelve_and_its_comparison_table(server_factory):
         results = _results(client, batch)
         listed = client.get("/jobs", params={"batch": batch["id"], "limit": 200}).json()
     assert listed["total"] == 12
-    # the comparison counted again here from the jobs' own results, not by the report's code
-    (row,) = batch["comparison"]
-    assert row["optimizer"] == "cmaes" and row["jobs"] == 12
-    assert row["success_rate"] == sum(r["status"] == "succeeded" and r["feasible"] for r in results) / 12
-    for column, key in (("median_objective", "objective"), ("median_evaluations", "evaluations"),
-                        ("median_wall_time_s", "wall_time_s")):
-        assert row[column] == pytest.approx(statistics.median(r[key] for r in results), rel=1e-12), column
-    # evaluations until the best cost came within 1 % of the final one (costs are >= 0)
-    reached = [next(e for e, cost in r["history"] if cost <= r["history"][-1][1] * 1.01) for r in results]
-    assert row["median_evaluations_to_1pct"] == statistics.median(reached)
+    # the comparison counted again here from the jobs' own results, not by the report's code:
+    # a row per problem (scenario, variant), none pooled
+    problems = sorted({(r["scenario"], r["variant"]) for r in results})
+    assert sorted((row["scenario"], row["variant"]) for row in batch["comparison"]) == problems
+    for row in batch["comparison"]:
+        mine = [r for r in results if (r["scenario"], r["variant"]) == (row["scenario"], row["variant"])]
+        assert row["optimizer"] == "cmaes" and row["jobs"] == len(mine) == 3
+        assert row["success_rate"] == sum(r["status"] == "succeeded" and r["feasible"] for r in mine) / 3
+        for column, key in (("median_objective", "objective"), ("median_evaluations", "evaluations"),
+                            ("median_wall_time_s", "wall_time_s")):
+            assert row[column] == pytest.approx(statistics.median(r[key] for r in mine), rel=1e-12), column
+        best = min(r["objective"] for r in mine)
+        assert row["median_excess"] == pytest.approx(statistics.median((r["objective"] - best) / best for r in mine))
+        # evaluations until the best cost came within 1 % of the final one (costs are >= 0)
+        reached = [next(e for e, cost in r["history"] if cost <= r["history"][-1][1] * 1.01) for r in mine]
+        assert row["median_evaluations_to_1pct"] == statistics.median(reached)
+    (ranked,) = batch["ranking"]
+    assert ranked["optimizer"] == "cmaes" and ranked["problems"] == 4 and ranked["mean_rank"] == 1
     assert [r["objective"] for r in results] == [row["objective"] for row in batch["jobs"]]
 
 

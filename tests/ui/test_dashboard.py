@@ -79,7 +79,7 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
     assert name.get_attribute("value") == "study"  # the form starts as the study's batch
     name.clear()
     name.send_keys("browser-test")
-    for value in ("paper-elbow", "test1", "test3"):  # a smaller one for the test
+    for value in ("paper-elbow", "test1"):  # a smaller one for the test: two problems, two-link test2 and test3
         _css(browser, f'input[type=checkbox][value="{value}"]')[0].click()
     seeds = _css(browser, "#batch-seeds")[0]
     seeds.clear()
@@ -111,15 +111,28 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
     assert browser.execute_script("return window.__sameDocument === true")  # updated without a reload
     assert seen & {"queued", "running"} and "succeeded" in seen
     batch = httpx.get(f"{server.url}/batches/{batch_id}").json()
+    # a row per problem and optimiser (never pooled), and the scale-free ranking over them
+    problems = {(j["scenario"], j["variant"]) for j in batch["jobs"]}
+    assert len(problems) == 2 and len(batch["comparison"]) == 2 * len(batch["ranking"])
     for row in batch["comparison"]:
-        cells = [c.text for c in _css(browser, f'#comparison tr[data-optimizer="{row["optimizer"]}"] td')]
-        assert cells[1] == str(len([j for j in batch["jobs"] if j["optimizer"] == row["optimizer"]]))
-        assert cells[2] == f"{round(100 * row['success_rate'])} %"
-        assert float(cells[3]) == pytest.approx(row["median_objective"], rel=1e-3)
-        assert float(cells[4]) == pytest.approx(row["median_evaluations_to_1pct"], abs=0.5)
+        problem = f'{row["scenario"]} {row["variant"]}'
+        cells = [c.text for c in _css(browser, f'#comparison tr[data-optimizer="{row["optimizer"]}"]'
+                                               f'[data-problem="{problem}"] td')]
+        assert cells[0] == problem
+        assert cells[2] == str(len([j for j in batch["jobs"] if j["optimizer"] == row["optimizer"]
+                                    and (j["scenario"], j["variant"]) == (row["scenario"], row["variant"])]))
+        assert cells[3] == f"{round(100 * row['success_rate'])} %"
+        assert float(cells[4]) == pytest.approx(row["median_objective"], rel=1e-3)
+        assert cells[5] == f"{100 * row['median_excess']:.2f} %"
+        assert float(cells[6]) == pytest.approx(row["median_evaluations_to_1pct"], abs=0.5)
+    for row in batch["ranking"]:
+        cells = [c.text for c in _css(browser, f'#ranking tr[data-optimizer="{row["optimizer"]}"] td')]
+        assert cells[1] == "2" and float(cells[5]) == pytest.approx(row["mean_rank"], abs=0.005)
     jobs = len(batch["jobs"])
     assert len(_css(browser, "#batch-convergence polyline")) == jobs
-    assert len(_css(browser, "#batch-boxes g[data-box]")) == len(batch["comparison"])
+    assert len(_css(browser, "#batch-boxes g[data-box]")) == len(batch["ranking"])
+    assert len(_css(browser, "#batch-front .front")) == len({(j["scenario"], j["variant"])
+                                                               for j in batch["jobs"] if j["feasible"]})
     feasible = [j for j in batch["jobs"] if j["feasible"]]
     assert len(_css(browser, "#batch-front circle")) == len(feasible)
     # the ECDF panel counts what the benchmark's Python counts

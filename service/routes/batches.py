@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import csv
+import io
+import math
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi import APIRouter, HTTPException, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from viapoint.experiments.comparison import comparison_rows, ranking_rows
+from viapoint.experiments.comparison import TINY_COST, comparison_rows, ranking_rows
 from viapoint.experiments.config import ConfigError, parse_config
 from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, SettingsDep, StoreDep, WriteAccess, unprocessable
 from viapoint.service.routes.jobs import check_request, non_finite
@@ -90,8 +93,8 @@ def delete_batch(batch_id: str, store: StoreDep) -> BatchDeleted:
     return BatchDeleted(id=batch_id, **outcome)
 
 
-@router.get("/{batch_id}", dependencies=[ReadAccess])
-def get_batch(batch_id: str, store: StoreDep, request: Request) -> BatchDetail:
+def _rows(batch_id: str, store: JobStore) -> tuple[dict, dict[str, int], list[dict], list[dict]]:
+    """(the batch, its counts by state, a row per job, the succeeded jobs' results)."""
     batch = store.batch(batch_id)
     if batch is None:
         raise HTTPException(404, f"no batch {batch_id}")
@@ -114,8 +117,49 @@ def get_batch(batch_id: str, store: StoreDep, request: Request) -> BatchDetail:
             "power_sq_integral": (result.get("metrics") or {}).get("power_sq_integral") if result else None,
             "history": _thinned(result.get("history") or []) if result else None,
         })
+    return batch, counts, rows, results
+
+
+@router.get("/{batch_id}", dependencies=[ReadAccess])
+def get_batch(batch_id: str, store: StoreDep, request: Request) -> BatchDetail:
+    batch, counts, rows, results = _rows(batch_id, store)
     done = counts["succeeded"] + counts["failed"] + counts["cancelled"]
     return BatchDetail(id=batch_id, config=batch["config"], counts=counts,
                        status="finished" if done == len(rows) else "running",
                        jobs=rows, comparison=comparison_rows(results) if results else [],
                        ranking=ranking_rows(results) if results else [])
+
+
+#: The CSV's columns: a job's row without its history, and its excess over its problem's best.
+CSV_COLUMNS = ("id", "scenario", "variant", "optimizer", "seed", "status", "feasible", "objective",
+               "excess_over_problem_best", "evaluations", "wall_time_s", "duration_s", "power_sq_integral",
+               "attempts", "error")
+
+
+@router.get("/{batch_id}/jobs.csv", dependencies=[ReadAccess], response_class=Response,
+            responses={200: {"content": {"text/csv": {}}}})
+def batch_csv(batch_id: str, store: StoreDep) -> Response:
+    """A row per job of the batch (``CSV_COLUMNS``), in the batch's order."""
+    _, _, rows, _ = _rows(batch_id, store)
+    best: dict[tuple, float] = {}
+    for row in rows:
+        if row["status"] == "succeeded":
+            key = (row["scenario"], row["variant"])
+            best[key] = min(best.get(key, math.inf), row["objective"])
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(CSV_COLUMNS)
+    for row in rows:
+        floor = best.get((row["scenario"], row["variant"])) if row["status"] == "succeeded" else None
+        excess = None if floor is None else (row["objective"] - floor) / max(abs(floor), TINY_COST)
+        full = row | {"excess_over_problem_best": excess}
+        writer.writerow([_cell(full[column]) for column in CSV_COLUMNS])
+    return Response(buffer.getvalue(), media_type="text/csv",
+                    headers={"Content-Disposition": f'attachment; filename="batch-{batch_id[:8]}.csv"'})
+
+
+def _cell(value: Any) -> Any:
+    """A CSV cell; text a spreadsheet would read as a formula is quoted as text (OWASP's rule)."""
+    if isinstance(value, str) and value[:1] in ("=", "+", "-", "@", "\t", "\r"):
+        return "'" + value
+    return "" if value is None else value

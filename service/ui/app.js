@@ -330,11 +330,14 @@ function jointsPanel(result) {
     Plots.lines(series, { title: "joint angles", xlabel: "t (s)", ylabel: "q (rad)" }));
 }
 
+// a download through the API (so that it carries the key), as a click handler
+const saver = (path, name) => async () => {
+  const url = await api.blob(path);
+  h("a", { href: url, download: name }).click();
+};
+
 function downloads(id) {
-  const save = (path, name) => async () => {
-    const url = await api.blob(path);
-    h("a", { href: url, download: name }).click();
-  };
+  const save = saver;
   return [h("button", { onclick: save(`/jobs/${id}`, `job-${id}.json`) }, "Result JSON"), " ",
     h("button", { onclick: save(`/jobs/${id}/trajectory.csv`, `trajectory-${id}.csv`) }, "Trajectory CSV"), " ",
     h("button", { id: "export-csv", onclick: save(`/jobs/${id}/export?rate=1000&format=csv`, `trajectory-${id}-1000hz.csv`) },
@@ -466,6 +469,8 @@ async function batchView(id) {
   view.replaceChildren(h("h1", {}, `Batch ${batch.config.name}`),
     h("p", { id: "batch-status" }, `${batch.status} · ` + STATES.filter((s) => batch.counts[s]).map((s) =>
       `${s} ${batch.counts[s]}`).join(", ")),
+    h("p", {}, h("button", { id: "batch-csv", onclick: saver(`/batches/${id}/jobs.csv`, `batch-${id}.csv`) },
+      "Jobs as CSV")),
     h("h2", {}, "Optimisers compared, per problem"), h("div", { class: "scroll" }, comparison),
     h("h2", {}, "Over every problem"), h("p", {}, "Scale-free only: each run's excess over its problem's best, "
       + "and each optimiser's rank by median cost within each problem."), h("div", { class: "scroll" }, ranking),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import os
 import signal
@@ -38,6 +40,10 @@ def test_batch_of_twelve_and_its_comparison_table(server_factory):
         assert batch["counts"]["succeeded"] == 12
         results = _results(client, batch)
         listed = client.get("/jobs", params={"batch": batch["id"], "limit": 200}).json()
+        exported = client.get(f"/batches/{batch['id']}/jobs.csv")
+        assert exported.headers["content-type"].startswith("text/csv")
+        assert client.get("/batches/nothing-here/jobs.csv").status_code == 404
+    csv_rows = list(csv.reader(io.StringIO(exported.text)))
     assert listed["total"] == 12
     # the comparison counted again here from the jobs' own results, not by the report's code:
     # a row per problem (scenario, variant), none pooled
@@ -57,7 +63,33 @@ def test_batch_of_twelve_and_its_comparison_table(server_factory):
         assert row["median_evaluations_to_1pct"] == statistics.median(reached)
     (ranked,) = batch["ranking"]
     assert ranked["optimizer"] == "cmaes" and ranked["problems"] == 4 and ranked["mean_rank"] == 1
+    # the CSV: a row per job, the JSON's values, and each run's excess over its problem's best
+    assert csv_rows[0] == ["id", "scenario", "variant", "optimizer", "seed", "status", "feasible", "objective",
+                           "excess_over_problem_best", "evaluations", "wall_time_s", "duration_s",
+                           "power_sq_integral", "attempts", "error"]
+    table = [dict(zip(csv_rows[0], row, strict=True)) for row in csv_rows[1:]]
+    assert [r["id"] for r in table] == [j["id"] for j in batch["jobs"]]
+    for row, job in zip(table, batch["jobs"], strict=True):
+        assert float(row["objective"]) == job["objective"] and row["variant"] == job["variant"]
+        best = min(j["objective"] for j in batch["jobs"] if (j["scenario"], j["variant"]) ==
+                   (job["scenario"], job["variant"]))
+        assert float(row["excess_over_problem_best"]) == pytest.approx((job["objective"] - best) / best)
     assert [r["objective"] for r in results] == [row["objective"] for row in batch["jobs"]]
+
+
+def test_the_csv_keeps_a_formula_in_a_variant_name_as_text(server_factory):
+    """A variant named like a spreadsheet formula stays text in the batch's CSV."""
+    server = server_factory("--workers", "1")
+    formula = '=HYPERLINK("http://example.invalid","x")'
+    config = {"name": "formula", "scenarios": ["paper-two-link"], "optimizers": [{"name": "random"}],
+              "variants": [{"name": formula, "weights": {"time": 1, "power": 1}}], "budget": 20}
+    with server.client() as client:
+        response = client.post("/batches", json=config)
+        assert response.status_code == 202, response.text
+        batch = wait_for(lambda: batch_finished(client, response.json()["id"]))
+        (row,) = list(csv.DictReader(io.StringIO(client.get(f"/batches/{batch['id']}/jobs.csv").text)))
+    assert batch["jobs"][0]["variant"] == formula
+    assert row["variant"] == "'" + formula
 
 
 def test_bad_batches_are_rejected(server_factory):

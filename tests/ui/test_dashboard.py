@@ -128,6 +128,7 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
     for row in batch["ranking"]:
         cells = [c.text for c in _css(browser, f'#ranking tr[data-optimizer="{row["optimizer"]}"] td')]
         assert cells[1] == "2" and float(cells[5]) == pytest.approx(row["mean_rank"], abs=0.005)
+    assert _css(browser, "#batch-csv")[0].text == "Jobs as CSV"
     jobs = len(batch["jobs"])
     assert len(_css(browser, "#batch-convergence polyline")) == jobs
     assert len(_css(browser, "#batch-boxes g[data-box]")) == len(batch["ranking"])

@@ -273,7 +273,8 @@ async function jobView(id) {
   const draw = () => {
     const points = result?.history?.length ? result.history : live;
     curve.replaceChildren(h("h2", {}, "Convergence"), points.length ? Plots.lines([{ name: job.optimizer,
-      points }], { title: "best cost against evaluations", xlabel: "evaluations", ylabel: "best cost", logy: true })
+      points }], { title: "best cost against evaluations", xlabel: "evaluations", ylabel: "best cost", logy: true,
+      step: true })
       : h("p", {}, "No progress yet."));
   };
   draw();
@@ -446,21 +447,22 @@ async function batchView(id) {
       h("td", { class: "num" }, rows.filter((r) => r.optimizer === row.optimizer
         && (r.status === "failed" || r.status === "cancelled")).length)))));
   const curves = Plots.lines(finished.filter((r) => r.history?.length).map((r) => ({ name: r.id, group: r.optimizer,
-    points: r.history })), { title: "convergence of every job", xlabel: "evaluations", ylabel: "best cost", logy: true });
+    points: r.history })), { title: "convergence of every job", xlabel: "evaluations", ylabel: "best cost", logy: true,
+    step: true });
   const spread = Plots.boxes(optimisers.map((o) => {
     const mine = rows.filter((r) => r.optimizer === o);
     const lost = mine.filter((r) => r.status !== "succeeded").length, bad = mine.filter((r) => r.feasible === false).length;
     return { name: o, values: mine.filter((r) => r.status === "succeeded").map((r) => 100 * excess(r)),
-             note: `${bad} infeasible, ${lost} not finished` };
+             note: `${bad} infeasible, ${lost} unfinished` };
   }), { title: "final cost over its problem's best", ylabel: "excess over the problem's best (%)" });
   const targets = Plots.lines(ecdfSeries(finished), { title: "ECDF: (job, target) pairs reached",
-    xlabel: "evaluations", ylabel: "share reached", logx: true });
+    xlabel: "evaluations", ylabel: "share reached", logx: true, step: true });
   const feasible = finished.filter((r) => r.feasible && r.duration_s != null);
   const fronts = [...new Set(feasible.map(problemOf))].map((problem) => {
     const points = feasible.filter((r) => problemOf(r) === problem).map((r) => ({ x: r.duration_s,
       y: r.power_sq_integral, group: r.optimizer }));
     return h("div", { class: "front", "data-problem": problem }, Plots.scatter(points, {
-      title: `${problem}: time against power (feasible plans)`, xlabel: "duration T (s)", ylabel: "f3 (W²s)",
+      title: `${problem}: T against f3`, xlabel: "duration T (s) of the feasible plans", ylabel: "f3 (W²s)",
       logy: true, front: Plots.nonDominated(points) }));
   });
   const jobs = h("tbody", {}, rows.map((r) => h("tr", { "data-job": r.id }, h("td", {}, h("a", { href: `#/jobs/${r.id}` },

@@ -5,7 +5,9 @@
 const Plots = (() => {
   const NS = "http://www.w3.org/2000/svg";
   const COLOURS = ["#2456a6", "#c2541b", "#1b7a3a", "#8a3ea8", "#b3261e", "#0f7c8c", "#6b6b00", "#555"];
-  const W = 560, H = 300, M = { left: 62, right: 14, top: 14, bottom: 40 };
+  // user units near the pixels of a card a third of the page wide: 15-unit text reads at 11-13 px
+  const W = 460, H = 300, M = { left: 70, right: 14, top: 16, bottom: 44 };
+  const TITLE = 26, LEGEND_ROW = 19;
 
   function el(name, attrs = {}, text) {
     const node = document.createElementNS(NS, name);
@@ -22,9 +24,14 @@ const Plots = (() => {
 
   function ticks(lo, hi, log) {
     if (log) {
-      const out = [];
-      for (let e = Math.floor(Math.log10(lo)); e <= Math.ceil(Math.log10(hi)); e++) out.push(10 ** e);
-      return out.filter((t) => t >= lo / 1.0001 && t <= hi * 1.0001).slice(0, 8);
+      // decades; within less than a few of them also 2 and 5 of each; within less than one, even steps
+      const inside = (list) => list.filter((t) => t >= lo / 1.0001 && t <= hi * 1.0001);
+      const decades = [];
+      for (let e = Math.floor(Math.log10(lo)); e <= Math.ceil(Math.log10(hi)); e++) decades.push(10 ** e);
+      let out = inside(decades);
+      if (out.length < 3) out = inside(decades.flatMap((d) => [d, 2 * d, 5 * d]));
+      if (out.length < 2) return ticks(lo, hi, false).filter((t) => t > 0);
+      return out.length > 8 ? out.filter((_, i) => i % Math.ceil(out.length / 8) === 0) : out;
     }
     const step = niceStep((hi - lo) / 5 || 1);
     const out = [];
@@ -46,28 +53,54 @@ const Plots = (() => {
 
   function stepOf(list) { return list.length > 1 ? list[1] - list[0] : 0; }
 
-  function frame(title, xlabel, ylabel, xr, yr, logx, logy, xticks = true) {
-    const svg = el("svg", { viewBox: `0 0 ${W} ${H}`, class: "plot", role: "img", "aria-label": title });
+  // The plot's frame: its title drawn on top, the legend's names in rows under it (outside the
+  // data), then the axes; returns the svg and the x and y maps.
+  function frame(title, xlabel, ylabel, xr, yr, logx, logy, xticks = true, names = [], below = 0) {
+    const rows = legendRows(names);
+    const top = M.top + (title ? TITLE : 0) + rows.length * LEGEND_ROW;
+    const svg = el("svg", { viewBox: `0 0 ${W} ${H + top - M.top + below}`, class: "plot", role: "img",
+                            "aria-label": title });
     svg.appendChild(el("title", {}, title));
-    const x = scale(xr[0], xr[1], M.left, W - M.right, logx), y = scale(yr[0], yr[1], H - M.bottom, M.top, logy);
+    if (title) svg.appendChild(el("text", { x: W / 2, y: M.top + 4, "text-anchor": "middle", class: "plot-title" }, title));
+    rows.forEach((row, r) => row.forEach(({ name, left, colour }) => {
+      const y = M.top + (title ? TITLE : 0) + r * LEGEND_ROW;
+      svg.appendChild(el("rect", { x: left, y: y - 9, width: 10, height: 10, fill: colour }));
+      svg.appendChild(el("text", { x: left + 14, y, class: "legend" }, name));
+    }));
+    const bottom = H + top - M.top - M.bottom;
+    const x = scale(xr[0], xr[1], M.left, W - M.right, logx), y = scale(yr[0], yr[1], bottom, top, logy);
     const axes = el("g");
-    axes.appendChild(el("rect", { x: M.left, y: M.top, width: W - M.left - M.right, height: H - M.top - M.bottom,
+    axes.appendChild(el("rect", { x: M.left, y: top, width: W - M.left - M.right, height: bottom - top,
                                   fill: "none", stroke: "#d8dce4" }));
     const xs = xticks ? ticks(xr[0], xr[1], logx) : [], ys = ticks(yr[0], yr[1], logy);
     for (const t of xs) {
-      axes.appendChild(el("line", { x1: x(t), x2: x(t), y1: H - M.bottom, y2: H - M.bottom + 4, stroke: "#888" }));
-      axes.appendChild(el("text", { x: x(t), y: H - M.bottom + 16, "text-anchor": "middle" },
+      axes.appendChild(el("line", { x1: x(t), x2: x(t), y1: bottom, y2: bottom + 4, stroke: "#888" }));
+      axes.appendChild(el("text", { x: x(t), y: bottom + 18, "text-anchor": "middle" },
                           fmt(t, logx ? t : stepOf(xs))));
     }
     for (const t of ys) {
       axes.appendChild(el("line", { x1: M.left - 4, x2: W - M.right, y1: y(t), y2: y(t), stroke: "#eef0f4" }));
       axes.appendChild(el("text", { x: M.left - 6, y: y(t) + 4, "text-anchor": "end" }, fmt(t, logy ? t : stepOf(ys))));
     }
-    axes.appendChild(el("text", { x: (M.left + W - M.right) / 2, y: H - 6, "text-anchor": "middle" }, xlabel));
-    axes.appendChild(el("text", { x: 12, y: (M.top + H - M.bottom) / 2, "text-anchor": "middle",
-                                  transform: `rotate(-90 12 ${(M.top + H - M.bottom) / 2})` }, ylabel));
+    axes.appendChild(el("text", { x: (M.left + W - M.right) / 2, y: bottom + 38, "text-anchor": "middle" }, xlabel));
+    axes.appendChild(el("text", { x: 14, y: (top + bottom) / 2, "text-anchor": "middle",
+                                  transform: `rotate(-90 14 ${(top + bottom) / 2})` }, ylabel));
     svg.appendChild(axes);
-    return { svg, x, y };
+    return { svg, x, y, bottom };
+  }
+
+  // The legend's entries placed in rows across the width (about 8.5 units a character).
+  function legendRows(names) {
+    const rows = [];
+    let row = [], left = M.left;
+    names.forEach((name, i) => {
+      const width = 26 + 8.5 * String(name).length;
+      if (row.length && left + width > W - M.right) { rows.push(row); row = []; left = M.left; }
+      row.push({ name, left, colour: COLOURS[i % COLOURS.length] });
+      left += width;
+    });
+    if (row.length) rows.push(row);
+    return rows;
   }
 
   function range(values, log) {
@@ -79,29 +112,23 @@ const Plots = (() => {
     return [lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo)];
   }
 
-  function legend(svg, names) {
-    names.forEach((name, i) => {
-      const left = W - M.right - 120;
-      svg.appendChild(el("rect", { x: left, y: M.top + 6 + i * 15, width: 10, height: 10,
-                                   fill: COLOURS[i % COLOURS.length] }));
-      svg.appendChild(el("text", { x: left + 14, y: M.top + 15 + i * 15 }, name));
-    });
-  }
-
   // series: [{name, points: [[x, y], ...], group}] drawn as polylines; colour by group.
-  function lines(series, { title, xlabel, ylabel, logx = false, logy = false } = {}) {
+  // step: a best-so-far history, constant until its next improvement (drawn as a staircase).
+  function lines(series, { title, xlabel, ylabel, logx = false, logy = false, step = false } = {}) {
     const all = series.flatMap((s) => s.points);
-    const f = frame(title, xlabel, ylabel, range(all.map((p) => p[0]), logx), range(all.map((p) => p[1]), logy),
-                    logx, logy);
     const groups = [...new Set(series.map((s) => s.group ?? s.name))];
+    const f = frame(title, xlabel, ylabel, range(all.map((p) => p[0]), logx), range(all.map((p) => p[1]), logy),
+                    logx, logy, true, groups);
     for (const s of series) {
-      const pts = s.points.filter((p) => Number.isFinite(p[1]) && (!logy || p[1] > 0));
+      let pts = s.points.filter((p) => Number.isFinite(p[1]) && (!logy || p[1] > 0));
       if (!pts.length) continue;
+      if (step) pts = pts.flatMap((p, i) => (i ? [[p[0], pts[i - 1][1]], p] : [p]));
       const colour = COLOURS[groups.indexOf(s.group ?? s.name) % COLOURS.length];
-      f.svg.appendChild(el("polyline", { points: pts.map((p) => `${f.x(p[0])},${f.y(p[1])}`).join(" "),
-                                         fill: "none", stroke: colour, "stroke-width": 1.5, "data-series": s.name }));
+      const line = el("polyline", { points: pts.map((p) => `${f.x(p[0])},${f.y(p[1])}`).join(" "),
+                                    fill: "none", stroke: colour, "stroke-width": 1.5, "data-series": s.name });
+      line.appendChild(el("title", {}, `${s.name}: last ${fmt(pts[pts.length - 1][1])} at ${fmt(pts[pts.length - 1][0])}`));
+      f.svg.appendChild(line);
     }
-    legend(f.svg, groups);
     return f.svg;
   }
 
@@ -113,17 +140,21 @@ const Plots = (() => {
   // boxes: [{name, values: [...], note}] — median, quartiles, whiskers to min/max; note under the box.
   function boxes(items, { title, ylabel, logy = false } = {}) {
     const values = items.flatMap((b) => b.values);
-    const f = frame(title, "", ylabel, [0, items.length], range(values, logy), false, logy, false);
+    const f = frame(title, "", ylabel, [0, items.length], range(values, logy), false, logy, false, [], 14);
     const width = (W - M.left - M.right) / Math.max(items.length, 1);
     items.forEach((b, i) => {
       const cx = M.left + width * (i + 0.5), half = Math.min(width * 0.3, 40);
       const colour = COLOURS[i % COLOURS.length];
-      f.svg.appendChild(el("text", { x: cx, y: H - M.bottom + 16, "text-anchor": "middle" }, b.name));
-      f.svg.appendChild(el("text", { x: cx, y: H - M.bottom + 29, "text-anchor": "middle" }, b.note || ""));
+      f.svg.appendChild(el("text", { x: cx, y: f.bottom + 18, "text-anchor": "middle" }, b.name));
+      // the note's parts (", "-separated) one under another: a narrow box has room for one
+      (b.note || "").split(", ").forEach((part, k) => f.svg.appendChild(el("text", { x: cx, y: f.bottom + 34 + 14 * k,
+        "text-anchor": "middle", class: "note" }, part)));
       const v = b.values.filter((a) => Number.isFinite(a) && (!logy || a > 0)).sort((p, q) => p - q);
       if (!v.length) return;
       const [q1, med, q3] = [0.25, 0.5, 0.75].map((q) => quantile(v, q));
       const g = el("g", { "data-box": b.name });
+      g.appendChild(el("title", {}, `${b.name}: median ${fmt(med)}, quartiles ${fmt(q1)}–${fmt(q3)}, `
+        + `range ${fmt(v[0])}–${fmt(v[v.length - 1])} (${v.length} runs)`));
       g.appendChild(el("line", { x1: cx, x2: cx, y1: f.y(v[0]), y2: f.y(v[v.length - 1]), stroke: colour }));
       g.appendChild(el("rect", { x: cx - half, width: 2 * half, y: f.y(q3), height: Math.max(f.y(q1) - f.y(q3), 1),
                                  fill: "#fff", stroke: colour, "stroke-width": 1.5 }));
@@ -137,19 +168,20 @@ const Plots = (() => {
 
   // points: [{x, y, group}], front: indices of the non-dominated points (drawn as a line).
   function scatter(points, { title, xlabel, ylabel, logy = false, front = [] } = {}) {
-    const f = frame(title, xlabel, ylabel, range(points.map((p) => p.x), false), range(points.map((p) => p.y), logy),
-                    false, logy);
     const groups = [...new Set(points.map((p) => p.group))];
+    const f = frame(title, xlabel, ylabel, range(points.map((p) => p.x), false), range(points.map((p) => p.y), logy),
+                    false, logy, true, groups);
     if (front.length > 1) {
       const line = front.map((i) => points[i]).sort((a, b) => a.x - b.x);
       f.svg.appendChild(el("polyline", { points: line.map((p) => `${f.x(p.x)},${f.y(p.y)}`).join(" "),
                                          fill: "none", stroke: "#1d2330", "stroke-width": 1, "data-front": "1" }));
     }
-    for (const p of points) {
-      f.svg.appendChild(el("circle", { cx: f.x(p.x), cy: f.y(p.y), r: 4, "fill-opacity": 0.8,
-                                       fill: COLOURS[groups.indexOf(p.group) % COLOURS.length] }));
+    for (const p of points) {  // each point's values on hover
+      const dot = el("circle", { cx: f.x(p.x), cy: f.y(p.y), r: 4, "fill-opacity": 0.8,
+                                 fill: COLOURS[groups.indexOf(p.group) % COLOURS.length] });
+      dot.appendChild(el("title", {}, `${p.group}: ${xlabel.split(" ")[0]} ${fmt(p.x)}, ${ylabel.split(" ")[0]} ${fmt(p.y)}`));
+      f.svg.appendChild(dot);
     }
-    legend(f.svg, groups);
     return f.svg;
   }
 

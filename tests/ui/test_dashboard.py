@@ -136,6 +136,10 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
                                                                for j in batch["jobs"] if j["feasible"]})
     feasible = [j for j in batch["jobs"] if j["feasible"]]
     assert len(_css(browser, "#batch-front circle")) == len(feasible)
+    # values on hover: each point's own T and f3, each box's median
+    titles = [t.get_attribute("textContent") for t in _css(browser, "#batch-front circle title")]
+    assert len(titles) == len(feasible) and all(": duration " in t and ", f3 " in t for t in titles)
+    assert all("median" in t.get_attribute("textContent") for t in _css(browser, "#batch-boxes g[data-box] title"))
     # the ECDF panel counts what the benchmark's Python counts
     finished = [j for j in batch["jobs"] if j["status"] == "succeeded"]
     assert len(_css(browser, "#batch-ecdf polyline")) == len({j["optimizer"] for j in finished})
@@ -148,6 +152,8 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
         mine = [r for r in runs if r.optimizer == optimizer]
         assert share == pytest.approx(np.mean([t is not None for r in mine for t in r.to_target.values()]))
     _shot(browser, "batch")
+    browser.execute_script("document.querySelector('#batch-convergence').scrollIntoView()")
+    browser.save_screenshot(str(SHOTS / "batch-charts.png"))
     browser.set_window_size(420, 800)  # a narrow window: the tables scroll, the plots stack
     time.sleep(0.5)
     _shot(browser, "batch-narrow")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["comparison_rows", "problem_of", "ranking_rows", "success"]
+__all__ = ["TINY_COST", "comparison_rows", "problem_of", "ranking_rows", "success"]
 
 #: |f_best| below this counts as this much: an excess over a zero cost stays finite.
 TINY_COST = 1e-12

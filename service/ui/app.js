@@ -497,8 +497,15 @@ async function batchView(id) {
 async function newBatchView() {
   const [scenarios, optimizers] = await Promise.all([api.get("/scenarios"), api.get("/optimizers")]);
   const variantNames = [...new Set(scenarios.flatMap((s) => Object.keys(s.variants)))];
-  const checks = (name, values, checked = []) => h("div", { class: "checks" }, values.map((v) => h("label", {},
-    h("input", { type: "checkbox", name, value: v, checked: checked.includes(v) }), ` ${v}`)));
+  const counts = {};
+  for (const o of optimizers) for (const k of Object.keys(o.options?.properties || {})) counts[k] = (counts[k] || 0) + 1;
+  const shared = new Set(Object.keys(counts).filter((k) => counts[k] > optimizers.length / 2));
+  // each variant named with the scenarios that have it: a batch runs every variant on every scenario
+  const owners = Object.fromEntries(variantNames.map((v) => [v, scenarios.filter((s) => v in s.variants)
+    .map((s) => s.name)]));
+  const checks = (name, values, checked = [], notes = {}) => h("div", { class: "checks" }, values.map((v) =>
+    h("label", {}, h("input", { type: "checkbox", name, value: v, checked: checked.includes(v) }), ` ${v}`,
+      notes[v] ? h("span", { class: "muted" }, ` (${notes[v]})`) : "")));
   const error = (field) => h("div", { class: "error", id: `error-${field}`, "aria-live": "polite" });
   const form = h("form", { id: "new-batch", novalidate: true },
     h("div", { class: "field" }, h("label", { for: "batch-name" }, "Name"),
@@ -507,16 +514,20 @@ async function newBatchView() {
       + "the default budgets."),
     h("fieldset", {}, h("legend", {}, "Scenarios"), checks("scenarios", scenarios.map((s) => s.name),
       ["paper-two-link", "paper-elbow"]), error("scenarios")),
-    h("fieldset", {}, h("legend", {}, "Variants"), checks("variants", variantNames, ["test1", "test2", "test3"]),
+    h("fieldset", {}, h("legend", {}, "Variants"), h("p", { class: "muted" }, "Each runs on every scenario "
+      + "ticked, so pick those the scenarios share (the scenarios that have each are in brackets)."),
+      checks("variants", variantNames, ["test1", "test2", "test3"],
+        Object.fromEntries(variantNames.map((v) => [v, owners[v].join(", ")]))),
       h("div", { class: "field" }, h("label", { for: "custom-weights" },
         "Or weights of your own (a list sweeps it: power=0.1|1|10)"),
         h("input", { id: "custom-weights", name: "weights", size: 50, placeholder: "obstacle=1, time=1, power=1, position=1" }),
-        h("label", { for: "custom-via" }, "via points"), h("input", { id: "custom-via", name: "via_points", type: "number",
-          min: 0, max: 20, value: 1 })), error("variants")),
+        h("label", { for: "custom-via" }, "via points of these weights (a variant above has its own)"),
+        h("input", { id: "custom-via", name: "via_points", type: "number", min: 0, max: 20, value: 1 })),
+      error("variants")),
     h("fieldset", {}, h("legend", {}, "Optimisers"), optimizers.map((o) => h("div", { class: "field" },
       h("label", {}, h("input", { type: "checkbox", name: "optimizers", value: o.name, checked: o.default || ["bfgs", "cmaes"].includes(o.name) }),
         ` ${o.name}`), h("input", { name: `options-${o.name}`, "aria-label": `${o.name} options (JSON)`,
-        placeholder: "options as JSON, e.g. {\"popsize\": 8}", size: 40 }))), error("optimizers")),
+        placeholder: optionsHint(o.options, shared), size: 40 }))), error("optimizers")),
     h("div", { class: "filters" },
       h("div", { class: "field" }, h("label", { for: "batch-seeds" }, "Seeds"),
         h("input", { id: "batch-seeds", name: "seeds", type: "number", min: 1, max: 100, value: 3 }), error("seeds")),
@@ -530,7 +541,7 @@ async function newBatchView() {
     event.preventDefault();
     form.querySelectorAll(".error").forEach((e) => { e.textContent = ""; });
     let config;
-    try { config = formConfig(form, optimizers); } catch (problem) { showError(problem.field, problem.message); return; }
+    try { config = formConfig(form, optimizers, owners); } catch (problem) { showError(problem.field, problem.message); return; }
     try {
       const batch = await api.post("/batches", config);
       location.hash = `#/batches/${batch.id}`;
@@ -554,8 +565,25 @@ async function newBatchView() {
 
 class FormProblem extends Error { constructor(field, message) { super(message); this.field = field; } }
 
-function formConfig(form, optimizers) {
+// An optimiser's options placeholder from its own schema: two of its own options (not those most
+// optimisers share) at their defaults.
+function optionsHint(schema, shared = new Set()) {
+  const shown = Object.entries(schema?.properties || {}).filter(([k, p]) => !shared.has(k)
+    && ["number", "boolean", "string"].includes(typeof p.default)).slice(0, 2);
+  if (!shown.length) return "no options";
+  return `options as JSON, e.g. ${JSON.stringify(Object.fromEntries(shown.map(([k, p]) => [k, p.default])))}`;
+}
+
+function formConfig(form, optimizers, owners = {}) {
   const picked = (name) => [...form.querySelectorAll(`input[name="${name}"]:checked`)].map((i) => i.value);
+  const scenariosPicked = picked("scenarios");
+  for (const name of picked("variants")) {
+    const missing = scenariosPicked.filter((s) => owners[name] && !owners[name].includes(s));
+    if (missing.length) {
+      throw new FormProblem("variants", `variant ${name} is not a variant of ${missing.join(", ")}: tick it only `
+        + "with scenarios that have it, or give weights of your own");
+    }
+  }
   const variants = picked("variants").map((name) => ({ name }));
   const text = form.querySelector("#custom-weights").value.trim();
   if (text) {

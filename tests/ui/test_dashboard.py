@@ -271,6 +271,20 @@ def test_bad_form_input_is_shown_beside_its_field(server, browser):
     assert "greater than or equal to 1" in message
     assert seeds.get_attribute("aria-invalid") == "true"
     _no_console_errors(browser, expected_status="422")
+    # a variant the ticked scenarios lack is named beside the variants, before anything is sent
+    browser.refresh()
+    wait_for(lambda: _css(browser, "#new-batch"), timeout=20)
+    label = _css(browser, 'input[type=checkbox][name=variants][value="avoid"]')[0].find_element("xpath", "..")
+    assert "iiwa-reach" in label.text and "paper-elbow" not in label.text  # the scenarios that have it
+    label.click()
+    _css(browser, "#new-batch button[type=submit]")[0].click()
+    message = wait_for(lambda: _css(browser, "#error-variants")[0].text, timeout=20)
+    assert "variant avoid is not a variant of paper-elbow, paper-two-link" in message  # the form's order
+    assert "#/new" in browser.current_url  # nothing was submitted
+    # each optimiser's placeholder shows its own options
+    bfgs = _css(browser, 'input[name="options-bfgs"]')[0].get_attribute("placeholder")
+    cmaes = _css(browser, 'input[name="options-cmaes"]')[0].get_attribute("placeholder")
+    assert bfgs != cmaes and "popsize" not in bfgs
 
 
 def test_a_keyed_service_asks_for_its_key_and_keeps_it_in_the_session(tmp_path, browser):

@@ -482,6 +482,7 @@ async function batchView(id) {
     h("h2", {}, "Jobs"), h("div", { class: "scroll" }, h("table", { id: "batch-jobs" }, h("thead", {}, h("tr", {},
       ["scenario", "variant", "optimiser", "seed", "state", "objective", "feasible"].map((c) => h("th", { scope: "col" }, c)))),
       jobs)));
+  view.querySelectorAll("#comparison, #ranking, #batch-jobs").forEach(sortable);
   if (batch.status !== "finished") {
     let timer = null;
     follow(rows.map((r) => r.id), (event) => {
@@ -491,6 +492,35 @@ async function batchView(id) {
     });
     cleanup.push(() => clearTimeout(timer));
   }
+}
+
+// A table sorted by the column whose header is clicked (or given Enter): numbers by value, the rest
+// as text; again for the other way round.  The header says which way (aria-sort).
+function sortable(table) {
+  const headers = [...table.querySelectorAll("thead th")];
+  const value = (row, k) => {
+    const text = row.children[k]?.textContent.trim() ?? "";
+    const number = parseFloat(text.replace(/[ ,]/g, ""));
+    return Number.isFinite(number) && /^[-+0-9.]/.test(text) ? number : text;
+  };
+  headers.forEach((th, k) => {
+    th.tabIndex = 0;
+    th.classList.add("sorts");
+    const sort = () => {
+      const up = th.getAttribute("aria-sort") !== "ascending";
+      headers.forEach((other) => other.removeAttribute("aria-sort"));
+      th.setAttribute("aria-sort", up ? "ascending" : "descending");
+      const body = table.querySelector("tbody");
+      const rows = [...body.children].sort((a, b) => {
+        const [x, y] = [value(a, k), value(b, k)];
+        const order = typeof x === "number" && typeof y === "number" ? x - y : String(x).localeCompare(String(y));
+        return up ? order : -order;
+      });
+      body.replaceChildren(...rows);
+    };
+    th.addEventListener("click", sort);
+    th.addEventListener("keydown", (event) => { if (event.key === "Enter") sort(); });
+  });
 }
 
 // ---- New batch ------------------------------------------------------------------------

@@ -129,6 +129,12 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
         cells = [c.text for c in _css(browser, f'#ranking tr[data-optimizer="{row["optimizer"]}"] td')]
         assert cells[1] == "2" and float(cells[5]) == pytest.approx(row["mean_rank"], abs=0.005)
     assert _css(browser, "#batch-csv")[0].text == "Jobs as CSV"
+    # sortable: the median cost column ascending on a click, descending on the next
+    header = _css(browser, "#comparison thead th")[4]
+    for way in ("ascending", "descending"):
+        header.click()
+        costs = [float(c.text) for c in _css(browser, "#comparison tbody tr td:nth-child(5)")]
+        assert costs == sorted(costs, reverse=way == "descending") and header.get_attribute("aria-sort") == way
     jobs = len(batch["jobs"])
     assert len(_css(browser, "#batch-convergence polyline")) == jobs
     assert len(_css(browser, "#batch-boxes g[data-box]")) == len(batch["ranking"])

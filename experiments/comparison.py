@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["TINY_COST", "comparison_rows", "problem_of", "ranking_rows", "success"]
+__all__ = ["comparison_rows", "excess_over_best", "problem_of", "ranking_rows", "success"]
 
 #: |f_best| below this counts as this much: an excess over a zero cost stays finite.
 TINY_COST = 1e-12
@@ -39,8 +39,9 @@ def _ordered(values) -> list:
     return list(dict.fromkeys(values))
 
 
-def _excess(results: list[dict]) -> dict[int, float]:
-    """Each run's (f - f_best) / |f_best| against the best run of its problem (by id)."""
+def excess_over_best(results: list[dict]) -> dict[int, float]:
+    """Each run's (f - f_best) / |f_best| against the best run of its problem, keyed by ``id``
+    of the run (any mapping with scenario, variant and objective)."""
     best: dict[tuple[str, str], float] = {}
     for r in results:
         best[problem_of(r)] = min(best.get(problem_of(r), np.inf), r["objective"])
@@ -51,7 +52,7 @@ def _excess(results: list[dict]) -> dict[int, float]:
 def comparison_rows(results: list[dict]) -> list[dict]:
     """Per problem and optimiser: jobs, success rate, median cost, median excess over the
     problem's best run, evaluations (to 1 % of the final cost and in all), wall time."""
-    excess = _excess(results)
+    excess = excess_over_best(results)
     rows = []
     for problem in _ordered(map(problem_of, results)):
         mine = [r for r in results if problem_of(r) == problem]
@@ -73,7 +74,7 @@ def ranking_rows(results: list[dict]) -> list[dict]:
     """Per optimiser over every problem: problems, jobs, success rate, the median of its runs'
     excess over their problem's best, and its mean rank by median cost within each problem
     (1 the best; ties share the mean of their ranks), best mean rank first."""
-    excess, per_problem = _excess(results), comparison_rows(results)
+    excess, per_problem = excess_over_best(results), comparison_rows(results)
     ranks: dict[str, list[float]] = {}
     for problem in _ordered((row["scenario"], row["variant"]) for row in per_problem):
         rows = [row for row in per_problem if (row["scenario"], row["variant"]) == problem]

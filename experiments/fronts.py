@@ -178,7 +178,7 @@ def _over_optimal(front: Front) -> np.ndarray:
 def _loss_section(scenario: str, fronts: list[Front], figures: Path, out_dir: Path) -> list[str]:
     """What the spline family loses against the optimum: a table per front, and the curve of
     f3 / optimum against the via points."""
-    measured = [(f, _over_optimal(f)) for f in fronts if f.kind == "epsilon" and len(_over_optimal(f))]
+    measured = [(f, ratios) for f in fronts if f.kind == "epsilon" and len(ratios := _over_optimal(f))]
     if not measured:
         return []
     lines = ["How far each ε-constraint front lies above the optimal-control optimum at its durations "

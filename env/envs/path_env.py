@@ -153,26 +153,27 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._ended:
             raise ResetNeeded("step: the episode ended (every step terminates it); call reset() first, "
                               "or score more actions on this task with reward(action)")
-        reward, info = self._score(action)
+        action, reward, info = self._score(action)
         self._ended = True
         if "infeasible" not in info:
-            self._last_action = as_actions(action, self.action_space.shape)
+            self._last_action = action
         return self._observation(), reward, True, False, info
 
     def reward(self, action: np.ndarray) -> float:
         """The reward ``step(action)`` would give on this episode's task, without ending the
         episode: for optimisers that score many actions on one task (``reward_gradient`` is
         its derivative).  Same checks and warnings as ``step``."""
-        return self._score(action)[0]
+        return self._score(action)[1]
 
-    def _score(self, action: np.ndarray) -> tuple[float, dict]:
+    def _score(self, action: np.ndarray) -> tuple[np.ndarray, float, dict]:
+        """(the action as float64, its reward, its info) on this episode's task."""
         action = as_actions(action, self.action_space.shape)
         out_of_space(action)
         rewards, columns, finite = score(self.problem, action[None], [self.task], self._kwargs["reward"])
         if not finite[0]:
             # a broken action scores as infeasible rather than ending a learner's run
-            return float(rewards[0]), {"infeasible": INFEASIBLE_ACTION}
-        return float(rewards[0]), info_row(columns, 0)
+            return action, float(rewards[0]), {"infeasible": INFEASIBLE_ACTION}
+        return action, float(rewards[0]), info_row(columns, 0)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import csv
 import io
-import math
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from viapoint.experiments.comparison import TINY_COST, comparison_rows, ranking_rows
+from viapoint.experiments.comparison import comparison_rows, excess_over_best, ranking_rows
 from viapoint.experiments.config import ConfigError, parse_config
 from viapoint.service.deps import ERRORS, ReadAccess, RunnerDep, SettingsDep, StoreDep, WriteAccess, unprocessable
 from viapoint.service.routes.jobs import check_request, non_finite
@@ -141,18 +140,12 @@ CSV_COLUMNS = ("id", "scenario", "variant", "optimizer", "seed", "status", "feas
 def batch_csv(batch_id: str, store: StoreDep) -> Response:
     """A row per job of the batch (``CSV_COLUMNS``), in the batch's order."""
     _, _, rows, _ = _rows(batch_id, store)
-    best: dict[tuple, float] = {}
-    for row in rows:
-        if row["status"] == "succeeded":
-            key = (row["scenario"], row["variant"])
-            best[key] = min(best.get(key, math.inf), row["objective"])
+    excess = excess_over_best([row for row in rows if row["status"] == "succeeded"])
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     writer.writerow(CSV_COLUMNS)
     for row in rows:
-        floor = best.get((row["scenario"], row["variant"])) if row["status"] == "succeeded" else None
-        excess = None if floor is None else (row["objective"] - floor) / max(abs(floor), TINY_COST)
-        full = row | {"excess_over_problem_best": excess}
+        full = row | {"excess_over_problem_best": excess.get(id(row))}
         writer.writerow([_cell(full[column]) for column in CSV_COLUMNS])
     return Response(buffer.getvalue(), media_type="text/csv",
                     headers={"Content-Disposition": f'attachment; filename="batch-{batch_id[:8]}.csv"'})

@@ -52,6 +52,17 @@ def _css(driver, selector: str):
     return driver.find_elements("css selector", selector)
 
 
+def _text(driver, selector: str) -> str:
+    """The first match's text, or "" while the page has not drawn it (or is redrawing it)."""
+    from selenium.common.exceptions import StaleElementReferenceException
+
+    try:
+        found = _css(driver, selector)
+        return found[0].text if found else ""
+    except StaleElementReferenceException:
+        return ""
+
+
 def _shot(driver, name: str) -> None:
     SHOTS.mkdir(parents=True, exist_ok=True)
     driver.execute_script("window.scrollTo(0, 0)")
@@ -212,7 +223,7 @@ def test_a_running_job_is_cancelled_from_the_jobs_table(server, browser):
     assert cancelled["status"] == "cancelled"
     # the ended job is re-read in place: it stays on this running-only page, with the plan it kept
     objective = f"{row} td:nth-child(7)"
-    wait_for(lambda: _css(browser, objective) and _css(browser, objective)[0].text != "–", timeout=20)
+    wait_for(lambda: _text(browser, objective) not in ("", "–"), timeout=20)
     assert float(_css(browser, objective)[0].text) == pytest.approx(cancelled["result"]["objective"], rel=1e-3)
     # Delete asks first: dismissed, the job stays; accepted, it goes
     delete = f'{row} button[data-delete="{job_id}"]'
@@ -234,7 +245,7 @@ def test_a_running_jobs_page_names_its_stage_and_a_cancel_keeps_the_stages_plan(
     job_id = httpx.post(f"{server.url}/jobs", json=body).json()["id"]
     wait_for(lambda: (httpx.get(f"{server.url}/jobs/{job_id}").json()["progress"] or {}).get("stage"), timeout=60)
     browser.get(f"{server.url}/ui#/jobs/{job_id}")
-    wait_for(lambda: "evaluations" in (_css(browser, "#stage") or [None])[0].text, timeout=30)
+    wait_for(lambda: "evaluations" in _text(browser, "#stage"), timeout=30)
     assert _css(browser, "#stage")[0].text.startswith("stage: warm start (obstacle-free), 40 % of the budget: ")
     _css(browser, "#cancel-job")[0].click()
     wait_for(lambda: httpx.get(f"{server.url}/jobs/{job_id}").json()["status"] == "cancelled", timeout=60)
@@ -273,7 +284,7 @@ def test_bad_form_input_is_shown_beside_its_field(server, browser):
     seeds.clear()
     seeds.send_keys("0")
     _css(browser, "#new-batch button[type=submit]")[0].click()
-    message = wait_for(lambda: _css(browser, "#error-seeds")[0].text, timeout=20)
+    message = wait_for(lambda: _text(browser, "#error-seeds"), timeout=20)
     assert "greater than or equal to 1" in message
     assert seeds.get_attribute("aria-invalid") == "true"
     _no_console_errors(browser, expected_status="422")
@@ -284,7 +295,7 @@ def test_bad_form_input_is_shown_beside_its_field(server, browser):
     assert "iiwa-reach" in label.text and "paper-elbow" not in label.text  # the scenarios that have it
     label.click()
     _css(browser, "#new-batch button[type=submit]")[0].click()
-    message = wait_for(lambda: _css(browser, "#error-variants")[0].text, timeout=20)
+    message = wait_for(lambda: _text(browser, "#error-variants"), timeout=20)
     assert "variant avoid is not a variant of paper-elbow, paper-two-link" in message  # the form's order
     assert "#/new" in browser.current_url  # nothing was submitted
     # each optimiser's placeholder shows its own options

@@ -40,8 +40,7 @@ def animation_frames(problem: Problem, x: np.ndarray, frames: int = 48, width: i
         renderer = SceneRenderer(scene, width, height, ghosts=1, markers=32, top_view=problem.planar,
                                  view=problem.scenario.view())
         path = np.array([scene.end_effector(q) for q in spline.sample(np.linspace(0.0, duration, 200)).q])
-        obstacles = np.array([o.position for o in scene.obstacles]).reshape(-1, 3)
-        frame = np.vstack([scene.chain_points(poses).reshape(-1, 3), obstacles, path])
+        frame = renderer.frame_points(poses, path)
         images = [renderer.render(pose[None], path, frame) for pose in poses]
     finally:
         scene.close()

@@ -131,6 +131,22 @@ def test_render_is_not_blank(two_link_env):
     assert 0.01 < differs.mean() < 0.9  # robot pixels stand out from the background
 
 
+def test_a_render_shows_the_whole_robot():
+    """The camera fits every link's box, not the joint origins: no robot pixel (the ghosts
+    are blue) touches the image's edge, and the robot fills a fair part of the frame."""
+    environment = gym.make("viapoint/PandaReach-v0", render_mode="rgb_array")
+    try:
+        environment.reset(seed=0)
+        frame = environment.render().astype(int)
+    finally:
+        environment.close()
+    robot = (frame[..., 2] > frame[..., 0] + 40) & (frame[..., 2] > 90)
+    edges = np.concatenate([robot[0], robot[-1], robot[:, 0], robot[:, -1]])
+    assert not edges.any()
+    rows, columns = np.nonzero(robot)
+    assert np.ptp(rows) > 0.5 * frame.shape[0] or np.ptp(columns) > 0.5 * frame.shape[1]
+
+
 @pytest.mark.parametrize("mode", ["sync", "async"])
 def test_vector_env_batch_equals_one_by_one(two_link_env, mode):
     vector = make_vec("viapoint/TwoLinkPlanar-v0", 2, vectorization_mode=mode)

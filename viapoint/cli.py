@@ -7,7 +7,9 @@ import contextlib
 import gc
 import json
 import os
+import signal
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -175,8 +177,6 @@ def _writable_file(flag: str, path: str | None, suffix: str | None = None) -> Pa
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    import time
-
     from pydantic import ValidationError
 
     from viapoint.optimizers import SolveRequest, solve
@@ -454,6 +454,31 @@ def _simulation_text(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _cmd_view(args: argparse.Namespace) -> int:
+    from viapoint.env.motion.view3d import scene_commands, standalone_html
+
+    _, request, x = _load_result(args.result)
+    out = _writable_file("--html", args.html, ".html")
+    if args.seconds is not None and not 0 < args.seconds <= 86_400:
+        raise UsageError(f"--for: must be between 0 and 86400 seconds, got {args.seconds}")
+    with _planned(request, x) as problem:
+        if out is not None:
+            page = standalone_html(problem, x, f"viapoint: {Path(args.result).name}")
+            out.write_text(page, encoding="utf-8")
+            print(f"3-D view: {out} ({len(page) / 1e6:.1f} MB, one file: open it in a browser)")
+            return 0
+        scene = scene_commands(problem, x)
+    from viapoint.viewer import served
+
+    # a SIGTERM ends the block like Ctrl-C does, so that the server is stopped
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    with served(scene) as visualizer:
+        print(f"3-D view: {visualizer.url()}  (meshcat; the motion plays under Animations; Ctrl-C stops)", flush=True)
+        with contextlib.suppress(KeyboardInterrupt):
+            time.sleep(args.seconds if args.seconds is not None else 86_400 * 365)
+    return 0
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from viapoint.experiments.config import load_config
     from viapoint.experiments.report import write_report
@@ -685,6 +710,12 @@ def build_parser() -> argparse.ArgumentParser:
     animate.add_argument("--out", required=True, help="the GIF to write")
     animate.add_argument("--frames", type=int, default=48, help="frames (default 48), played in real time")
     animate.set_defaults(handler=_cmd_animate)
+    view = commands.add_parser("view", help="look at a result in 3-D in the browser (meshcat): robot, "
+                               "obstacles, goal frame, tool path, the motion with a time slider")
+    view.add_argument("result", help="a result JSON (viapoint solve --out)")
+    view.add_argument("--html", help="write one self-contained HTML file here instead of serving it")
+    view.add_argument("--for", dest="seconds", type=float, help="serve for this many seconds (default: until Ctrl-C)")
+    view.set_defaults(handler=_cmd_view)
     scenarios = commands.add_parser("scenarios", help="list the shipped scenarios")
     scenarios.add_argument("--initial", action="store_true", help="also print initial-trajectory metrics")
     scenarios.set_defaults(handler=_cmd_scenarios)

@@ -325,6 +325,20 @@ async def animation_gif(job_id: str, store: StoreDep) -> Response:
     return Response(await _rendered(_result(store, job_id), "gif"), media_type="image/gif")
 
 
+#: The 3-D view's page may run its own scripts but, even opened on its own, never as this origin.
+VIEW_POLICY = ("sandbox allow-scripts; default-src 'none'; script-src 'unsafe-inline' 'unsafe-eval'; "
+               "style-src 'unsafe-inline'; img-src data: blob:; connect-src data: blob:")
+
+
+@router.get("/{job_id}/view.html", dependencies=[ReadAccess], response_class=Response,
+            responses={200: {"content": {"text/html": {}}}})
+async def view_html(job_id: str, store: StoreDep) -> Response:
+    """The plan in 3-D in one page (meshcat's viewer, no CDN): the robot's collision shapes, the
+    obstacles, the goal frame, the tool path and the motion with a time slider; built like the figure."""
+    return Response(await _rendered(_result(store, job_id), "view"), media_type="text/html",
+                    headers={"Content-Security-Policy": VIEW_POLICY})
+
+
 @router.get("/{job_id}/robot.urdf", dependencies=[ReadAccess], response_class=Response,
             responses={200: {"content": {"application/xml": {}}}})
 def robot_urdf(job_id: str, store: StoreDep) -> Response:
@@ -424,6 +438,10 @@ def _render(job: dict, kind: str) -> bytes:
     with request.problem() as problem:
         if kind == "gif":
             return write_gif(problem, x)
+        if kind == "view":
+            from viapoint.env.motion.view3d import standalone_html
+
+            return standalone_html(problem, x, f"viapoint job {job['id']}").encode()
         if kind == "simulation":
             from viapoint.env.motion.simulate import simulate
 

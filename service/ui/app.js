@@ -25,6 +25,11 @@ const api = {
   get(path) { return this.request("GET", path); },
   post(path, body) { return this.request("POST", path, body); },
   del(path) { return this.request("DELETE", path); },
+  async text(path) {
+    const response = await fetch(path, { headers: this.headers() });
+    if (!response.ok) throw new ApiError(response.status, null);
+    return response.text();
+  },
   async blob(path) {
     const response = await fetch(path, { headers: this.headers() });
     if (!response.ok) throw new ApiError(response.status, null);
@@ -301,7 +306,8 @@ async function jobView(id) {
       h("td", { class: "num" }, num(result.metrics[key]))))));
     grid.append(verdict, h("div", { class: "panel" }, h("h2", {}, "Metrics"), table), jointsPanel(result));
     const figure = h("img", { alt: "workspace and joint trajectories of the plan", id: "figure" });
-    grid.append(h("div", { class: "panel" }, h("h2", {}, "Trajectory"), figure));
+    const full = h("a", { target: "_blank", rel: "noopener", title: "the figure at full size" }, figure);
+    grid.append(h("div", { class: "panel wide" }, h("h2", {}, "Trajectory"), full));
     const motion = h("div", { class: "panel" }, h("h2", {}, "Motion"));
     const show = h("button", { onclick: async () => {
       show.disabled = true;
@@ -311,8 +317,9 @@ async function jobView(id) {
       show.replaceWith(gif);
     } }, "Show the motion");
     motion.append(show);
-    grid.append(motion);
-    api.blob(`/jobs/${id}/figure.png`).then((url) => { figure.src = url; }).catch(() => { figure.alt = "no figure"; });
+    grid.append(motion, view3d(id));
+    api.blob(`/jobs/${id}/figure.png`).then((url) => { figure.src = url; full.href = url; })
+      .catch(() => { figure.alt = "no figure"; });
   }
   view.replaceChildren(...parts);
   if (!TERMINAL.has(job.status)) {
@@ -322,6 +329,26 @@ async function jobView(id) {
       if (name === "state" && TERMINAL.has(data.status)) route();
     }));
   }
+}
+
+// meshcat's viewer in a sandboxed frame: its scripts run, but never as this page's origin
+function view3d(id) {
+  const panel = h("div", { class: "panel wide", id: "view3d" }, h("h2", {}, "3-D view"));
+  const open = h("button", { id: "open-3d", onclick: async () => {
+    open.disabled = true;
+    open.textContent = "Building…";
+    try {
+      const page = await api.text(`/jobs/${id}/view.html`);
+      open.replaceWith(h("iframe", { sandbox: "allow-scripts", srcdoc: page, class: "view3d",
+        title: "the plan in 3-D: drag to turn, scroll to zoom; Open Controls › Animations to scrub the motion" }),
+      h("p", { class: "hint" }, "Drag to turn, scroll to zoom. Open Controls › Animations: play, pause, and a time "
+        + "slider. Shown: the robot's collision shapes, the obstacles, the goal frame and the tool path."));
+    } catch (error) {
+      open.textContent = `No 3-D view: ${error.detail ?? error.message}`;
+    }
+  } }, "Open the 3-D view");
+  panel.append(open);
+  return panel;
 }
 
 function jointsPanel(result) {

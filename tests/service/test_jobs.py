@@ -32,6 +32,7 @@ def test_job_result_equals_a_direct_solve(server, scenario):
         table = client.get(f"/jobs/{job_id}/trajectory.csv")
         figure = client.get(f"/jobs/{job_id}/figure.png")
         animation = client.get(f"/jobs/{job_id}/animation.gif")
+        view = client.get(f"/jobs/{job_id}/view.html")
         simulation = client.post(f"/jobs/{job_id}/simulate")
     direct = solve(SolveRequest.model_validate(body))
     assert job["status"] == "succeeded" and job["completions"] == 1
@@ -43,6 +44,9 @@ def test_job_result_equals_a_direct_solve(server, scenario):
     assert rows[0][:3] == ["t", "q1", "q2"] and len(rows) == 51
     assert figure.headers["content-type"] == "image/png" and figure.content[:8] == b"\x89PNG\r\n\x1a\n"
     assert animation.headers["content-type"] == "image/gif" and animation.content[:6] == b"GIF89a"
+    assert view.headers["content-type"].startswith("text/html") and "MeshCat.Viewer" in view.text
+    # the page's scripts run, but never as the service's origin, even opened on its own
+    assert view.headers["content-security-policy"].startswith("sandbox allow-scripts;")
     assert simulation.status_code == 200
     tracked = simulation.json()["feed_forward_and_pd"]
     assert max(tracked["max_error_rad"]) < 1e-3 and "first_contact_s" in tracked  # the README's claim

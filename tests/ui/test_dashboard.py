@@ -197,6 +197,27 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
         f"fetch('/jobs/{job_id}/export?rate=1000&format=json').then((r) => r.json()).then((m) => done(m.joint_names));")
     assert len(exported) == len(result["samples"]["q"][0])
     _shot(browser, "job")
+    # the trajectory figure spans the page, not a thumbnail in one card
+    figure = _css(browser, "#figure")[0]
+    assert figure.size["width"] > 0.8 * _css(browser, "main")[0].size["width"]
+    browser.execute_script("document.querySelector('#figure').scrollIntoView()")
+    browser.save_screenshot(str(SHOTS / "job-figure.png"))
+    # the plan in 3-D: meshcat's viewer in a sandboxed frame, the motion as long as the plan's
+    _css(browser, "#open-3d")[0].click()
+    wait_for(lambda: _css(browser, "iframe.view3d"), timeout=60)
+    frame = _css(browser, "iframe.view3d")[0]
+    assert frame.get_attribute("sandbox") == "allow-scripts"
+    browser.switch_to.frame(frame)
+    wait_for(lambda: browser.execute_script("return typeof viewer !== 'undefined' && viewer.animator.duration > 0"),
+             timeout=30)
+    names = browser.execute_script("const n = []; viewer.scene.traverse((o) => n.push(o.name)); return n")
+    duration = browser.execute_script("return viewer.animator.duration")
+    browser.switch_to.default_content()
+    assert {"robot", "obstacles", "goal", "tool_path"} <= set(names)
+    assert duration == pytest.approx(result["metrics"]["duration_s"], abs=1 / 30)
+    time.sleep(1.0)
+    browser.execute_script("document.querySelector('#view3d').scrollIntoView()")
+    browser.save_screenshot(str(SHOTS / "job-3d.png"))
     # and a plan known to fail: two random points from the study's initial trajectory, which collides
     failing = httpx.post(f"{server.url}/jobs", json={"scenario": "paper-two-link", "variant": "test1",
                                                      "optimizer": {"name": "random"}, "budget": 2}).json()["id"]

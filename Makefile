@@ -21,10 +21,12 @@ run: venv
 test: venv lint
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
 
-# The dashboard in real Chromium: Debian's chromium and chromium-driver, installed here when absent.
+# The dashboard in real Chromium (Debian's chromium and chromium-driver) and the gym's
+# render_mode="human" under a virtual display (xvfb), installed here when absent.
 browser:
-	@command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
-	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null)
+	@command -v chromium >/dev/null && command -v chromedriver >/dev/null && command -v xvfb-run >/dev/null || \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver \
+	   xvfb xauth >/dev/null)
 
 test-browser: venv browser
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m browser tests/ui

@@ -85,7 +85,9 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
             per world axis (about z alone for planar arms).
         goal_orientation_spread: Likewise a pose goal's tool frame, about its own axes
             (drawn with the goal; a warning and no effect for a position goal).
-        render_mode: ``None`` or ``"rgb_array"``.
+        render_mode: ``None``, ``"rgb_array"`` (images, headless) or ``"human"`` (PyBullet's GUI
+            window, one per process; ``step`` plays each motion in it in real time; a clear
+            ``ValueError`` where there is no display).
         reward: ``"cost"`` (-f, the default) or ``"log"`` (-log(1 + f), bounded: ``tasks.REWARDS``).
 
     ``reset(options={"goal": [x, y, z], "goal_orientation": [qx, qy, qz, qw], "obstacles":
@@ -157,6 +159,8 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         self._ended = True
         if "infeasible" not in info:
             self._last_action = action
+        if self.render_mode == "human":
+            self.render()
         return self._observation(), reward, True, False, info
 
     def reward(self, action: np.ndarray) -> float:
@@ -176,27 +180,38 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         return action, float(rewards[0]), info_row(columns, 0)
 
     def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
+        """``rgb_array``: an image of the last action's motion (the initial one before a step);
+        ``human``: that motion played in real time in PyBullet's GUI (also done by ``step``)."""
+        if self.render_mode is None:
             return None
-        if self._renderer is None:
-            from viapoint.env.motion.render import SceneRenderer
-
-            self._renderer = SceneRenderer(self.problem.scene, top_view=self.problem.planar,
-                                           view=self.problem.scenario.view())
         quaternions = Rotation.from_matrix(self.task.rotations.reshape(-1, 3, 3)).as_quat()
         for k, (centre, quaternion) in enumerate(zip(self.task.centres, quaternions, strict=False)):
             self.problem.scene.move_obstacle(k, centre, quaternion)
         z = self._last_action if self._last_action is not None else self.initial_action()
         rotations = None if self.task.goal_rotation is None else self.task.goal_rotation[None]
         x = self.problem.design(self.problem.layout.decode(z)[None], self.task.goal[None], rotations)[0]
-        motion = self.problem.spline(x).sample_uniform(60)
+        spline = self.problem.spline(x)
+        motion = spline.sample_uniform(60)
         path = self.problem.scene.chain_points(motion.q)[:, -1]
+        if self.render_mode == "human":
+            from viapoint.env.motion.gui import GuiViewer
+
+            self._renderer = self._renderer or GuiViewer(self.problem)
+            self._renderer.play(self.problem.scene.obstacles, motion.q, path, float(spline.knot_times[-1]))
+            return None
+        if self._renderer is None:
+            from viapoint.env.motion.render import SceneRenderer
+
+            self._renderer = SceneRenderer(self.problem.scene, top_view=self.problem.planar,
+                                           view=self.problem.scenario.view())
         return self._renderer.render(motion.q, path)
 
     def close(self) -> None:
         problem = self.__dict__.get("problem")
         if problem is not None:
             problem.close()
+        if hasattr(self.__dict__.get("_renderer"), "close"):
+            self._renderer.close()
         self._renderer = None
         super().close()
 

@@ -18,6 +18,7 @@ import numpy as np
 from gymnasium import logger
 from scipy.spatial.transform import Rotation
 
+from viapoint.env.motion.gui import display_error
 from viapoint.env.problem.criteria import CRITERIA, INFEASIBLE_COST
 from viapoint.env.problem.problem import Problem
 from viapoint.env.problem.scenario import ScenarioError
@@ -44,7 +45,7 @@ OBSERVATION_BOUND = 100.0
 #: Per obstacle: kind (0 none, 1 point or sphere, 2 box), centre x y z, size x y z
 #: (a sphere's radius in each of the three, a box's half extents).
 OBSTACLE_FEATURES = 11
-RENDER_MODES = ("rgb_array",)
+RENDER_MODES = ("rgb_array", "human")
 #: ``reward="cost"``: -f, the cost itself; ``"log"``: -log(1 + f), f capped at INFEASIBLE_COST, in
 #: [-34.5, 0] for any action (random actions' costs span 3e2 to 5e11 on the 7-DoF scenes):
 #: the same order of actions, on a scale a learner's value function can hold.
@@ -135,6 +136,8 @@ def check_arguments(kwargs: dict) -> dict:
     mode = kwargs["render_mode"]
     if mode is not None and mode not in RENDER_MODES:
         raise ValueError(f"render_mode: must be None or one of {list(RENDER_MODES)}, got {mode!r}")
+    if mode == "human" and display_error():
+        raise ValueError(f"render_mode: 'human' opens PyBullet's GUI window: {display_error()}")
     return out
 
 

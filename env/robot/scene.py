@@ -64,12 +64,13 @@ class Obstacle:
 
 
 class Scene:
-    """A robot and its obstacles in a private PyBullet DIRECT client.
+    """A robot and its obstacles in a private PyBullet client (DIRECT unless asked).
 
     Args:
         robot: The robot description.
         obstacles: Static obstacles.
         gravity: Gravity vector used by inverse dynamics (m/s^2).
+        connection_mode: ``pybullet.DIRECT`` (headless, the default) or ``pybullet.GUI`` (a window).
     """
 
     def __init__(
@@ -77,11 +78,12 @@ class Scene:
         robot: RobotSpec,
         obstacles: Sequence[Obstacle] = (),
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        connection_mode: int = pybullet.DIRECT,
     ) -> None:
         self.robot = robot
         self.obstacles = tuple(obstacles)
         with quiet_native_output():  # and argv[0] on connecting
-            self.client = BulletClient(connection_mode=pybullet.DIRECT)
+            self.client = BulletClient(connection_mode=connection_mode)
         # The hot calls, bound once: BulletClient wraps every attribute access.
         cid = self.client._client
         self._inverse_dynamics = partial(pybullet.calculateInverseDynamics, physicsClientId=cid)

@@ -41,7 +41,7 @@ def test_an_elbow_action_is_not_a_two_link_action(planner):
         ({"via_points": 1.0}, "via_points: must be an integer"),
         ({"obstacle_spread": "x"}, "obstacle_spread: must be a number"),
         ({"goal_spread": float("nan")}, "goal_spread: must be a finite number"),
-        ({"render_mode": "human"}, r"render_mode: must be None or one of \['rgb_array'\]"),
+        ({"render_mode": "ansi"}, r"render_mode: must be None or one of \['rgb_array', 'human'\]"),
         ({"weights": {"time": "fast"}}, "weights.time: must be a number"),
         ({"scenario": 3}, "scenario: must be a scenario name"),
     ],
@@ -49,6 +49,14 @@ def test_an_elbow_action_is_not_a_two_link_action(planner):
 def test_bad_arguments_name_the_argument(kwargs, message):
     with pytest.raises(ValueError, match=message):
         gym.make("viapoint/PathPlanning-v0", **kwargs)
+
+
+def test_human_mode_without_a_display_is_refused_before_any_work(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(ValueError, match=r"render_mode: 'human' opens PyBullet's GUI window: it needs a display"
+                                         r".*render_mode='rgb_array'.*xvfb-run"):
+        gym.make("viapoint/PandaReach-v0", render_mode="human")
 
 
 def test_numpy_integers_are_integers():

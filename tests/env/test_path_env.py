@@ -22,8 +22,10 @@ def two_link_env():
 
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS))
 def test_gymnasium_env_checker_passes(env_id):
+    """With the render check on rgb_array; "human" needs a display (tests/ui/test_gui.py)."""
     environment = gym.make(env_id, render_mode="rgb_array")
     try:
+        environment.unwrapped.spec = None  # else the checker also makes one per render mode
         check_env(environment.unwrapped, skip_render_check=False)
     finally:
         environment.close()
@@ -181,7 +183,7 @@ def test_metadata_is_shared_not_mutated():
     a, b = gym.make("viapoint/TwoLinkPlanar-v0"), gym.make("viapoint/Elbow3R-v0")
     try:
         assert a.unwrapped.metadata is b.unwrapped.metadata
-        assert a.unwrapped.metadata["render_modes"] == ["rgb_array"]
+        assert a.unwrapped.metadata["render_modes"] == ["rgb_array", "human"]
     finally:
         a.close()
         b.close()

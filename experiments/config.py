@@ -80,6 +80,9 @@ class SweepVariant(_Strict):
     front: FrontSpec | None = Field(None, description="an epsilon-constraint front instead of one solve per job")
     optimizers: list[OptimizerChoice] | None = Field(
         None, min_length=1, max_length=16, description="the optimisers of this variant (default: the sweep's)")
+    scenarios: list[str] | None = Field(
+        None, min_length=1, max_length=32,
+        description="the sweep's scenarios this variant runs on (default: all of them)")
 
     @model_validator(mode="after")
     def _front_has_fixed_weights(self) -> SweepVariant:
@@ -133,7 +136,8 @@ class SweepVariant(_Strict):
 
 
 class SweepConfig(_Strict):
-    """A sweep: every scenario × variant × optimiser × seed is one job."""
+    """A sweep: every scenario × variant × optimiser × seed is one job (a variant may name the
+    scenarios it runs on, so that scenarios with different variants share one sweep)."""
 
     name: str = Field(min_length=1)
     description: str = ""
@@ -164,20 +168,25 @@ class SweepConfig(_Strict):
     def _variants_exist(self, info: ValidationInfo) -> SweepConfig:
         if (info.context or {}).get("shipped_only") and any(v.front is not None for v in self.variants):
             raise ValueError("front: epsilon-constraint fronts run with `viapoint sweep`, not as service batches")
-        for scenario in self.scenarios:
-            own = load_scenario(scenario).variants
-            for variant in self.variants:
-                if variant.front is not None:
-                    try:
-                        duration_grid(load_scenario(scenario), variant.front.points, variant.front.longest)
-                        if variant.front.optimal_control is not None:
-                            variant.front.optimal_control.intervals_for(scenario)
-                    except ValueError as error:
-                        raise ValueError(f"variant {variant.name!r} on {scenario!r}: front: {error}") from None
-                if variant.weights is None and variant.name not in own:
-                    raise ValueError(
-                        f"variant {variant.name!r} gives no weights and is not a variant of {scenario!r}"
-                    )
+        for variant in self.variants:
+            strangers = [s for s in variant.scenarios or () if s not in self.scenarios]
+            if strangers:
+                raise ValueError(f"variant {variant.name!r}: scenarios: {strangers[0]!r} is not one of the "
+                                 f"sweep's scenarios {self.scenarios}")
+        idle = [s for s in self.scenarios if not any(s in (v.scenarios or self.scenarios) for v in self.variants)]
+        if idle:
+            raise ValueError(f"scenario {idle[0]!r}: no variant runs on it (each variant's scenarios leave it out)")
+        for scenario, variant in self.problems():
+            if variant.front is not None:
+                try:
+                    duration_grid(load_scenario(scenario), variant.front.points, variant.front.longest)
+                    if variant.front.optimal_control is not None:
+                        variant.front.optimal_control.intervals_for(scenario)
+                except ValueError as error:
+                    raise ValueError(f"variant {variant.name!r} on {scenario!r}: front: {error}") from None
+            if variant.weights is None and variant.name not in load_scenario(scenario).variants:
+                raise ValueError(f"variant {variant.name!r} gives no weights and is not a variant of {scenario!r}"
+                                 " (a variant's scenarios may leave it out)")
         if self.job_count() > 2000:
             raise ValueError(f"{self.job_count()} jobs: a sweep may have at most 2000")
         return self
@@ -187,14 +196,19 @@ class SweepConfig(_Strict):
         def seeds(optimizers: list[OptimizerChoice]) -> int:
             return sum(self.seeds if optimizer_spec(o.name).stochastic else 1 for o in optimizers)
 
-        solves = sum(v.count() * seeds(v.optimizers or self.optimizers) for v in self.variants)
-        return len(self.scenarios) * solves + len(self.bound_requests())
+        solves = sum(v.count() * seeds(v.optimizers or self.optimizers) for _, v in self.problems())
+        return solves + len(self.bound_requests())
+
+    def problems(self) -> list[tuple[str, SweepVariant]]:
+        """Every (scenario, variant) the sweep runs: the product, less the scenarios a variant leaves out."""
+        return [(scenario, variant) for scenario, variant in itertools.product(self.scenarios, self.variants)
+                if variant.scenarios is None or scenario in variant.scenarios]
 
     def bound_requests(self) -> list[BoundRequest]:
         """One optimal-control request per scenario (and scenario variant) whose fronts ask for
         it, over the union of those fronts' durations: computed once, beside every front."""
         wanted: dict[tuple, set[float]] = {}
-        for scenario, variant in itertools.product(self.scenarios, self.variants):
+        for scenario, variant in self.problems():
             spec = variant.front
             if spec is None or spec.optimal_control is None:
                 continue
@@ -206,7 +220,7 @@ class SweepConfig(_Strict):
 
     def jobs(self) -> list[Job]:
         out = [Job(request) for request in self.bound_requests()]  # first: the longest jobs start first
-        for scenario, variant in itertools.product(self.scenarios, self.variants):
+        for scenario, variant in self.problems():
             for optimizer in variant.optimizers or self.optimizers:
                 out += self._variant_jobs(scenario, variant, optimizer)
         return out

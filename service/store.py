@@ -147,12 +147,13 @@ _SUMMARY = ("id, idempotency_key, batch_id, status, scenario, optimizer, progres
             "worker_deaths, completions, cancel_requested, worker, created, started, finished")
 
 
-#: The fields of a result that a batch's comparison needs, as a JSON object built by SQLite.
+#: What a job's request names (known before it runs).
+_REQUESTED = "COALESCE(request ->> '$.label', request ->> '$.variant') AS variant, request ->> '$.seed' AS seed"
 #: A listing's row: the summary, what the request names and what the result scored.
-_LISTING = _SUMMARY + (", COALESCE(request ->> '$.label', request ->> '$.variant') AS variant, "
-                       "request ->> '$.seed' AS seed, result ->> '$.objective' AS objective, "
+_LISTING = _SUMMARY + (f", {_REQUESTED}, result ->> '$.objective' AS objective, "
                        "result ->> '$.feasible' AS feasible, result ->> '$.wall_time_s' AS wall_time_s, "
                        "result ->> '$.evaluations' AS evaluations")
+#: The fields of a result that a batch's comparison needs, as a JSON object built by SQLite.
 _RESULT_SUMMARY = "CASE WHEN result IS NULL THEN NULL ELSE json_object(" + ", ".join(
     f"'{field}', result -> '$.{field}'" for field in
     ("scenario", "variant", "optimizer", "seed", "status", "feasible", "violations", "objective", "evaluations",
@@ -460,8 +461,8 @@ class JobStore:
             row = db.execute("SELECT * FROM batches WHERE id = ?", (batch_id,)).fetchone()
             if row is None:
                 return None
-            jobs = db.execute(f"SELECT {_SUMMARY}, {_RESULT_SUMMARY} AS result FROM jobs WHERE batch_id = ? "
-                              "AND delete_requested = 0 ORDER BY position", (batch_id,)).fetchall()
+            jobs = db.execute(f"SELECT {_SUMMARY}, {_REQUESTED}, {_RESULT_SUMMARY} AS result FROM jobs "
+                              "WHERE batch_id = ? AND delete_requested = 0 ORDER BY position", (batch_id,)).fetchall()
         finally:
             db.execute("COMMIT")
         return _decode(row) | {"jobs": [_decode(j) for j in jobs]}

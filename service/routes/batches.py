@@ -106,7 +106,7 @@ def _rows(batch_id: str, store: JobStore) -> tuple[dict, dict[str, int], list[di
             results.append(result)
         rows.append({
             "id": job["id"], "status": job["status"], "scenario": job["scenario"], "optimizer": job["optimizer"],
-            "variant": result["variant"] if result else None, "seed": result["seed"] if result else None,
+            "variant": job["variant"], "seed": job["seed"],  # the request's: known while the job waits
             "objective": result["objective"] if result else None, "error": job["error"],
             "attempts": job["attempts"],
             "feasible": result.get("feasible") if result else None,

@@ -557,7 +557,7 @@ async function newBatchView() {
   const counts = {};
   for (const o of optimizers) for (const k of Object.keys(o.options?.properties || {})) counts[k] = (counts[k] || 0) + 1;
   const shared = new Set(Object.keys(counts).filter((k) => counts[k] > optimizers.length / 2));
-  // each variant named with the scenarios that have it: a batch runs every variant on every scenario
+  // each variant named with the scenarios that have it
   const owners = Object.fromEntries(variantNames.map((v) => [v, scenarios.filter((s) => v in s.variants)
     .map((s) => s.name)]));
   const checks = (name, values, checked = [], notes = {}) => h("div", { class: "checks" }, values.map((v) =>
@@ -571,8 +571,8 @@ async function newBatchView() {
       + "the default budgets."),
     h("fieldset", {}, h("legend", {}, "Scenarios"), checks("scenarios", scenarios.map((s) => s.name),
       ["paper-two-link", "paper-elbow"]), error("scenarios")),
-    h("fieldset", {}, h("legend", {}, "Variants"), h("p", { class: "muted" }, "Each runs on every scenario "
-      + "ticked, so pick those the scenarios share (the scenarios that have each are in brackets)."),
+    h("fieldset", {}, h("legend", {}, "Variants"), h("p", { class: "muted" }, "Each runs on the ticked "
+      + "scenarios that have it (in brackets); weights of your own run on every ticked scenario."),
       checks("variants", variantNames, ["test1", "test2", "test3"],
         Object.fromEntries(variantNames.map((v) => [v, owners[v].join(", ")]))),
       h("div", { class: "field" }, h("label", { for: "custom-weights" },
@@ -584,7 +584,13 @@ async function newBatchView() {
     h("fieldset", {}, h("legend", {}, "Optimisers"), optimizers.map((o) => h("div", { class: "field" },
       h("label", {}, h("input", { type: "checkbox", name: "optimizers", value: o.name, checked: o.default || ["bfgs", "cmaes"].includes(o.name) }),
         ` ${o.name}`), h("input", { name: `options-${o.name}`, "aria-label": `${o.name} options (JSON)`,
-        placeholder: optionsHint(o.options, shared), size: 40 }))), error("optimizers")),
+        placeholder: optionsHint(o.options, shared), size: 40 }))),
+      h("div", { class: "field" }, h("label", {}, h("input", { type: "checkbox", id: "ng-pick" }), " ng:"),
+        h("input", { id: "ng-name", "aria-label": "Nevergrad optimiser name", placeholder: "TwoPointsDE", size: 16 }),
+        h("input", { name: "options-ng", "aria-label": "Nevergrad options (JSON)", size: 24,
+          placeholder: 'options as JSON, e.g. {"batch": 16, "sigma": 0.2}' }),
+        h("span", { class: "muted" }, " any optimiser of Nevergrad's registry, by name (needs viapoint[nevergrad])")),
+      error("optimizers")),
     h("div", { class: "filters" },
       h("div", { class: "field" }, h("label", { for: "batch-seeds" }, "Seeds"),
         h("input", { id: "batch-seeds", name: "seeds", type: "number", min: 1, max: 100, value: 3 }), error("seeds")),
@@ -616,7 +622,7 @@ async function newBatchView() {
     const input = form.querySelector(`[name="${field}"]`);
     if (input) { input.setAttribute("aria-invalid", "true"); input.focus(); }
   }
-  view.replaceChildren(h("h1", {}, "New batch"), h("p", {}, "Every scenario × variant × optimiser × seed is one job; "
+  view.replaceChildren(h("h1", {}, "New batch"), h("p", {}, "Every scenario × its variants × optimiser × seed is one job; "
     + "the server checks the batch with the same rules as a sweep config."), form);
 }
 
@@ -634,14 +640,16 @@ function optionsHint(schema, shared = new Set()) {
 function formConfig(form, optimizers, owners = {}) {
   const picked = (name) => [...form.querySelectorAll(`input[name="${name}"]:checked`)].map((i) => i.value);
   const scenariosPicked = picked("scenarios");
+  // a variant runs on the ticked scenarios that have it (a batch may mix scenarios whose variants differ)
+  const variants = [];
   for (const name of picked("variants")) {
-    const missing = scenariosPicked.filter((s) => owners[name] && !owners[name].includes(s));
-    if (missing.length) {
-      throw new FormProblem("variants", `variant ${name} is not a variant of ${missing.join(", ")}: tick it only `
-        + "with scenarios that have it, or give weights of your own");
+    const on = scenariosPicked.filter((s) => !owners[name] || owners[name].includes(s));
+    if (scenariosPicked.length && !on.length) {
+      throw new FormProblem("variants", `variant ${name}: none of the ticked scenarios has it (${owners[name].join(", ")} `
+        + "do)");
     }
+    variants.push(on.length === scenariosPicked.length ? { name } : { name, scenarios: on });
   }
-  const variants = picked("variants").map((name) => ({ name }));
   const text = form.querySelector("#custom-weights").value.trim();
   if (text) {
     const weights = {};
@@ -653,8 +661,18 @@ function formConfig(form, optimizers, owners = {}) {
     }
     variants.push({ name: "custom", weights, via_points: Number(form.querySelector("#custom-via").value) });
   }
-  const chosen = picked("optimizers").map((name) => {
-    const raw = form.querySelector(`[name="options-${name}"]`).value.trim();
+  const idle = scenariosPicked.filter((s) => !variants.some((v) => !v.scenarios || v.scenarios.includes(s)));
+  if (idle.length) {
+    throw new FormProblem("variants", `${idle.join(", ")}: none of the ticked variants is one of its own; tick one it `
+      + "has, or give weights of your own");
+  }
+  const nevergrad = form.querySelector("#ng-name").value.trim();
+  if (form.querySelector("#ng-pick").checked && !nevergrad) {
+    throw new FormProblem("optimizers", "ng: name a Nevergrad optimiser, e.g. TwoPointsDE");
+  }
+  const names = [...picked("optimizers"), ...(form.querySelector("#ng-pick").checked ? [`ng:${nevergrad}`] : [])];
+  const chosen = names.map((name) => {
+    const raw = form.querySelector(`[name="options-${name.startsWith("ng:") ? "ng" : name}"]`).value.trim();
     let options = {};
     if (raw) {
       try { options = JSON.parse(raw); } catch { throw new FormProblem("optimizers", `${name} options: not JSON`); }

@@ -207,3 +207,25 @@ def test_bad_front_variants_name_the_field(variant, message):
 def test_a_service_refuses_front_sweeps():
     with pytest.raises(ConfigError, match="front"):
         parse_config(FRONT, shipped_only=True)
+
+
+def test_scenarios_with_different_variants_share_a_sweep():
+    """A variant may name the scenarios it runs on: the study arm's test1 and the iiwa's avoid in
+    one sweep, each only where it exists; a variant on a scenario outside the sweep, or a
+    scenario no variant runs on, is refused naming it."""
+    mixed = {"name": "mixed", "scenarios": ["paper-two-link", "iiwa-reach"],
+             "variants": [{"name": "test1", "scenarios": ["paper-two-link"]},
+                          {"name": "avoid", "scenarios": ["iiwa-reach"]},
+                          {"name": "w", "weights": {"time": 1, "power": 1}}],
+             "optimizers": [{"name": "bfgs"}], "budget": 10}
+    config = parse_config(mixed)
+    problems = sorted((job.request.scenario, job.request.label) for job in config.jobs())
+    assert problems == [("iiwa-reach", "avoid"), ("iiwa-reach", "w"), ("paper-two-link", "test1"),
+                        ("paper-two-link", "w")]
+    assert config.job_count() == len(config.jobs())
+    with pytest.raises(ConfigError, match="variant 'avoid' gives no weights and is not a variant of 'paper-two-link'"):
+        parse_config(mixed | {"variants": [{"name": "avoid"}]})
+    with pytest.raises(ConfigError, match="'panda-shelf' is not one of the sweep's scenarios"):
+        parse_config(mixed | {"variants": [{"name": "avoid", "scenarios": ["panda-shelf"]}]})
+    with pytest.raises(ConfigError, match="scenario 'iiwa-reach': no variant runs on it"):
+        parse_config(mixed | {"variants": [{"name": "test1", "scenarios": ["paper-two-link"]}]})

@@ -104,6 +104,25 @@ def test_bad_batches_are_rejected(server_factory):
         assert client.get("/jobs").json()["total"] == 0
 
 
+def test_a_batch_mixes_scenarios_whose_variants_differ_and_names_them_while_queued(server_factory):
+    server = server_factory("--workers", "1")
+    mixed = {"name": "mixed", "scenarios": ["paper-two-link", "iiwa-reach"],
+             "variants": [{"name": "test1", "scenarios": ["paper-two-link"]},
+                          {"name": "avoid", "scenarios": ["iiwa-reach"]}],
+             "optimizers": [{"name": "random"}], "seeds": 2, "budget": 3}
+    with server.client() as client:
+        accepted = client.post("/batches", json=mixed)
+        assert accepted.status_code == 202 and accepted.json()["jobs"] == 4
+        rows = client.get(f"/batches/{accepted.json()['id']}").json()["jobs"]
+        # each row names its problem and seed from the request, before any result exists
+        assert sorted((r["scenario"], r["variant"], r["seed"]) for r in rows) == [
+            ("iiwa-reach", "avoid", 0), ("iiwa-reach", "avoid", 1),
+            ("paper-two-link", "test1", 0), ("paper-two-link", "test1", 1)]
+        batch = wait_for(lambda: batch_finished(client, accepted.json()["id"]))
+    assert {(r["scenario"], r["variant"]) for r in batch["comparison"]} == {("paper-two-link", "test1"),
+                                                                              ("iiwa-reach", "avoid")}
+
+
 @pytest.mark.parametrize("sig", [pytest.param(signal.SIGTERM, marks=pytest.mark.slow, id="SIGTERM"),
                                  pytest.param(signal.SIGKILL, id="SIGKILL")])
 def test_restart_mid_batch_loses_nothing_and_runs_nothing_twice(server_factory, sig):

@@ -309,7 +309,7 @@ def test_bad_form_input_is_shown_beside_its_field(server, browser):
     assert "greater than or equal to 1" in message
     assert seeds.get_attribute("aria-invalid") == "true"
     _no_console_errors(browser, expected_status="422")
-    # a variant the ticked scenarios lack is named beside the variants, before anything is sent
+    # a variant none of the ticked scenarios has is named beside the variants, before anything is sent
     browser.refresh()
     wait_for(lambda: _css(browser, "#new-batch"), timeout=20)
     label = _css(browser, 'input[type=checkbox][name=variants][value="avoid"]')[0].find_element("xpath", "..")
@@ -317,12 +317,38 @@ def test_bad_form_input_is_shown_beside_its_field(server, browser):
     label.click()
     _css(browser, "#new-batch button[type=submit]")[0].click()
     message = wait_for(lambda: _text(browser, "#error-variants"), timeout=20)
-    assert "variant avoid is not a variant of paper-elbow, paper-two-link" in message  # the form's order
+    assert message.startswith("variant avoid: none of the ticked scenarios has it (iiwa-reach")
     assert "#/new" in browser.current_url  # nothing was submitted
+    # an ng: optimiser without its name is refused beside the optimisers
+    label.click()
+    _css(browser, "#ng-pick")[0].click()
+    _css(browser, "#new-batch button[type=submit]")[0].click()
+    assert wait_for(lambda: _text(browser, "#error-optimizers"), timeout=20).startswith("ng: name a Nevergrad")
     # each optimiser's placeholder shows its own options
     bfgs = _css(browser, 'input[name="options-bfgs"]')[0].get_attribute("placeholder")
     cmaes = _css(browser, 'input[name="options-cmaes"]')[0].get_attribute("placeholder")
     assert bfgs != cmaes and "popsize" not in bfgs
+
+
+def test_a_batch_mixes_scenarios_whose_variants_differ(server, browser):
+    """The study arms' test1–test3 and the iiwa's avoid in one batch from the form: each variant
+    runs on the ticked scenarios that have it, nowhere else."""
+    browser.get(f"{server.url}/ui#/new")
+    browser.refresh()  # a fresh form, whatever the page was left with
+    wait_for(lambda: _css(browser, "#new-batch"), timeout=20)
+    for value in ("iiwa-reach", "avoid"):
+        _css(browser, f'input[type=checkbox][value="{value}"]')[0].click()
+    for field, value in (("#batch-seeds", "1"), ("#batch-budget", "5")):
+        _css(browser, field)[0].clear()
+        _css(browser, field)[0].send_keys(value)
+    _css(browser, "#new-batch button[type=submit]")[0].click()
+    wait_for(lambda: "#/batches/" in browser.current_url, timeout=20)
+    batch = httpx.get(f"{server.url}/batches/{browser.current_url.rsplit('/', 1)[1]}").json()
+    problems = {(job["scenario"], job["variant"]) for job in batch["jobs"]}
+    assert problems == {(s, v) for s in ("paper-two-link", "paper-elbow") for v in ("test1", "test2", "test3")} | {
+        ("iiwa-reach", "avoid")}
+    httpx.delete(f"{server.url}/batches/{batch['id']}")
+    _no_console_errors(browser)
 
 
 def test_a_keyed_service_asks_for_its_key_and_keeps_it_in_the_session(tmp_path, browser):

@@ -18,8 +18,9 @@ run: venv
 	MPLBACKEND=Agg $(BIN)/viapoint sweep experiments/pareto.yaml --out results/pareto
 	@echo "reports: results/paper/report.md and results/pareto/report.md"
 
+# Both cores (pytest-xdist): the suite is a few hundred short, single-threaded tests.
 test: venv lint
-	MPLBACKEND=Agg $(BIN)/python -m pytest -q
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q -n 2
 
 # The dashboard in real Chromium (Debian's chromium and chromium-driver) and the gym's
 # render_mode="human" under a virtual display (xvfb), installed here when absent.

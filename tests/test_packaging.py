@@ -8,6 +8,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -35,6 +37,7 @@ def test_gym_make_works_from_a_bare_interpreter(tmp_path):
     assert result.stdout.strip() == "viapoint/TwoLinkPlanar-v0"
 
 
+@pytest.mark.slow  # ~12 s: the README's Nevergrad example end to end
 def test_nevergrad_through_the_gym_api_ends_feasible():
     import nevergrad  # noqa: F401  (part of the dev extra `make test` installs: absent is a failure, not a skip)
 

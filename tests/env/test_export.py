@@ -136,6 +136,7 @@ def test_a_rate_that_is_not_a_rate_is_refused(limited_plan, rate):
         export_trajectory(problem, x, rate)
 
 
+@pytest.mark.slow  # ~10 s of CLI processes; the API twin (tests/service) runs in make test
 def test_export_from_the_command_line(tmp_path, limited_plan, result_file):
     """A result written as ``solve --out`` writes it; the CSV has t then q, qd, qdd, tau per
     joint and ends on T; rates outside 1-20,000 Hz, NaN and a wrong suffix exit 2 naming the flag."""

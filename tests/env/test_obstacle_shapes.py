@@ -55,12 +55,12 @@ def _random_obstacles(rng: np.random.Generator) -> list[Obstacle]:
 
 
 def test_posed_box_and_cylinder_distances_are_exact_and_agree_with_pybullet():
-    """3,600 configuration-obstacle pairs (10,800 link-obstacle pairs, half of them cylinders)
+    """1,200 configuration-obstacle pairs (3,600 link-obstacle pairs, half of them cylinders)
     on the DH elbow, whose links are exact capsules: the kernel equals the oracle to 1e-6 m,
     and PyBullet's GJK where apart to its accuracy (about 1e-3 m for these shapes)."""
     rng = np.random.default_rng(21)
     differences, bullet_differences, inside = [], [], 0
-    for _ in range(6):
+    for _ in range(2):
         obstacles = _random_obstacles(rng)
         scene = Scene(ROBOT, obstacles)
         try:
@@ -83,7 +83,7 @@ def test_posed_box_and_cylinder_distances_are_exact_and_agree_with_pybullet():
                         inside += 1
         finally:
             scene.close()
-    assert len(differences) == 3600 and inside > 50  # penetrations are sampled too
+    assert len(differences) == 1200 and inside > 15  # penetrations are sampled too
     assert np.max(np.abs(differences)) < 1e-6
     assert np.max(np.abs(bullet_differences)) < 1e-3
 

@@ -28,6 +28,7 @@ from viapoint.env.robot.kinematics import dh_frames
 POSED = Path(__file__).parent / "scenarios" / "panda-posed.yaml"
 
 
+@pytest.mark.slow  # ~14 s: 300 turned rows against the oracle; make test stays under ten minutes
 def test_each_row_turns_its_own_obstacles_exactly():
     """300 rows, each with its own random rotation of every box and cylinder (the evaluator
     built them unturned): the kernel equals the oracle of the turned shapes to 1e-6 m."""

@@ -25,7 +25,8 @@ def assert_same(a, b, path="info"):
         assert np.asarray(a).dtype == np.asarray(b).dtype, path
 
 
-@pytest.mark.parametrize("kwargs", [{}, {"obstacle_spread": 0.1, "goal_spread": 0.2}])
+@pytest.mark.parametrize("kwargs", [{}, pytest.param({"obstacle_spread": 0.1, "goal_spread": 0.2},
+                                                     marks=pytest.mark.slow)])
 def test_native_vector_env_equals_n_single_envs(kwargs):
     native = gym.make_vec("viapoint/TwoLinkPlanar-v0", 5, **kwargs)
     sync = make_vec("viapoint/TwoLinkPlanar-v0", 5, "sync", **kwargs)

@@ -165,19 +165,19 @@ def test_the_kept_draws_are_the_vendored_families_as_the_importer_draws_them_now
 
 
 def test_a_family_is_drawn_once_and_again_only_when_its_files_change(tmp_path, monkeypatch):
-    cage = mbm.load_problem(PROBLEMS / "cage_panda.yaml")
-    first = mbm.drawn_scenarios(cage, 2, "test-cage", tmp_path)
-    assert len(first) == 2 and (tmp_path / "test-cage.json").is_file()
+    family = mbm.load_problem(PROBLEMS / "table_pick_panda.yaml")  # the family quickest to draw
+    first = mbm.drawn_scenarios(family, 2, "test-family", tmp_path)
+    assert len(first) == 2 and (tmp_path / "test-family.json").is_file()
 
     def no_drawing(*args, **kwargs):
         raise AssertionError("drew again")
 
     monkeypatch.setattr(mbm, "draw_scenarios", no_drawing)
-    assert mbm.drawn_scenarios(cage, 1, "test-cage", tmp_path) == first[:1]  # kept: not drawn again
+    assert mbm.drawn_scenarios(family, 1, "test-family", tmp_path) == first[:1]  # kept: not drawn again
     with pytest.raises(AssertionError, match="drew again"):  # more than were kept
-        mbm.drawn_scenarios(cage, 3, "test-cage", tmp_path)
+        mbm.drawn_scenarios(family, 3, "test-family", tmp_path)
     with pytest.raises(AssertionError, match="drew again"):  # another importer or file
-        mbm.drawn_scenarios(dataclasses.replace(cage, digest="other"), 2, "test-cage", tmp_path)
+        mbm.drawn_scenarios(dataclasses.replace(family, digest="other"), 2, "test-family", tmp_path)
     monkeypatch.undo()
-    (tmp_path / "test-cage.json").unlink()
-    assert mbm.drawn_scenarios(cage, 2, "test-cage", tmp_path) == first  # drawn again: the same draws
+    (tmp_path / "test-family.json").unlink()
+    assert mbm.drawn_scenarios(family, 2, "test-family", tmp_path) == first  # drawn again: the same draws

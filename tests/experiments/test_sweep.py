@@ -152,6 +152,7 @@ def test_a_front_sweep_writes_the_fronts_table_and_report(tmp_path):
     assert imread(figure)[..., :3].std() > 0.05 and figure.name in report
 
 
+@pytest.mark.slow  # ~16 s: a front sweep with its collocation job
 def test_the_optimum_is_solved_once_and_set_beside_every_front_point(tmp_path):
     """Two fronts ask for it: one collocation job, and each point's f3 / optimum is its own f3
     over the bound's value at its duration."""

@@ -18,7 +18,7 @@ def server(server_factory):
     return server_factory("--workers", "2")
 
 
-@pytest.mark.parametrize("scenario", ["paper-two-link", "paper-elbow"])
+@pytest.mark.parametrize("scenario", ["paper-two-link", pytest.param("paper-elbow", marks=pytest.mark.slow)])
 def test_job_result_equals_a_direct_solve(server, scenario):
     body = {"scenario": scenario, "variant": "test2", "optimizer": {"name": "cmaes"}, "seed": 3, "budget": 300}
     with server.client() as client:

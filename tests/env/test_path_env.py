@@ -20,6 +20,7 @@ def two_link_env():
     environment.close()
 
 
+@pytest.mark.filterwarnings("ignore:.*not having a spec")
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS))
 def test_gymnasium_env_checker_passes(env_id):
     """With the render check on rgb_array; "human" needs a display (tests/ui/test_gui.py)."""

@@ -62,6 +62,7 @@ def test_a_colliding_plan_touches_the_obstacle_in_simulation():
     assert run.first_contact_s is not None and 0 < run.first_contact_s < run.t[-1]
 
 
+@pytest.mark.slow  # ~8 s of CLI processes; POST /jobs/{id}/simulate (tests/service) runs in make test
 def test_simulate_from_the_command_line(tmp_path):
     result = tmp_path / "result.json"
     assert run_cli("solve", "--scenario", "paper-two-link", "--variant", "test2", "--out", str(result)).returncode == 0

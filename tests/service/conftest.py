@@ -77,6 +77,15 @@ def server_factory(tmp_path):
         server.stop()
 
 
+@pytest.fixture(scope="module")
+def refusing_server(tmp_path_factory):
+    """One server per test module for the tests whose requests are all refused: they store
+    nothing (each asserts as much), so that they can share it instead of starting their own."""
+    server = Server(tmp_path_factory.mktemp("refusing") / "jobs.db", "--workers", "1")
+    yield server
+    server.stop()
+
+
 def follow_events(server: Server, job_id: str, timeout: float = 300) -> list[tuple[str, dict]]:
     """Read the job's event stream until it closes; returns (event, data) pairs."""
     events, name = [], None

@@ -22,7 +22,7 @@ def server(server_factory):
     return server_factory("--workers", "1")
 
 
-def test_a_huge_batch_is_refused_without_holding_up_the_server(server):
+def test_a_huge_batch_is_refused_without_holding_up_the_server(refusing_server):
     """Four weight lists of 20 values: 160,000 variants. Refused by counting, off the event loop."""
     hostile = {"name": "x", "scenarios": ["paper-two-link"], "optimizers": [{"name": "random"}],
                "variants": [{"name": "v", "weights": {k: [0.1 * i for i in range(1, 21)]
@@ -30,11 +30,11 @@ def test_a_huge_batch_is_refused_without_holding_up_the_server(server):
     answers: list[int] = []
 
     def poll():  # the server answers others meanwhile (a bound, not a speed test: make bench times it)
-        with httpx.Client(base_url=server.url, timeout=60) as client:
+        with httpx.Client(base_url=refusing_server.url, timeout=60) as client:
             for _ in range(20):
                 answers.append(client.get("/health").status_code)
 
-    with server.client() as client:
+    with refusing_server.client() as client:
         poller = threading.Thread(target=poll)
         poller.start()
         response = client.post("/batches", json=hostile)
@@ -47,21 +47,21 @@ def test_a_huge_batch_is_refused_without_holding_up_the_server(server):
 
 
 @pytest.mark.parametrize("path", ["/etc/passwd", "/no/such/file.yaml", __file__])
-def test_batch_scenarios_are_names_never_server_paths(server, path):
+def test_batch_scenarios_are_names_never_server_paths(refusing_server, path):
     batch = {"name": "x", "scenarios": [path], "variants": [{"name": "test2"}], "optimizers": [{"name": "random"}]}
-    with server.client() as client:
+    with refusing_server.client() as client:
         response = client.post("/batches", json=batch)
     assert response.status_code == 422
     assert f"unknown scenario {path!r}" in response.text  # the same answer whether the file exists or not
     assert "codec" not in response.text
 
 
-def test_a_chunked_body_is_held_to_the_limit(server):
+def test_a_chunked_body_is_held_to_the_limit(refusing_server):
     def chunks():
         for _ in range(20):
             yield b" " * 1_000_000
 
-    with server.client() as client:
+    with refusing_server.client() as client:
         response = client.post("/jobs", content=chunks(), headers={"content-type": "application/json"})
         assert response.status_code == 413
         assert client.get("/jobs").json()["total"] == 0
@@ -101,26 +101,26 @@ def test_without_the_key_nothing_is_read(server_factory):
         ('{"scenario": "paper-two-link", "budget": 10.0}', "budget"),
     ],
 )
-def test_non_numbers_and_hostile_numbers_are_422(server, text, field):
-    with server.client() as client:
+def test_non_numbers_and_hostile_numbers_are_422(refusing_server, text, field):
+    with refusing_server.client() as client:
         response = client.post("/jobs", content=text.encode(), headers={"content-type": "application/json"})
         assert response.status_code == 422, response.text
         assert field in response.text
 
 
-def test_inline_scenarios_are_planned_at_submission(server):
+def test_inline_scenarios_are_planned_at_submission(refusing_server):
     scenario = {"name": "bad-start", "robot": "two-link-planar", "start": {"configuration": [3.0, 0.0]},
                 "goal": [0.0, 1.99, 0.0], "reference_duration": 5.0}
     unreachable = scenario | {"start": {"configuration": [0.0, 0.5]}, "goal": [5.0, 5.0, 0.0]}
-    with server.client() as client:
+    with refusing_server.client() as client:
         for inline in (scenario, unreachable):
             response = client.post("/jobs", json={"scenario": inline})
             assert response.status_code == 422, response.text
         assert client.get("/jobs").json()["total"] == 0
 
 
-def test_paging_bounds_allow_and_the_schema(server):
-    with server.client() as client:
+def test_paging_bounds_allow_and_the_schema(refusing_server):
+    with refusing_server.client() as client:
         assert client.get("/jobs", params={"offset": 2**63}).status_code == 422
         response = client.put("/jobs")
         assert response.status_code == 405 and "GET" in response.headers["allow"]

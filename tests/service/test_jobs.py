@@ -210,16 +210,16 @@ def test_listing_filters_and_paginates(server):
         ({"scenario": "paper-two-link", "budget": 0}, "budget"),
     ],
 )
-def test_bad_requests_get_422_naming_the_field(server, body, field):
-    with server.client() as client:
+def test_bad_requests_get_422_naming_the_field(refusing_server, body, field):
+    with refusing_server.client() as client:
         response = client.post("/jobs", json=body)
         assert response.status_code == 422, response.text
         assert field in str(response.json()["detail"])
         assert client.get("/jobs").json()["total"] == 0  # nothing stored
 
 
-def test_unknown_ids_are_404_and_oversized_bodies_413(server):
-    with server.client() as client:
+def test_unknown_ids_are_404_and_oversized_bodies_413(refusing_server):
+    with refusing_server.client() as client:
         for path in ("/jobs/nope", "/jobs/nope/events", "/jobs/nope/trajectory.csv", "/batches/nope"):
             assert client.get(path).status_code == 404, path
         assert client.post("/jobs/nope/cancel").status_code == 404

@@ -154,7 +154,7 @@ def _camera(scene: Scene, points: np.ndarray, view: tuple[float, float]) -> list
     controls cannot be aimed elsewhere while the camera sits in its turned frame."""
     reach = float(max(np.linalg.norm(points, axis=1).max(), 0.3))
     unit = np.reshape(scene.client.computeViewMatrixFromYawPitchRoll([0, 0, 0], 1.0, *view, 0.0, 2), (4, 4)).T
-    eye = 2.0 * reach * -unit[:3, :3].T @ unit[:3, 3]
+    eye = 1.6 * reach * -unit[:3, :3].T @ unit[:3, 3]
     # the viewer's camera frame is turned +90 degrees about x, to three.js's y-up axes
     position = [float(eye[0]), float(eye[2]), float(-eye[1])]
     return [commands.SetProperty("position", position, ScenePath(("Cameras", "default", "rotated", "<object>")))]

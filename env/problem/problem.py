@@ -162,6 +162,7 @@ class Problem:
         self.dense_samples = (max(samples or 0, self.scenario.samples) - 1) * self.scenario.dense_factor + 1
         self.robot = self.scenario.robot_spec()
         self.scene, self.evaluator = robot_and_scene(self.scenario)
+        self._reach = self.scene.reach()
         self.layout = DesignLayout(
             m, self.scene.joint_limits, self.scenario.duration_range(), self.scenario.min_gap_fraction
         )
@@ -279,6 +280,11 @@ class Problem:
         return self.evaluator.end_effector(np.asarray(q, dtype=float))[0]
 
     def _ik(self, target: np.ndarray, extra_seeds: list[np.ndarray], wanted: int | None = None) -> list[np.ndarray]:
+        centre, radius = self._reach
+        # beyond the ball (from PyBullet's float32 frames, so with a margin far above their error
+        # and IK's 1e-9 m acceptance) no seed can get there
+        if np.linalg.norm(target - centre) > radius + 1e-4:
+            return []
         lo, hi = self.limits[:, 0], self.limits[:, 1]
         if self.dof <= 3:
             grid = [np.linspace(a, b, 6)[1:-1] for a, b in zip(lo, hi, strict=True)]

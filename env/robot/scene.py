@@ -213,6 +213,16 @@ class Scene:
             out.append(points)
         return np.asarray(out)
 
+    def reach(self) -> tuple[np.ndarray, float]:
+        """A ball ``(centre, radius)`` holding the tool point at every configuration: the
+        chain's joint origins are a fixed distance apart whatever the revolute joints do, so
+        the tool lies within their summed lengths of the first (infinite with a prismatic joint)."""
+        points = self.chain_points(np.zeros(self.dof))[0]
+        prismatic = any(self.client.getJointInfo(self.body, j)[2] == pybullet.JOINT_PRISMATIC
+                        for j in self.joint_indices)
+        radius = np.inf if prismatic else float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+        return points[0], radius
+
     def _full_dof(self, values: np.ndarray) -> np.ndarray:
         full = np.zeros((values.shape[0], self.n_dof_total))
         full[:, self._dof_slot] = values

@@ -119,3 +119,24 @@ def test_box_distance_and_penetration():
         assert depth == pytest.approx(-(0.08 + robot.collision_radius), abs=1e-6)
     finally:
         scene.close()
+
+
+@pytest.mark.parametrize("scenario", ["paper-two-link", "paper-elbow", "iiwa-reach", "panda-shelf"])
+def test_the_reach_ball_holds_the_tool_at_every_configuration(scenario):
+    """``Scene.reach`` bounds where the tool can be (IK skips goals beyond it): 2,000 random
+    configurations inside the limits all put the tool point inside the ball, and the
+    planar two-link arm's ball is its two 1 m links exactly."""
+    from viapoint.env import Problem
+
+    with Problem(scenario) as problem:
+        scene = problem.scene
+        centre, radius = scene.reach()
+        low, high = scene.joint_limits.T
+        qs = np.random.default_rng(4).uniform(low, high, (2000, scene.dof))
+        tools = np.array([scene.end_effector(q) for q in qs])
+        np.testing.assert_allclose([problem.end_effector(q) for q in qs[:50]], tools[:50], atol=1e-6)  # what IK solves
+        assert np.max(np.linalg.norm(tools - centre, axis=1)) <= radius + 1e-6  # PyBullet works in float32
+        assert np.max(np.linalg.norm(tools - centre, axis=1)) > 0.8 * radius  # and not a loose one
+        if scenario == "paper-two-link":
+            assert radius == pytest.approx(2.0, abs=1e-12)
+        assert problem.goal_configurations(centre + np.array([0.0, 0.0, radius + 0.01])).shape == (0, scene.dof)

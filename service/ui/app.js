@@ -473,9 +473,12 @@ async function batchView(id) {
       h("td", { class: "num" }, row.mean_rank.toFixed(2)),
       h("td", { class: "num" }, rows.filter((r) => r.optimizer === row.optimizer
         && (r.status === "failed" || r.status === "cancelled")).length)))));
-  const curves = Plots.lines(finished.filter((r) => r.history?.length).map((r) => ({ name: r.id, group: r.optimizer,
-    points: r.history })), { title: "convergence of every job", xlabel: "evaluations", ylabel: "best cost", logy: true,
-    step: true });
+  // one chart per problem: costs of different problems never share an axis
+  const traced = finished.filter((r) => r.history?.length);
+  const curves = [...new Set(traced.map(problemOf))].map((problem) => h("div", { class: "convergence",
+    "data-problem": problem }, Plots.lines(traced.filter((r) => problemOf(r) === problem).map((r) => ({ name: r.id,
+    group: r.optimizer, points: r.history })), { title: `${problem}: convergence`, xlabel: "evaluations",
+    ylabel: "best cost", logy: true, step: true })));
   const spread = Plots.boxes(optimisers.map((o) => {
     const mine = rows.filter((r) => r.optimizer === o);
     const lost = mine.filter((r) => r.status !== "succeeded").length, bad = mine.filter((r) => r.feasible === false).length;
@@ -503,7 +506,8 @@ async function batchView(id) {
     h("h2", {}, "Optimisers compared, per problem"), h("div", { class: "scroll" }, comparison),
     h("h2", {}, "Over every problem"), h("p", {}, "Scale-free only: each run's excess over its problem's best, "
       + "and each optimiser's rank by median cost within each problem."), h("div", { class: "scroll" }, ranking),
-    h("div", { class: "grid" }, h("div", { class: "panel", id: "batch-convergence" }, curves),
+    h("div", { class: "grid" }, h("div", { class: "panel", id: "batch-convergence" },
+      ...(curves.length ? curves : [h("p", {}, "No finished job yet.")])),
       h("div", { class: "panel", id: "batch-boxes" }, spread), h("div", { class: "panel", id: "batch-ecdf" }, targets),
       h("div", { class: "panel", id: "batch-front" }, ...fronts)),
     h("h2", {}, "Jobs"), h("div", { class: "scroll" }, h("table", { id: "batch-jobs" }, h("thead", {}, h("tr", {},

@@ -148,6 +148,8 @@ def test_a_batch_from_the_form_runs_live_and_compares_optimisers(server, browser
         assert costs == sorted(costs, reverse=way == "descending") and header.get_attribute("aria-sort") == way
     jobs = len(batch["jobs"])
     assert len(_css(browser, "#batch-convergence polyline")) == jobs
+    problems = {(j["scenario"], j["variant"]) for j in batch["jobs"]}
+    assert len(_css(browser, "#batch-convergence .convergence")) == len(problems) == 2  # one chart each
     assert len(_css(browser, "#batch-boxes g[data-box]")) == len(batch["ranking"])
     assert len(_css(browser, "#batch-front .front")) == len({(j["scenario"], j["variant"])
                                                                for j in batch["jobs"] if j["feasible"]})

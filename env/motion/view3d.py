@@ -21,6 +21,7 @@ from meshcat.animation import Animation
 from meshcat.path import Path as ScenePath
 
 from viapoint.env.problem.problem import Problem
+from viapoint.env.robot.model import quaternion_matrix
 from viapoint.env.robot.scene import Scene, pybullet
 
 __all__ = ["VIEWER_SCRIPT", "scene_commands", "standalone_html"]
@@ -39,11 +40,8 @@ _Z_FROM_Y = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]]
 
 def _pose(position, quaternion) -> np.ndarray:
     """4 × 4 transform of a position and a unit quaternion ``(x, y, z, w)``."""
-    x, y, z, w = quaternion
     matrix = np.eye(4)
-    matrix[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+    matrix[:3, :3] = quaternion_matrix(quaternion)
     matrix[:3, 3] = position
     return matrix
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -51,23 +52,32 @@ def _seed_design(documents: list[dict], scenario: str, duration: float) -> list[
     return None
 
 
-def _timed_solve(scenario: str, via_points: int, duration: float, seed: list[float]) -> dict:
+def _front_options(documents: list[dict], scenario: str, via_points: int) -> dict:
+    """The options the sweep's BFGS front with ``via_points`` ran with (the stall rule, no warm start)."""
+    for d in documents:
+        if d["scenario"] == scenario and d["via_points"] == via_points and d["optimizer"]["name"] == "bfgs":
+            return d["optimizer"]["options"]
+    return {}
+
+
+def _timed_solve(scenario: str, via_points: int, duration: float, seed: list[float], options: dict) -> dict:
     with Problem(scenario, weights=WEIGHTS, via_points=SEED_VIA_POINTS) as lower, \
             Problem(scenario, weights=WEIGHTS, via_points=via_points) as problem:
         problem.hold_duration(duration)
         x0 = resampled(lower, seed, problem, duration)
         started = time.perf_counter()
-        outcome = minimize(problem, "bfgs", seed=0, x0=x0)
+        outcome = minimize(problem, "bfgs", seed=0, x0=x0, options=options)
         seconds = time.perf_counter() - started
         report = problem.report(outcome.x)
         feasible = problem.judge(report, problem.evaluate(outcome.x)).feasible
         return {"f3": float(report.criteria["power"]), "feasible": feasible, "seconds": seconds,
-                "evaluations": outcome.evaluations, "samples": problem.samples}
+                "evaluations": outcome.evaluations, "samples": problem.samples, "options": options}
 
 
 def measure(results: Path) -> dict:
     rows, documents = _fronts(results)
-    out = {"when": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "results": str(results), "arms": {}}
+    out = {"when": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "results": str(results), "arms": {},
+           "load_average_before": list(os.getloadavg())}
     for scenario in dict.fromkeys(r["scenario"] for r in rows):
         mine = [r for r in rows if r["scenario"] == scenario and r.get("f3_optimal_control")]
         counts = sorted({int(r["via_points"]) for r in mine})
@@ -77,13 +87,15 @@ def measure(results: Path) -> dict:
             best = {m: min((float(r["power_sq_integral"]) for r in here if int(r["via_points"]) == m
                             and r["feasible"] == "True"), default=None) for m in counts}
             seed = _seed_design(documents, scenario, duration)
-            timed = {m: _timed_solve(scenario, m, duration, seed) for m in counts
+            timed = {m: _timed_solve(scenario, m, duration, seed, _front_options(documents, scenario, m))
+                     for m in counts
                      if m > SEED_VIA_POINTS and seed is not None}
             points.append({"duration_s": duration, "f3_optimal_control": float(here[0]["f3_optimal_control"]),
                            "front_best": best, "timed_bfgs": timed})
             print(scenario, f"{duration:.3f}", {m: None if v is None else round(v / points[-1]["f3_optimal_control"], 4)
                                                  for m, v in best.items()}, flush=True)
         out["arms"][scenario] = {"via_points": counts, "points": points}
+    out["load_average_after"] = list(os.getloadavg())  # the machine is shared: what ran beside the timings
     return out
 
 
@@ -97,7 +109,9 @@ def table(data: dict) -> str:
              "duration: the optimum of f3 (the sweep's collocation, extrapolated from N/2 and N intervals), then "
              "f3 / optimum of each via-point count's best feasible front point (BFGS and CMA-ES for 1 and 2, BFGS "
              "for more), and for the larger counts one BFGS solve from the 2-via plan resampled at Chebyshev "
-             "knots: its f3 / optimum and wall time on this machine. – : no feasible plan.", ""]
+             "knots, with that front's options: its f3 / optimum and wall time on this machine (load average "
+             f"{data['load_average_before'][0]:.2f} before, {data['load_average_after'][0]:.2f} after; 2 cores). "
+             "– : no feasible plan.", ""]
     for scenario, arm in data["arms"].items():
         counts = arm["via_points"]
         timed = [m for m in counts if m > SEED_VIA_POINTS]
@@ -116,6 +130,12 @@ def table(data: dict) -> str:
                         if p["front_best"].get(str(m)) is not None) for m in counts}
         lines += ["", "Most above the optimum across the front: "
                   + ", ".join(f"{m} via {100 * (v - 1):.2f} %" for m, v in worst.items()) + ".", ""]
+        for m in timed:
+            solves = [p["timed_bfgs"][str(m)] for p in arm["points"] if str(m) in p["timed_bfgs"]]
+            seconds = sorted(s["seconds"] for s in solves)
+            lines += [f"One {m}-via solve (options {solves[0]['options'] or 'the defaults'}): "
+                      f"{seconds[0]:.2f}–{seconds[-1]:.2f} s, median {seconds[len(seconds) // 2]:.2f} s, "
+                      f"{sum(t > 1.0 for t in seconds)} of {len(seconds)} over a second.", ""]
     return "\n".join(lines)
 
 

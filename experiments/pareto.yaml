@@ -31,15 +31,18 @@ variants:
     via_points: 2
     front: {points: 10, longest: 2.0, restarts: 1, optimal_control: *optimum}
   - name: epsilon-4via
+    # every start of these fronts is a good plan already (a neighbour's, the 2-via front's): no
+    # obstacle-free warm start, and each solve ends when 30 gradient evaluations lowered the cost by < 1e-5
+    # of itself (the last 20-30 % of a run's evaluations crept by 1e-7 at a time)
     weights: {obstacle: 0.001, time: 0, power: 1, position: 1}
     via_points: 4
     front: {points: 10, longest: 2.0, restarts: 1, seeded_from: 2, optimal_control: *optimum}
-    optimizers: [{name: bfgs}]
+    optimizers: [&polish {name: bfgs, options: {warm_start: false, stall_tolerance: 1.0e-5, stall_window: 30}}]
   - name: epsilon-8via
     weights: {obstacle: 0.001, time: 0, power: 1, position: 1}
     via_points: 8
     front: {points: 10, longest: 2.0, restarts: 1, seeded_from: 2, optimal_control: *optimum}
-    optimizers: [{name: bfgs}]
+    optimizers: [*polish]
 optimizers:
   - {name: bfgs}
   - {name: cmaes}

@@ -74,6 +74,11 @@ class QuasiNewtonOptions(_WarmStart):
     eps: float = Field(1e-6, gt=0, le=0.1, description="central-difference step in box units")
     gtol: float = Field(1e-5, gt=0, description="gradient-norm stopping tolerance")
     restarts: int = Field(20, ge=0, le=1000, description="fresh starts from the best point while it improves")
+    stall_tolerance: float | None = Field(None, gt=0, lt=1, description="end when the best cost fell by less "
+                                          "than this share of itself over the last stall_window gradient "
+                                          "evaluations (default: no stall test)")
+    stall_window: int = Field(30, ge=1, le=100_000, description="gradient evaluations of the stall test, "
+                              "line-search points included")
 
 
 class BFGSStepOptions(QuasiNewtonOptions):
@@ -132,6 +137,35 @@ def _scipy_callback(objective: Objective):
     return callback
 
 
+class _Stalled(Exception):
+    """Raised from a quasi-Newton run's cost function: the stall test ended the run."""
+
+
+class _StallWatch:
+    """The stall test: ends a quasi-Newton run once its best cost has fallen by less than
+    ``tolerance`` (a share of it) over its last ``window`` gradient evaluations.
+
+    Near a run's end, line searches on a cost that is only piecewise smooth creep by parts in
+    1e-7 ("precision loss") for a fifth or more of the evaluations, and each restart from there
+    spends a derivative estimate and more such line searches; a front's points need the cost
+    to a few 1e-5, not to the last digit.  Counted in gradient evaluations, not iterations,
+    since a failing line search is many evaluations in one iteration.
+    """
+
+    def __init__(self, objective: Objective, tolerance: float | None, window: int) -> None:
+        self.objective, self.tolerance, self.window = objective, tolerance, window
+        self.bests: list[float] = []
+
+    def check(self) -> None:
+        if self.tolerance is None:
+            return
+        self.bests.append(best := self.objective.best_objective)
+        if len(self.bests) > self.window:
+            before = self.bests[-1 - self.window]
+            if before - best < self.tolerance * max(abs(before), 1e-12):
+                raise _Stalled
+
+
 def quasi_newton(objective: Objective, z0: np.ndarray, options: QuasiNewtonOptions, bounded: bool) -> str:
     """BFGS or L-BFGS-B on the exact (or central-difference) gradient, restarted from the
     best point while that improves.
@@ -144,7 +178,10 @@ def quasi_newton(objective: Objective, z0: np.ndarray, options: QuasiNewtonOptio
     across the box whenever the start is in collision (the penetration term is steep).
     """
 
+    watch = _StallWatch(objective, options.stall_tolerance, options.stall_window)
+
     def fun(z: np.ndarray) -> tuple[float, np.ndarray]:
+        watch.check()
         if options.gradient == "central":
             return objective.central_value_and_gradient(z, options.eps)
         return objective.value_and_gradient(z)
@@ -154,28 +191,32 @@ def quasi_newton(objective: Objective, z0: np.ndarray, options: QuasiNewtonOptio
         return value, gradient * np.cos(u)
 
     message, start = "", z0
-    for _ in range(options.restarts + 1):
-        before = objective.best_objective
-        settings = {"gtol": options.gtol, "maxiter": 10**6}
-        if bounded:
-            result = minimize(fun, start, jac=True, method="L-BFGS-B", bounds=[(-1.0, 1.0)] * len(start),
-                              options={**settings, "maxfun": 10**9}, callback=_scipy_callback(objective))
-        else:
-            # BFGS knows no bounds: it runs on angles u with z = sin(u), so every step
-            # stays in the box and a variable can rest on a face with zero slope there.
-            u = np.arcsin(np.clip(start, -1.0 + FACE_MARGIN, 1.0 - FACE_MARGIN))
-            _, gradient, curvature = objective.derivatives(np.sin(u), options.eps)
-            slope = gradient * np.cos(u)
-            bend = curvature * np.cos(u) ** 2 - gradient * np.sin(u)
-            result = minimize(fun_angles, u, jac=True, method="BFGS", callback=_scipy_callback(objective),
-                              options={**settings, "hess_inv0": _initial_inverse_hessian(slope, bend,
-                                                                                        options.initial_step)})
-        message, start = str(result.message), objective.best_z
-        # a start that met the gradient test is at a stationary point: another would only confirm it
-        # (L-BFGS-B also stops "successfully" on a small relative reduction of f, which is no such test)
-        stationary = result.success and (not bounded or "PROJECTED GRADIENT" in message.upper())
-        if stationary or objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):
-            break
+    try:
+        for _ in range(options.restarts + 1):
+            before = objective.best_objective
+            settings = {"gtol": options.gtol, "maxiter": 10**6}
+            if bounded:
+                result = minimize(fun, start, jac=True, method="L-BFGS-B", bounds=[(-1.0, 1.0)] * len(start),
+                                  options={**settings, "maxfun": 10**9}, callback=_scipy_callback(objective))
+            else:
+                # BFGS knows no bounds: it runs on angles u with z = sin(u), so every step
+                # stays in the box and a variable can rest on a face with zero slope there.
+                u = np.arcsin(np.clip(start, -1.0 + FACE_MARGIN, 1.0 - FACE_MARGIN))
+                _, gradient, curvature = objective.derivatives(np.sin(u), options.eps)
+                slope = gradient * np.cos(u)
+                bend = curvature * np.cos(u) ** 2 - gradient * np.sin(u)
+                result = minimize(fun_angles, u, jac=True, method="BFGS", callback=_scipy_callback(objective),
+                                  options={**settings, "hess_inv0": _initial_inverse_hessian(slope, bend,
+                                                                                            options.initial_step)})
+            message, start = str(result.message), objective.best_z
+            # a start that met the gradient test is at a stationary point: another would only confirm it
+            # (L-BFGS-B also stops "successfully" on a small relative reduction of f, which is no such test)
+            stationary = result.success and (not bounded or "PROJECTED GRADIENT" in message.upper())
+            if stationary or objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):
+                break
+    except _Stalled:
+        return (f"stalled: the best cost fell by less than {options.stall_tolerance:g} of itself over "
+                f"{options.stall_window} gradient evaluations")
     return message
 
 

@@ -204,3 +204,34 @@ def test_an_exact_gradient_is_the_problems_and_counts_three_evaluations(two_link
     beyond = z.copy()
     beyond[0] = 1.5  # past the extension the design map is held: no slope there
     assert objective.value_and_gradient(beyond)[1][0] == 0.0
+
+
+def test_a_stalled_quasi_newton_run_ends_when_its_window_fell_by_less_than_the_tolerance(monkeypatch):
+    """The stall test: the run ends at the first gradient evaluation whose best cost is less
+    than ``stall_tolerance`` of itself below the best ``stall_window`` gradient evaluations
+    earlier, having spent fewer evaluations than the same run without it."""
+    tolerance, window = 1e-6, 30
+    with Problem("paper-two-link", variant="test1") as problem:
+        full = minimize(problem, "bfgs", options={"warm_start": False})
+        bests = []
+        gradient = Objective.value_and_gradient
+
+        def recorded(self, z):
+            bests.append(self.best_objective)  # the best before each gradient evaluation
+            return gradient(self, z)
+
+        monkeypatch.setattr(Objective, "value_and_gradient", recorded)
+        stalled = minimize(problem, "bfgs", options={"warm_start": False, "stall_tolerance": tolerance,
+                                                     "stall_window": window})
+    assert stalled.message.startswith("stalled") and stalled.status == "converged"
+    assert stalled.evaluations < full.evaluations
+    bests.append(stalled.objective)  # what the test saw where it ended the run, before evaluating again
+    fell = [(bests[k - window] - bests[k]) / bests[k - window] for k in range(window, len(bests))]
+    assert fell[-1] < tolerance and min(fell[:-1]) >= tolerance  # it stopped on the test, at once ...
+    assert stalled.objective < 1.01 * full.objective  # ... near the end
+
+
+def test_a_stall_tolerance_must_be_a_share():
+    for bad in (0, 1, float("inf"), -1e-3):
+        with pytest.raises(ValueError, match=r"bfgs\.stall_tolerance"):
+            validate_options("bfgs", {"stall_tolerance": bad})

@@ -13,12 +13,12 @@ import socket
 import statistics
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
+from bench.load import httpx_round, keepalive_round
 from viapoint.env import Problem
 from viapoint.optimizers import machine_info, minimize, optimizer_spec
 
@@ -251,7 +251,9 @@ def scaling_figure(result: dict, path: Path) -> None:
 
 def service(requests_per_client: int = 60) -> list[dict]:
     """Submissions per second and latency against a real server on loopback (1, 8, 20 and 32
-    clients in turn; the 1-client round warms the server up: its imports, caches, first job)."""
+    clients in turn; the 1-client round warms the server up: its imports, caches, first job),
+    each with two load generators (bench/load.py): keep-alive streams, whose own cost is small,
+    and httpx in threads, whose cost on 2 cores is most of the figure."""
     import tempfile
 
     import httpx
@@ -275,30 +277,12 @@ def service(requests_per_client: int = 60) -> list[dict]:
         body = {"scenario": "paper-two-link", "optimizer": {"name": "random"}, "budget": 5}
         rows = []
         for clients in (1, 8, 20, 32):
-            latencies: list[float] = []
-            lock = threading.Lock()
-
-            def client_loop(lock=lock, latencies=latencies):
-                with httpx.Client(base_url=url, timeout=60) as client:
-                    for _ in range(requests_per_client):
-                        started = time.perf_counter()
-                        response = client.post("/jobs", json=body)
-                        elapsed = time.perf_counter() - started
-                        assert response.status_code == 202
-                        with lock:
-                            latencies.append(elapsed)
-
-            threads = [threading.Thread(target=client_loop) for _ in range(clients)]
-            started = time.perf_counter()
-            for t in threads:
-                t.start()
-            for t in threads:
-                t.join()
-            wall = time.perf_counter() - started
-            rows.append({"clients": clients, "submissions": len(latencies), "load_1min_after": os.getloadavg()[0],
-                         "per_second": len(latencies) / wall,
-                         "p50_ms": 1e3 * float(np.percentile(latencies, 50)),
-                         "p99_ms": 1e3 * float(np.percentile(latencies, 99))})
+            for client, measure in (("keep-alive", lambda c=clients: keepalive_round(port, c, requests_per_client,
+                                                                                    body)),
+                                    ("httpx", lambda c=clients: httpx_round(url, c, requests_per_client, body))):
+                load = os.getloadavg()[0]
+                rows.append({"client": client, **measure(), "load_1min_before": load,
+                             "load_1min_after": os.getloadavg()[0]})
         return rows
     finally:
         process.terminate()
@@ -572,10 +556,10 @@ def table(results: dict) -> str:
               + ", ".join(f"{r['dof']}: {1e3 * r['median_s']:.2f} ms" for r in s["by_dof"]),
               "CMA-ES population (24) on 2 workers vs 1: " + ", ".join(
                   f"{k} {v['speedup']:.2f}x" for k, v in s["cmaes_population"].items()), "",
-              "service (loopback)  clients  submissions/s  p50 (ms)  p99 (ms)  load (1 min)"]
+              "service (loopback)  client      clients  submissions/s  p50 (ms)  p99 (ms)  load (1 min)"]
     for r in results["service"]:
-        lines.append(f"  {r['clients']:24d} {r['per_second']:14.1f} {r['p50_ms']:9.1f} {r['p99_ms']:9.1f} "
-                     f"{r.get('load_1min_after', float('nan')):13.2f}")
+        lines.append(f"  {'':18s}{r.get('client', 'httpx'):10s} {r['clients']:9d} {r['per_second']:14.1f} "
+                     f"{r['p50_ms']:9.1f} {r['p99_ms']:9.1f} {r.get('load_1min_after', float('nan')):13.2f}")
     if results.get("durations"):
         lines += ["", f"durations of the 7-DoF plans: the default optimiser's and the peers' ({', '.join(PEERS)})"]
     for r in results.get("durations", []):

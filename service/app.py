@@ -32,9 +32,17 @@ __all__ = ["create_app"]
 log = logging.getLogger("viapoint.service")
 
 
+def _freeze_what_lives() -> None:
+    """What start-up built lives as long as the process: keep the collector from walking it again
+    and again (a full pass over it paused every request in flight for 50-100 ms)."""
+    gc.collect()
+    gc.freeze()
+
+
 def _import_nevergrad() -> None:
     with contextlib.suppress(ImportError):
         import nevergrad  # noqa: F401
+    _freeze_what_lives()  # again: the import built more than the start-up had
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -65,10 +73,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         runner.start()
         app.state.broadcaster.start()
         app.state.submitter.start()
-        # what start-up built lives as long as the process: keep the collector from walking it
-        # again and again (a full pass over it paused requests for ~100 ms)
-        gc.collect()
-        gc.freeze()
+        _freeze_what_lives()
         try:
             yield
         finally:

@@ -111,8 +111,19 @@ def _add_execution_outcomes(db: sqlite3.Connection) -> None:
     db.execute("ALTER TABLE executions ADD COLUMN outcome TEXT")
 
 
+def _add_live_listing_order(db: sqlite3.Connection) -> None:
+    """Version 6: the listing's order (and by state) over the jobs not being deleted, as partial
+    indexes: a listing's count and its deep page read index entries only, where the indexes
+    of version 3 made SQLite read each row to learn ``delete_requested`` (33,500 jobs with
+    15 kB results: 110 ms a page, 65 of it the count)."""
+    db.execute("CREATE INDEX IF NOT EXISTS jobs_live_order ON jobs(created, position) WHERE delete_requested = 0")
+    db.execute("CREATE INDEX IF NOT EXISTS jobs_live_status ON jobs(status, created, position) "
+               "WHERE delete_requested = 0")
+
+
 #: Step k takes a store from schema version k - 1 (SQLite's ``user_version``) to k.
-MIGRATIONS = (_create_tables, _add_digest_and_deletion, _add_listing_order, _add_executions, _add_execution_outcomes)
+MIGRATIONS = (_create_tables, _add_digest_and_deletion, _add_listing_order, _add_executions, _add_execution_outcomes,
+              _add_live_listing_order)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

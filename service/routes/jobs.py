@@ -170,10 +170,13 @@ def list_jobs(store: StoreDep, status: Status | None = None, scenario: str | Non
               limit: Annotated[int, Query(ge=1, le=200)] = 50,
               offset: Annotated[int, Query(ge=0, le=2**31)] = 0,
               order: Annotated[Literal["oldest", "newest"], Query(description="by submission")] = "oldest",
-              ) -> JobPage:
+              ) -> Response:
     items, total = store.jobs(status=status, scenario=scenario, optimizer=optimizer, batch_id=batch,
                               limit=limit, offset=offset, newest_first=order == "newest")
-    return JobPage(items=[_public(j) for j in items], total=total, limit=limit, offset=offset)
+    page = JobPage(items=[_public(j) for j in items], total=total, limit=limit, offset=offset)
+    # validated once here and written by pydantic's own encoder: returned as a model, FastAPI would
+    # validate the page again and encode it in Python (25 ms of a 200-job page's 35)
+    return Response(page.model_dump_json(), media_type="application/json")
 
 
 #: Most jobs one stream of ``GET /events`` may follow.

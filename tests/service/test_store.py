@@ -202,3 +202,29 @@ def test_an_outcome_its_worker_recorded_is_taken_after_a_restart_not_run_again(t
     with sqlite3.connect(path) as db:
         assert db.execute("SELECT outcome FROM executions WHERE job_id = ?", (unfinished,)).fetchone()[0] is None
     again.close()
+
+
+def test_a_listings_count_and_page_read_index_entries_only(tmp_path):
+    """A deep page and its count are planned on the indexes of the jobs not being deleted (schema
+    6): SQLite need not read a row, with its result, to learn ``delete_requested``. The page is
+    the same as the table's order picks, a deleted-while-running job left out."""
+    path = str(tmp_path / "plan.db")
+    store = JobStore(path)
+    try:
+        ids = [store.add_job({**REQUEST, "seed": seed})[0]["id"] for seed in range(30)]
+        with store._transaction() as db:
+            db.execute("UPDATE jobs SET delete_requested = 1 WHERE id = ?", (ids[3],))
+        jobs, total = store.jobs(limit=5, offset=20)
+        assert total == 29 and [j["id"] for j in jobs] == [i for i in ids if i != ids[3]][20:25]
+        newest, _ = store.jobs(limit=3, newest_first=True)
+        assert [j["id"] for j in newest] == ids[::-1][:3]
+    finally:
+        store.close()
+    with sqlite3.connect(path) as db:
+        for where in ("delete_requested = 0", "delete_requested = 0 AND status = 'queued'"):
+            count = db.execute(f"EXPLAIN QUERY PLAN SELECT COUNT(*) FROM jobs WHERE {where}").fetchall()
+            page = db.execute(f"EXPLAIN QUERY PLAN SELECT rowid FROM jobs WHERE {where} "
+                              "ORDER BY created, position LIMIT 5 OFFSET 20").fetchall()
+            for plan in (count, page):
+                detail = " ".join(row[3] for row in plan)
+                assert "jobs_live_" in detail and "TEMP B-TREE" not in detail, (where, detail)

@@ -112,13 +112,14 @@ def _add_execution_outcomes(db: sqlite3.Connection) -> None:
 
 
 def _add_live_listing_order(db: sqlite3.Connection) -> None:
-    """Version 6: the listing's order (and by state) over the jobs not being deleted, as partial
-    indexes: a listing's count and its deep page read index entries only, where the indexes
-    of version 3 made SQLite read each row to learn ``delete_requested`` (33,500 jobs with
-    15 kB results: 110 ms a page, 65 of it the count)."""
+    """Version 6: the listing's order over the jobs not being deleted, unfiltered and by each
+    filter, as partial indexes: a listing's count and its deep page read index entries only,
+    where the indexes of version 3 made SQLite read each row to learn ``delete_requested``
+    (33,500 jobs with 15 kB results: 110 ms a page, 65 of it the count)."""
     db.execute("CREATE INDEX IF NOT EXISTS jobs_live_order ON jobs(created, position) WHERE delete_requested = 0")
-    db.execute("CREATE INDEX IF NOT EXISTS jobs_live_status ON jobs(status, created, position) "
-               "WHERE delete_requested = 0")
+    for column in ("status", "scenario", "optimizer"):
+        db.execute(f"CREATE INDEX IF NOT EXISTS jobs_live_{column} ON jobs({column}, created, position) "
+                   "WHERE delete_requested = 0")
 
 
 #: Step k takes a store from schema version k - 1 (SQLite's ``user_version``) to k.

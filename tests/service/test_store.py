@@ -221,7 +221,9 @@ def test_a_listings_count_and_page_read_index_entries_only(tmp_path):
     finally:
         store.close()
     with sqlite3.connect(path) as db:
-        for where in ("delete_requested = 0", "delete_requested = 0 AND status = 'queued'"):
+        for where in ("delete_requested = 0", "delete_requested = 0 AND status = 'queued'",
+                      "delete_requested = 0 AND scenario = 'paper-two-link'",
+                      "delete_requested = 0 AND optimizer = 'cmaes'"):
             count = db.execute(f"EXPLAIN QUERY PLAN SELECT COUNT(*) FROM jobs WHERE {where}").fetchall()
             page = db.execute(f"EXPLAIN QUERY PLAN SELECT rowid FROM jobs WHERE {where} "
                               "ORDER BY created, position LIMIT 5 OFFSET 20").fetchall()

@@ -23,8 +23,15 @@ __all__ = ["router"]
 router = APIRouter(prefix="/batches", tags=["batches"], responses=ERRORS)
 
 
+#: A batch the schema shows as its example (and schemathesis' examples phase submits: a real batch
+#: whose id its stateful phase can follow, where generated configs mostly break cross-field rules).
+EXAMPLE = {"name": "example", "scenarios": ["paper-two-link"], "variants": [{"name": "test1"}],
+           "optimizers": [{"name": "random"}], "seeds": 1, "budget": 20}
+
+
 @router.post("", status_code=202, dependencies=[WriteAccess], openapi_extra={"requestBody": {
-    "required": True, "content": {"application/json": {"schema": {"$ref": "#/components/schemas/SweepConfig"}}}}})
+    "required": True, "content": {"application/json": {"schema": {"$ref": "#/components/schemas/SweepConfig"},
+                                                       "example": EXAMPLE}}}})
 async def submit_batch(request: Request, store: StoreDep, runner: RunnerDep, settings: SettingsDep) -> BatchAccepted:
     """A sweep config as JSON: every scenario × variant × optimiser × seed becomes one job.
 

@@ -62,4 +62,7 @@ def test_schemathesis_all_checks_pass(server_factory, tmp_path, keyed):
     assert int(links.group(1)) >= 3, result.stdout[-4000:]  # and real ids reached several of them
     with server.client(**({"X-API-Key": key} if keyed else {})) as client:
         assert client.get("/health").status_code == 200  # still serving
+        # the stateful phase made real batches (from the schema's example: generated configs mostly
+        # break cross-field rules), so the batch routes met real ids, not only 404s
+        assert client.get("/batches").json()["total"] >= 1
         assert ("securitySchemes" in client.get("/openapi.json").json()["components"]) == keyed

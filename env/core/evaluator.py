@@ -51,6 +51,12 @@ _KINDS = {"box": BOX, "cylinder": CYLINDER}
 HULL_TOLERANCE = 3e-3
 #: ... or keeps this many vertices, whichever comes first.
 HULL_VERTICES = 128
+#: A link whose hull comes within this of its full hull on at most ``TIGHT_HULL_VERTICES``
+#: vertices is fitted so (the Panda's fingers: 16 vertices, 0.34 mm, where 3 mm took 10): a
+#: grasp leaves the fingers a few millimetres of the object (MotionBenchMaker's cage: 3.9 mm
+#: on the meshes, 0.01 mm on the 3 mm hulls), and a support over so few vertices costs little.
+TIGHT_HULL_TOLERANCE = 5e-4
+TIGHT_HULL_VERTICES = 32
 
 
 @dataclass(frozen=True)
@@ -65,8 +71,11 @@ class LinkShape:
 
 @functools.lru_cache(maxsize=256)
 def _fitted(points: bytes) -> tuple[np.ndarray, float]:
-    """``fit_hull`` once per process for each link's vertices (a scene is built per problem)."""
-    return fit_hull(np.frombuffer(points).reshape(-1, 3), HULL_TOLERANCE, HULL_VERTICES)
+    """``fit_hull`` once per process for each link's vertices (a scene is built per problem): as
+    tight as ``TIGHT_HULL_TOLERANCE`` where few vertices reach it, else to ``HULL_TOLERANCE``."""
+    vertices = np.frombuffer(points).reshape(-1, 3)
+    tight = fit_hull(vertices, TIGHT_HULL_TOLERANCE, TIGHT_HULL_VERTICES)
+    return tight if tight[1] <= TIGHT_HULL_TOLERANCE else fit_hull(vertices, HULL_TOLERANCE, HULL_VERTICES)
 
 
 def link_shape(capsule: Capsule) -> LinkShape:

@@ -35,7 +35,10 @@ def _richardson(f, z: np.ndarray, h: float) -> np.ndarray:
     return out
 
 
-def _assert_gradient(problem: Problem, x: np.ndarray, weights=None, h: float = 1e-5, atol: float = 1e-6):
+def _assert_gradient(problem: Problem, x: np.ndarray, weights=None, h: float = 1e-6, atol: float = 1e-6):
+    # h = 1e-6 (box units): a distance bends as 1 / r where the hull's rounding r is small (the
+    # Panda's fingers, 2.3 mm); at h = 1e-5 the differences' own truncation error there reached
+    # 1.4e-6 of the largest entry, while the adjoint agreed with h = 1e-6 to 3e-10
     value, gradient = problem.gradient(x, weights=weights)
     assert value == problem.evaluate_batch(x[None], weights=weights).objective[0]
     scales = problem.layout.scales()

@@ -19,12 +19,18 @@ from scipy.spatial.transform import Rotation
 
 from viapoint.env import CATALOGUE, Obstacle, Scene
 from viapoint.env.core.distance import _hull_gap, capsule_ends
-from viapoint.env.core.evaluator import HULL_TOLERANCE, TrajectoryEvaluator
-from viapoint.env.core.hull import fit_hull, hull_distance
+from viapoint.env.core.evaluator import (
+    HULL_TOLERANCE,
+    TIGHT_HULL_TOLERANCE,
+    TIGHT_HULL_VERTICES,
+    TrajectoryEvaluator,
+)
+from viapoint.env.core.hull import hull_distance
 from viapoint.env.core.kinematics import frames
 from viapoint.env.core.mesh_check import mesh_distances
 from viapoint.env.core.separation import hull_bound
 from viapoint.env.core.structures import BOX, CYLINDER, SPHERE, Model, Obstacles, new_data, new_hull_scratch
+from viapoint.env.robot.capsules import HULL_PAD
 
 
 def _polytope_distance(P: np.ndarray, Q: np.ndarray) -> float:
@@ -131,17 +137,23 @@ def test_gjk_ends_at_the_gap_between_parallel_faces():
 
 
 def test_a_fitted_hull_covers_every_vertex_of_the_full_hull():
-    """Each Panda link: every vertex left out lies within the rounding radius of the kept ones'
-    hull (NNLS distances), and the radius is within the fitting tolerance."""
+    """Each Panda link as the kernels hold it: every vertex left out lies within the rounding
+    radius (less the pad) of the kept ones' hull (NNLS distances), the radius is within the
+    fitting tolerance, and the fingers, whose few vertices reach the tight tolerance, are fitted
+    that tightly while the larger links keep the coarser fit."""
     evaluator = _evaluator(CATALOGUE["franka-panda"], ())
-    fitted = [shape for shape in evaluator.shapes if len(shape.hull)]
+    fitted = {shape.capsule.link: shape for shape in evaluator.shapes if len(shape.hull)}
     assert len(fitted) >= 8
-    for shape in fitted:
+    for shape in fitted.values():
         full = shape.capsule.points[ConvexHull(shape.capsule.points).vertices]
-        kept, spread = fit_hull(shape.capsule.points, HULL_TOLERANCE, 128)
-        assert len(kept) < len(full) and spread <= HULL_TOLERANCE
-        worst = max(_polytope_distance(kept, v[None]) for v in full)
+        spread = shape.hull_radius - HULL_PAD
+        assert len(shape.hull) < len(full) and spread <= HULL_TOLERANCE
+        worst = max(_polytope_distance(shape.hull, v[None]) for v in full)
         assert worst <= spread + 1e-9
+    fingers = [fitted[f"panda_{side}finger"] for side in ("left", "right")]
+    assert all(f.hull_radius - HULL_PAD <= TIGHT_HULL_TOLERANCE and len(f.hull) <= TIGHT_HULL_VERTICES
+               for f in fingers)
+    assert fitted["panda_link5"].hull_radius - HULL_PAD > TIGHT_HULL_TOLERANCE  # too many vertices to be tight
 
 
 def _evaluator(robot, obstacles) -> TrajectoryEvaluator:

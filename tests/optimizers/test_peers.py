@@ -112,8 +112,9 @@ def test_drake_is_named_and_checked():
 def test_drakes_scene_is_the_hot_paths_robot_and_obstacles(scenario):
     """Drake's own kinematics and distance queries (FCL), on the plant built from the same URDF and
     the hot path's shapes, against the hot path's kernels: the tool point to 1e-9 m, and every
-    distance to 0.5 mm (Drake adds the largest hull rounding to all links, so it is never farther,
-    to its GJK's 1e-6 m),
+    distance to 0.5 mm beyond the spread of the hulls' roundings (Drake adds the largest hull
+    rounding to all links, so it is never farther, to its GJK's 1e-6 m, and nearer by at most
+    the largest rounding less the smallest: the Panda's fingers, fitted tighter, 2.7 mm),
     with the same sign wherever the margin is clear of that."""
     from viapoint.optimizers.peers.drake_scene import drake_scene
 
@@ -128,8 +129,10 @@ def test_drakes_scene_is_the_hot_paths_robot_and_obstacles(scenario):
                                            problem.obstacle_rotations()).min(axis=1)
         theirs = np.array([scene.distances(q).min() for q in configurations])
         assert np.all(theirs <= ours + 1e-5)  # FCL's GJK stops at about 1e-6 m
-        assert np.all(theirs >= ours - 5e-4)
-        clear = np.abs(ours) > 1e-3
+        roundings = [shape.hull_radius for shape in problem.evaluator.shapes if len(shape.hull)]
+        spread = scene.rounding - min(roundings)
+        assert spread < 3e-3 and np.all(theirs >= ours - spread - 5e-4)
+        clear = np.abs(ours) > spread + 1e-3
         assert np.all((theirs[clear] > 0) == (ours[clear] > 0)) and 0 < np.mean(ours < 0) < 1
         for q in configurations[:10]:
             plant.SetPositions(context, scene.to_plant(q))

@@ -42,22 +42,23 @@ def _same(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-9 * b
 
 
+def _bfgs_front(documents: list[dict], scenario: str, via_points: int) -> dict | None:
+    """The sweep's BFGS front document of ``scenario`` with ``via_points``."""
+    return next((d for d in documents if d["scenario"] == scenario and d["via_points"] == via_points
+                 and d["optimizer"]["name"] == "bfgs"), None)
+
+
 def _seed_design(documents: list[dict], scenario: str, duration: float) -> list[float] | None:
     """The two-via-point BFGS front's plan at ``duration``."""
-    for d in documents:
-        if d["scenario"] == scenario and d["via_points"] == SEED_VIA_POINTS and d["optimizer"]["name"] == "bfgs":
-            for point in d["points"]:
-                if _same(point["duration_s"], duration) and point["feasible"]:
-                    return point["design_vector"]
-    return None
+    front = _bfgs_front(documents, scenario, SEED_VIA_POINTS)
+    points = [] if front is None else front["points"]
+    return next((p["design_vector"] for p in points if _same(p["duration_s"], duration) and p["feasible"]), None)
 
 
 def _front_options(documents: list[dict], scenario: str, via_points: int) -> dict:
-    """The options the sweep's BFGS front with ``via_points`` ran with (the stall rule, no warm start)."""
-    for d in documents:
-        if d["scenario"] == scenario and d["via_points"] == via_points and d["optimizer"]["name"] == "bfgs":
-            return d["optimizer"]["options"]
-    return {}
+    """The options the sweep's BFGS front with ``via_points`` ran with (the stall test, no warm start)."""
+    front = _bfgs_front(documents, scenario, via_points)
+    return {} if front is None else front["optimizer"]["options"]
 
 
 def _timed_solve(scenario: str, via_points: int, duration: float, seed: list[float], options: dict) -> dict:

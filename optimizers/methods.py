@@ -6,6 +6,7 @@ cancellation end it through ``Stop`` (raised by the objective).
 
 from __future__ import annotations
 
+from collections import deque
 from typing import Literal
 
 import numpy as np
@@ -153,15 +154,15 @@ class _StallWatch:
     """
 
     def __init__(self, objective: Objective, tolerance: float | None, window: int) -> None:
-        self.objective, self.tolerance, self.window = objective, tolerance, window
-        self.bests: list[float] = []
+        self.objective, self.tolerance = objective, tolerance
+        self.bests: deque[float] = deque(maxlen=window + 1)  # the window's first best and those after
 
     def check(self) -> None:
         if self.tolerance is None:
             return
         self.bests.append(best := self.objective.best_objective)
-        if len(self.bests) > self.window:
-            before = self.bests[-1 - self.window]
+        if len(self.bests) == self.bests.maxlen:
+            before = self.bests[0]
             if before - best < self.tolerance * max(abs(before), 1e-12):
                 raise _Stalled
 

@@ -292,7 +292,8 @@ class Problem:
         else:
             rng = np.random.default_rng(0)
             seeds = list(rng.uniform(lo, hi, size=(24, self.dof)))
-        return ik_solutions(self.end_effector, target, self.limits, np.array(extra_seeds + seeds), wanted=wanted)
+        return ik_solutions(self.evaluator.end_effector, target, self.limits, np.array(extra_seeds + seeds),
+                            wanted=wanted)
 
     def _start_configuration(self) -> np.ndarray:
         start = self.scenario.start
@@ -556,7 +557,8 @@ class Problem:
                         goals, rotations=rotations, goal_rotations=goal_rotations)
         criteria, excess, metrics = self._measure(run, goals, goal_rotations)
         if mesh_check:
-            metrics["mesh_clearance_m"] = self._mesh_clearance(run.raw.q, centres, rotations, run.raw.distances)
+            metrics["mesh_clearance_m"] = self._mesh_clearance(self._fine_configurations(run), centres, rotations,
+                                                               run.raw.distances)
             self._check_torque(run, metrics, np.arange(len(X)))
         coefficients = np.broadcast_to(self.coefficients(weights, references), (X.shape[0], len(CRITERIA)))
         scaled = {
@@ -602,6 +604,14 @@ class Problem:
         if rate_limit is not None:
             metrics["peak_torque_rate_Nm_s"] = rates
             metrics["torque_rate_limit_violation"] = relative_excess(rates, rate_limit).max(axis=1)
+
+    @staticmethod
+    def _fine_configurations(run: KernelRun) -> np.ndarray:
+        """The configurations (B, F, n) of the fine grid, where the kernel took the distances
+        (the cost grid's samples with ``oversampling - 1`` more in each interval)."""
+        fine = np.linspace(0.0, 1.0, run.raw.distances.shape[1])
+        return np.array([JointSpline(times, positions).sample(times[-1] * fine).q
+                         for times, positions in zip(run.times, run.positions, strict=True)])
 
     def _mesh_clearance(self, qs: np.ndarray, centres: np.ndarray | None,
                         rotations: np.ndarray | None = None, shapes: np.ndarray | None = None) -> np.ndarray:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from viapoint.env import Obstacle, Scene, get_robot
-from viapoint.env.robot.kinematics import dh_frames, dh_transform
+from viapoint.env.robot.kinematics import dh_frames, dh_transform, ik_solutions, solve_ik
 from viapoint.env.robot.robots import cylinder_inertia
 
 DH_ROBOTS = ["two-link-planar", "elbow-3r"]
@@ -140,3 +140,35 @@ def test_the_reach_ball_holds_the_tool_at_every_configuration(scenario):
         if scenario == "paper-two-link":
             assert radius == pytest.approx(2.0, abs=1e-12)
         assert problem.goal_configurations(centre + np.array([0.0, 0.0, radius + 0.01])).shape == (0, scene.dof)
+
+
+def _two_link_solutions(x: float, y: float) -> np.ndarray:
+    """The planar two-link arm's (unit links) closed-form inverse kinematics: both elbows."""
+    elbow = np.arccos((x * x + y * y - 2.0) / 2.0)
+    return np.array([[np.arctan2(y, x) - np.arctan2(np.sin(e), 1.0 + np.cos(e)), e] for e in (elbow, -elbow)])
+
+
+def test_batched_ik_finds_the_closed_form_solutions_a_limit_and_no_more():
+    """From a seed grid, every closed-form solution inside the limits is found to 1e-12 rad, one
+    whose shoulder lies exactly on a limit too (the step holds a joint on its bound out), and
+    nothing for a target out of reach."""
+    dh = get_robot("two-link-planar").dh
+
+    def forward(qs: np.ndarray) -> np.ndarray:
+        return np.array([dh_frames(dh, q)[-1, :3, 3] for q in qs])
+
+    target = np.array([1.2, 0.9, 0.0])
+    exact = _two_link_solutions(*target[:2])
+    seeds = np.array(list(itertools.product(np.linspace(-1.5, 1.5, 5), np.linspace(-2.8, 2.8, 5))))
+    wide = np.array([[-1.7, 1.7], [-2.967, 2.967]])
+    found = ik_solutions(forward, target, wide, seeds)
+    assert len(found) == 2
+    for q in exact:
+        assert min(np.max(np.abs(q - f)) for f in found) < 1e-12
+    on_bound = wide.copy()
+    on_bound[0, 1] = exact[:, 0].max()  # the larger shoulder angle is the limit itself
+    found = ik_solutions(forward, target, on_bound, seeds)
+    assert len(found) == 2 and min(np.max(np.abs(exact[np.argmax(exact[:, 0])] - f)) for f in found) < 1e-12
+    assert ik_solutions(forward, np.array([2.1, 0.0, 0.0]), wide, seeds) == []
+    reached, error = solve_ik(forward, np.array([2.1, 0.0, 0.0]), seeds, wide)
+    assert np.all(error > 0.099) and np.all((reached >= wide[:, 0]) & (reached <= wide[:, 1]))

@@ -185,6 +185,28 @@ def test_the_hulls_are_conservative_and_tight_against_pybullet_meshes(robot_name
     assert np.all(ours[deep] <= bullet[deep]) and np.all(ours[deep] >= bullet[deep] - 1e-2)
 
 
+def test_the_mesh_check_asks_pybullet_on_the_samples_the_clearance_was_taken_on():
+    """With collision oversampling the kernel takes the distances between the cost grid's
+    samples too: ``mesh_clearance_m`` is PyBullet's minimum over those same instants (the
+    spline sampled here at T * linspace(0, 1, (N - 1) * oversampling + 1)), not over the
+    cost grid's alone, so the two clearances compare like for like."""
+    from viapoint.env import JointSpline, Problem
+
+    samples, oversampling = 12, 4
+    with Problem("panda-shelf") as problem:
+        x = problem.initial_x
+        checked = problem.evaluate_batch(x[None], samples, oversampling, mesh_check=True)
+        designed = problem.design(x[None])[0]
+        times, positions = problem.layout.knots(designed, problem.start)
+        instants = times[-1] * np.linspace(0.0, 1.0, (samples - 1) * oversampling + 1)
+        fine = JointSpline(times, positions).sample(instants).q
+        coarse = JointSpline(times, positions).sample(times[-1] * np.linspace(0.0, 1.0, samples)).q
+        on_fine, on_coarse = problem.scene.distances(fine).min(), problem.scene.distances(coarse).min()
+    assert on_fine < on_coarse - 1e-3  # the instants between the cost grid's samples matter here
+    assert checked.metrics["mesh_clearance_m"][0] == pytest.approx(on_fine, abs=1e-12)
+    assert checked.metrics["clearance_m"][0] <= on_fine + 1e-9
+
+
 def test_one_clearance_from_the_cost_to_the_report_and_the_env():
     """A Panda plan among the shelf: the env's info and the cost grid report one clearance; the
     result's ``clearance_m`` is the same shapes' minimum over the dense grid, and
@@ -208,8 +230,9 @@ def test_one_clearance_from_the_cost_to_the_report_and_the_env():
         qs = report.motion.q  # the dense grid's samples, the final configuration projected as evaluated
         still = problem.evaluator.distances(qs, problem.obstacle_centres())
         shapes, mesh = still.min(axis=1), problem.scene.distances(qs).min(axis=1)
-        # refined between samples (the parabola's vertex), never above the sampled minimum
-        assert shapes.min() - 1e-3 < report.metrics["clearance_m"] <= shapes.min()
+        # refined between samples (the parabola's vertex), never above the sampled minimum (to
+        # rounding: the report's kernel runs the samples in another batch)
+        assert shapes.min() - 1e-3 < report.metrics["clearance_m"] <= shapes.min() + 1e-12
         assert report.metrics["mesh_clearance_m"] == pytest.approx(mesh.min(), abs=1e-12)
         assert np.all(shapes <= mesh) and report.metrics["clearance_m"] <= report.metrics["mesh_clearance_m"]
 

@@ -209,10 +209,14 @@ def test_an_exact_gradient_is_the_problems_and_counts_three_evaluations(two_link
 def test_a_stalled_quasi_newton_run_ends_when_its_window_fell_by_less_than_the_tolerance(monkeypatch):
     """The stall test: the run ends at the first gradient evaluation whose best cost is less
     than ``stall_tolerance`` of itself below the best ``stall_window`` gradient evaluations
-    earlier, having spent fewer evaluations than the same run without it."""
+    earlier, having spent fewer evaluations than the same run without it.  Both start from a
+    good plan, as the Pareto fronts' runs do: from the initial design BFGS crosses a plateau
+    (the cost falls by under 1e-6 over 30 gradient evaluations near 1.0657, then on to 0.32),
+    which the test cannot tell from a minimum (README)."""
     tolerance, window = 1e-6, 30
     with Problem("paper-two-link", variant="test1") as problem:
-        full = minimize(problem, "bfgs", options={"warm_start": False})
+        good = minimize(problem, "bfgs", budget=360, options={"warm_start": False}).x
+        full = minimize(problem, "bfgs", x0=good, options={"warm_start": False})
         bests = []
         gradient = Objective.value_and_gradient
 
@@ -221,8 +225,8 @@ def test_a_stalled_quasi_newton_run_ends_when_its_window_fell_by_less_than_the_t
             return gradient(self, z)
 
         monkeypatch.setattr(Objective, "value_and_gradient", recorded)
-        stalled = minimize(problem, "bfgs", options={"warm_start": False, "stall_tolerance": tolerance,
-                                                     "stall_window": window})
+        stalled = minimize(problem, "bfgs", x0=good, options={"warm_start": False, "stall_tolerance": tolerance,
+                                                              "stall_window": window})
     assert stalled.message.startswith("stalled") and stalled.status == "converged"
     assert stalled.evaluations < full.evaluations
     bests.append(stalled.objective)  # what the test saw where it ended the run, before evaluating again

@@ -379,7 +379,7 @@ class Problem:
 
     def obstacle_rotations(self) -> np.ndarray:
         """How the obstacles are turned now, (K, 3, 3): world from each one's frame."""
-        return np.array([quaternion_matrix(o.orientation) for o in self.scene.obstacles]).reshape(-1, 3, 3)
+        return quaternion_matrix(np.array([o.orientation for o in self.scene.obstacles], dtype=float).reshape(-1, 4))
 
     def _goal_rotations(self, rotations: np.ndarray | None, rows: int | None = None) -> np.ndarray | None:
         """The tool frame's goal rotations, (3, 3) or (rows, 3, 3): the given ones, else the

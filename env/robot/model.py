@@ -16,7 +16,6 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from viapoint.env.robot.friction import JointFriction
 
@@ -24,8 +23,16 @@ __all__ = ["Frames", "Link", "RigidBodyModel", "quaternion_matrix", "rpy_matrix"
 
 
 def quaternion_matrix(quaternion) -> np.ndarray:
-    """The rotation of a unit quaternion ``(x, y, z, w)`` (PyBullet's order)."""
-    return Rotation.from_quat(np.asarray(quaternion, dtype=float)).as_matrix()
+    """The rotation (..., 3, 3) of quaternions ``(x, y, z, w)`` (..., 4) (PyBullet's order),
+    normalised first.  In closed form: the cost asks it of every obstacle at each evaluation,
+    where scipy's ``Rotation`` spent 90 us a call on argument handling."""
+    q = np.asarray(quaternion, dtype=float)
+    x, y, z, w = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=-2)
 
 
 def rpy_matrix(rpy: np.ndarray) -> np.ndarray:

@@ -172,3 +172,19 @@ def test_batched_ik_finds_the_closed_form_solutions_a_limit_and_no_more():
     assert ik_solutions(forward, np.array([2.1, 0.0, 0.0]), wide, seeds) == []
     reached, error = solve_ik(forward, np.array([2.1, 0.0, 0.0]), seeds, wide)
     assert np.all(error > 0.099) and np.all((reached >= wide[:, 0]) & (reached <= wide[:, 1]))
+
+
+def test_quaternion_matrix_is_pybullets_for_one_and_for_a_batch():
+    """The closed form against PyBullet's own conversion, for unit and unnormalised quaternions."""
+    import pybullet
+
+    from viapoint.env.robot.model import quaternion_matrix
+
+    quaternions = np.random.default_rng(3).normal(size=(20, 4))
+    batch = quaternion_matrix(quaternions * 3.0)  # scale is normalised away
+    assert batch.shape == (20, 3, 3) and quaternion_matrix(np.empty((0, 4))).shape == (0, 3, 3)
+    for quaternion, matrix in zip(quaternions, batch, strict=True):
+        unit = quaternion / np.linalg.norm(quaternion)
+        expected = np.reshape(pybullet.getMatrixFromQuaternion(unit.tolist()), (3, 3))
+        np.testing.assert_allclose(quaternion_matrix(unit), expected, atol=1e-12)
+        np.testing.assert_allclose(matrix, expected, atol=1e-12)

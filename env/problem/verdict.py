@@ -107,10 +107,14 @@ def rotation_angle(relative: np.ndarray) -> np.ndarray:
 def xyz_angles(relative: np.ndarray) -> np.ndarray:
     """(B, 3) the intrinsic X-Y-Z Euler angles of R_goal^T R_tool, the per-axis errors MoveIt's
     orientation constraint (MotionBenchMaker's) compares with its tolerances.  MoveIt then wraps
-    each as min(|a|, pi - |a|), which accepts a half turn as no error; that is not done here."""
-    from scipy.spatial.transform import Rotation
+    each as min(|a|, pi - |a|), which accepts a half turn as no error; that is not done here.
 
-    return Rotation.from_matrix(np.asarray(relative).reshape(-1, 3, 3)).as_euler("XYZ")
+    From R = Rx(a) Ry(b) Rz(c): b = asin R[0, 2], a = atan2(-R[1, 2], R[2, 2]), c = atan2(-R[0, 1],
+    R[0, 0]).  At |b| = pi/2 (gimbal lock) a and c are not defined apart; b alone is then past
+    any tolerance under a quarter turn."""
+    r = np.asarray(relative, dtype=float).reshape(-1, 3, 3)
+    return np.stack([np.arctan2(-r[:, 1, 2], r[:, 2, 2]), np.arcsin(np.clip(r[:, 0, 2], -1.0, 1.0)),
+                     np.arctan2(-r[:, 0, 1], r[:, 0, 0])], axis=-1)
 
 
 @dataclass(frozen=True)

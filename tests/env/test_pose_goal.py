@@ -82,6 +82,9 @@ def test_per_axis_tolerances_mean_what_motionbenchmaker_means():
     angles = np.array([0.004, -0.015, 0.045])
     np.testing.assert_allclose(xyz_angles((rx(angles[0]) @ ry(angles[1]) @ rz(angles[2]))[None])[0], angles,
                                atol=1e-12)
+    wide = np.random.default_rng(2).uniform(-1.4, 1.4, (5, 3))  # past small angles, short of gimbal lock
+    built = np.array([rx(a) @ ry(b) @ rz(c) for a, b, c in wide])
+    np.testing.assert_allclose(xyz_angles(built), wide, atol=1e-12)
     inside = tolerance.error_ratio(np.array([[0.0009, -0.0019, 0.0029]]), angles[None])
     assert inside[0] < 1
     for axis, side in enumerate((0.002, 0.004, 0.006)):

@@ -176,7 +176,8 @@ class TrajectoryEvaluator:
             size=_floats([_size(o) for o in obstacles], (-1, 3)),
         )
         #: The obstacles' rotations as built (world from each one's frame), (K, 3, 3).
-        self.rotations = _floats([quaternion_matrix(o.orientation) for o in obstacles], (-1, 3, 3))
+        orientations = np.array([o.orientation for o in obstacles], dtype=float).reshape(-1, 4)
+        self.rotations = _floats(quaternion_matrix(orientations))
         # what the kernels are given: plain tuples, which numba's dispatcher types in C (structures)
         self._model, self._obstacles = tuple(self.kernel_model), tuple(self.obstacles)
 

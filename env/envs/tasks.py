@@ -22,6 +22,7 @@ from viapoint.env.motion.gui import display_error
 from viapoint.env.problem.criteria import CRITERIA, INFEASIBLE_COST
 from viapoint.env.problem.problem import Problem
 from viapoint.env.problem.scenario import ScenarioError
+from viapoint.env.robot.model import quaternion_matrix
 
 __all__ = [
     "MAX_OBSTACLES",
@@ -311,7 +312,7 @@ def _quaternions(what: str, values: Any, count: int) -> np.ndarray:
     norms = np.linalg.norm(array, axis=1) if np.all(np.isfinite(array)) else np.full(count, np.nan)
     if not np.all(np.abs(norms - 1.0) <= QUATERNION_TOLERANCE):
         raise ValueError(f"{what}: not a unit quaternion (norm within {QUATERNION_TOLERANCE:g} of 1)")
-    return Rotation.from_quat(array / norms[:, None]).as_matrix()
+    return quaternion_matrix(array)
 
 
 def _vectors(what: str, values: Any, count: int) -> np.ndarray:

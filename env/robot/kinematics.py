@@ -40,6 +40,15 @@ def dh_end_effector(dh: Sequence[Sequence[float]], q: Sequence[float]) -> np.nda
     return dh_frames(dh, q)[-1, :3, 3]
 
 
+#: A run ends once this close to the target (m): far below any acceptance, so the solutions
+#: are those of the equations to rounding, whatever method found them.
+_DONE = 1e-14
+#: A run ends once its damping has grown this far without a step that helps.
+_STALLED = 1e10
+#: The longest step of one iteration (rad, joint-space norm).
+_MAX_STEP = 0.5
+
+
 def solve_ik(
     forward: Callable[[np.ndarray], np.ndarray],
     target: np.ndarray,
@@ -87,15 +96,6 @@ def solve_ik(
         damping[kept] = np.maximum(damping[kept] / 3, 1e-12)
         damping[running[~better]] *= 10
     return q, np.sqrt(cost)
-
-
-#: A run ends once this close to the target (m): far below any acceptance, so the solutions
-#: are those of the equations to rounding, whatever method found them.
-_DONE = 1e-14
-#: A run ends once its damping has grown this far without a step that helps.
-_STALLED = 1e10
-#: The longest step of one iteration (rad, joint-space norm).
-_MAX_STEP = 0.5
 
 
 def _forward_jacobian(forward: Callable[[np.ndarray], np.ndarray], q: np.ndarray, at: np.ndarray) -> np.ndarray:

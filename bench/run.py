@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.load import httpx_round, keepalive_round
-from viapoint.env import Problem
+from viapoint.env import Problem, kernel_threads, set_kernel_threads
 from viapoint.optimizers import machine_info, minimize, optimizer_spec
 
 OUT = Path(__file__).resolve().parent
@@ -77,9 +77,11 @@ def evaluation_cost(repeats: int) -> list[dict]:
 
 
 def batch_throughput(repeats: int) -> list[dict]:
-    """Candidates per second of evaluate_batch at B = 1, 16, 64, 256 (one core), beside the
-    raw PyBullet calls per candidate; and a gradient's cost in evaluations."""
+    """Candidates per second of evaluate_batch at B = 1, 16, 64, 256 on one core, and on all of
+    them (the batch split among kernel threads), beside the raw PyBullet calls per candidate;
+    and a gradient's cost in evaluations."""
     rows = []
+    set_kernel_threads(1)
     rng = np.random.default_rng(0)
     for scenario in SCENARIOS:
         with Problem(scenario) as problem:
@@ -90,6 +92,12 @@ def batch_throughput(repeats: int) -> list[dict]:
                 Z = np.clip(z0 + 0.1 * rng.normal(size=(size, z0.size)), -1, 1)
                 t = timed(lambda p=problem, Z=Z: p.evaluate_batch_normalized(Z), repeats)
                 row["by_batch"].append({"batch": size, "candidates_per_s": size / t["median_s"], **t})
+                if size > 1:
+                    set_kernel_threads(None)
+                    t = timed(lambda p=problem, Z=Z: p.evaluate_batch_normalized(Z), repeats)
+                    set_kernel_threads(1)
+                    row.setdefault("by_batch_threaded", []).append(
+                        {"batch": size, "threads": kernel_threads(), "candidates_per_s": size / t["median_s"], **t})
             single = timed(lambda p=problem, z=z0: p.evaluate_normalized(z), repeats)["median_s"]
             gradient = timed(lambda p=problem, z=z0: p.gradient_normalized(z), repeats)["median_s"]
             central = timed(lambda p=problem, z=z0: p.gradient_normalized(z, method="central"), repeats)["median_s"]
@@ -97,6 +105,7 @@ def batch_throughput(repeats: int) -> list[dict]:
                        gradient_in_evaluations=gradient / single, central_gradient_s=central,
                        central_gradient_in_evaluations=central / single, central_points=2 * int(z0.size) + 1)
             rows.append(row)
+    set_kernel_threads(None)
     return rows
 
 
@@ -207,7 +216,8 @@ def scaling(repeats: int) -> dict:
 
 
 def population_speedup(scenario: str, generations: int, popsize: int = 24) -> dict:
-    """CMA-ES-sized populations evaluated serially and on 2 warm worker processes."""
+    """CMA-ES-sized populations evaluated on one thread, split among the kernel threads of one
+    process, and on 2 warm worker processes."""
     from viapoint.optimizers.objective import Objective
     from viapoint.optimizers.pool import problem_pool
 
@@ -219,12 +229,17 @@ def population_speedup(scenario: str, generations: int, popsize: int = 24) -> di
             for population in populations:
                 objective.batch(population)
 
+        set_kernel_threads(1)
         serial = timed(lambda: run(Objective(problem, 10**9)), 3)
+        set_kernel_threads(None)
+        threaded = timed(lambda: run(Objective(problem, 10**9)), 3)
         with problem_pool(problem, 2) as pool:
             Objective(problem, 10**9, executor=pool).batch(populations[0])  # start the workers
             parallel = timed(lambda: run(Objective(problem, 10**9, executor=pool)), 3)
     return {"workers_1": serial, "workers_2": parallel, "speedup": serial["median_s"] / parallel["median_s"],
-            "generations": generations, "popsize": popsize}
+            "threads": kernel_threads(), "threaded": threaded,
+            "threads_speedup": serial["median_s"] / threaded["median_s"], "generations": generations,
+            "popsize": popsize}
 
 
 def scaling_figure(result: dict, path: Path) -> None:
@@ -529,6 +544,10 @@ def table(results: dict) -> str:
         lines.append(f"  {r['scenario']:16s} {r['pybullet_candidates_per_s']:12.0f} {rates}   "
                      f"{r['gradient_in_evaluations']:.2f} / {r['central_gradient_in_evaluations']:.2f} "
                      f"({r['dimension']})")
+        threaded = r.get("by_batch_threaded", [])
+        if threaded:
+            rates = "".join(f"{b['candidates_per_s']:8.0f}" for b in threaded)
+            lines.append(f"    {threaded[0]['threads']} kernel threads {' ' * 21}{rates}")
     geometry = results["link_geometry"]
     lines += ["", "mesh links: per candidate (B=64, ms)  hulls  capsules  ratio"]
     for r in geometry["evaluation"]:
@@ -555,7 +574,9 @@ def table(results: dict) -> str:
     lines += ["", f"evaluation time ~ N^{s['log_log_slope_samples']:.2f} (paper-elbow, N = 25..400); by DoF: "
               + ", ".join(f"{r['dof']}: {1e3 * r['median_s']:.2f} ms" for r in s["by_dof"]),
               "CMA-ES population (24) on 2 workers vs 1: " + ", ".join(
-                  f"{k} {v['speedup']:.2f}x" for k, v in s["cmaes_population"].items()), "",
+                  f"{k} {v['speedup']:.2f}x" for k, v in s["cmaes_population"].items())
+              + "; on the kernel threads of one process vs one: " + ", ".join(
+                  f"{k} {v['threads_speedup']:.2f}x" for k, v in s["cmaes_population"].items()), "",
               "service (loopback)  client      clients  submissions/s  p50 (ms)  p99 (ms)  load (1 min)"]
     for r in results["service"]:
         lines.append(f"  {'':18s}{r.get('client', 'httpx'):10s} {r['clients']:9d} {r['per_second']:14.1f} "

@@ -7,6 +7,7 @@ and its adjoint), ``problem`` (scenarios, design layout, criteria, verdict,
 render, animate, figures).  The names below are the public surface.
 """
 
+from viapoint.env.core.threads import kernel_threads, set_kernel_threads
 from viapoint.env.envs.registration import ENV_IDS, make_vec, register_envs
 from viapoint.env.problem.criteria import CRITERIA, INFEASIBLE_COST
 from viapoint.env.problem.evaluation import Evaluation
@@ -38,9 +39,11 @@ __all__ = [
     "Scene",
     "URDFRobot",
     "get_robot",
+    "kernel_threads",
     "list_scenarios",
     "load_scenario",
     "make_vec",
     "parse_scenario",
     "register_envs",
+    "set_kernel_threads",
 ]

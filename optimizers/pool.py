@@ -16,6 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from viapoint.env import Problem
+from viapoint.env.core.threads import kernel_threads, set_kernel_threads
 from viapoint.optimizers.scoring import safe_costs
 
 __all__ = ["die_with_parent", "evaluate_in_worker", "lower_priority", "problem_pool", "spawned_pool"]
@@ -36,13 +37,16 @@ def lower_priority(niceness: int) -> None:
 
 
 def spawned_pool(workers: int, initializer=None, initargs: tuple = ()) -> ProcessPoolExecutor:
-    """A pool of spawned (not forked: safe from a threaded process) workers that die with their parent."""
+    """A pool of spawned (not forked: safe from a threaded process) workers that die with their parent,
+    each splitting its batches among its share of this process's kernel threads."""
+    threads = max(1, kernel_threads() // workers)
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_start_worker, initargs=(os.getpid(), initializer, initargs))
+                               initializer=_start_worker, initargs=(os.getpid(), threads, initializer, initargs))
 
 
-def _start_worker(parent: int, initializer, initargs: tuple) -> None:
+def _start_worker(parent: int, threads: int, initializer, initargs: tuple) -> None:
     die_with_parent()
+    set_kernel_threads(threads)
     # A worker still starting when its parent died was handed to another parent before it
     # could ask for the signal: it leaves now (checked after asking, so nothing slips between).
     if os.getppid() != parent:

@@ -15,6 +15,7 @@ import numpy as np
 
 from viapoint.env.core.adjoint import trajectory_vjp
 from viapoint.env.core.evaluate import (
+    Samples,
     configuration_distances,
     evaluate_trajectories,
     refine_clearance,
@@ -36,6 +37,7 @@ from viapoint.env.core.structures import (
     Spline,
     Splines,
 )
+from viapoint.env.core.threads import split_rows
 from viapoint.env.robot.capsules import HULL_PAD, Capsule, link_capsules
 from viapoint.env.robot.friction import JointFriction
 from viapoint.env.robot.model import RigidBodyModel, quaternion_matrix
@@ -211,8 +213,10 @@ class TrajectoryEvaluator:
         """Evaluate B candidates' splines: knot_times (B, K), knot_positions (B, K, n), obstacle
         centres (B, obstacles, 3) and rotations (B, obstacles, 3, 3; default: as built)."""
         splines = self.splines(knot_times, knot_positions)
-        out = evaluate_trajectories(self._model, self._obstacles, self.poses(centres, rotations), tuple(splines),
-                                    (int(samples), int(stride)))
+        poses, grid = self.poses(centres, rotations), (int(samples), int(stride))
+        parts = split_rows(evaluate_trajectories, len(splines.times), lambda rows: (
+            self._model, self._obstacles, poses[rows], tuple(field[rows] for field in splines), grid))
+        out = parts[0] if len(parts) == 1 else Samples(*(np.concatenate(field) for field in zip(*parts, strict=True)))
         t = splines.times[:, -1:] * np.linspace(0.0, 1.0, samples)
         return RawBatch(t, out.q, out.qd, out.qdd, out.torque, out.distances, out.end_effector,
                         splines.coefficients)

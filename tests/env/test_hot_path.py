@@ -211,6 +211,31 @@ def test_batch_equals_one_by_one(elbow):
         assert batch.item(i).metrics["energy_J"] == pytest.approx(single.metrics["energy_J"], rel=1e-13)
 
 
+def test_a_batch_split_among_threads_is_the_batch_run_on_one(iiwa, monkeypatch):
+    """The kernel threads (``core.threads``) change no bit: rows, their order, every field."""
+    from viapoint.env.core import evaluator as evaluator_module
+    from viapoint.env.core.threads import set_kernel_threads
+
+    rng = np.random.default_rng(11)
+    Z = np.vstack([iiwa.layout.encode(iiwa.initial_x), rng.uniform(-1, 1, (10, iiwa.layout.size))])
+    times, positions = iiwa.layout.knots_batch(iiwa.layout.decode(Z), iiwa.start)
+    centres = _centres(iiwa.scene, len(Z))
+    calls = []
+    kernel = evaluator_module.evaluate_trajectories
+    monkeypatch.setattr(evaluator_module, "evaluate_trajectories",
+                        lambda *args: calls.append(len(args[3][0])) or kernel(*args))
+    try:
+        set_kernel_threads(1)
+        alone = iiwa.evaluator.run(times, positions, 40, 4, centres)
+        set_kernel_threads(3)
+        split = iiwa.evaluator.run(times, positions, 40, 4, centres)
+    finally:
+        set_kernel_threads(None)
+    assert calls[0] == 11 and sorted(calls[1:]) == [3, 4, 4]  # one call, then three parts
+    for name, value in vars(alone).items():
+        np.testing.assert_array_equal(getattr(split, name), value, err_msg=name)
+
+
 def test_invalid_rows_score_infeasible_without_spoiling_the_batch(two_link):
     from viapoint.env import INFEASIBLE_COST
 

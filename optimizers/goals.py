@@ -23,7 +23,7 @@ def collision_free(problem: Problem, configurations: np.ndarray,
     if not problem.scene.obstacles:
         return np.ones(len(configurations), dtype=bool)
     centres, rotations = poses or (problem.obstacle_centres(), problem.obstacle_rotations())
-    return problem.evaluator.distances(configurations, centres, rotations).min(axis=1) > 0.0
+    return problem.evaluator.clear(configurations, centres, rotations)
 
 
 def clear_goal_configurations(problem: Problem, near: np.ndarray, seeds: Sequence[np.ndarray] = ()) -> np.ndarray:

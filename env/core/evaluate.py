@@ -36,7 +36,8 @@ from viapoint.env.core.structures import (
     reset_guesses,
 )
 
-__all__ = ["Samples", "configuration_distances", "evaluate_trajectories", "refine_clearance", "state_torques"]
+__all__ = ["Samples", "configuration_distances", "configurations_clear", "evaluate_trajectories", "first_collision",
+           "refine_clearance", "state_torques"]
 
 
 class Samples(NamedTuple):
@@ -267,6 +268,46 @@ def configuration_distances(model, obstacles, poses, configurations):
         reset_guesses(data)  # each configuration's value its own, whatever comes before it
         _distances_at(model, obstacles, poses[row], data, configurations[row], out[row])
     return out
+
+
+@njit(**LEAF)
+def _clear_at(model, obstacles, poses, data, q, bounds, exact):
+    """Whether configuration q keeps off every obstacle: the capsules' lower bounds decide where
+    they are positive, and only obstacles they cannot clear get the exact distance."""
+    reset_guesses(data)
+    frames(model, data, q)
+    lower_bounds(model, obstacles, poses, data, bounds, exact)
+    for k in range(obstacles.kind.shape[0]):
+        if bounds[k] <= 0.0 and (exact[k] or distance_to(model, obstacles, poses, data, k) <= 0.0):
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def configurations_clear(model, obstacles, poses, configurations):
+    """Whether each configuration (S, n) keeps off every obstacle, the obstacles at ``poses``
+    (K, 4, 3): (S,) bool, ``configuration_distances``' minimum > 0 at a broad phase's cost
+    where the capsules clear it."""
+    model, obstacles = Model(*model), Obstacles(*obstacles)
+    count = obstacles.kind.shape[0]
+    out = np.empty(configurations.shape[0], dtype=np.bool_)
+    bounds, exact, data = np.empty(count), np.zeros(count, dtype=np.bool_), new_data(model, count)
+    for row in range(configurations.shape[0]):
+        out[row] = _clear_at(model, obstacles, poses, data, configurations[row], bounds, exact)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def first_collision(model, obstacles, poses, configurations):
+    """The first row of ``configurations`` (S, n) that touches an obstacle, or -1 (a motion check
+    needs no more than that)."""
+    model, obstacles = Model(*model), Obstacles(*obstacles)
+    count = obstacles.kind.shape[0]
+    bounds, exact, data = np.empty(count), np.zeros(count, dtype=np.bool_), new_data(model, count)
+    for row in range(configurations.shape[0]):
+        if not _clear_at(model, obstacles, poses, data, configurations[row], bounds, exact):
+            return row
+    return -1
 
 
 @njit(cache=True, nogil=True)

@@ -17,7 +17,9 @@ from viapoint.env.core.adjoint import trajectory_vjp
 from viapoint.env.core.evaluate import (
     Samples,
     configuration_distances,
+    configurations_clear,
     evaluate_trajectories,
+    first_collision,
     refine_clearance,
     state_torques,
 )
@@ -228,6 +230,19 @@ class TrajectoryEvaluator:
         qs = _floats(np.atleast_2d(configurations))
         centres = np.broadcast_to(centres, (len(qs), len(self.rotations), 3))
         return configuration_distances(self._model, self._obstacles, self.poses(centres, rotations), qs)
+
+    def clear(self, configurations: np.ndarray, centres: np.ndarray, rotations: np.ndarray | None = None) -> np.ndarray:
+        """Whether each configuration (S, n) keeps off every obstacle (S,), the obstacles at
+        centres (K, 3) and rotations (K, 3, 3; default: as built): ``distances(...).min(axis=1) > 0``
+        without the exact distances the capsules' bounds make needless."""
+        qs = _floats(np.atleast_2d(configurations))
+        return configurations_clear(self._model, self._obstacles, self.poses(centres, rotations), qs)
+
+    def first_collision(self, configurations: np.ndarray, centres: np.ndarray,
+                        rotations: np.ndarray | None = None) -> int:
+        """The first configuration (S, n) in order that touches an obstacle, or -1 (``clear``'s test)."""
+        qs = _floats(np.atleast_2d(configurations))
+        return int(first_collision(self._model, self._obstacles, self.poses(centres, rotations), qs))
 
     def torques(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """The joint torques (S, n) of the states q, qd, qdd (S, n) (``evaluate.state_torques``)."""

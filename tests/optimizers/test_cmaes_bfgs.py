@@ -91,7 +91,8 @@ def test_a_plan_that_misses_the_goal_is_restored_onto_another_solution_of_it():
     shelf) is infeasible; the restoration moves its end onto the nearest collision-free
     inverse-kinematics solution of the goal and polishes: the answer passes the verdict and its
     tool point is on the goal by forward kinematics."""
-    from viapoint.optimizers.hybrid import CMAESBFGSOptions, _restore
+    from viapoint.optimizers.hybrid import CMAESBFGSOptions
+    from viapoint.optimizers.restoration import restore
 
     with Problem("panda-shelf", variant="balanced", final="free") as problem:
         x = problem.initial_x.copy()
@@ -99,7 +100,7 @@ def test_a_plan_that_misses_the_goal_is_restored_onto_another_solution_of_it():
         objective = Objective(problem, 2000)
         objective(problem.layout.encode(x))
         assert {"goal", "collision"} <= set(objective.best_violations())
-        message = _restore(objective, CMAESBFGSOptions())
+        message = restore(objective, CMAESBFGSOptions(), 0)
         assert "restored the goal" in message and objective.best_violations() == []
         restored = problem.layout.decode(objective.best_z)
         assert _verdict(problem, restored).feasible
@@ -113,7 +114,8 @@ def test_a_plan_past_a_rate_limit_only_is_settled_on_the_same_path_run_slower():
     the same design run the least of its slow-downs slower: within the limits, its path and joint
     values unchanged."""
     from viapoint.env import load_scenario
-    from viapoint.optimizers.hybrid import SLOW_DOWNS, CMAESBFGSOptions, _restore
+    from viapoint.optimizers.hybrid import CMAESBFGSOptions
+    from viapoint.optimizers.restoration import SLOW_DOWNS, restore
 
     clear = load_scenario("paper-two-link").model_copy(update={"obstacles": []})
     with Problem(clear, variant="test1-limits") as problem:
@@ -124,10 +126,67 @@ def test_a_plan_past_a_rate_limit_only_is_settled_on_the_same_path_run_slower():
         objective = Objective(problem, 100)
         objective(problem.layout.encode(fast))
         assert objective.best_violations() == ["velocity_limit"]
-        message = _restore(objective, CMAESBFGSOptions())
+        message = restore(objective, CMAESBFGSOptions(), 0)
         assert "slower, within the limits" in message and objective.best_violations() == []
         settled = problem.layout.decode(objective.best_z)
         assert _verdict(problem, settled).feasible
         stretch = problem.layout.split(settled)[2] / duration
         assert 1.0005 <= stretch <= float(SLOW_DOWNS[np.searchsorted(SLOW_DOWNS, 1.0005)]) + 1e-12
         np.testing.assert_allclose(problem.layout.retimed(settled, duration), fast, atol=1e-9)
+
+
+@pytest.mark.slow  # ~20 s: two runs on a MotionBenchMaker problem
+def test_where_the_search_ends_in_a_collision_a_planned_route_makes_the_plan_feasible():
+    """MotionBenchMaker table_pick 11: the start (the obstacle-free warm start's plan) reaches
+    through the table; without a route every polish stays in that collision. With it (the
+    default) the first polish starts from the straight line to a clear solution of the goal,
+    and the plan ends feasible and cheaper."""
+    from viapoint.experiments.suite import instances, load_suite
+
+    name = "mbm-table-pick/table_pick_panda/balanced/11"
+    with next(i for i in instances(load_suite("mbm")) if i.name == name).problem() as problem:
+        alone = minimize(problem, "cmaes-bfgs", budget=4000, seed=0, options={"route": False})
+        routed = minimize(problem, "cmaes-bfgs", budget=4000, seed=0)
+        assert "collision" in _verdict(problem, alone.x).violations
+        assert _verdict(problem, routed.x).feasible
+        assert routed.objective < alone.objective
+        assert "started from a planned route (the straight line, 2 waypoints)" in routed.message
+
+
+def test_a_plan_poking_past_a_joint_limit_between_its_knots_is_settled_on_its_vias_pulled_in():
+    """A via point placed so that the spline's bulge passes the shoulder's limit by 30–60 µrad
+    (the limit penalty's slack, not a route past the limit) breaks that limit alone; the
+    restoration settles on the same plan with its via points moved in by a few times that, which
+    passes the verdict, in a few evaluations."""
+    from viapoint.env import load_scenario
+    from viapoint.optimizers.hybrid import CMAESBFGSOptions
+    from viapoint.optimizers.restoration import PULLS, restore
+
+    clear = load_scenario("paper-two-link").model_copy(update={"obstacles": []})
+    with Problem(clear, variant="test1") as problem:
+        times, vias, duration, final = problem.layout.split(problem.initial_x)
+        high = problem.limits[0, 1]
+
+        def poking(value: float) -> tuple[np.ndarray, float]:
+            moved = vias.copy()
+            moved[:, 0] = value
+            x = problem.layout.join(times, moved, duration, final)
+            return x, float(problem.report(x).metrics["joint_limit_violation_rad"])
+
+        low, top = vias[0, 0], high  # the excess grows with the via's value: bisect for ~45 µrad
+        for _ in range(60):
+            middle = 0.5 * (low + top)
+            low, top = (middle, top) if poking(middle)[1] < 4.5e-5 else (low, middle)
+        x, excess = poking(top)
+        assert 3e-5 < excess < 6e-5
+        objective = Objective(problem, 100)
+        objective(problem.layout.encode(x))
+        assert objective.best_violations() == ["joint_limit"]
+        message = restore(objective, CMAESBFGSOptions(), 0)
+        assert "via points" in message and objective.best_violations() == []
+        settled = problem.layout.decode(objective.best_z)
+        assert _verdict(problem, settled).feasible
+        _, settled_vias, settled_duration, _ = problem.layout.split(settled)
+        shift = np.abs(settled_vias - problem.layout.split(x)[1])
+        assert 0 < shift.max() <= PULLS[-1] * excess + 1e-15 and objective.evaluations <= 1 + len(PULLS)
+        assert settled_duration == duration

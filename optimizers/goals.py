@@ -13,7 +13,7 @@ import numpy as np
 
 from viapoint.env import Problem
 
-__all__ = ["clear_goal_configurations", "collision_free"]
+__all__ = ["COARSE", "clear_goal_configurations", "collision_free", "segment_clear"]
 
 
 def collision_free(problem: Problem, configurations: np.ndarray,
@@ -24,6 +24,21 @@ def collision_free(problem: Problem, configurations: np.ndarray,
         return np.ones(len(configurations), dtype=bool)
     centres, rotations = poses or (problem.obstacle_centres(), problem.obstacle_rotations())
     return problem.evaluator.clear(configurations, centres, rotations)
+
+
+#: A segment's every so many states (and its end) are checked first: most that collide do so early.
+COARSE = 8
+
+
+def segment_clear(problem: Problem, a: np.ndarray, b: np.ndarray, count: int,
+                  poses: tuple[np.ndarray, np.ndarray]) -> bool:
+    """Whether the straight joint-space segment a → b keeps off every obstacle at its ``count``
+    equally spaced states after a (b included): every ``COARSE``-th and b first, in one call of
+    the hot path's kernels, up to the first state that collides."""
+    index = np.arange(1, count + 1)
+    coarse = (index % COARSE == 0) | (index == count)
+    states = a + (np.concatenate([index[coarse], index[~coarse]]) / count)[:, None] * (b - a)
+    return not problem.scene.obstacles or problem.evaluator.first_collision(states, *poses) < 0
 
 
 def clear_goal_configurations(problem: Problem, near: np.ndarray, seeds: Sequence[np.ndarray] = ()) -> np.ndarray:

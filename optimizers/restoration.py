@@ -95,11 +95,23 @@ def _slow_down(objective: Objective) -> str:
         return ""
     x = problem.layout.decode(objective.best_z)
     duration, longest = problem.layout.split(x)[2], problem.layout.duration_range[1]
+
+    def slowed(stretch: float) -> np.ndarray:
+        return problem.layout.encode(problem.layout.retimed(x, min(duration * stretch, longest)))
+
+    return _first_settled(objective, (
+        (slowed(stretch), f"settled on the plan run {100 * (stretch - 1):.2g} % slower, within the limits")
+        for stretch in SLOW_DOWNS))
+
+
+def _first_settled(objective: Objective, candidates) -> str:
+    """The message of the first of ``candidates`` (box point, message; tried in order, formed as
+    they are tried) that the run settles on (``Objective.settle_on``); "" where none is, or the
+    budget ends first."""
     try:
-        for stretch in SLOW_DOWNS:
-            slowed = problem.layout.retimed(x, min(duration * stretch, longest))
-            if objective.settle_on(problem.layout.encode(slowed)):
-                return f"settled on the plan run {100 * (stretch - 1):.2g} % slower, within the limits"
+        for z, message in candidates:
+            if objective.settle_on(z):
+                return message
     except Stop as stop:
         if stop.reason != "budget":
             raise
@@ -128,15 +140,14 @@ def _pull_inside(objective: Objective) -> str:
         return ""
     times, vias, duration, final = problem.layout.split(x)
     middle = problem.limits.mean(axis=1)
-    try:
-        for pull in PULLS:
-            moved = vias - np.sign(vias - middle) * np.minimum(pull * excess, np.abs(vias - middle))
-            if objective.settle_on(problem.layout.encode(problem.layout.join(times, moved, duration, final))):
-                return f"settled on the plan with its via points {pull * excess:.2g} rad off the joint limits"
-    except Stop as stop:
-        if stop.reason != "budget":
-            raise
-    return ""
+
+    def pulled(pull: float) -> np.ndarray:
+        moved = vias - np.sign(vias - middle) * np.minimum(pull * excess, np.abs(vias - middle))
+        return problem.layout.encode(problem.layout.join(times, moved, duration, final))
+
+    return _first_settled(objective, (
+        (pulled(pull), f"settled on the plan with its via points {pull * excess:.2g} rad off the joint limits")
+        for pull in PULLS))
 
 
 def _restore_goal(objective: Objective, options: RestorationOptions) -> str:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from viapoint.env import Problem
-from viapoint.optimizers.goals import collision_free
+from viapoint.optimizers.goals import collision_free, segment_clear
 
 __all__ = ["EXTENSIONS", "RESOLUTION", "STEP", "clear_segment", "plan_route", "shortcut"]
 
@@ -33,13 +33,9 @@ _REACHED, _ADVANCED, _TRAPPED = 0, 1, 2
 
 
 def clear_segment(problem: Problem, a: np.ndarray, b: np.ndarray, poses: tuple) -> bool:
-    """Whether the straight joint-space segment a → b keeps off every obstacle: its states at
-    ``RESOLUTION``, b included, every 8th first (most segments that collide do so early), up to
-    the first that collides."""
-    count = max(int(np.ceil(np.linalg.norm(b - a) / RESOLUTION)), 1)
-    order = np.concatenate([np.arange(7, count, 8), [count - 1], np.setdiff1d(np.arange(count), np.r_[7:count:8])])
-    states = a + ((order + 1) / count)[:, None] * (b - a)
-    return not problem.scene.obstacles or problem.evaluator.first_collision(states, *poses) < 0
+    """Whether the straight joint-space segment a → b keeps off every obstacle, its states
+    ``RESOLUTION`` apart (``goals.segment_clear``)."""
+    return segment_clear(problem, a, b, max(int(np.ceil(np.linalg.norm(b - a) / RESOLUTION)), 1), poses)
 
 
 class _Tree:

@@ -10,6 +10,7 @@ several workers sharing the cores (``optimizers.pool``) sets its share with
 from __future__ import annotations
 
 import atexit
+import functools
 import itertools
 import os
 import threading
@@ -29,6 +30,7 @@ _pool: ThreadPoolExecutor | None = None
 _lock = threading.Lock()
 
 
+@functools.cache
 def _cores() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -37,7 +39,8 @@ def _cores() -> int:
 
 
 def kernel_threads() -> int:
-    """Threads a batch is split among: as set, else the cores this process may run on."""
+    """Threads a batch is split among: as set, else the cores this process may run on (read once:
+    every evaluation asks)."""
     return _threads if _threads is not None else _cores()
 
 

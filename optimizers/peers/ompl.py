@@ -22,7 +22,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from viapoint.env import Problem
-from viapoint.optimizers.goals import clear_goal_configurations, collision_free
+from viapoint.optimizers.goals import clear_goal_configurations, collision_free, segment_clear
 from viapoint.optimizers.objective import Objective
 from viapoint.optimizers.peers.motion import peer_design
 
@@ -117,28 +117,16 @@ def joint_space(base, limits: np.ndarray):
 _PARTIAL_MOTIONS = {"KPIECE1"}
 
 
-#: A motion's states are checked every 32nd first, then every 4th, then all.
-_STRIDES = (32, 4, 1)
-
-
 def _batched_motions(base, information, space, problem: Problem, poses: tuple[np.ndarray, np.ndarray]):
     """OMPL's discrete motion check (the motion's states at its valid-segment count, the end
-    included) with all of a motion's states checked in one call of the hot path's kernels."""
+    included) as ``goals.segment_clear``: one call of the hot path's kernels, coarse first."""
     n = problem.dof
 
     class BatchedMotions(base.MotionValidator):
         def checkMotion(self, s1, s2) -> bool:
             a = np.fromiter((s1[i] for i in range(n)), float, n)
             b = np.fromiter((s2[i] for i in range(n)), float, n)
-            segments = max(space.validSegmentCount(s1, s2), 1)
-            states = a + (np.arange(1, segments + 1) / segments)[:, None] * (b - a)
-            index, checked = np.arange(1, segments + 1), np.zeros(segments, dtype=bool)
-            for stride in _STRIDES:  # coarse first: most motions a planner tries collide early
-                picked = ~checked & ((index % stride == 0) | (index == segments))
-                if picked.any() and not collision_free(problem, states[picked], poses).all():
-                    return False
-                checked |= picked
-            return True
+            return segment_clear(problem, a, b, max(space.validSegmentCount(s1, s2), 1), poses)
 
     return BatchedMotions(information)
 

@@ -108,14 +108,29 @@ def test_a_plan_that_misses_the_goal_is_restored_onto_another_solution_of_it():
         assert objective.evaluations <= 2000
 
 
+def _restored_from(problem: Problem, x: np.ndarray, violation: str) -> tuple[str, np.ndarray, Objective]:
+    """The restoration of a run whose only point is design x, which breaks ``violation`` alone:
+    its message, the plan it settled on (feasible, checked) and the run's objective."""
+    from viapoint.optimizers.hybrid import CMAESBFGSOptions
+    from viapoint.optimizers.restoration import restore
+
+    objective = Objective(problem, 100)
+    objective(problem.layout.encode(x))
+    assert objective.best_violations() == [violation]
+    message = restore(objective, CMAESBFGSOptions(), 0)
+    assert objective.best_violations() == []
+    settled = problem.layout.decode(objective.best_z)
+    assert _verdict(problem, settled).feasible
+    return message, settled, objective
+
+
 def test_a_plan_past_a_rate_limit_only_is_settled_on_the_same_path_run_slower():
     """The initial plan of a velocity-limited arm (its obstacles taken away), sped up until its
     fastest joint runs 0.05 % past its limit, breaks that limit alone; the restoration settles on
     the same design run the least of its slow-downs slower: within the limits, its path and joint
     values unchanged."""
     from viapoint.env import load_scenario
-    from viapoint.optimizers.hybrid import CMAESBFGSOptions
-    from viapoint.optimizers.restoration import SLOW_DOWNS, restore
+    from viapoint.optimizers.restoration import SLOW_DOWNS
 
     clear = load_scenario("paper-two-link").model_copy(update={"obstacles": []})
     with Problem(clear, variant="test1-limits") as problem:
@@ -123,13 +138,8 @@ def test_a_plan_past_a_rate_limit_only_is_settled_on_the_same_path_run_slower():
         peak = problem.report(x).metrics["peak_velocity_rad_s"] / problem.actuator_limits["velocity"]
         duration = problem.layout.split(x)[2] * float(np.max(peak)) / 1.0005
         fast = problem.layout.retimed(x, duration)
-        objective = Objective(problem, 100)
-        objective(problem.layout.encode(fast))
-        assert objective.best_violations() == ["velocity_limit"]
-        message = restore(objective, CMAESBFGSOptions(), 0)
-        assert "slower, within the limits" in message and objective.best_violations() == []
-        settled = problem.layout.decode(objective.best_z)
-        assert _verdict(problem, settled).feasible
+        message, settled, _ = _restored_from(problem, fast, "velocity_limit")
+        assert "slower, within the limits" in message
         stretch = problem.layout.split(settled)[2] / duration
         assert 1.0005 <= stretch <= float(SLOW_DOWNS[np.searchsorted(SLOW_DOWNS, 1.0005)]) + 1e-12
         np.testing.assert_allclose(problem.layout.retimed(settled, duration), fast, atol=1e-9)
@@ -159,8 +169,7 @@ def test_a_plan_poking_past_a_joint_limit_between_its_knots_is_settled_on_its_vi
     restoration settles on the same plan with its via points moved in by a few times that, which
     passes the verdict, in a few evaluations."""
     from viapoint.env import load_scenario
-    from viapoint.optimizers.hybrid import CMAESBFGSOptions
-    from viapoint.optimizers.restoration import PULLS, restore
+    from viapoint.optimizers.restoration import PULLS
 
     clear = load_scenario("paper-two-link").model_copy(update={"obstacles": []})
     with Problem(clear, variant="test1") as problem:
@@ -179,13 +188,8 @@ def test_a_plan_poking_past_a_joint_limit_between_its_knots_is_settled_on_its_vi
             low, top = (middle, top) if poking(middle)[1] < 4.5e-5 else (low, middle)
         x, excess = poking(top)
         assert 3e-5 < excess < 6e-5
-        objective = Objective(problem, 100)
-        objective(problem.layout.encode(x))
-        assert objective.best_violations() == ["joint_limit"]
-        message = restore(objective, CMAESBFGSOptions(), 0)
-        assert "via points" in message and objective.best_violations() == []
-        settled = problem.layout.decode(objective.best_z)
-        assert _verdict(problem, settled).feasible
+        message, settled, objective = _restored_from(problem, x, "joint_limit")
+        assert "via points" in message
         _, settled_vias, settled_duration, _ = problem.layout.split(settled)
         shift = np.abs(settled_vias - problem.layout.split(x)[1])
         assert 0 < shift.max() <= PULLS[-1] * excess + 1e-15 and objective.evaluations <= 1 + len(PULLS)

@@ -9,7 +9,8 @@ basin), BFGS from the best distinct basins, and rounds of both, each restart's p
 doubled, while a round still improves the best.  Where the first search's best point is in
 collision, its basins are routes through an obstacle, and the first polish starts from a
 planned collision-free route instead (``route``: the straight line to a clear solution of the
-goal, else RRT-Connect), in another basin than any the search found.
+goal, else RRT-Connect), in another basin than any the search found, and the restoration's
+reserve is doubled: in such a scene the polish from the route may still end in collision.
 Where the best plan is not feasible, ``restoration`` restores it.  Every random choice comes
 from the seed.
 """
@@ -35,7 +36,10 @@ from viapoint.optimizers.restoration import ROUTE_SEED, RestorationOptions, rest
 
 Method = Callable[[Objective, np.ndarray, BaseModel, int], str]
 
-__all__ = ["MOVE_MINIMUM", "CMAESBFGSOptions", "Method", "run_cmaes_bfgs", "with_global_move"]
+__all__ = ["HARD_RESERVE_FACTOR", "MOVE_MINIMUM", "CMAESBFGSOptions", "Method", "run_cmaes_bfgs", "with_global_move"]
+
+#: Times the restoration's reserve is kept where the first search's best point collides.
+HARD_RESERVE_FACTOR = 2
 
 
 class CMAESBFGSOptions(BFGSStepOptions, RestorationOptions):
@@ -114,6 +118,8 @@ def run_cmaes_bfgs(objective: Objective, z0: np.ndarray, options: CMAESBFGSOptio
             if round_ == 0 and restoring and options.route and "collision" in objective.best_violations():
                 route, how = route_design(objective, z0, np.random.default_rng(seed + ROUTE_SEED))
                 starts = starts if route is None else [route, *starts]
+                # a scene where the search found no clear basin is one the restoration may be needed in
+                objective.budget = total - HARD_RESERVE_FACTOR * reserve
             for start in starts:
                 message = quasi_newton(objective, start, options, bounded=False)
             if objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):

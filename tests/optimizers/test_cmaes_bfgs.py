@@ -194,3 +194,22 @@ def test_a_plan_poking_past_a_joint_limit_between_its_knots_is_settled_on_its_vi
         shift = np.abs(settled_vias - problem.layout.split(x)[1])
         assert 0 < shift.max() <= PULLS[-1] * excess + 1e-15 and objective.evaluations <= 1 + len(PULLS)
         assert settled_duration == duration
+
+
+@pytest.mark.slow  # ~30 s: two runs on a MotionBenchMaker problem
+def test_where_the_search_ends_in_a_collision_the_restoration_keeps_twice_its_reserve(monkeypatch):
+    """MotionBenchMaker cage 19: the first search ends in collision, and the polish from the
+    planned route ends in it too (2-10 mm deep).  Its restoration, on the usual 15 % reserve,
+    runs out of budget still in collision; on the doubled reserve a scene like this keeps, it
+    ends feasible."""
+    from viapoint.experiments.suite import instances, load_suite
+    from viapoint.optimizers import hybrid
+
+    name = "mbm-cage/cage_panda/balanced/19"
+    with next(i for i in instances(load_suite("mbm")) if i.name == name).problem() as problem:
+        doubled = minimize(problem, "cmaes-bfgs", budget=4000, seed=0)
+        monkeypatch.setattr(hybrid, "HARD_RESERVE_FACTOR", 1)
+        usual = minimize(problem, "cmaes-bfgs", budget=4000, seed=0)
+        assert "collision" in _verdict(problem, usual.x).violations
+        assert _verdict(problem, doubled.x).feasible
+        assert doubled.first_feasible[0] > 4000 - 2 * 0.15 * 4000  # in the doubled reserve: restored

@@ -55,6 +55,10 @@ class CMAESBFGSOptions(BFGSStepOptions, RestorationOptions):
     polish_starts: int = Field(3, ge=1, le=20, description="distinct basins polished per round")
     basin_distance: float = Field(0.05, gt=0, le=2, description="box distance (max norm) between distinct basins")
     rounds: int = Field(4, ge=1, le=50, description="most rounds of search and polish")
+    search: bool = Field(True, description="the global search; off, the start alone is polished (and restored), "
+                         "as the ramp knots' polish is")
+    ramps: bool = Field(True, description="on an arm with velocity or acceleration limits, with a time weight "
+                        "and m >= 3 via points: plan on m - 2, then polish with a knot near each end (ramps)")
     workers: int | None = Field(None, ge=1, le=64, description="processes evaluating each population "
                                 "(default: chosen from the measured cost of a population)")
 
@@ -110,19 +114,21 @@ def run_cmaes_bfgs(objective: Objective, z0: np.ndarray, options: CMAESBFGSOptio
             rounds, before = round_ + 1, objective.best_objective
             remaining = objective.budget - objective.evaluations
             until = objective.evaluations + int(options.search_share * remaining)
-            basins = _search(objective, z0 if round_ == 0 else objective.best_z, options, seed, round_, until)
+            start = z0 if round_ == 0 else objective.best_z
+            basins = _search(objective, start, options, seed, round_, until) if options.search else []
             basins.append((objective.best_objective, objective.best_z))
             starts = _distinct(basins, options.polish_starts, options.basin_distance)
             # where the search found nothing off the obstacles, its basins are routes through them:
             # the first polish starts from a planned route instead
-            if round_ == 0 and restoring and options.route and "collision" in objective.best_violations():
+            if round_ == 0 and restoring and options.route and options.search \
+                    and "collision" in objective.best_violations():
                 route, how = route_design(objective, z0, np.random.default_rng(seed + ROUTE_SEED))
                 starts = starts if route is None else [route, *starts]
                 # a scene where the search found no clear basin is one the restoration may be needed in
                 objective.budget = total - HARD_RESERVE_FACTOR * reserve
             for start in starts:
                 message = quasi_newton(objective, start, options, bounded=False)
-            if objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):
+            if not options.search or objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):
                 break
     except Stop as stop:
         if stop.reason != "budget":

@@ -35,6 +35,8 @@ from viapoint.optimizers.peers.drake import DrakeOptions, check_drake, run_drake
 from viapoint.optimizers.peers.ompl import PREFIX as OMPL_PREFIX
 from viapoint.optimizers.peers.ompl import OMPLOptions, check_planner, run_ompl
 from viapoint.optimizers.pool import problem_pool
+from viapoint.optimizers.ramps import ramped, ramps_apply
+from viapoint.optimizers.result import OptimizeResult
 from viapoint.optimizers.scoring import safe_costs
 
 __all__ = ["DEFAULT_BUDGET", "DEFAULT_OPTIMIZER", "OPTIMIZERS", "PEER_VIA_POINTS", "OptimizeResult", "OptimizerSpec",
@@ -99,40 +101,6 @@ def _external_spec(name: str) -> OptimizerSpec:
     check_name(name)
     return OptimizerSpec(name, f"Nevergrad {name[len(PREFIX):]} on the env's action box", NevergradOptions,
                          functools.partial(run_nevergrad, name), False, DEFAULT_BUDGET, True)
-
-
-@dataclass(frozen=True)
-class OptimizeResult:
-    """The best design found and how the run went.
-
-    Attributes:
-        x: Best design vector, physical units.
-        z: The same point of the normalised box.
-        objective: Its cost on the cost grid (N samples).
-        evaluations: Objective evaluations spent.
-        iterations: Optimiser iterations (generations for CMA-ES).
-        wall_time_s: Wall-clock time of the run.
-        history: ``[evaluations, best objective]`` at every improvement.
-        history_seconds: Seconds since the start of each ``history`` entry.
-        first_feasible: ``(evaluations, seconds)`` where the best point so far first
-            passed the dense-grid verdict, or None.
-        status: ``"converged"``, ``"budget"`` or ``"cancelled"``.
-        message: The method's own word on how it ended.
-        failures: Candidates scored infeasible because their evaluation failed.
-    """
-
-    x: np.ndarray
-    z: np.ndarray
-    objective: float
-    evaluations: int
-    iterations: int
-    wall_time_s: float
-    history: list[list[float]]
-    history_seconds: list[float]
-    first_feasible: tuple[int, float] | None
-    status: str
-    message: str
-    failures: int
 
 
 def validate_options(name: str, options: Mapping | None) -> BaseModel:
@@ -252,6 +220,9 @@ def minimize(
         raise ValueError(f"budget: must be >= 1, got {budget}")
     if seed < 0:
         raise ValueError(f"seed: must be >= 0, got {seed}")
+    if getattr(settings, "ramps", False) and ramps_apply(problem):
+        return ramped(minimize, problem, name, x0=x0, budget=budget, seed=seed, options=dict(options or {}),
+                      callback=callback)
     z0 = problem.layout.encode(problem.initial_x if x0 is None else x0)
     workers = _workers(problem, settings, z0, budget)
     with contextlib.ExitStack() as stack:

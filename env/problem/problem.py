@@ -167,6 +167,7 @@ class Problem:
             m, self.scene.joint_limits, self.scenario.duration_range(), self.scenario.min_gap_fraction
         )
         self.held_duration: float | None = None
+        self._shares_scene = False
         self.actuator_limits = self._actuator_limits()
         goal = self.scenario.goal
         self.goal = np.asarray(goal.position, dtype=float)
@@ -270,6 +271,24 @@ class Problem:
             bounds = (float(duration), float(duration))
         self.layout = replace(self.layout, duration_range=bounds)
         self.held_duration = duration
+
+    def with_via_points(self, via_points: int) -> Problem:
+        """This problem on ``via_points`` via points: the same scene, kernels, goal, limits, duration
+        range and scale references (so its costs compare with this one's), its own layout, cost
+        grid (unless ``samples`` was given) and initial design (the same trajectory).  It shares
+        this problem's PyBullet client: closing it closes nothing, and it is used while this one
+        is open."""
+        if not 0 <= via_points <= 20:
+            raise ValueError(f"via_points: must be between 0 and 20, got {via_points}")
+        view = object.__new__(Problem)  # copy.copy would pickle it: a new scene
+        view.__dict__.update(self.__dict__)
+        view._shares_scene, view._base = True, self
+        view.layout = replace(self.layout, via_points=int(via_points))
+        samples = self._arguments[4]
+        view.samples = int(samples if samples is not None else
+                           cost_grid_samples(self.scenario.samples, self.scenario.min_gap_fraction, via_points))
+        view.initial_x = view._initial_design(self.initial_x[-self.dof:])
+        return view
 
     @property
     def limits(self) -> np.ndarray:
@@ -843,11 +862,14 @@ class Problem:
         self.violations(batch)
 
     def close(self) -> None:
-        """Release the PyBullet client."""
-        self.scene.close()
+        """Release the PyBullet client (a ``with_via_points`` view leaves it to its problem)."""
+        if not self._shares_scene:
+            self.scene.close()
 
     def __reduce__(self):
-        # A PyBullet client cannot be pickled: a copy rebuilds its own scene.
+        # A PyBullet client cannot be pickled: a copy rebuilds its own scene (a view, its problem's).
+        if self._shares_scene:
+            return _rebuild_view, (self._base, self.layout.via_points)
         return _rebuild, (*self._arguments, self.held_duration)
 
     def __enter__(self) -> Problem:
@@ -863,6 +885,10 @@ def _rebuild(scenario, variant, weights, via_points, samples, final, held_durati
     if held_duration is not None:
         problem.hold_duration(held_duration)
     return problem
+
+
+def _rebuild_view(base: Problem, via_points: int) -> Problem:
+    return base.with_via_points(via_points)
 
 
 def _central_points(x: np.ndarray, steps: np.ndarray) -> np.ndarray:

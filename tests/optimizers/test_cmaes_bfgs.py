@@ -213,3 +213,15 @@ def test_where_the_search_ends_in_a_collision_the_restoration_keeps_twice_its_re
         assert "collision" in _verdict(problem, usual.x).violations
         assert _verdict(problem, doubled.x).feasible
         assert doubled.first_feasible[0] > 4000 - 2 * 0.15 * 4000  # in the doubled reserve: restored
+
+
+def test_without_the_search_only_the_start_is_polished():
+    """``search: false`` (the ramp knots' polish): BFGS from the start and nothing else, so far
+    fewer evaluations than the search and polish, and never worse than the start."""
+    with Problem("paper-elbow", variant="test2") as problem:
+        start = problem.evaluate(problem.initial_x).objective
+        polished = minimize(problem, "cmaes-bfgs", seed=0, options={"search": False, "warm_start": False})
+        searched = minimize(problem, "cmaes-bfgs", seed=0, options={"warm_start": False})
+        assert polished.objective < start
+        assert polished.evaluations < searched.evaluations / 3
+        assert "after 1 round(s)" in polished.message

@@ -149,8 +149,10 @@ def test_cancel_a_running_job(server):
     body = {"scenario": "paper-elbow", "variant": "test3", "optimizer": {"name": "cmaes"}, "budget": 500_000}
     with server.client() as client:
         job_id = client.post("/jobs", json=body).json()["id"]
-        progress = wait_for(lambda: (p := client.get(f"/jobs/{job_id}").json()["progress"] or {}).get("evaluations")
-                            and p)
+        # a few generations in: before the stage has a plan the full cost likes better, a cancel
+        # keeps the start (on a loaded machine the first reports come a generation or two in)
+        progress = wait_for(lambda: (p := client.get(f"/jobs/{job_id}").json()["progress"] or {})
+                            .get("evaluations", 0) >= 500 and p)
         assert client.post(f"/jobs/{job_id}/cancel").status_code == 202
         job = wait_for(lambda: (j := client.get(f"/jobs/{job_id}").json())["status"] == "cancelled" and j, 60)
     # 200,000 evaluations of obstacle-free warm start: the cancel lands in it

@@ -398,37 +398,50 @@ def cluster_throughput(jobs: int = 16) -> list[dict]:
 PEERS = ("ompl:RRTConnect", "drake:kto")
 
 
+#: Runs beside the variants' own in ``durations``: (scenario, variant, via points, budget) of the
+#: default optimiser where its ramp knots apply (a limited arm without a torque-rate limit).
+RAMPED = (("iiwa-reach", "avoid", 3, 5000),)
+
+
 def durations(seeds: int = 1) -> list[dict]:
     """Per 7-DoF scenario and variant, the default optimiser's plan (seed 0 ...) and the OMPL +
     toppra and Drake peers' (``PEERS``): the duration T, its path's time-optimal T_toppra and the
     jerk-bounded retiming, the energy, the verdict and the planning time; the shortest duration
-    the problem allows beside them (issue 31's table)."""
-    from viapoint.env.motion.retime import executable, retime_plan
+    the problem allows beside them (issue 31's table); then the ``RAMPED`` runs."""
     from viapoint.optimizers.registry import DEFAULT_OPTIMIZER
 
+    runs = [(scenario, variant, optimizer, optimizer_spec(optimizer).via_points, None)
+            for scenario in ("panda-shelf", "panda-table", "panda-can", "iiwa-reach")
+            for variant in ("avoid", "balanced") for optimizer in (DEFAULT_OPTIMIZER, *PEERS)]
+    runs += [(scenario, variant, DEFAULT_OPTIMIZER, m, budget) for scenario, variant, m, budget in RAMPED]
+    return [row for run in runs for row in _duration_rows(*run, seeds)]
+
+
+def _duration_rows(scenario: str, variant: str, optimizer: str, via_points: int | None, budget: int | None,
+                   seeds: int) -> list[dict]:
+    from viapoint.env.motion.retime import executable, retime_plan
+
     rows = []
-    for scenario in ("panda-shelf", "panda-table", "panda-can", "iiwa-reach"):
-        for variant in ("avoid", "balanced"):
-            for optimizer in (DEFAULT_OPTIMIZER, *PEERS):
-                with Problem(scenario, variant=variant, via_points=optimizer_spec(optimizer).via_points) as problem:
-                    for seed in range(seeds):
-                        started = time.perf_counter()
-                        x = minimize(problem, optimizer, seed=seed).x
-                        planning = time.perf_counter() - started
-                        report = problem.report(x)
-                        verdict = problem.judge(report, problem.evaluate(x))
-                        reference = retime_plan(problem, x)
-                        runnable = executable(problem, reference)
-                        duration = problem.layout.split(x)[2]
-                        rows.append({
-                            "scenario": scenario, "variant": variant, "optimizer": optimizer, "seed": seed,
-                            "duration_range_s": list(problem.layout.duration_range), "duration_s": duration,
-                            "time_optimal_duration_s": reference.duration_s,
-                            "duration_over_time_optimal": duration / reference.duration_s,
-                            "jerk_bounded_duration_s": None if runnable is reference else runnable.duration_s,
-                            "energy_J": float(report.metrics["energy_J"]),
-                            "power_sq_integral": float(report.criteria["power"]),
-                            "feasible": verdict.feasible, "violations": verdict.violations, "planning_s": planning})
+    with Problem(scenario, variant=variant, via_points=via_points) as problem:
+        for seed in range(seeds):
+            started = time.perf_counter()
+            x = minimize(problem, optimizer, seed=seed, budget=budget).x
+            planning = time.perf_counter() - started
+            report = problem.report(x)
+            verdict = problem.judge(report, problem.evaluate(x))
+            reference = retime_plan(problem, x)
+            runnable = executable(problem, reference)
+            duration = problem.layout.split(x)[2]
+            rows.append({
+                "scenario": scenario, "variant": variant, "optimizer": optimizer, "seed": seed,
+                "via_points": problem.layout.via_points, "budget": budget,
+                "duration_range_s": list(problem.layout.duration_range), "duration_s": duration,
+                "time_optimal_duration_s": reference.duration_s,
+                "duration_over_time_optimal": duration / reference.duration_s,
+                "jerk_bounded_duration_s": None if runnable is reference else runnable.duration_s,
+                "energy_J": float(report.metrics["energy_J"]),
+                "power_sq_integral": float(report.criteria["power"]),
+                "feasible": verdict.feasible, "violations": verdict.violations, "planning_s": planning})
     return rows
 
 
@@ -584,7 +597,8 @@ def table(results: dict) -> str:
     if results.get("durations"):
         lines += ["", f"durations of the 7-DoF plans: the default optimiser's and the peers' ({', '.join(PEERS)})"]
     for r in results.get("durations", []):
-        lines.append(f"  {r['scenario']} {r['variant']} {r.get('optimizer', '')}: T {r['duration_s']:.3f} s, T_toppra "
+        lines.append(f"  {r['scenario']} {r['variant']} {r.get('optimizer', '')} ({r.get('via_points', '?')} via "
+                     f"points): T {r['duration_s']:.3f} s, T_toppra "
                      f"{r['time_optimal_duration_s']:.3f} s (T / T_toppra {r['duration_over_time_optimal']:.2f}), "
                      f"energy {r.get('energy_J', float('nan')):.1f} J, "
                      f"{'feasible' if r['feasible'] else 'infeasible'}, planned in {r['planning_s']:.1f} s")

@@ -9,8 +9,8 @@ basin), BFGS from the best distinct basins, and rounds of both, each restart's p
 doubled, while a round still improves the best.  Where the first search's best point is in
 collision, its basins are routes through an obstacle, and the first polish starts from a
 planned collision-free route instead (``route``: the straight line to a clear solution of the
-goal, else RRT-Connect), in another basin than any the search found, and the restoration's
-reserve is doubled: in such a scene the polish from the route may still end in collision.
+goal, else RRT-Connect), in another basin than any the search found; where the polish from
+the route ends infeasible too, or no route is found, the restoration's reserve is doubled.
 Where the best plan is not feasible, ``restoration`` restores it.  Every random choice comes
 from the seed.
 """
@@ -38,7 +38,8 @@ Method = Callable[[Objective, np.ndarray, BaseModel, int], str]
 
 __all__ = ["HARD_RESERVE_FACTOR", "MOVE_MINIMUM", "CMAESBFGSOptions", "Method", "run_cmaes_bfgs", "with_global_move"]
 
-#: Times the restoration's reserve is kept where the first search's best point collides.
+#: Times the restoration's reserve is kept where the first search's best point collides and no
+#: planned route, or its polish, gets out of it.
 HARD_RESERVE_FACTOR = 2
 
 
@@ -99,6 +100,22 @@ def _search(objective: Objective, start: np.ndarray, options: CMAESBFGSOptions, 
     return basins
 
 
+def _polish_route(objective: Objective, route: np.ndarray, options: CMAESBFGSOptions, rounds_end: int,
+                  hard_end: int) -> str:
+    """The polish from a planned route, within ``hard_end`` evaluations; where the best plan is
+    infeasible after it too, the rounds end there (the restoration is likely needed, and costly,
+    in such a scene), else at ``rounds_end`` again."""
+    objective.budget, message = hard_end, "budget"
+    try:
+        message = quasi_newton(objective, route, options, bounded=False)
+    except Stop as stop:
+        if stop.reason != "budget":
+            raise
+    if not objective.best_violations():
+        objective.budget = rounds_end
+    return message
+
+
 def run_cmaes_bfgs(objective: Objective, z0: np.ndarray, options: CMAESBFGSOptions, seed: int) -> str:
     """Rounds of CMA-ES search and BFGS polish while a round improves the best, with a share of
     the budget kept back to restore feasibility (see the module)."""
@@ -123,9 +140,11 @@ def run_cmaes_bfgs(objective: Objective, z0: np.ndarray, options: CMAESBFGSOptio
             if round_ == 0 and restoring and options.route and options.search \
                     and "collision" in objective.best_violations():
                 route, how = route_design(objective, z0, np.random.default_rng(seed + ROUTE_SEED))
-                starts = starts if route is None else [route, *starts]
-                # a scene where the search found no clear basin is one the restoration may be needed in
-                objective.budget = total - HARD_RESERVE_FACTOR * reserve
+                hard_end = total - HARD_RESERVE_FACTOR * reserve
+                if route is None:  # no route either: restoring is likely needed, and costly, here
+                    objective.budget = hard_end
+                else:
+                    message = _polish_route(objective, route, options, total - reserve, hard_end)
             for start in starts:
                 message = quasi_newton(objective, start, options, bounded=False)
             if not options.search or objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):

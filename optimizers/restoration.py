@@ -32,7 +32,7 @@ class RestorationOptions(BaseModel):
     route: bool = Field(True, description="plan a collision-free route where the plan collides: where the "
                         "first search ends in collision, the first polish starts from it; a restoration from another")
     restoration_share: float = Field(0.15, gt=0, lt=1, description="share of the budget kept for restoring "
-                                     "(twice it where the first search's best point collides)")
+                                     "(twice it where the first search's best collides and no route gets out of it)")
     restoration_weight: float = Field(100.0, gt=1, le=1e6, description="obstacle weight factor while restoring")
 
 

@@ -198,10 +198,9 @@ def test_a_plan_poking_past_a_joint_limit_between_its_knots_is_settled_on_its_vi
 
 @pytest.mark.slow  # ~30 s: two runs on a MotionBenchMaker problem
 def test_where_the_search_ends_in_a_collision_the_restoration_keeps_twice_its_reserve(monkeypatch):
-    """MotionBenchMaker cage 19: the first search ends in collision, and the polish from the
-    planned route ends in it too (2-10 mm deep).  Its restoration, on the usual 15 % reserve,
-    runs out of budget still in collision; on the doubled reserve a scene like this keeps, it
-    ends feasible."""
+    """MotionBenchMaker cage 19: the first search ends in collision and no route is found in
+    4,000 extensions.  Its restoration, on the usual 15 % reserve, runs out of budget still in
+    collision (2 mm deep); on the doubled reserve a scene like this keeps, it ends feasible."""
     from viapoint.experiments.suite import instances, load_suite
     from viapoint.optimizers import hybrid
 

@@ -74,8 +74,9 @@ def ramped(minimize: Callable[..., OptimizeResult], problem: Problem, name: str,
            budget: int, seed: int, options: Mapping, callback: Callable | None) -> OptimizeResult:
     """``minimize(problem, name, ...)`` as the module says: the run on ``m - 2`` via points
     (option ``ramps`` off) on ``1 - RAMP_POLISH`` of the budget, its plan with ramp knots,
-    then BFGS (no warm start, no global move) on the rest; the history, counts and time are
-    the two runs' together.  A run cancelled on fewer via points ends with its plan."""
+    then the same method's polish and restoration alone (``search`` and ``warm_start`` off)
+    on the rest; the history, counts and time are the two runs' together.  A run cancelled on
+    fewer via points ends with its plan."""
     m = problem.layout.via_points
     coarse = problem.with_via_points(m - 2)
     start = None if x0 is None else _without_ends(problem, np.asarray(x0, dtype=float), coarse)
@@ -104,10 +105,10 @@ def _joined(problem: Problem, first: OptimizeResult, second: OptimizeResult | No
                                    message=f"{first.message}; planned on {problem.layout.via_points - 2} "
                                            "via points, the polish with ramp knots not run")
     offset, seconds = first.evaluations, first.wall_time_s
-    history = first.history + [[e + offset, v] for e, v in second.history if v < first.objective]
-    history_seconds = first.history_seconds + [s + seconds for (e, v), s in
-                                               zip(second.history, second.history_seconds, strict=True)
-                                               if v < first.objective]
+    better = [(entry, at) for entry, at in zip(second.history, second.history_seconds, strict=True)
+              if entry[1] < first.objective]
+    history = first.history + [[evaluations + offset, value] for (evaluations, value), _ in better]
+    history_seconds = first.history_seconds + [at + seconds for _, at in better]
     feasible_at = first.first_feasible or (None if second.first_feasible is None else
                                            (second.first_feasible[0] + offset, second.first_feasible[1] + seconds))
     return dataclasses.replace(

@@ -167,7 +167,7 @@ class Problem:
             m, self.scene.joint_limits, self.scenario.duration_range(), self.scenario.min_gap_fraction
         )
         self.held_duration: float | None = None
-        self._shares_scene = False
+        self._base: Problem | None = None  # the problem a ``with_via_points`` view shares its scene with
         self.actuator_limits = self._actuator_limits()
         goal = self.scenario.goal
         self.goal = np.asarray(goal.position, dtype=float)
@@ -282,7 +282,7 @@ class Problem:
             raise ValueError(f"via_points: must be between 0 and 20, got {via_points}")
         view = object.__new__(Problem)  # copy.copy would pickle it: a new scene
         view.__dict__.update(self.__dict__)
-        view._shares_scene, view._base = True, self
+        view._base = self
         view.layout = replace(self.layout, via_points=int(via_points))
         samples = self._arguments[4]
         view.samples = int(samples if samples is not None else
@@ -863,12 +863,12 @@ class Problem:
 
     def close(self) -> None:
         """Release the PyBullet client (a ``with_via_points`` view leaves it to its problem)."""
-        if not self._shares_scene:
+        if self._base is None:
             self.scene.close()
 
     def __reduce__(self):
         # A PyBullet client cannot be pickled: a copy rebuilds its own scene (a view, its problem's).
-        if self._shares_scene:
+        if self._base is not None:
             return _rebuild_view, (self._base, self.layout.via_points)
         return _rebuild, (*self._arguments, self.held_duration)
 

@@ -399,21 +399,23 @@ PEERS = ("ompl:RRTConnect", "drake:kto")
 
 
 #: Runs beside the variants' own in ``durations``: (scenario, variant, via points, budget) of the
-#: default optimiser where its ramp knots apply (a limited arm without a torque-rate limit).
-RAMPED = (("iiwa-reach", "avoid", 3, 5000),)
+#: default optimiser, the ``avoid`` variants on the via points they had before the ramp knots
+#: (too few for them: 1, panda-can 2), for issue 31's before and after in one run.
+WITHOUT_RAMPS = (("panda-shelf", "avoid", 1, None), ("panda-table", "avoid", 1, None),
+                 ("panda-can", "avoid", 2, None), ("iiwa-reach", "avoid", 1, None))
 
 
 def durations(seeds: int = 1) -> list[dict]:
     """Per 7-DoF scenario and variant, the default optimiser's plan (seed 0 ...) and the OMPL +
     toppra and Drake peers' (``PEERS``): the duration T, its path's time-optimal T_toppra and the
     jerk-bounded retiming, the energy, the verdict and the planning time; the shortest duration
-    the problem allows beside them (issue 31's table); then the ``RAMPED`` runs."""
+    the problem allows beside them (issue 31's table); then the ``WITHOUT_RAMPS`` runs."""
     from viapoint.optimizers.registry import DEFAULT_OPTIMIZER
 
     runs = [(scenario, variant, optimizer, optimizer_spec(optimizer).via_points, None)
             for scenario in ("panda-shelf", "panda-table", "panda-can", "iiwa-reach")
             for variant in ("avoid", "balanced") for optimizer in (DEFAULT_OPTIMIZER, *PEERS)]
-    runs += [(scenario, variant, DEFAULT_OPTIMIZER, m, budget) for scenario, variant, m, budget in RAMPED]
+    runs += [(scenario, variant, DEFAULT_OPTIMIZER, m, budget) for scenario, variant, m, budget in WITHOUT_RAMPS]
     return [row for run in runs for row in _duration_rows(*run, seeds)]
 
 

@@ -35,14 +35,12 @@ RAMP_POLISH = 0.35
 
 def ramps_apply(problem: Problem) -> bool:
     """Whether a plan on ``m - 2`` via points with ramp knots suits ``problem``: velocity or
-    acceleration limits, a time weight, at least 3 via points, a free duration, and no
-    torque-rate limit.  The cost does not see the torque rate (the verdict does, on 20,001
-    instants): a polish that shortens the end intervals drives it past its limit (Panda on
-    panda-table avoid: 35 % past it, where the restoration's slow-downs cannot bring it back)."""
+    acceleration limits, a time weight, at least 3 via points and a free duration.  (Where the
+    torque rate is limited, as on the Panda, the cost's penalty of its secants holds the
+    shortened end intervals near it: ``limits.grid_torque_rates``.)"""
     limits = problem.actuator_limits
     return (problem.layout.via_points >= 3 and problem.weights["time"] > 0 and problem.held_duration is None
-            and (limits["velocity"] is not None or limits["acceleration"] is not None)
-            and limits["torque_rate"] is None)
+            and (limits["velocity"] is not None or limits["acceleration"] is not None))
 
 
 def with_ramps(coarse: Problem, x: np.ndarray, problem: Problem) -> np.ndarray:

@@ -1,7 +1,7 @@
 """The exact gradient of the cost of one design vector, in reverse mode.
 
 The cost reads a handful of things from an evaluated candidate: the duration, the
-torques and velocities on the cost grid (power), the refined minimum distance per
+torques and velocities on the cost grid (power, torque and torque-rate limits), the refined minimum distance per
 obstacle (three fine-grid rows each), the end-effector position at T, and the
 extremes that set the limit excesses.  Their adjoints are formed here in numpy,
 pulled back through the samples' dynamics, distances and kinematics, then
@@ -24,7 +24,7 @@ from viapoint.env.core.structures import KnotAdjoint, Seeds, Spline
 from viapoint.env.problem.criteria import LIMIT_PENALTY
 from viapoint.env.problem.evaluation import BatchEvaluation
 from viapoint.env.problem.layout import DesignLayout
-from viapoint.env.problem.limits import ActuatorLimits, relative_excess
+from viapoint.env.problem.limits import ActuatorLimits, grid_torque_rates, relative_excess
 
 __all__ = ["CostTerms", "design_gradient"]
 
@@ -37,7 +37,7 @@ class CostTerms:
     layout: DesignLayout
     start: np.ndarray  # (n,) the start configuration
     limits: np.ndarray  # (n, 2) joint limits
-    limits_applied: ActuatorLimits  # velocity, acceleration, jerk and torque limits
+    limits_applied: ActuatorLimits  # velocity, acceleration, jerk, torque and torque-rate limits
     safety_distance: float
     goal_rotation: np.ndarray | None = None  # (3, 3) the tool frame's goal, or a position goal
     orientation_weight: float = 0.0  # m^2 per unit of the orientation term in f4
@@ -168,6 +168,22 @@ def _torque_limit_bar(torque: np.ndarray, limit: np.ndarray, tau_bar: np.ndarray
         tau_bar[s, i] += 2.0 * LIMIT_PENALTY * excess[i] / limit[i] * np.sign(torque[s, i])
 
 
+def _torque_rate_bar(torque: np.ndarray, t: np.ndarray, limit: np.ndarray, tau_bar: np.ndarray) -> float:
+    """Add the torque-rate penalty's adjoint at each joint's steepest cost-grid secant
+    (``limits.grid_torque_rates``) onto its two torques; returns its adjoint of T (the
+    secants' intervals scale with it: d r / d T = -r / T)."""
+    secants = grid_torque_rates(torque, t)
+    excess = relative_excess(np.abs(secants).max(axis=0), limit)
+    duration_bar = 0.0
+    for i in np.flatnonzero(excess > 0):
+        k = int(np.argmax(np.abs(secants[:, i])))
+        slope = 2.0 * LIMIT_PENALTY * excess[i] / limit[i] * np.sign(secants[k, i])
+        tau_bar[k + 1, i] += slope / (t[k + 1] - t[k])
+        tau_bar[k, i] -= slope / (t[k + 1] - t[k])
+        duration_bar -= slope * secants[k, i] / t[-1]
+    return duration_bar
+
+
 def design_gradient(terms: CostTerms, batch: BatchEvaluation, coefficients: np.ndarray, goal: np.ndarray,
                     centres: np.ndarray, rotations: np.ndarray | None = None) -> np.ndarray:
     """Gradient of candidate 0 of ``batch`` (an evaluation of one design with scale
@@ -189,6 +205,8 @@ def design_gradient(terms: CostTerms, batch: BatchEvaluation, coefficients: np.n
         knot.times[-1] += _power_bar(raw, duration, batch.criteria["power"][0], c_power, tau_bar, qd_bar)
     if terms.limits_applied["torque"] is not None:
         _torque_limit_bar(raw.torque[0], terms.limits_applied["torque"], tau_bar)
+    if terms.limits_applied["torque_rate"] is not None:
+        knot.times[-1] += _torque_rate_bar(raw.torque[0], raw.t[0], terms.limits_applied["torque_rate"], tau_bar)
     rows, row_obstacle, row_weight = [], [], []
     if c_obstacle and len(evaluator.obstacles.kind):
         slopes = c_obstacle * _obstacle_slope(clearances, terms.safety_distance)

@@ -7,9 +7,11 @@ the velocity and torque limits into the URDF PyBullet loads), the URDF's own
 are the URDF's and are not listed here.
 
 The velocity, acceleration and jerk limits are checked on a plan's exact peaks and the torque
-and torque-rate limits on the limit check's instants (``verdict``); the torque rate is the only
-one the optimisers' penalty does not see (its gradient would need the dynamics' second
-derivatives): a plan that breaks it is told so by the verdict.
+and torque-rate limits on the limit check's instants (``verdict``).  The optimisers' penalty
+sees the torque rate as the secants of the cost grid's torques (``grid_torque_rates``): the
+exact rate's gradient would need the dynamics' second derivatives, the secants' needs only
+the torques' adjoint.  A secant is a mean of the rate over its interval, so the penalty sees
+a little less than the verdict; a plan pressed on the limit is told so by the verdict.
 """
 
 from __future__ import annotations
@@ -21,8 +23,8 @@ import numpy as np
 
 from viapoint.env.problem.scenario import ScenarioError
 
-__all__ = ["QUANTITIES", "RATE_STEP", "UNITS", "ActuatorLimits", "fastest_rest_to_rest", "relative_excess",
-           "resolve_limits", "torque_rates"]
+__all__ = ["QUANTITIES", "RATE_STEP", "UNITS", "ActuatorLimits", "fastest_rest_to_rest", "grid_torque_rates",
+           "relative_excess", "resolve_limits", "torque_rates"]
 
 QUANTITIES = ("velocity", "acceleration", "jerk", "torque", "torque_rate")
 UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3", "torque": "N m",
@@ -66,6 +68,11 @@ def fastest_rest_to_rest(distance: np.ndarray, velocity: np.ndarray | None,
     cruising = distance >= velocity**2 / acceleration
     times = np.where(cruising, distance / velocity + velocity / acceleration, 2.0 * np.sqrt(distance / acceleration))
     return float(np.max(times))
+
+
+def grid_torque_rates(torque: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The secant rates (..., N - 1, n) of torques (..., N, n) sampled at instants t (..., N)."""
+    return np.diff(torque, axis=-2) / np.diff(t, axis=-1)[..., None]
 
 
 def relative_excess(peaks: np.ndarray, limit: np.ndarray) -> np.ndarray:

@@ -32,6 +32,7 @@ from viapoint.env.problem.limits import (
     RATE_STEP,
     ActuatorLimits,
     fastest_rest_to_rest,
+    grid_torque_rates,
     relative_excess,
     resolve_limits,
     torque_rates,
@@ -503,8 +504,11 @@ class Problem:
         peaks = {"velocity": top_speed, "acceleration": summary.top_acceleration, "jerk": summary.top_jerk,
                  "torque": peak_torque}
         for name in self.actuator_limits.applied():
-            if name in peaks:  # the torque rate is the limit check's (``_check_torque``)
+            if name in peaks:
                 excess[name] = relative_excess(peaks[name], self.actuator_limits[name])
+        if self.actuator_limits["torque_rate"] is not None:  # the penalty's; the verdict's: ``_check_torque``
+            secants = np.abs(grid_torque_rates(raw.torque, raw.t)).max(axis=-2)
+            excess["torque_rate"] = relative_excess(secants, self.actuator_limits["torque_rate"])
         metrics = {
             "duration_s": duration,
             "energy_J": work,
@@ -524,7 +528,7 @@ class Problem:
             "f3_over_bound": np.divide(power_sq, bound, out=np.full_like(bound, np.nan), where=bound > 0),
         }
         for name in self.actuator_limits.applied():
-            if name in excess:
+            if name in peaks:
                 metrics[f"{name}_limit_violation"] = excess[name].max(axis=1)
         axis_angles = None
         if relative is not None:

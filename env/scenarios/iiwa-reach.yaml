@@ -15,5 +15,5 @@ obstacles:
   - {type: sphere, position: [0.62, 0.0, 0.48], radius: 0.06}
   - {type: box, position: [0.36, 0.25, 0.78], half_extents: [0.05, 0.05, 0.1]}
 variants:
-  avoid: {weights: {obstacle: 1, time: 1, power: 0, position: 1}, via_points: 1}
+  avoid: {weights: {obstacle: 1, time: 1, power: 0, position: 1}, via_points: 3}
   balanced: {weights: {obstacle: 1, time: 1, power: 1, position: 1}, via_points: 2}

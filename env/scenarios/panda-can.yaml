@@ -28,6 +28,6 @@ obstacles:   # the shelf turned by yaw 0.610865 rad (35 degrees) about its centr
   - {type: cylinder, position: [0.6013, 0.2745, 0.6200], radius: 0.033, length: 0.12}   # can on the right
   - {type: cylinder, position: [0.6062, 0.4244, 0.6200], radius: 0.033, length: 0.12}   # can behind
 variants:
-  avoid: {weights: {obstacle: 1, time: 1, power: 0, position: 1}, via_points: 2}
+  avoid: {weights: {obstacle: 1, time: 1, power: 0, position: 1}, via_points: 4}
   balanced: {weights: {obstacle: 1, time: 1, power: 1, position: 1}, via_points: 2}
 camera: {yaw: -25.0, pitch: -25.0}   # from behind the robot, into the compartment

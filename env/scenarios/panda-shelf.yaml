@@ -15,5 +15,5 @@ obstacles:
   - {type: box, position: [0.10, 0.76, 0.42], half_extents: [0.14, 0.015, 0.18]}   # back panel
   - {type: box, position: [0.10, 0.60, 0.24], half_extents: [0.14, 0.14, 0.01]}    # bottom board
 variants:
-  avoid: {weights: {obstacle: 1, time: 1, power: 0, position: 1}, via_points: 1}
+  avoid: {weights: {obstacle: 1, time: 1, power: 0, position: 1}, via_points: 3}
   balanced: {weights: {obstacle: 1, time: 1, power: 1, position: 1}, via_points: 2}

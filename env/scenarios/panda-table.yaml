@@ -15,5 +15,5 @@ obstacles:
   - {type: box, position: [0.55, 0.0, 0.05], half_extents: [0.25, 0.6, 0.05]}     # table top
   - {type: box, position: [0.50, 0.0, 0.2], half_extents: [0.05, 0.05, 0.1]}      # box on it
 variants:
-  avoid: {weights: {obstacle: 1, time: 1, power: 0, position: 1}, via_points: 1}
+  avoid: {weights: {obstacle: 1, time: 1, power: 0, position: 1}, via_points: 3}
   balanced: {weights: {obstacle: 1, time: 1, power: 1, position: 1}, via_points: 2}

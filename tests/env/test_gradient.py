@@ -97,16 +97,20 @@ def test_each_criterion_alone(iiwa, criterion):
             _assert_gradient(problem, x, weights)
 
 
-def test_limit_penalties():
-    """Joint limits (a via point beyond them), velocity, acceleration, jerk and torque limits (a
-    short duration; the torque limits a tenth of the datasheet's, which the identified arm's
-    light links stay within even then, the jerk limits a thousandth)."""
+def _tight_panda(**limits) -> Problem:
     scenario = load_scenario("panda-shelf")
-    tight = scenario.variants["avoid"].model_copy(update={"torque_limits": [8.7] * 4 + [1.2] * 3,
-                                                           "jerk_limits": [7.5] * 7})
-    scenario = scenario.model_copy(update={"variants": {**scenario.variants, "tight": tight}})
-    with Problem(scenario, variant="tight", final="free") as problem:
-        # the torque rate is the verdict's alone: not in the cost, so not in its gradient
+    tight = scenario.variants["avoid"].model_copy(update=limits)
+    return Problem(scenario.model_copy(update={"variants": {**scenario.variants, "tight": tight}}), variant="tight",
+                   final="free")
+
+
+def test_limit_penalties():
+    """Joint limits (a via point beyond them), velocity, acceleration, jerk, torque and torque-rate
+    limits (a short duration; the torque limits a tenth of the datasheet's, which the identified
+    arm's light links stay within even then, the jerk limits a thousandth, the torque-rate limits
+    a twentieth)."""
+    with _tight_panda(torque_limits=[8.7] * 4 + [1.2] * 3, jerk_limits=[7.5] * 7,
+                      torque_rate_limits=[50.0] * 7) as problem:
         assert problem.actuator_limits.applied() == ["velocity", "acceleration", "jerk", "torque", "torque_rate"]
         layout = problem.layout
         z = layout.encode(problem.initial_x)
@@ -119,8 +123,25 @@ def test_limit_penalties():
         for name in ("joint_limit_violation_rad", "velocity_limit_violation", "acceleration_limit_violation",
                      "jerk_limit_violation", "torque_limit_violation"):
             assert metrics[name][0] > 0, name
-        assert "torque_rate_limit_violation" not in metrics
+        assert "torque_rate_limit_violation" not in metrics  # the verdict's, on its own instants
         _assert_gradient(problem, x, h=1e-6)
+
+
+def test_the_torque_rate_penalty_is_the_steepest_secant_of_the_cost_grid():
+    """The penalty's torque-rate term, from PyBullet's own inverse dynamics on the cost grid's
+    states: zero under the datasheet's limit (1000 N m/s) on the initial plan, 1e6 times the
+    squared relative excesses of the steepest secants under a limit it breaks (2 N m/s)."""
+    with _tight_panda() as loose, _tight_panda(torque_rate_limits=[2.0] * 7) as tight:
+        x = loose.initial_x
+        assert loose.evaluate_batch(x[None]).penalty[0] == 0.0
+        batch = tight.evaluate_batch(x[None])
+        t, q, qd, qdd = batch.raw.t[0], batch.raw.q[0], batch.raw.qd[0], batch.raw.qdd[0]
+        torques = tight.scene.inverse_dynamics(q, qd, qdd)
+        secants = np.abs(np.diff(torques, axis=0) / np.diff(t)[:, None]).max(axis=0)
+        excess = np.maximum(secants - 2.0, 0.0) / 2.0
+        assert excess.max() > 0.1
+        assert batch.penalty[0] == pytest.approx(1e6 * np.sum(excess**2), rel=1e-6)
+        _assert_gradient(tight, x + 0.01)
 
 
 def test_decode_jacobian_is_the_derivative_of_the_encoding(elbow):

@@ -26,6 +26,7 @@ def test_the_default_grid_grows_with_the_via_points_and_the_study_keeps_its_own(
         assert problem.samples == 60  # a user's grid is kept as asked
 
 
+@pytest.mark.slow  # ~15 s: two BFGS runs at a held duration; make test stays under ten minutes
 def test_eight_via_points_on_the_default_grid_improve_on_two_and_the_grids_agree():
     """At T = 10 s on the two-link arm: BFGS with 8 via points, from the 2-via plan's spline
     resampled, lowers the dense grid's f3, and the cost grid it minimised agrees with it."""

@@ -152,7 +152,8 @@ def test_mesh_robot_shapes_are_conservative(name):
         scene.close()
 
 
-@pytest.mark.parametrize("scenario", ["paper-elbow", "iiwa-reach", "panda-can"])
+@pytest.mark.parametrize("scenario", ["paper-elbow", "iiwa-reach",
+                                      pytest.param("panda-can", marks=pytest.mark.slow)])  # 16 s of exact rows
 def test_pruned_fine_grid_equals_the_full_one(scenario):
     """Skipping fine samples that cannot hold a closer approach, and the fitted hulls' exact
     distance where the capsules' bound is not below the closest found, changes neither the

@@ -22,6 +22,7 @@ from collections.abc import Callable
 import numpy as np
 from pydantic import BaseModel, Field
 
+from viapoint.optimizers.constrained import constrained_polish
 from viapoint.optimizers.methods import (
     RESTART_GAIN,
     BFGSStepOptions,
@@ -58,6 +59,8 @@ class CMAESBFGSOptions(BFGSStepOptions, RestorationOptions):
     rounds: int = Field(4, ge=1, le=50, description="most rounds of search and polish")
     search: bool = Field(True, description="the global search; off, the start alone is polished (and restored), "
                          "as the ramp knots' polish is")
+    constrained: bool = Field(False, description="polish with SLSQP, each spline piece's velocity, acceleration "
+                              "and jerk limits held as constraints (the ramp knots' polish; see constrained.py)")
     ramps: bool = Field(True, description="on an arm with velocity or acceleration limits, with a time weight "
                         "and m >= 3 via points: plan on m - 2, then polish with a knot near each end (ramps)")
     workers: int | None = Field(None, ge=1, le=64, description="processes evaluating each population "
@@ -146,7 +149,8 @@ def run_cmaes_bfgs(objective: Objective, z0: np.ndarray, options: CMAESBFGSOptio
                 else:
                     message = _polish_route(objective, route, options, total - reserve, hard_end)
             for start in starts:
-                message = quasi_newton(objective, start, options, bounded=False)
+                message = constrained_polish(objective, start, options) if options.constrained else \
+                    quasi_newton(objective, start, options, bounded=False)
             if not options.search or objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):
                 break
     except Stop as stop:

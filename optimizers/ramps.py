@@ -10,8 +10,11 @@ time and has ``m >= 3`` via points, ``cmaes-bfgs`` plans on ``m - 2`` of them (`
 with_via_points``: the same scene, scaling and verdict), places knots at ``RAMP`` of the
 duration from each end on that plan's own spline (the clamped cubic through its knots and
 these two points is the same spline: the same plan, the same cost) and polishes the whole
-design from there with BFGS on the exact gradient, which then shortens the ends' intervals
-and the duration together.
+design from there on the exact gradient, which then shortens the ends' intervals and the
+duration together.  The polish is SLSQP with each piece's velocity, acceleration and jerk
+limits as constraints (``constrained``): such a plan ends pressed on its limits, in the
+penalty's stiff valley, where BFGS crept (iiwa-reach avoid, seeds 0/1/2 on the default
+budget: cost 3.40 / 4.30 / 2.93 with BFGS, 2.22 / 3.29 / 2.23 with SLSQP).
 """
 
 from __future__ import annotations
@@ -72,9 +75,9 @@ def ramped(minimize: Callable[..., OptimizeResult], problem: Problem, name: str,
            budget: int, seed: int, options: Mapping, callback: Callable | None) -> OptimizeResult:
     """``minimize(problem, name, ...)`` as the module says: the run on ``m - 2`` via points
     (option ``ramps`` off) on ``1 - RAMP_POLISH`` of the budget, its plan with ramp knots,
-    then the same method's polish and restoration alone (``search`` and ``warm_start`` off)
-    on the rest; the history, counts and time are the two runs' together.  A run cancelled on
-    fewer via points ends with its plan."""
+    then the same method's polish and restoration alone (``search`` and ``warm_start`` off,
+    ``constrained`` on) on the rest; the history, counts and time are the two runs' together.
+    A run cancelled on fewer via points ends with its plan."""
     m = problem.layout.via_points
     coarse = problem.with_via_points(m - 2)
     start = None if x0 is None else _without_ends(problem, np.asarray(x0, dtype=float), coarse)
@@ -85,7 +88,8 @@ def ramped(minimize: Callable[..., OptimizeResult], problem: Problem, name: str,
     if first.status == "cancelled" or left < 1:
         return _joined(problem, first, None, x)
     second = minimize(problem, name, x0=x, budget=left, seed=seed,
-                      options={**options, "ramps": False, "search": False, "warm_start": False}, callback=callback)
+                      options={**options, "ramps": False, "search": False, "warm_start": False, "constrained": True},
+                      callback=callback)
     return _joined(problem, first, second, x)
 
 

@@ -24,7 +24,7 @@ import numpy as np
 from viapoint.env.problem.scenario import ScenarioError
 
 __all__ = ["QUANTITIES", "RATE_STEP", "UNITS", "ActuatorLimits", "fastest_rest_to_rest", "grid_torque_rates",
-           "relative_excess", "resolve_limits", "torque_rates"]
+           "piece_peaks", "relative_excess", "resolve_limits", "torque_rates"]
 
 QUANTITIES = ("velocity", "acceleration", "jerk", "torque", "torque_rate")
 UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3", "torque": "N m",
@@ -68,6 +68,21 @@ def fastest_rest_to_rest(distance: np.ndarray, velocity: np.ndarray | None,
     cruising = distance >= velocity**2 / acceleration
     times = np.where(cruising, distance / velocity + velocity / acceleration, 2.0 * np.sqrt(distance / acceleration))
     return float(np.max(times))
+
+
+def piece_peaks(coefficients: np.ndarray, times: np.ndarray) -> dict[str, np.ndarray]:
+    """Each cubic piece's exact largest |velocity|, |acceleration| and |jerk| per joint,
+    (..., P, n) each, from the pieces' coefficients (..., P, 4, n) (``c0 s^3 + c1 s^2 + c2 s + c3``
+    on ``s`` in [0, h]) and the knot times (..., P + 1): the velocity is quadratic on a piece (an
+    end or its vertex), the acceleration linear (an end), the jerk constant."""
+    c0, c1, c2 = (coefficients[..., k, :] for k in range(3))
+    h = np.diff(times, axis=-1)[..., None]
+    speed = np.maximum(np.abs(c2), np.abs((3.0 * c0 * h + 2.0 * c1) * h + c2))
+    vertex = np.divide(-c1, 3.0 * c0, out=np.zeros_like(c1), where=c0 != 0.0)
+    inside = (c0 != 0.0) & (vertex > 0.0) & (vertex < h)
+    speed = np.where(inside, np.maximum(speed, np.abs((3.0 * c0 * vertex + 2.0 * c1) * vertex + c2)), speed)
+    acceleration = np.maximum(np.abs(2.0 * c1), np.abs(6.0 * c0 * h + 2.0 * c1))
+    return {"velocity": speed, "acceleration": acceleration, "jerk": np.abs(6.0 * c0)}
 
 
 def grid_torque_rates(torque: np.ndarray, t: np.ndarray) -> np.ndarray:

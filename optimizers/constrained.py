@@ -1,0 +1,110 @@
+"""A polish that holds the spline's exact limits as constraints: SLSQP on the exact gradient.
+
+A plan that minimises time ends pressed on its velocity, acceleration or jerk limits, in
+several pieces and joints at once.  The cost holds those limits by a stiff quadratic
+penalty (``criteria.limit_penalty``): near such a plan its curvature along a knot time is
+about 1e10 in box units where the time term's is about 1 (iiwa-reach avoid), and BFGS's
+line searches cross that valley in a dozen evaluations each ("precision loss").  SLSQP
+takes each piece's peak (``limits.piece_peaks``) as an inequality constraint instead and
+walks along the limits.  The constraints read only the spline (no dynamics, no distances):
+their Jacobian is a forward difference of one batched call, and their evaluations are not
+counted in the budget.  The torque and torque-rate limits, which need the dynamics, stay in
+the penalty.  After SLSQP, a plan that presses on no spline limit is run uniformly faster
+until it does, where that lowers the cost (``pressed_on_limits``; pressed before SLSQP too, the
+plans of the four avoid variants, 3 seeds each, were as often costlier as cheaper).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from scipy.optimize import minimize
+
+from viapoint.env import Problem
+from viapoint.env.core.spline import spline_coefficients
+from viapoint.env.problem.limits import piece_peaks
+from viapoint.optimizers.methods import QuasiNewtonOptions, quasi_newton
+from viapoint.optimizers.objective import Objective, Stop
+
+__all__ = ["CONSTRAINED_QUANTITIES", "JACOBIAN_STEP", "ORDERS", "constrained_polish", "limit_constraints",
+           "pressed_on_limits"]
+
+#: The limits the polish holds as constraints: those exact on the spline's pieces.
+CONSTRAINED_QUANTITIES = ("velocity", "acceleration", "jerk")
+#: The forward-difference step of the constraints' Jacobian, in box units.
+JACOBIAN_STEP = 1e-7
+
+
+def limit_constraints(problem: Problem) -> Callable[[np.ndarray], np.ndarray] | None:
+    """``g(Z) -> (B, C)``: ``1 - peak / limit`` of every piece, joint and limited quantity of
+    ``CONSTRAINED_QUANTITIES`` at box points Z (B, D), as evaluated (on-goal projection
+    included); >= 0 within the limits.  None where the problem limits none of them."""
+    limits = {name: problem.actuator_limits[name] for name in CONSTRAINED_QUANTITIES
+              if problem.actuator_limits[name] is not None}
+    if not limits:
+        return None
+
+    def margins(Z: np.ndarray) -> np.ndarray:
+        X = problem.design(problem.layout.decode(np.atleast_2d(Z), clip=False))
+        times, positions = problem.layout.knots_batch(X, problem.start)
+        peaks = piece_peaks(spline_coefficients(times, positions), times)
+        return np.concatenate([(1.0 - peaks[name] / limit).reshape(len(X), -1) for name, limit in limits.items()],
+                              axis=1)
+
+    return margins
+
+
+def constrained_polish(objective: Objective, z0: np.ndarray, options: QuasiNewtonOptions) -> str:
+    """SLSQP from ``z0`` in the box on the objective's exact gradient, the problem's
+    ``limit_constraints`` held; scipy's message.  Where the problem has no such limits, or the
+    objective is a stage on other weights, BFGS (``methods.quasi_newton``) instead."""
+    margins = limit_constraints(objective.problem)
+    if margins is None or objective.weights is not None:
+        return quasi_newton(objective, z0, options, bounded=False)
+    steps = JACOBIAN_STEP * np.eye(len(z0))
+
+    def jacobian(z: np.ndarray) -> np.ndarray:
+        values = margins(np.vstack([z, z + steps]))
+        return ((values[1:] - values[0]) / JACOBIAN_STEP).T
+
+    end, message = objective.budget, "budget"
+    objective.budget = end - 2  # for the press after SLSQP
+    try:
+        message = str(minimize(objective.value_and_gradient, np.clip(z0, -1.0, 1.0), jac=True, method="SLSQP",
+                               bounds=[(-1.0, 1.0)] * len(z0),
+                               constraints=[{"type": "ineq", "fun": lambda z: margins(z[None])[0], "jac": jacobian}],
+                               options={"maxiter": 10**6, "ftol": options.gtol**2},
+                               callback=lambda *_: objective.iteration_done()).message)
+    except Stop as stop:
+        if stop.reason != "budget":
+            raise
+    finally:
+        objective.budget = end
+    if objective.best_z is not None:
+        pressed_on_limits(objective, objective.best_z)
+    return message
+
+
+#: The order in T of each constrained quantity: run uniformly 1 / s times faster, a plan's
+#: velocities grow by s, its accelerations by s^2, its jerks by s^3.
+ORDERS = {"velocity": 1, "acceleration": 2, "jerk": 3}
+
+
+def pressed_on_limits(objective: Objective, z: np.ndarray) -> np.ndarray:
+    """``z`` run uniformly faster until its first spline limit binds, where that lowers the cost
+    (one evaluation), else ``z``.  The path and the samples' configurations stay, so the obstacle
+    and position terms do too; where the time is weighted and no limit binds, as a polish cut
+    short on a cost its obstacle term dominates leaves a plan (panda-can avoid: 5 % from its
+    nearest limit), the time term falls.  The torque limits are the cost's to weigh."""
+    problem = objective.problem
+    x = problem.design(problem.layout.decode(z[None]))[0]
+    times, positions = problem.layout.knots(x, problem.start)
+    peaks = piece_peaks(spline_coefficients(times[None], positions[None])[0], times)
+    speedup = min(float(np.max(peaks[name] / problem.actuator_limits[name])) ** (-1.0 / order)
+                  for name, order in ORDERS.items() if problem.actuator_limits[name] is not None)
+    duration = max(times[-1] / speedup, problem.layout.duration_range[0])
+    if speedup <= 1.0 or duration >= times[-1]:
+        return z
+    faster = problem.layout.encode(problem.layout.retimed(x, duration))
+    return faster if objective(faster) < objective(z) else z

@@ -25,7 +25,7 @@ from viapoint.env import Problem
 from viapoint.env.core.spline import spline_coefficients
 from viapoint.env.problem.limits import piece_peaks
 from viapoint.optimizers.methods import QuasiNewtonOptions, quasi_newton
-from viapoint.optimizers.objective import Objective, Stop
+from viapoint.optimizers.objective import BUDGET_SPENT, Objective, Stop
 
 __all__ = ["CONSTRAINED_QUANTITIES", "JACOBIAN_STEP", "ORDERS", "constrained_polish", "limit_constraints",
            "pressed_on_limits"]
@@ -68,7 +68,7 @@ def constrained_polish(objective: Objective, z0: np.ndarray, options: QuasiNewto
         values = margins(np.vstack([z, z + steps]))
         return ((values[1:] - values[0]) / JACOBIAN_STEP).T
 
-    end, message = objective.budget, "budget"
+    end, message = objective.budget, BUDGET_SPENT
     objective.budget = end - 2  # for the press after SLSQP
     try:
         message = str(minimize(objective.value_and_gradient, np.clip(z0, -1.0, 1.0), jac=True, method="SLSQP",

@@ -31,7 +31,7 @@ from viapoint.optimizers.methods import (
     default_popsize,
     quasi_newton,
 )
-from viapoint.optimizers.objective import Objective, Stop
+from viapoint.optimizers.objective import BUDGET_SPENT, Objective, Stop
 from viapoint.optimizers.pycma import cma
 from viapoint.optimizers.restoration import ROUTE_SEED, RestorationOptions, restore, route_design
 
@@ -108,7 +108,7 @@ def _polish_route(objective: Objective, route: np.ndarray, options: CMAESBFGSOpt
     """The polish from a planned route, within ``hard_end`` evaluations; where the best plan is
     infeasible after it too, the rounds end there (the restoration is likely needed, and costly,
     in such a scene), else at ``rounds_end`` again."""
-    objective.budget, message = hard_end, "budget"
+    objective.budget, message = hard_end, BUDGET_SPENT
     try:
         message = quasi_newton(objective, route, options, bounded=False)
     except Stop as stop:
@@ -127,7 +127,7 @@ def run_cmaes_bfgs(objective: Objective, z0: np.ndarray, options: CMAESBFGSOptio
     restoring = options.restoration and objective.weights is None
     reserve = int(options.restoration_share * (total - objective.evaluations)) if restoring else 0
     objective.budget = total - reserve  # the rounds end where the reserve begins
-    message, rounds = "budget", 0
+    message, rounds = BUDGET_SPENT, 0
     try:
         how = ""
         for round_ in range(options.rounds):

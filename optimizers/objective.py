@@ -20,7 +20,7 @@ from viapoint.env.problem.evaluation import BatchEvaluation
 from viapoint.optimizers.pool import evaluate_in_worker
 from viapoint.optimizers.scoring import safe_costs
 
-__all__ = ["MAIN_STAGE", "Objective", "Progress", "Stop"]
+__all__ = ["BUDGET_SPENT", "MAIN_STAGE", "Objective", "Progress", "Stop"]
 
 log = logging.getLogger("viapoint.optimizers")
 
@@ -60,6 +60,10 @@ class Progress:
     stage: str = MAIN_STAGE
     stage_share: float = 1.0
     stage_best: float | None = None
+
+
+#: A method's message where it ended because the budget ran out.
+BUDGET_SPENT = "the budget spent"
 
 
 class Stop(Exception):

@@ -3,7 +3,7 @@
 A plan that minimises time ends pressed on its velocity, acceleration or jerk limits, in
 several pieces and joints at once.  The cost holds those limits by a stiff quadratic
 penalty (``criteria.limit_penalty``): near such a plan its curvature along a knot time is
-about 1e10 in box units where the time term's is about 1 (iiwa-reach avoid), and BFGS's
+about 7e9 in box units where the time term's is about 1 (iiwa-reach avoid), and BFGS's
 line searches cross that valley in a dozen evaluations each ("precision loss").  SLSQP
 takes each piece's peak (``limits.piece_peaks``) as an inequality constraint instead and
 walks along the limits.  The constraints read only the spline (no dynamics, no distances):
@@ -30,8 +30,11 @@ from viapoint.optimizers.objective import BUDGET_SPENT, Objective, Stop
 __all__ = ["CONSTRAINED_QUANTITIES", "JACOBIAN_STEP", "ORDERS", "constrained_polish", "limit_constraints",
            "pressed_on_limits"]
 
-#: The limits the polish holds as constraints: those exact on the spline's pieces.
-CONSTRAINED_QUANTITIES = ("velocity", "acceleration", "jerk")
+#: The limits the polish holds as constraints, those exact on the spline's pieces, with their
+#: order in T: run uniformly 1 / s times faster, a plan's velocities grow by s, its
+#: accelerations by s^2, its jerks by s^3.
+ORDERS = {"velocity": 1, "acceleration": 2, "jerk": 3}
+CONSTRAINED_QUANTITIES = tuple(ORDERS)
 #: The forward-difference step of the constraints' Jacobian, in box units.
 JACOBIAN_STEP = 1e-7
 
@@ -86,14 +89,9 @@ def constrained_polish(objective: Objective, z0: np.ndarray, options: QuasiNewto
     return message
 
 
-#: The order in T of each constrained quantity: run uniformly 1 / s times faster, a plan's
-#: velocities grow by s, its accelerations by s^2, its jerks by s^3.
-ORDERS = {"velocity": 1, "acceleration": 2, "jerk": 3}
-
-
 def pressed_on_limits(objective: Objective, z: np.ndarray) -> np.ndarray:
     """``z`` run uniformly faster until its first spline limit binds, where that lowers the cost
-    (one evaluation), else ``z``.  The path and the samples' configurations stay, so the obstacle
+    (two evaluations: both points), else ``z``.  The path and the samples' configurations stay, so the obstacle
     and position terms do too; where the time is weighted and no limit binds, as a polish cut
     short on a cost its obstacle term dominates leaves a plan (panda-can avoid: 5 % from its
     nearest limit), the time term falls.  The torque limits are the cost's to weigh."""

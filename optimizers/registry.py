@@ -29,7 +29,7 @@ from viapoint.optimizers.methods import (
     run_nelder_mead,
     run_random_search,
 )
-from viapoint.optimizers.objective import Objective, Progress, Stop
+from viapoint.optimizers.objective import BUDGET_SPENT, Objective, Progress, Stop
 from viapoint.optimizers.peers.drake import PREFIX as DRAKE_PREFIX
 from viapoint.optimizers.peers.drake import DrakeOptions, check_drake, run_drake
 from viapoint.optimizers.peers.ompl import PREFIX as OMPL_PREFIX
@@ -233,7 +233,7 @@ def minimize(
             z0 = _warm_start(spec, objective, z0, settings, seed)
             message, status = spec.run(objective, z0, settings, seed), "converged"
         except Stop as stop:
-            message, status = stop.reason, stop.reason
+            message, status = BUDGET_SPENT if stop.reason == "budget" else stop.reason, stop.reason
     return OptimizeResult(
         x=problem.design(problem.layout.decode(objective.best_z)),
         z=objective.best_z,

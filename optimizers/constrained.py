@@ -49,13 +49,19 @@ def limit_constraints(problem: Problem) -> Callable[[np.ndarray], np.ndarray] | 
         return None
 
     def margins(Z: np.ndarray) -> np.ndarray:
-        X = problem.design(problem.layout.decode(np.atleast_2d(Z), clip=False))
-        times, positions = problem.layout.knots_batch(X, problem.start)
-        peaks = piece_peaks(spline_coefficients(times, positions), times)
-        return np.concatenate([(1.0 - peaks[name] / limit).reshape(len(X), -1) for name, limit in limits.items()],
+        _, _, peaks = _design_peaks(problem, np.atleast_2d(Z))
+        return np.concatenate([(1.0 - peaks[name] / limit).reshape(len(Z), -1) for name, limit in limits.items()],
                               axis=1)
 
     return margins
+
+
+def _design_peaks(problem: Problem, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """Box points Z (B, D) as evaluated (on-goal projection included): their designs X, knot
+    times (B, m + 2) and each piece's peaks (``limits.piece_peaks``, (B, P, n) each)."""
+    X = problem.design(problem.layout.decode(Z, clip=False))
+    times, positions = problem.layout.knots_batch(X, problem.start)
+    return X, times, piece_peaks(spline_coefficients(times, positions), times)
 
 
 def constrained_polish(objective: Objective, z0: np.ndarray, options: QuasiNewtonOptions) -> str:
@@ -96,13 +102,11 @@ def pressed_on_limits(objective: Objective, z: np.ndarray) -> np.ndarray:
     short on a cost its obstacle term dominates leaves a plan (panda-can avoid: 5 % from its
     nearest limit), the time term falls.  The torque limits are the cost's to weigh."""
     problem = objective.problem
-    x = problem.design(problem.layout.decode(z[None]))[0]
-    times, positions = problem.layout.knots(x, problem.start)
-    peaks = piece_peaks(spline_coefficients(times[None], positions[None])[0], times)
+    X, times, peaks = _design_peaks(problem, z[None])
     speedup = min(float(np.max(peaks[name] / problem.actuator_limits[name])) ** (-1.0 / order)
                   for name, order in ORDERS.items() if problem.actuator_limits[name] is not None)
-    duration = max(times[-1] / speedup, problem.layout.duration_range[0])
-    if speedup <= 1.0 or duration >= times[-1]:
+    duration = max(times[0, -1] / speedup, problem.layout.duration_range[0])
+    if speedup <= 1.0 or duration >= times[0, -1]:
         return z
-    faster = problem.layout.encode(problem.layout.retimed(x, duration))
+    faster = problem.layout.encode(problem.layout.retimed(X[0], duration))
     return faster if objective(faster) < objective(z) else z

@@ -61,8 +61,42 @@ def _damped_step(jac, error, normal, cramer, solution):
 
 
 @njit(**LEAF)
-def _project(model, data, q, goal, limits, iterations, jac, scratch):
-    """q moved onto goal's IK set in place (see ``project_on_goal``); jac (3, n), scratch (9, 3)."""
+def _block_outward(jac, q, limits, joints):
+    """Joints on a limit whose step (joints[0]) points out of it, blocked (joints[1] = 1, their
+    Jacobian columns zeroed) so that the next solve moves the others; whether any was new.
+    Clipping such a step instead would leave the free joints a step made for all of them, and
+    the projection would creep along the limit, never settling (a second projection moving on)."""
+    newly = False
+    for j in range(q.shape[0]):
+        if joints[1, j] == 0.0 and ((q[j] <= limits[j, 0] and joints[0, j] < 0.0)
+                                    or (q[j] >= limits[j, 1] and joints[0, j] > 0.0)):
+            joints[1, j] = 1.0
+            newly = True
+            for a in range(jac.shape[0]):
+                jac[a, j] = 0.0
+    return newly
+
+
+@njit(**LEAF)
+def _joint_steps(jac, solution, joints):
+    """joints[0] = J^T solution."""
+    for j in range(jac.shape[1]):
+        step = 0.0
+        for a in range(jac.shape[0]):
+            step += jac[a, j] * solution[a]
+        joints[0, j] = step
+
+
+@njit(**LEAF)
+def _take_steps(q, limits, joints):
+    for j in range(q.shape[0]):
+        q[j] = min(max(q[j] + joints[0, j], limits[j, 0]), limits[j, 1])
+
+
+@njit(**LEAF)
+def _project(model, data, q, goal, limits, iterations, jac, scratch, joints):
+    """q moved onto goal's IK set in place (see ``project_on_goal``); jac (3, n), scratch (9, 3),
+    joints (2, n)."""
     normal, cramer, ee, error, solution = scratch[0:3], scratch[3:6], scratch[6], scratch[7], scratch[8]
     n = q.shape[0]
     for _ in range(iterations):
@@ -73,11 +107,18 @@ def _project(model, data, q, goal, limits, iterations, jac, scratch):
         if error[0] ** 2 + error[1] ** 2 + error[2] ** 2 < 1e-26:
             break
         _position_jacobian(model, data, ee, jac)
-        if not _damped_step(jac, error, normal, cramer, solution):
+        joints[1, :] = 0.0
+        solved = True
+        for _ in range(n + 1):
+            solved = _damped_step(jac, error, normal, cramer, solution)
+            if not solved:
+                break
+            _joint_steps(jac, solution, joints)
+            if not _block_outward(jac, q, limits, joints):
+                break
+        if not solved:
             break
-        for j in range(n):
-            step = jac[0, j] * solution[0] + jac[1, j] * solution[1] + jac[2, j] * solution[2]
-            q[j] = min(max(q[j] + step, limits[j, 0]), limits[j, 1])
+        _take_steps(q, limits, joints)
 
 
 @njit(cache=True, nogil=True)
@@ -93,8 +134,9 @@ def project_on_goal(model, configurations, goals, limits, iterations):
     model = Model(*model)
     out = configurations.copy()
     data, jac, scratch = new_data(model), np.empty((3, out.shape[1])), np.empty((9, 3))
+    joints = np.empty((2, out.shape[1]))
     for r in range(out.shape[0]):
-        _project(model, data, out[r], goals[r], limits, iterations, jac, scratch)
+        _project(model, data, out[r], goals[r], limits, iterations, jac, scratch, joints)
     return out
 
 
@@ -191,7 +233,7 @@ def _solve_damped(jac, error, system, solution):
 
 
 @njit(**LEAF)
-def _project_pose(model, data, q, goal, rotation, limits, iterations, jac, system, vectors):
+def _project_pose(model, data, q, goal, rotation, limits, iterations, jac, system, vectors, joints):
     """q moved onto the goal pose's IK set in place (see ``project_on_pose``)."""
     error, solution = vectors[0], vectors[1]
     n = q.shape[0]
@@ -205,13 +247,18 @@ def _project_pose(model, data, q, goal, rotation, limits, iterations, jac, syste
             for a in range(6):
                 error[a] *= shrink
         _pose_jacobian(model, data, jac)
-        if not _solve_damped(jac, error, system, solution):
+        joints[1, :] = 0.0
+        solved = True
+        for _ in range(n + 1):
+            solved = _solve_damped(jac, error, system, solution)
+            if not solved:
+                break
+            _joint_steps(jac, solution, joints)
+            if not _block_outward(jac, q, limits, joints):
+                break
+        if not solved:
             break
-        for j in range(n):
-            step = 0.0
-            for a in range(6):
-                step += jac[a, j] * solution[a]
-            q[j] = min(max(q[j] + step, limits[j, 0]), limits[j, 1])
+        _take_steps(q, limits, joints)
 
 
 @njit(cache=True, nogil=True)
@@ -222,7 +269,7 @@ def project_on_pose(model, configurations, goals, rotations, limits, iterations)
     model = Model(*model)
     out = configurations.copy()
     data, jac = new_data(model), np.empty((6, out.shape[1]))
-    system, vectors = np.empty((6, 7)), np.empty((2, 6))
+    system, vectors, joints = np.empty((6, 7)), np.empty((2, 6)), np.empty((2, out.shape[1]))
     for r in range(out.shape[0]):
-        _project_pose(model, data, out[r], goals[r], rotations[r], limits, iterations, jac, system, vectors)
+        _project_pose(model, data, out[r], goals[r], rotations[r], limits, iterations, jac, system, vectors, joints)
     return out

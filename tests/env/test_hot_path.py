@@ -257,6 +257,32 @@ def test_goal_projection_lands_on_the_goal_and_keeps_what_is_there(iiwa):
     assert np.all(np.linalg.norm(projected - start, axis=1) < 0.5)  # a nearby point of the set
 
 
+@pytest.mark.parametrize("pose", [False, True], ids=["position", "pose"])
+def test_goal_projection_pressed_on_a_joint_limit_moves_the_other_joints_and_settles(pose):
+    """Goals reached with one joint on its limit (forward kinematics of such configurations),
+    projected from starts that press that joint on it: the projection ends on the goal with the
+    limit held, and projecting its result again changes nothing (the result is what is judged:
+    ``Problem.report`` projects its design again)."""
+    with Problem("panda-can", variant="balanced") as panda:
+        rng = np.random.default_rng(4)
+        limits, evaluator, joint = panda.limits, panda.evaluator, 1
+        inside = limits[:, 0] + (limits[:, 1] - limits[:, 0]) * rng.uniform(0.3, 0.7, (12, panda.dof))
+        inside[:, joint] = limits[joint, 1]
+        goals = evaluator.end_effector(inside)
+        starts = np.clip(inside + 0.15 * rng.normal(size=inside.shape), limits[:, 0], limits[:, 1])
+        starts[:, joint] = limits[joint, 1]
+        if pose:
+            rotations = evaluator.tool_rotations(inside)
+            project = [lambda q, r=r: evaluator.project_on_pose(q, goals[r], rotations[r], limits) for r in range(12)]
+        else:
+            project = [lambda q, r=r: evaluator.project_on_goal(q, goals[r], limits) for r in range(12)]
+        for r in range(12):
+            projected = project[r](starts[r][None])
+            assert np.all(projected >= limits[:, 0]) and np.all(projected <= limits[:, 1])
+            np.testing.assert_allclose(evaluator.end_effector(projected)[0], goals[r], atol=1e-9)
+            np.testing.assert_allclose(project[r](projected), projected, atol=1e-12)
+
+
 def test_compiled_reductions_equal_the_numpy_references():
     """The kernel's refined minima and exact joint ranges against criteria.refined_minimum and
     spline.position_range / peak_speed (the readable references)."""

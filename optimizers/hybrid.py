@@ -59,8 +59,9 @@ class CMAESBFGSOptions(BFGSStepOptions, RestorationOptions):
     rounds: int = Field(4, ge=1, le=50, description="most rounds of search and polish")
     search: bool = Field(True, description="the global search; off, the start alone is polished (and restored), "
                          "as the ramp knots' polish is")
-    constrained: bool = Field(False, description="polish with SLSQP, each spline piece's velocity, acceleration "
-                              "and jerk limits held as constraints (the ramp knots' polish; see constrained.py)")
+    constrained: bool = Field(True, description="where the arm has velocity, acceleration or jerk limits, polish "
+                              "with SLSQP, each spline piece's peaks of them held as constraints (see constrained.py); "
+                              "off: BFGS, the limits in the penalty alone")
     ramps: bool = Field(True, description="on an arm with velocity or acceleration limits, with a time weight "
                         "and m >= 3 via points: plan on m - 2, then polish with a knot near each end (ramps)")
     workers: int | None = Field(None, ge=1, le=64, description="processes evaluating each population "

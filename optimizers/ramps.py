@@ -75,8 +75,8 @@ def ramped(minimize: Callable[..., OptimizeResult], problem: Problem, name: str,
            budget: int, seed: int, options: Mapping, callback: Callable | None) -> OptimizeResult:
     """``minimize(problem, name, ...)`` as the module says: the run on ``m - 2`` via points
     (option ``ramps`` off) on ``1 - RAMP_POLISH`` of the budget, its plan with ramp knots,
-    then the same method's polish and restoration alone (``search`` and ``warm_start`` off,
-    ``constrained`` on) on the rest; the history, counts and time are the two runs' together.
+    then the same method's polish and restoration alone (``search`` and ``warm_start`` off;
+    ``constrained``, on by default, as given) on the rest; the history, counts and time are the two runs' together.
     A run cancelled on fewer via points ends with its plan."""
     m = problem.layout.via_points
     coarse = problem.with_via_points(m - 2)
@@ -88,7 +88,7 @@ def ramped(minimize: Callable[..., OptimizeResult], problem: Problem, name: str,
     if first.status == "cancelled" or left < 1:
         return _joined(problem, first, None, x)
     second = minimize(problem, name, x0=x, budget=left, seed=seed,
-                      options={**options, "ramps": False, "search": False, "warm_start": False, "constrained": True},
+                      options={**options, "ramps": False, "search": False, "warm_start": False},
                       callback=callback)
     return _joined(problem, first, second, x)
 

@@ -70,8 +70,8 @@ def test_the_constrained_polish_keeps_the_limits_and_falls_back_to_bfgs_without_
         peak = np.max(np.asarray(problem.report(result.x).metrics["peak_velocity_rad_s"]) / 0.25)
         assert 0.99 < peak <= 1.0 + 1e-6  # pressed on the limit, within it
     with Problem("paper-elbow", variant="test2") as study:
-        plain = minimize(study, "cmaes-bfgs", seed=0, budget=600, options=POLISH)
-        constrained = minimize(study, "cmaes-bfgs", seed=0, budget=600, options={**POLISH, "constrained": True})
+        plain = minimize(study, "cmaes-bfgs", seed=0, budget=600, options={**POLISH, "constrained": False})
+        constrained = minimize(study, "cmaes-bfgs", seed=0, budget=600, options=POLISH)
         np.testing.assert_array_equal(constrained.x, plain.x)
 
 

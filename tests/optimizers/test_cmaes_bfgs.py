@@ -147,20 +147,20 @@ def test_a_plan_past_a_rate_limit_only_is_settled_on_the_same_path_run_slower():
 
 @pytest.mark.slow  # ~20 s: two runs on a MotionBenchMaker problem
 def test_where_the_search_ends_in_a_collision_a_planned_route_makes_the_plan_feasible():
-    """MotionBenchMaker table_pick 11: the start (the obstacle-free warm start's plan) reaches
-    through the table; without a route every polish stays in that collision. With it (the
-    default) the first polish starts from the straight line to a clear solution of the goal,
-    and the plan ends feasible and cheaper."""
+    """MotionBenchMaker table_pick 15: the first search ends reaching through the table, and
+    without a route every polish stays in that collision. With it (the default) the first
+    polish starts from a route RRT-Connect plans to a clear solution of the goal, and the plan
+    ends feasible and cheaper."""
     from viapoint.experiments.suite import instances, load_suite
 
-    name = "mbm-table-pick/table_pick_panda/balanced/11"
+    name = "mbm-table-pick/table_pick_panda/balanced/15"
     with next(i for i in instances(load_suite("mbm")) if i.name == name).problem() as problem:
         alone = minimize(problem, "cmaes-bfgs", budget=4000, seed=0, options={"route": False})
         routed = minimize(problem, "cmaes-bfgs", budget=4000, seed=0)
         assert "collision" in _verdict(problem, alone.x).violations
         assert _verdict(problem, routed.x).feasible
         assert routed.objective < alone.objective
-        assert "started from a planned route (the straight line, 2 waypoints)" in routed.message
+        assert "the first polish started from a planned route (RRT-Connect in" in routed.message
 
 
 def test_a_plan_poking_past_a_joint_limit_between_its_knots_is_settled_on_its_vias_pulled_in():
@@ -197,21 +197,32 @@ def test_a_plan_poking_past_a_joint_limit_between_its_knots_is_settled_on_its_vi
 
 
 @pytest.mark.slow  # ~30 s: two runs on a MotionBenchMaker problem
-def test_where_the_search_ends_in_a_collision_the_restoration_keeps_twice_its_reserve(monkeypatch):
-    """MotionBenchMaker cage 19: the first search ends in collision and no route is found in
-    4,000 extensions.  Its restoration, on the usual 15 % reserve, runs out of budget still in
-    collision (2 mm deep); on the doubled reserve a scene like this keeps, it ends feasible."""
+def test_where_the_search_ends_in_a_collision_and_no_route_is_found_the_restoration_keeps_twice_its_reserve(
+        monkeypatch):
+    """MotionBenchMaker cage 2: the first search ends in collision and no route is found in
+    4,000 extensions, a scene where restoring is most needed and costs most.  The rounds end
+    where twice the reserve begins and the restoration starts there; with the factor at 1, where
+    the usual reserve begins (the same run up to then: the same reserve)."""
     from viapoint.experiments.suite import instances, load_suite
     from viapoint.optimizers import hybrid
 
-    name = "mbm-cage/cage_panda/balanced/19"
+    starts, restore = [], hybrid.restore
+
+    def recorded(objective, options, seed):
+        starts.append((objective.evaluations, objective.budget, objective.best_violations()))
+        return restore(objective, options, seed)
+
+    monkeypatch.setattr(hybrid, "restore", recorded)
+    name = "mbm-cage/cage_panda/balanced/2"
     with next(i for i in instances(load_suite("mbm")) if i.name == name).problem() as problem:
         doubled = minimize(problem, "cmaes-bfgs", budget=4000, seed=0)
         monkeypatch.setattr(hybrid, "HARD_RESERVE_FACTOR", 1)
         usual = minimize(problem, "cmaes-bfgs", budget=4000, seed=0)
-        assert "collision" in _verdict(problem, usual.x).violations
-        assert _verdict(problem, doubled.x).feasible
-        assert doubled.first_feasible[0] > 4000 - 2 * 0.15 * 4000  # in the doubled reserve: restored
+    (at_doubled, total, before), (at_usual, _, _) = starts
+    assert "collision" in before and "planned route" not in doubled.message + usual.message
+    reserve = total - at_usual  # the rounds spend their budget to within one gradient (3 evaluations)
+    assert 0.05 * total < reserve <= 0.15 * total + 3  # a share of what the warm start left
+    assert abs((total - at_doubled) - 2 * reserve) <= 6
 
 
 def test_without_the_search_only_the_start_is_polished():

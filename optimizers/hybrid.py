@@ -5,7 +5,9 @@ converges slowly in their narrow valleys; BFGS on the exact gradient converges i
 hundred evaluations, but only to the basin it starts in, often the collision basin of
 the obstacle-free route.  So: the obstacle-free warm start (as the other methods), CMA-ES
 with IPOP restarts for a share of the budget (each restart's best point a candidate
-basin), BFGS from the best distinct basins, and rounds of both, each restart's population
+basin), the polish from the best distinct basins (on an arm with velocity, acceleration or
+jerk limits SLSQP with the spline's peaks of them as constraints, ``constrained.py``; BFGS
+elsewhere), and rounds of both, each restart's population
 doubled, while a round still improves the best.  Where the first search's best point is in
 collision, its basins are routes through an obstacle, and the first polish starts from a
 planned collision-free route instead (``route``: the straight line to a clear solution of the

@@ -76,8 +76,8 @@ def ramped(minimize: Callable[..., OptimizeResult], problem: Problem, name: str,
     """``minimize(problem, name, ...)`` as the module says: the run on ``m - 2`` via points
     (option ``ramps`` off) on ``1 - RAMP_POLISH`` of the budget, its plan with ramp knots,
     then the same method's polish and restoration alone (``search`` and ``warm_start`` off;
-    ``constrained``, on by default, as given) on the rest; the history, counts and time are the two runs' together.
-    A run cancelled on fewer via points ends with its plan."""
+    ``constrained``, on by default, as given) on the rest; the history, counts and time are
+    the two runs' together.  A run cancelled on fewer via points ends with its plan."""
     m = problem.layout.via_points
     coarse = problem.with_via_points(m - 2)
     start = None if x0 is None else _without_ends(problem, np.asarray(x0, dtype=float), coarse)

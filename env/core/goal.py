@@ -88,9 +88,25 @@ def _joint_steps(jac, solution, joints):
 
 
 @njit(**LEAF)
-def _take_steps(q, limits, joints):
+def _free_step(jac, error, q, limits, joints, system, cramer, solution):
+    """One damped Gauss-Newton step of q (in place) towards the residual ``error`` by the joints
+    free to move (``_block_outward``), held inside the limits; False if the solve is singular.
+    A position residual (3 rows) is solved by Cramer's rule on system (3, 3) with ``cramer``, a
+    pose residual (6 rows) by elimination on system (6, 7)."""
+    joints[1, :] = 0.0
+    for _ in range(q.shape[0] + 1):
+        if jac.shape[0] == 3:
+            solved = _damped_step(jac, error, system, cramer, solution)
+        else:
+            solved = _solve_damped(jac, error, system, solution)
+        if not solved:
+            return False
+        _joint_steps(jac, solution, joints)
+        if not _block_outward(jac, q, limits, joints):
+            break
     for j in range(q.shape[0]):
         q[j] = min(max(q[j] + joints[0, j], limits[j, 0]), limits[j, 1])
+    return True
 
 
 @njit(**LEAF)
@@ -98,7 +114,6 @@ def _project(model, data, q, goal, limits, iterations, jac, scratch, joints):
     """q moved onto goal's IK set in place (see ``project_on_goal``); jac (3, n), scratch (9, 3),
     joints (2, n)."""
     normal, cramer, ee, error, solution = scratch[0:3], scratch[3:6], scratch[6], scratch[7], scratch[8]
-    n = q.shape[0]
     for _ in range(iterations):
         frames(model, data, q)
         link_point(data, model.ee_link, model.ee_offset, ee)
@@ -107,18 +122,8 @@ def _project(model, data, q, goal, limits, iterations, jac, scratch, joints):
         if error[0] ** 2 + error[1] ** 2 + error[2] ** 2 < 1e-26:
             break
         _position_jacobian(model, data, ee, jac)
-        joints[1, :] = 0.0
-        solved = True
-        for _ in range(n + 1):
-            solved = _damped_step(jac, error, normal, cramer, solution)
-            if not solved:
-                break
-            _joint_steps(jac, solution, joints)
-            if not _block_outward(jac, q, limits, joints):
-                break
-        if not solved:
+        if not _free_step(jac, error, q, limits, joints, normal, cramer, solution):
             break
-        _take_steps(q, limits, joints)
 
 
 @njit(cache=True, nogil=True)
@@ -236,7 +241,6 @@ def _solve_damped(jac, error, system, solution):
 def _project_pose(model, data, q, goal, rotation, limits, iterations, jac, system, vectors, joints):
     """q moved onto the goal pose's IK set in place (see ``project_on_pose``)."""
     error, solution = vectors[0], vectors[1]
-    n = q.shape[0]
     for _ in range(iterations):
         frames(model, data, q)
         size = _pose_error(data, model, goal, rotation, error)
@@ -247,18 +251,8 @@ def _project_pose(model, data, q, goal, rotation, limits, iterations, jac, syste
             for a in range(6):
                 error[a] *= shrink
         _pose_jacobian(model, data, jac)
-        joints[1, :] = 0.0
-        solved = True
-        for _ in range(n + 1):
-            solved = _solve_damped(jac, error, system, solution)
-            if not solved:
-                break
-            _joint_steps(jac, solution, joints)
-            if not _block_outward(jac, q, limits, joints):
-                break
-        if not solved:
+        if not _free_step(jac, error, q, limits, joints, system, system, solution):
             break
-        _take_steps(q, limits, joints)
 
 
 @njit(cache=True, nogil=True)

@@ -8,9 +8,16 @@ import numpy as np
 
 from viapoint.env import INFEASIBLE_COST, Problem
 
-__all__ = ["safe_costs"]
+__all__ = ["measures_obstacles", "safe_costs"]
 
 log = logging.getLogger("viapoint.optimizers")
+
+
+def measures_obstacles(weights: dict | None) -> bool:
+    """Whether a cost on ``weights`` (None: the problem's) needs the obstacles' distances: a stage
+    that prices them at 0 (the obstacle-free warm start) skips them, most of a 7-DoF evaluation.
+    Its best points are the stage's alone (``Objective`` tracks no verdict on other weights)."""
+    return weights is None or weights.get("obstacle", 1.0) != 0.0
 
 
 def safe_costs(problem: Problem, Z: np.ndarray, weights: dict | None = None) -> tuple[np.ndarray, list]:
@@ -23,7 +30,8 @@ def safe_costs(problem: Problem, Z: np.ndarray, weights: dict | None = None) -> 
     """
     Z = np.atleast_2d(Z)
     try:
-        batch = problem.evaluate_batch_normalized(Z, clip=False, weights=weights)
+        batch = problem.evaluate_batch_normalized(Z, clip=False, weights=weights,
+                                                  measure_obstacles=measures_obstacles(weights))
     except Exception as error:  # a broken candidate must never end the run
         if len(Z) > 1:
             parts = [safe_costs(problem, z[None], weights) for z in Z]

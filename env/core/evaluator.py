@@ -184,6 +184,7 @@ class TrajectoryEvaluator:
         self.rotations = _floats(quaternion_matrix(orientations))
         # what the kernels are given: plain tuples, which numba's dispatcher types in C (structures)
         self._model, self._obstacles = tuple(self.kernel_model), tuple(self.obstacles)
+        self._no_obstacles = (np.zeros(0, dtype=np.int64), np.zeros((0, 3)))
 
     def drop_hulls(self) -> None:
         """Keep only the enclosing capsules (the broad phase): the geometry before fitted hulls,
@@ -211,13 +212,18 @@ class TrajectoryEvaluator:
         return np.ascontiguousarray(np.concatenate([centres[..., None, :], rotations], axis=-2))
 
     def run(self, knot_times: np.ndarray, knot_positions: np.ndarray, samples: int, stride: int,
-            centres: np.ndarray, rotations: np.ndarray | None = None) -> RawBatch:
+            centres: np.ndarray, rotations: np.ndarray | None = None, measure_obstacles: bool = True) -> RawBatch:
         """Evaluate B candidates' splines: knot_times (B, K), knot_positions (B, K, n), obstacle
-        centres (B, obstacles, 3) and rotations (B, obstacles, 3, 3; default: as built)."""
+        centres (B, obstacles, 3) and rotations (B, obstacles, 3, 3; default: as built).  Without
+        ``measure_obstacles`` no distance is computed (``distances`` has no column): for a cost
+        that prices the obstacles at nothing, where they are most of a 7-DoF evaluation's time."""
         splines = self.splines(knot_times, knot_positions)
         poses, grid = self.poses(centres, rotations), (int(samples), int(stride))
+        shapes = self._obstacles
+        if not measure_obstacles:
+            shapes, poses = self._no_obstacles, poses[:, :0]
         parts = split_rows(evaluate_trajectories, len(splines.times), lambda rows: (
-            self._model, self._obstacles, poses[rows], tuple(field[rows] for field in splines), grid))
+            self._model, shapes, poses[rows], tuple(field[rows] for field in splines), grid))
         out = parts[0] if len(parts) == 1 else Samples(*(np.concatenate(field) for field in zip(*parts, strict=True)))
         t = splines.times[:, -1:] * np.linspace(0.0, 1.0, samples)
         return RawBatch(t, out.q, out.qd, out.qdd, out.torque, out.distances, out.end_effector,

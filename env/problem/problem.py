@@ -446,10 +446,11 @@ class Problem:
 
     def _run(self, X: np.ndarray, samples: int, oversampling: int, centres: np.ndarray | None = None,
              goals: np.ndarray | None = None, designed: bool = False, rotations: np.ndarray | None = None,
-             goal_rotations: np.ndarray | None = None) -> KernelRun:
+             goal_rotations: np.ndarray | None = None, measure_obstacles: bool = True) -> KernelRun:
         """The kernel on the valid rows of X (invalid rows run the initial design instead);
         ``designed`` says X already went through ``design``; obstacle ``centres`` (B, K, 3) and
-        ``rotations`` (B, K, 3, 3) default to where the obstacles are now."""
+        ``rotations`` (B, K, 3, 3) default to where the obstacles are now (``measure_obstacles``:
+        see ``evaluate_batch``)."""
         X = X if designed else self.design(X, goals, goal_rotations)
         finite = np.all(np.isfinite(X), axis=1)
         times, positions = self.layout.knots_batch(np.where(finite[:, None], X, 0.0), self.start)
@@ -460,7 +461,7 @@ class Problem:
             X = np.where(valid[:, None], X, stand_in)
             times, positions = self.layout.knots_batch(X, self.start)
         centres, rotations = self._obstacle_poses(X.shape[0], centres, rotations)
-        raw = self.evaluator.run(times, positions, samples, oversampling, centres, rotations)
+        raw = self.evaluator.run(times, positions, samples, oversampling, centres, rotations, measure_obstacles)
         return KernelRun(raw, times, positions, valid, X)
 
     def _obstacle_poses(self, rows: int, centres: np.ndarray | None,
@@ -560,6 +561,7 @@ class Problem:
         rotations: np.ndarray | None = None,
         references: np.ndarray | None = None,
         mesh_check: bool = False,
+        measure_obstacles: bool = True,
     ) -> BatchEvaluation:
         """Cost, criteria and cost-grid metrics of B physical design vectors X (B, D) in one call.
 
@@ -572,18 +574,24 @@ class Problem:
         ``mesh_clearance_m``: PyBullet's closest-point distance to the collision meshes
         on the same samples (the cost, ``clearance_m`` and the verdict use the hot path's
         shapes, which are never farther than the meshes; this is the independent check).
+        Without ``measure_obstacles`` no distance is computed, which only a cost that prices the
+        obstacles at nothing may ask (``weights`` with ``obstacle: 0``): the obstacle criterion
+        and ``clearance_m`` then read as with no obstacles, the cost is the same to the bit.
         """
         X = np.atleast_2d(np.asarray(X, dtype=float))
         if X.shape[1] != self.layout.size:
             raise ValueError(f"design vectors: expected {self.layout.size} values per row, got {X.shape[1]}")
+        coefficients = np.broadcast_to(self.coefficients(weights, references), (X.shape[0], len(CRITERIA)))
+        if not measure_obstacles and (mesh_check or np.any(coefficients[:, 0] != 0.0)):
+            raise ValueError("measure_obstacles: only a cost that prices the obstacles at 0 may skip them")
         run = self._run(X, samples or self.samples, oversampling or self.scenario.collision_oversampling, centres,
-                        goals, rotations=rotations, goal_rotations=goal_rotations)
+                        goals, rotations=rotations, goal_rotations=goal_rotations,
+                        measure_obstacles=measure_obstacles)
         criteria, excess, metrics = self._measure(run, goals, goal_rotations)
         if mesh_check:
             metrics["mesh_clearance_m"] = self._mesh_clearance(self._fine_configurations(run), centres, rotations,
                                                                run.raw.distances)
             self._check_torque(run, metrics, np.arange(len(X)))
-        coefficients = np.broadcast_to(self.coefficients(weights, references), (X.shape[0], len(CRITERIA)))
         scaled = {
             k: np.where(coefficients[:, i] != 0.0, coefficients[:, i] * criteria[k], 0.0)
             for i, k in enumerate(CRITERIA)

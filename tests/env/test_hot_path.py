@@ -237,6 +237,27 @@ def test_a_batch_split_among_threads_is_the_batch_run_on_one(iiwa, monkeypatch):
         np.testing.assert_array_equal(getattr(split, name), value, err_msg=name)
 
 
+def test_a_cost_that_prices_the_obstacles_at_nothing_skips_them_and_keeps_every_bit(iiwa):
+    """The obstacle-free stage's evaluations compute no distance, and its cost and gradient are
+    the ones with the distances computed, to the bit; a cost that prices the obstacles refuses."""
+    rng = np.random.default_rng(12)
+    Z = np.vstack([iiwa.layout.encode(iiwa.initial_x), rng.uniform(-1, 1, (6, iiwa.layout.size))])
+    free = {**iiwa.weights, "obstacle": 0.0}
+    measured = iiwa.evaluate_batch_normalized(Z, weights=free)
+    skipped = iiwa.evaluate_batch_normalized(Z, weights=free, measure_obstacles=False)
+    assert measured.raw.distances.shape[-1] == len(iiwa.scene.obstacles) > 0
+    assert skipped.raw.distances.shape[-1] == 0
+    assert np.isfinite(measured.metrics["clearance_m"]).all() and not np.isfinite(skipped.metrics["clearance_m"]).any()
+    np.testing.assert_array_equal(skipped.objective, measured.objective)
+    for name in ("q", "qd", "qdd", "torque", "end_effector"):
+        np.testing.assert_array_equal(getattr(skipped.raw, name), getattr(measured.raw, name), err_msg=name)
+    for row in range(len(Z)):
+        np.testing.assert_array_equal(iiwa.gradient_at_normalized(skipped.take([row]), Z[row], weights=free),
+                                      iiwa.gradient_at_normalized(measured.take([row]), Z[row], weights=free))
+    with pytest.raises(ValueError, match="measure_obstacles"):
+        iiwa.evaluate_batch_normalized(Z, measure_obstacles=False)
+
+
 def test_invalid_rows_score_infeasible_without_spoiling_the_batch(two_link):
     from viapoint.env import INFEASIBLE_COST
 

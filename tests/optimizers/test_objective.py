@@ -111,6 +111,29 @@ def test_progress_names_the_main_stage_and_its_share(two_link):
     assert warm[-1].evaluations <= main_from < main[0].evaluations
 
 
+def test_the_warm_start_measures_no_obstacle_and_ends_where_measuring_them_would(two_link, monkeypatch):
+    """The obstacle-free stage prices the obstacles at nothing, so its evaluations skip the
+    distances; the main stage measures them; the run is the one with every distance computed."""
+    from viapoint.optimizers import scoring
+
+    measured = []
+    evaluate = Problem.evaluate_batch
+
+    def recording(self, X, *args, measure_obstacles=True, **kwargs):
+        measured.append(measure_obstacles)
+        return evaluate(self, X, *args, measure_obstacles=measure_obstacles, **kwargs)
+
+    monkeypatch.setattr(Problem, "evaluate_batch", recording)
+    stages = []
+    skipped = minimize(two_link, "bfgs", budget=1500, seed=0, callback=lambda p: stages.append(p.stage))
+    assert stages[0] == WARM_STAGE and measured.count(False) > 10 and measured[-1]
+    monkeypatch.setattr(scoring, "measures_obstacles", lambda weights: True)
+    measured.clear()
+    full = minimize(two_link, "bfgs", budget=1500, seed=0)
+    assert all(measured)
+    assert full.objective == skipped.objective and np.array_equal(full.z, skipped.z)
+
+
 def test_history_is_monotone_and_ends_at_the_result(two_link):
     result = minimize(two_link, "random", budget=200, seed=3)
     costs = [c for _, c in result.history]

@@ -45,14 +45,14 @@ class PeerMotion:
         waypoints: The path's waypoints after any halving, (P, n).
         toppra_duration_s: toppra's duration of the path (T_toppra).
         spline_stretch: The uniform slow-down the spline needed to keep the limits (>= 1).
-        path_clearance_m: The spline path's clearance on the hot path's shapes.
+        path_clear: Whether the spline path keeps off the obstacles (the hot path's shapes).
     """
 
     x: np.ndarray
     waypoints: np.ndarray
     toppra_duration_s: float
     spline_stretch: float
-    path_clearance_m: float
+    path_clear: bool
 
     def summary(self) -> str:
         return (f"{len(self.waypoints)} waypoints timed by toppra in {self.toppra_duration_s:.3f} s, "
@@ -63,17 +63,30 @@ def _chord(waypoints: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1))])
 
 
+def _path_states(waypoints: np.ndarray) -> np.ndarray:
+    """``CHECK_SAMPLES`` configurations per interval of the chord-length clamped cubic through ``waypoints``."""
+    from scipy.interpolate import CubicSpline
+
+    chord = _chord(waypoints)
+    return CubicSpline(chord, waypoints, bc_type="clamped")(
+        np.linspace(0.0, chord[-1], CHECK_SAMPLES * (len(waypoints) - 1) + 1))
+
+
 def path_clearance(problem: Problem, waypoints: np.ndarray) -> float:
     """The clearance of the chord-length clamped cubic through ``waypoints`` (nan without obstacles)."""
     if not problem.scene.obstacles:
         return float("nan")
-    from scipy.interpolate import CubicSpline
-
-    chord = _chord(waypoints)
-    states = CubicSpline(chord, waypoints, bc_type="clamped")(
-        np.linspace(0.0, chord[-1], CHECK_SAMPLES * (len(waypoints) - 1) + 1))
-    return float(problem.evaluator.distances(states, problem.obstacle_centres(),
+    return float(problem.evaluator.distances(_path_states(waypoints), problem.obstacle_centres(),
                                              problem.obstacle_rotations()).min())
+
+
+def _path_clear(problem: Problem, waypoints: np.ndarray) -> bool:
+    """Whether that path keeps off every obstacle: ``path_clearance > 0`` without the exact distances
+    the capsules' bounds make needless (most of a 7-DoF route's fitting time)."""
+    if not problem.scene.obstacles:
+        return True
+    return bool(problem.evaluator.clear(_path_states(waypoints), problem.obstacle_centres(),
+                                        problem.obstacle_rotations()).all())
 
 
 def _halved(waypoints: np.ndarray) -> np.ndarray:
@@ -98,19 +111,19 @@ def peer_design(problem: Problem, waypoints: np.ndarray) -> PeerMotion:
             has no limits to time it under.
     """
     waypoints = _distinct(np.asarray(waypoints, dtype=float))
-    clearance = path_clearance(problem, waypoints)
+    clear = _path_clear(problem, waypoints)
     for _ in range(SUBDIVISIONS):
-        if not clearance < 0:
+        if clear:
             break
         waypoints = _halved(waypoints)
-        clearance = path_clearance(problem, waypoints)
+        clear = _path_clear(problem, waypoints)
     limits = problem.actuator_limits
     timing = retime(_chord(waypoints), waypoints, velocity=limits["velocity"], acceleration=limits["acceleration"],
                     torque=limits["torque"], inverse_dynamics=problem.evaluator.torques)
     if timing is None:
         raise ValueError("the problem has no velocity, acceleration or torque limits to time a path under")
     timed = timed_design(problem, timing.duration_s, lambda t: timing.state(t)[0], waypoints[-1])
-    return PeerMotion(timed.x, waypoints, timing.duration_s, timed.spline_stretch, clearance)
+    return PeerMotion(timed.x, waypoints, timing.duration_s, timed.spline_stretch, clear)
 
 
 @dataclass(frozen=True)

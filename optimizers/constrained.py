@@ -27,8 +27,8 @@ from viapoint.env.problem.limits import piece_peaks
 from viapoint.optimizers.methods import QuasiNewtonOptions, quasi_newton
 from viapoint.optimizers.objective import BUDGET_SPENT, Objective, Stop
 
-__all__ = ["CONSTRAINED_QUANTITIES", "JACOBIAN_STEP", "ORDERS", "constrained_polish", "limit_constraints",
-           "pressed_on_limits"]
+__all__ = ["CONSTRAINED_QUANTITIES", "JACOBIAN_STEP", "ORDERS", "constrained_polish", "limit_constraint",
+           "limit_constraints", "pressed_on_limits", "slsqp"]
 
 #: The limits the polish holds as constraints, those exact on the spline's pieces, with their
 #: order in T: run uniformly 1 / s times faster, a plan's velocities grow by s, its
@@ -64,30 +64,46 @@ def _design_peaks(problem: Problem, Z: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return X, times, piece_peaks(spline_coefficients(times, positions), times)
 
 
-def constrained_polish(objective: Objective, z0: np.ndarray, options: QuasiNewtonOptions) -> str:
-    """SLSQP from ``z0`` in the box on the objective's exact gradient, the problem's
-    ``limit_constraints`` held; scipy's message.  Where the problem has no such limits, or the
-    objective is a stage on other weights, BFGS (``methods.quasi_newton``) instead."""
-    margins = limit_constraints(objective.problem)
-    if margins is None or objective.weights is not None:
-        return quasi_newton(objective, z0, options, bounded=False)
-    steps = JACOBIAN_STEP * np.eye(len(z0))
+def limit_constraint(problem: Problem) -> dict | None:
+    """``limit_constraints`` as one of SLSQP's inequality constraints at a box point, with its
+    Jacobian by forward differences (one batched call); None where the problem limits none."""
+    margins = limit_constraints(problem)
+    if margins is None:
+        return None
+    steps = JACOBIAN_STEP * np.eye(problem.layout.size)
 
     def jacobian(z: np.ndarray) -> np.ndarray:
         values = margins(np.vstack([z, z + steps]))
         return ((values[1:] - values[0]) / JACOBIAN_STEP).T
 
-    end, message = objective.budget, BUDGET_SPENT
-    objective.budget = end - 2  # for the press after SLSQP
+    return {"type": "ineq", "fun": lambda z: margins(z[None])[0], "jac": jacobian}
+
+
+def slsqp(objective: Objective, z0: np.ndarray, constraints: list[dict], options: QuasiNewtonOptions) -> str:
+    """SLSQP from ``z0`` in the box on the objective's exact gradient with ``constraints``, until
+    it converges or the objective's budget ends; scipy's message."""
     try:
-        message = str(minimize(objective.value_and_gradient, np.clip(z0, -1.0, 1.0), jac=True, method="SLSQP",
-                               bounds=[(-1.0, 1.0)] * len(z0),
-                               constraints=[{"type": "ineq", "fun": lambda z: margins(z[None])[0], "jac": jacobian}],
-                               options={"maxiter": 10**6, "ftol": options.gtol**2},
-                               callback=lambda *_: objective.iteration_done()).message)
+        return str(minimize(objective.value_and_gradient, np.clip(z0, -1.0, 1.0), jac=True, method="SLSQP",
+                            bounds=[(-1.0, 1.0)] * len(z0), constraints=constraints,
+                            options={"maxiter": 10**6, "ftol": options.gtol**2},
+                            callback=lambda *_: objective.iteration_done()).message)
     except Stop as stop:
         if stop.reason != "budget":
             raise
+    return BUDGET_SPENT
+
+
+def constrained_polish(objective: Objective, z0: np.ndarray, options: QuasiNewtonOptions) -> str:
+    """SLSQP from ``z0`` in the box on the objective's exact gradient, the problem's
+    ``limit_constraints`` held; scipy's message.  Where the problem has no such limits, or the
+    objective is a stage on other weights, BFGS (``methods.quasi_newton``) instead."""
+    constraint = limit_constraint(objective.problem)
+    if constraint is None or objective.weights is not None:
+        return quasi_newton(objective, z0, options, bounded=False)
+    end = objective.budget
+    objective.budget = end - 2  # for the press after SLSQP
+    try:
+        message = slsqp(objective, z0, [constraint], options)
     finally:
         objective.budget = end
     if objective.best_z is not None:

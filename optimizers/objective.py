@@ -228,6 +228,14 @@ class Objective:
             self.first_feasible = (self.evaluations, self.wall_time) if self._feasible(z, *source) else None
         return message
 
+    def scored(self, z: Sequence[float]) -> tuple[float, tuple]:
+        """The score of box point z and its ``(batch, row)``, counted as one evaluation (a cheaper
+        point becomes the best, as any evaluation's), for methods that read more of it."""
+        if self.evaluations >= self.budget:
+            raise Stop("budget")
+        values, batches = self._evaluate(np.asarray(z, dtype=float)[None])
+        return float(values[0]), batches[0]
+
     def problem_cost(self, z: Sequence[float]) -> float:
         """The score of a point already evaluated, without counting it again (the start's)."""
         values, _ = safe_costs(self.problem, np.asarray(z, dtype=float)[None], self.weights)

@@ -15,6 +15,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from viapoint.env.problem.verdict import JOINT_TOLERANCE
+from viapoint.optimizers.clearance import clearance_projection
 from viapoint.optimizers.goals import clear_goal_configurations
 from viapoint.optimizers.methods import quasi_newton
 from viapoint.optimizers.objective import Objective, Stop
@@ -29,6 +30,8 @@ class RestorationOptions(BaseModel):
     (``BFGSStepOptions``), and the stages here polish with those."""
 
     restoration: bool = Field(True, description="restore feasibility from an infeasible best plan")
+    hold_clearance: bool = Field(True, description="where the plan collides, first the nearest plan that keeps "
+                                 "each obstacle within 2 cm of it 1 mm off (SLSQP, see clearance.py)")
     route: bool = Field(True, description="plan a collision-free route where the plan collides: where the "
                         "first search ends in collision, the first polish starts from it; a restoration from another")
     restoration_share: float = Field(0.15, gt=0, lt=1, description="share of the budget kept for restoring "
@@ -64,6 +67,8 @@ def restore(objective: Objective, options: RestorationOptions, seed: int) -> str
     message = _slow_down(objective) or _pull_inside(objective)
     if "goal" in objective.best_violations():
         message = _restore_goal(objective, options)
+    if "collision" in objective.best_violations() and weights["obstacle"] > 0 and options.hold_clearance:
+        message = _restore_grazing(objective) or message
     if "collision" in objective.best_violations() and weights["obstacle"] > 0 and options.route:
         message = _restore_route(objective, options, seed) or message
     if "collision" in objective.best_violations() and weights["obstacle"] > 0:
@@ -167,6 +172,15 @@ def _restore_goal(objective: Objective, options: RestorationOptions) -> str:
         if any(z is not None and objective.settle_on(z) for z in (polished, moved)):
             return "restored the goal: a plan ending on another inverse-kinematics solution"
     return ""
+
+
+def _restore_grazing(objective: Objective) -> str:
+    """A plan that grazes obstacles moved off them (``clearance.clearance_projection``) and settled
+    on the first of its candidates that passes the verdict."""
+    candidates = clearance_projection(objective, objective.best_z)
+    if objective.best_violations():  # else a point of the polish is the cheapest and passes already
+        _first_settled(objective, ((z, "") for z in candidates))
+    return "" if objective.best_violations() else "restored clearance: the nearest obstacles held off (SLSQP)"
 
 
 #: The goal's solutions, nearest the plan's end first, that a goal restoration tries.

@@ -26,7 +26,7 @@ from viapoint.env.problem.evaluation import BatchEvaluation
 from viapoint.env.problem.layout import DesignLayout
 from viapoint.env.problem.limits import ActuatorLimits, grid_torque_rates, relative_excess
 
-__all__ = ["CostTerms", "design_gradient"]
+__all__ = ["CostTerms", "clearance_gradients", "design_gradient"]
 
 
 @dataclass(frozen=True)
@@ -239,3 +239,25 @@ def design_gradient(terms: CostTerms, batch: BatchEvaluation, coefficients: np.n
     spline = Spline(np.ascontiguousarray(times), np.ascontiguousarray(positions), np.ascontiguousarray(coefficients_0))
     evaluator.trajectory_vjp(spline, seeds, knot, centres, rotations)
     return terms.layout.join(knot.times[1:-1], knot.positions[1:-1], knot.times[-1], knot.positions[-1])
+
+
+def clearance_gradients(terms: CostTerms, batch: BatchEvaluation, obstacles: list[int], centres: np.ndarray,
+                        rotations: np.ndarray | None = None) -> np.ndarray:
+    """(len(obstacles), D): the gradient of each listed obstacle's clearance d_k (its refined
+    minimum distance, as f1 reads it) of candidate 0 of ``batch`` with respect to its evaluated
+    design vector, one adjoint sweep each (``design_gradient``'s obstacle rows alone, unweighted)."""
+    raw, evaluator = batch.raw, terms.evaluator
+    times, positions = (a[0] for a in terms.layout.knots_batch(batch.x[:1], terms.start))
+    spline = Spline(np.ascontiguousarray(times), np.ascontiguousarray(positions),
+                    np.ascontiguousarray(raw.coefficients[0]))
+    samples, n = raw.q.shape[1], terms.start.shape[0]
+    fine, count = raw.distances.shape[1], raw.distances.shape[2]
+    gradients = []
+    for k in obstacles:
+        rows, row_obstacle, row_weight = _obstacle_rows(raw.distances[0], np.eye(count)[k])
+        knot = KnotAdjoint(np.zeros_like(raw.coefficients[0]), np.zeros_like(times), np.zeros_like(positions))
+        seeds = Seeds(np.zeros((samples, n)), np.zeros((samples, n)), np.asarray(rows, dtype=float) / (fine - 1),
+                      np.asarray(row_obstacle, dtype=np.int64), np.asarray(row_weight, dtype=float))
+        evaluator.trajectory_vjp(spline, seeds, knot, centres, rotations)
+        gradients.append(terms.layout.join(knot.times[1:-1], knot.positions[1:-1], knot.times[-1], knot.positions[-1]))
+    return np.array(gradients, dtype=float).reshape(len(obstacles), -1)

@@ -26,7 +26,7 @@ from viapoint.env.problem.criteria import (
     validate_weights,
 )
 from viapoint.env.problem.evaluation import BatchEvaluation, Evaluation
-from viapoint.env.problem.gradient import CostTerms, design_gradient
+from viapoint.env.problem.gradient import CostTerms, clearance_gradients, design_gradient
 from viapoint.env.problem.layout import DesignLayout
 from viapoint.env.problem.limits import (
     RATE_STEP,
@@ -832,14 +832,38 @@ class Problem:
             return np.zeros_like(x)
         goal = self.goal if goal is None else np.asarray(goal, dtype=float)
         goal_rotation = self._goal_rotations(goal_rotation)
-        terms = CostTerms(self.evaluator, self.layout, self.start, self.limits, self.actuator_limits,
-                          self.scenario.safety_distance, goal_rotation, self.goal_tolerance.orientation_weight)
         centres, rotations = self._obstacle_poses(1, centres, rotations)
-        grad = design_gradient(terms, batch, self.coefficients(weights, references), goal, centres[0], rotations[0])
+        grad = design_gradient(self._cost_terms(goal_rotation), batch, self.coefficients(weights, references), goal,
+                               centres[0], rotations[0])
         if self.final == "on-goal":
             n = self.dof
             grad[-n:] = self._projection_jacobian(x[-n:], goal, goal_rotation).T @ grad[-n:]
         return grad
+
+    def _cost_terms(self, goal_rotation: np.ndarray | None) -> CostTerms:
+        return CostTerms(self.evaluator, self.layout, self.start, self.limits, self.actuator_limits,
+                         self.scenario.safety_distance, goal_rotation, self.goal_tolerance.orientation_weight)
+
+    def obstacle_clearances(self, batch: BatchEvaluation) -> np.ndarray:
+        """(B, K) each obstacle's clearance d_k in an evaluated batch: its refined minimum
+        distance on the fine grid (``criteria.refined_minimum``, at most the sampled one), what f1 reads."""
+        times, positions = self.layout.knots_batch(batch.x, self.start)
+        return self.evaluator.summarize(batch.raw, times, positions).clearances
+
+    def clearance_gradients_normalized(self, batch: BatchEvaluation, z: np.ndarray,
+                                       obstacles: Sequence[int]) -> np.ndarray:
+        """(len(obstacles), D): the gradients of those obstacles' clearances (``obstacle_clearances``)
+        at box point z, given ``batch = evaluate_batch_normalized(z[None], clip=False)``; the
+        problem's own goal and obstacles."""
+        z = np.asarray(z, dtype=float)
+        x = self.layout.decode(z, clip=False)
+        centres, rotations = self._obstacle_poses(1, None, None)
+        grads = clearance_gradients(self._cost_terms(self.goal_rotation), batch, list(obstacles), centres[0],
+                                    rotations[0])
+        if self.final == "on-goal":
+            n = self.dof
+            grads[:, -n:] = grads[:, -n:] @ self._projection_jacobian(x[-n:], self.goal, self.goal_rotation)
+        return grads @ self.layout.decode_jacobian(z)
 
     def _projection_jacobian(self, final: np.ndarray, goal: np.ndarray,
                              rotation: np.ndarray | None = None) -> np.ndarray:

@@ -258,6 +258,25 @@ def test_a_cost_that_prices_the_obstacles_at_nothing_skips_them_and_keeps_every_
         iiwa.evaluate_batch_normalized(Z, measure_obstacles=False)
 
 
+def test_each_obstacles_clearance_gradient_is_its_central_difference(iiwa):
+    """The adjoint of one obstacle's clearance (its refined minimum distance, through the on-goal
+    projection and the box encoding) against central differences of the evaluated clearances."""
+    rng = np.random.default_rng(13)
+    z = np.clip(iiwa.layout.encode(iiwa.initial_x) + 0.1 * rng.standard_normal(iiwa.layout.size), -0.9, 0.9)
+    batch = iiwa.evaluate_batch_normalized(z[None], clip=False)
+    clearances = iiwa.obstacle_clearances(batch)[0]
+    assert clearances.min() <= batch.metrics["clearance_m"][0]  # a refined minimum is never above the samples'
+    nearest = list(np.argsort(clearances)[:3])
+    gradients = iiwa.clearance_gradients_normalized(batch, z, nearest)
+    step = 1e-6
+    for j in range(z.size):
+        shift = step * np.eye(z.size)[j]
+        ahead, behind = (iiwa.obstacle_clearances(iiwa.evaluate_batch_normalized((z + d)[None], clip=False))[0]
+                         for d in (shift, -shift))
+        np.testing.assert_allclose(gradients[:, j], ((ahead - behind) / (2 * step))[nearest], rtol=1e-4, atol=1e-7,
+                                   err_msg=f"variable {j}")
+
+
 def test_invalid_rows_score_infeasible_without_spoiling_the_batch(two_link):
     from viapoint.env import INFEASIBLE_COST
 

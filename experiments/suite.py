@@ -18,11 +18,11 @@ from typing import Annotated
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
-from scipy.spatial.transform import Rotation
 
 from viapoint.env import Problem, load_scenario, parse_scenario
 from viapoint.env.envs.tasks import TaskSampler
 from viapoint.env.problem.validation import read_yaml, validate_mapping
+from viapoint.env.robot.model import scipy_rotation
 from viapoint.experiments.seeding import stable_seed
 
 __all__ = ["SUITES", "Instance", "SuiteConfig", "SuiteError", "instances", "load_suite", "stable_seed"]
@@ -183,4 +183,4 @@ def _perturbed(scenario: str, variant: str, family: Family, seed: int) -> dict:
 
 
 def _quaternion(rotation: np.ndarray) -> list[float]:
-    return [float(v) for v in Rotation.from_matrix(rotation).as_quat()]
+    return [float(v) for v in scipy_rotation().from_matrix(rotation).as_quat()]

@@ -8,9 +8,9 @@ configuration, and both PyBullet's closest points and the compiled kernel measur
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from viapoint.env.core.evaluator import TrajectoryEvaluator
+from viapoint.env.robot.model import scipy_rotation
 from viapoint.env.robot.robots import get_robot
 from viapoint.env.robot.scene import Obstacle, Scene
 
@@ -21,9 +21,9 @@ def _obstacles(seed: int) -> list[Obstacle]:
     return [
         Obstacle("sphere", (1.0, 1.0, 1.0), radius=0.04),
         Obstacle("box", (1.0, 1.0, 1.0), half_extents=(0.05, 0.03, 0.08),
-                 orientation=tuple(Rotation.random(random_state=seed).as_quat())),
+                 orientation=tuple(scipy_rotation().random(random_state=seed).as_quat())),
         Obstacle("cylinder", (1.0, 1.0, 1.0), radius=0.03, length=0.12,
-                 orientation=tuple(Rotation.random(random_state=seed + 1).as_quat())),
+                 orientation=tuple(scipy_rotation().random(random_state=seed + 1).as_quat())),
     ]
 
 

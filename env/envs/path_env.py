@@ -15,7 +15,6 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode
-from scipy.spatial.transform import Rotation
 
 from viapoint.env.envs.tasks import (
     MAX_OBSTACLES,
@@ -32,6 +31,7 @@ from viapoint.env.envs.tasks import (
 from viapoint.env.problem.evaluation import column_row
 from viapoint.env.problem.problem import Problem
 from viapoint.env.problem.scenario import ScenarioError, load_scenario
+from viapoint.env.robot.model import scipy_rotation
 
 __all__ = [
     "INFEASIBLE_ACTION",
@@ -184,7 +184,7 @@ class PathPlanningEnv(gym.Env[np.ndarray, np.ndarray]):
         ``human``: that motion played in real time in PyBullet's GUI (also done by ``step``)."""
         if self.render_mode is None:
             return None
-        quaternions = Rotation.from_matrix(self.task.rotations.reshape(-1, 3, 3)).as_quat()
+        quaternions = scipy_rotation().from_matrix(self.task.rotations.reshape(-1, 3, 3)).as_quat()
         for k, (centre, quaternion) in enumerate(zip(self.task.centres, quaternions, strict=False)):
             self.problem.scene.move_obstacle(k, centre, quaternion)
         z = self._last_action if self._last_action is not None else self.initial_action()

@@ -16,13 +16,12 @@ from typing import Any
 
 import numpy as np
 from gymnasium import logger
-from scipy.spatial.transform import Rotation
 
 from viapoint.env.motion.gui import display_error
 from viapoint.env.problem.criteria import CRITERIA, INFEASIBLE_COST
 from viapoint.env.problem.problem import Problem
 from viapoint.env.problem.scenario import ScenarioError
-from viapoint.env.robot.model import quaternion_matrix
+from viapoint.env.robot.model import quaternion_matrix, scipy_rotation
 
 __all__ = [
     "MAX_OBSTACLES",
@@ -196,7 +195,7 @@ class TaskSampler:
             turns = np.array([self._turn(rng) for _ in range(count)]).reshape(-1, 3)
             for k, obstacle in enumerate(self.problem.scene.obstacles):
                 if obstacle.kind not in _ROUND:
-                    rotations[k] = Rotation.from_rotvec(turns[k]).as_matrix() @ rotations[k]
+                    rotations[k] = scipy_rotation().from_rotvec(turns[k]).as_matrix() @ rotations[k]
         if "obstacles" in options:
             centres = _vectors("reset options: obstacles", options["obstacles"], count)
         if "obstacle_orientations" in options:
@@ -244,7 +243,7 @@ class TaskSampler:
             goal_rotation = nominal.goal_rotation
             if self.orientation_spread > 0:
                 turn = rng.uniform(-self.orientation_spread, self.orientation_spread, 3)
-                goal_rotation = goal_rotation @ Rotation.from_rotvec(turn).as_matrix()
+                goal_rotation = goal_rotation @ scipy_rotation().from_rotvec(turn).as_matrix()
             try:
                 return self._planned(goal, goal_rotation, centres, rotations, redraws)
             except ScenarioError:
@@ -269,11 +268,11 @@ class TaskSampler:
         """``[q0 (n), goal (3), its quaternion (4, pose goals only), MAX_OBSTACLES x (kind, x, y, z,
         sx, sy, sz, qx, qy, qz, qw)]`` as float32 (quaternions with qw >= 0)."""
         features = np.zeros((MAX_OBSTACLES, OBSTACLE_FEATURES))
-        quaternions = _canonical(Rotation.from_matrix(rotations.reshape(-1, 3, 3)).as_quat().reshape(-1, 4))
+        quaternions = _canonical(scipy_rotation().from_matrix(rotations.reshape(-1, 3, 3)).as_quat().reshape(-1, 4))
         for row, obstacle, centre, quaternion in zip(features, self.problem.scene.obstacles, centres, quaternions,
                                                      strict=False):
             row[:] = [_KIND_CODES[obstacle.kind], *centre, *obstacle.half_sizes(), *quaternion]
-        orientation = [] if goal_rotation is None else _canonical(Rotation.from_matrix(goal_rotation).as_quat())
+        orientation = [] if goal_rotation is None else _canonical(scipy_rotation().from_matrix(goal_rotation).as_quat())
         return np.concatenate([self.problem.start, goal, orientation, features.ravel()]).astype(np.float32)
 
     def reset_info(self, task: Task) -> dict[str, Any]:

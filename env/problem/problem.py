@@ -14,7 +14,6 @@ from itertools import product
 from typing import NamedTuple
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from viapoint.env.core.evaluator import RawBatch, TrajectoryEvaluator
 from viapoint.env.problem.criteria import (
@@ -51,7 +50,7 @@ from viapoint.env.problem.verdict import (
     xyz_angles,
 )
 from viapoint.env.robot.kinematics import ik_solutions
-from viapoint.env.robot.model import quaternion_matrix
+from viapoint.env.robot.model import quaternion_matrix, scipy_rotation
 from viapoint.env.robot.scene import Scene
 
 __all__ = ["DEFAULT_WEIGHTS", "FINAL_MODES", "SAMPLES_PER_GAP", "SAMPLES_PER_INTERVAL", "Problem", "cost_grid_samples",
@@ -660,7 +659,8 @@ class Problem:
         home = self.scene.obstacles
         moved = centres is not None or rotations is not None
         centres, rotations = self._obstacle_poses(len(qs), centres, rotations)
-        quaternions = Rotation.from_matrix(rotations.reshape(-1, 3, 3)).as_quat().reshape((*rotations.shape[:2], 4))
+        quaternions = scipy_rotation().from_matrix(rotations.reshape(-1, 3, 3)).as_quat()
+        quaternions = quaternions.reshape((*rotations.shape[:2], 4))
         out = np.empty(len(qs))
         try:
             for b, q in enumerate(qs):

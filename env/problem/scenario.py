@@ -14,10 +14,10 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
-from scipy.spatial.transform import Rotation
 
 from viapoint.env.problem.criteria import CRITERIA
 from viapoint.env.problem.validation import read_yaml, validate_mapping
+from viapoint.env.robot.model import scipy_rotation
 from viapoint.env.robot.robots import CATALOGUE, DHRobot, RobotSpec, URDFRobot
 from viapoint.env.robot.scene import Obstacle
 
@@ -152,7 +152,8 @@ class ObstacleModel(_Strict):
     def quaternion(self) -> tuple[float, float, float, float]:
         """The obstacle's orientation as a unit quaternion (x, y, z, w)."""
         if self.rpy is not None:
-            return tuple(float(v) for v in Rotation.from_euler("xyz", self.rpy).as_quat())  # fixed axes, as URDF
+            # fixed axes, as URDF's
+            return tuple(float(v) for v in scipy_rotation().from_euler("xyz", self.rpy).as_quat())
         if self.orientation is not None:
             return _unit(self.orientation, "orientation")
         return (0.0, 0.0, 0.0, 1.0)

@@ -13,7 +13,8 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+
+from viapoint.env.robot.model import scipy_rotation
 
 __all__ = ["held_urdf"]
 
@@ -51,11 +52,11 @@ def held_urdf(text: str, held: Mapping[str, float]) -> str:
         xyz, rpy = _floats(origin.get("xyz")), _floats(origin.get("rpy"))
         axis = _floats(joint.find("axis").get("xyz") if joint.find("axis") is not None else "1 0 0")
         axis = axis / np.linalg.norm(axis)
-        frame = Rotation.from_euler("xyz", rpy)  # URDF's fixed-axis roll, pitch, yaw
+        frame = scipy_rotation().from_euler("xyz", rpy)  # URDF's fixed-axis roll, pitch, yaw
         if kind == "prismatic":
             xyz = xyz + frame.apply(axis * position)
         else:
-            rpy = (frame * Rotation.from_rotvec(axis * position)).as_euler("xyz")
+            rpy = (frame * scipy_rotation().from_rotvec(axis * position)).as_euler("xyz")
         origin.set("xyz", " ".join(repr(float(v)) for v in xyz))
         origin.set("rpy", " ".join(repr(float(v)) for v in rpy))
         joint.set("type", "fixed")

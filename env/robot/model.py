@@ -19,7 +19,15 @@ import numpy as np
 
 from viapoint.env.robot.friction import JointFriction
 
-__all__ = ["Frames", "Link", "RigidBodyModel", "quaternion_matrix", "rpy_matrix"]
+__all__ = ["Frames", "Link", "RigidBodyModel", "quaternion_matrix", "rpy_matrix", "scipy_rotation"]
+
+
+def scipy_rotation():
+    """scipy's ``Rotation`` class, imported on first use: ``scipy.spatial`` brings its k-d tree
+    and Qhull with it, a quarter of a second of every start-up that converts no rotation."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
 
 
 def quaternion_matrix(quaternion) -> np.ndarray:

@@ -498,16 +498,59 @@ def tight_bound(model, obstacles, poses, data, k, ceiling):
 
 
 @njit(**LEAF)
+def _ball_gap(model, obstacles, poses, data, c, k):
+    """A lower bound of capsule c's signed distance to obstacle k wherever it is positive: the
+    ball about its segment's middle that encloses it, the middle's distance to the obstacle less
+    the ball's radius (after ``capsule_ends``; a few flops against the segment's search)."""
+    ends, centre, rotation, size = data.ends, poses[k, 0], poses[k, 1:], obstacles.size[k]
+    dx = 0.5 * (ends[c, 0, 0] + ends[c, 1, 0]) - centre[0]
+    dy = 0.5 * (ends[c, 0, 1] + ends[c, 1, 1]) - centre[1]
+    dz = 0.5 * (ends[c, 0, 2] + ends[c, 1, 2]) - centre[2]
+    ex, ey, ez = ends[c, 1, 0] - ends[c, 0, 0], ends[c, 1, 1] - ends[c, 0, 1], ends[c, 1, 2] - ends[c, 0, 2]
+    radius = 0.5 * math.sqrt(ex * ex + ey * ey + ez * ez) + model.capsule_radius[c]
+    kind = obstacles.kind[k]
+    if kind == SPHERE:
+        return math.sqrt(dx * dx + dy * dy + dz * dz) - size[0] - radius
+    x = rotation[0, 0] * dx + rotation[1, 0] * dy + rotation[2, 0] * dz  # in the obstacle's frame
+    y = rotation[0, 1] * dx + rotation[1, 1] * dy + rotation[2, 1] * dz
+    z = rotation[0, 2] * dx + rotation[1, 2] * dy + rotation[2, 2] * dz
+    if kind == BOX:
+        gx, gy, gz = max(abs(x) - size[0], 0.0), max(abs(y) - size[1], 0.0), max(abs(z) - size[2], 0.0)
+    else:  # a cylinder along its z
+        gx, gy, gz = max(math.sqrt(x * x + y * y) - size[0], 0.0), 0.0, max(abs(z) - size[1], 0.0)
+    return math.sqrt(gx * gx + gy * gy + gz * gz) - radius
+
+
+@njit(**LEAF)
 def lower_bounds(model, obstacles, poses, data, out, exact):
     """Per obstacle a lower bound of the smallest signed distance into out (K,) and whether it
     is that distance itself into exact (K,), from the enclosing capsules alone (after ``frames``):
-    exact where a capsule without a hull is nearer than every hulled capsule's bound."""
+    exact where a capsule without a hull is nearer than every hulled capsule's bound.
+
+    Capsules are visited by their enclosing balls' bounds (``_ball_gap``), least first, and the
+    visit ends at a ball that is apart from the obstacle and no nearer than the least bound so
+    far: its capsule, and every later one, is at least that far (apart, a capsule's bound is its
+    distance).  The bound is the one visiting every capsule gives, to the bit."""
     capsule_ends(model, data)
+    balls = data.gaps  # scratch: each capsule's ball bound, inf once visited
     for k in range(obstacles.kind.shape[0]):
-        best, _ = _capsule_bounds(model, obstacles, poses, data, k)
-        bound = best
-        for c in range(data.gaps.shape[0]):
-            bound = min(bound, data.gaps[c])
+        for c in range(balls.shape[0]):
+            balls[c] = _ball_gap(model, obstacles, poses, data, c, k)
+        best, bound = np.inf, np.inf
+        for _ in range(balls.shape[0]):
+            c, ball = 0, balls[0]
+            for i in range(1, balls.shape[0]):
+                if balls[i] < ball:
+                    c, ball = i, balls[i]
+            if ball > 0.0 and ball >= bound:
+                break
+            balls[c] = np.inf
+            gap = _capsule_gap(model, obstacles, poses, data, c, k)
+            if model.hull_start[c + 1] > model.hull_start[c]:
+                bound = min(bound, _capsule_bound(model, obstacles, data, c, k, gap))
+            else:
+                best = min(best, gap)
+                bound = min(bound, gap)
         out[k], exact[k] = bound, best <= bound
 
 

@@ -52,6 +52,7 @@ suite: venv
 # numba keys its cache on each file's own time stamp, not on the kernels it calls (CONTRIBUTING.md)
 clean-cache:
 	find env -name '*.nbi' -delete -o -name '*.nbc' -delete
+	find env -type d -name 'numba-*' -prune -exec rm -rf {} +
 
 clean: clean-cache
 	rm -rf $(VENV) results .pytest_cache .ruff_cache

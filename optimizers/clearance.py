@@ -89,7 +89,8 @@ def clearance_projection(objective: Objective, z0: np.ndarray) -> list[np.ndarra
             constraints.append(limits)
         ending = minimize(lambda z: (0.5 * np.sum((z - z0) ** 2), z - z0), z0, jac=True, method="SLSQP",
                           bounds=[(-1.0, 1.0)] * len(z0), constraints=constraints,
-                          options={"maxiter": ITERATIONS, "ftol": TOLERANCE}).x
+                          options={"maxiter": ITERATIONS, "ftol": TOLERANCE},
+                          callback=lambda *_: objective.iteration_done()).x  # progress, and a cancel
     except Stop as stop:
         if stop.reason != "budget":
             raise

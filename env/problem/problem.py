@@ -162,6 +162,7 @@ class Problem:
         self.dense_samples = (max(samples or 0, self.scenario.samples) - 1) * self.scenario.dense_factor + 1
         self.robot = self.scenario.robot_spec()
         self.scene, self.evaluator = robot_and_scene(self.scenario)
+        self._posed: tuple | None = None  # (the scene's obstacles, their centres, rotations)
         self._reach = self.scene.reach()
         self.layout = DesignLayout(
             m, self.scene.joint_limits, self.scenario.duration_range(), self.scenario.min_gap_fraction
@@ -393,12 +394,23 @@ class Problem:
         return JointSpline(*self.layout.knots(x, self.start))
 
     def obstacle_centres(self) -> np.ndarray:
-        """Where the obstacles are now, (K, 3)."""
-        return np.array([o.position for o in self.scene.obstacles], dtype=float).reshape(-1, 3)
+        """Where the obstacles are now, (K, 3) (read-only)."""
+        return self._obstacle_poses_now()[0]
 
     def obstacle_rotations(self) -> np.ndarray:
-        """How the obstacles are turned now, (K, 3, 3): world from each one's frame."""
-        return quaternion_matrix(np.array([o.orientation for o in self.scene.obstacles], dtype=float).reshape(-1, 4))
+        """How the obstacles are turned now, (K, 3, 3): world from each one's frame (read-only)."""
+        return self._obstacle_poses_now()[1]
+
+    def _obstacle_poses_now(self) -> tuple[np.ndarray, np.ndarray]:
+        """The obstacles' centres and rotations, formed again only when the scene's obstacles are
+        another tuple (``Scene.move_obstacle`` makes a new one): every evaluation asks."""
+        obstacles = self.scene.obstacles
+        if self._posed is None or self._posed[0] is not obstacles:
+            centres = np.array([o.position for o in obstacles], dtype=float).reshape(-1, 3)
+            rotations = quaternion_matrix(np.array([o.orientation for o in obstacles], dtype=float).reshape(-1, 4))
+            centres.flags.writeable = rotations.flags.writeable = False
+            self._posed = (obstacles, centres, rotations)
+        return self._posed[1], self._posed[2]
 
     def _goal_rotations(self, rotations: np.ndarray | None, rows: int | None = None) -> np.ndarray | None:
         """The tool frame's goal rotations, (3, 3) or (rows, 3, 3): the given ones, else the

@@ -2,8 +2,9 @@
 
 What makes a plan infeasible decides the remedy: past rate limits only, the same path run
 slower; missing the goal (the on-goal projection stopped on a joint limit), its end moved onto
-another inverse-kinematics solution; in collision, a planned collision-free route to start
-again from (``route``), then the obstacle term weighted up from the plan itself; past a
+another inverse-kinematics solution; grazing obstacles, the nearest plan that holds them off
+(``clearance``); deeper in collision, a planned collision-free route to start again from
+(``route``), then the obstacle term weighted up from the plan itself; past a
 limit still, every criterion weighted down.  Each stage is a sub-objective on its own
 weights whose evaluations count against the run's budget, and a restored plan becomes the
 run's answer only where it passes the verdict (``Objective.settle_on``).
@@ -58,7 +59,8 @@ def route_design(objective: Objective, z: np.ndarray, rng: np.random.Generator) 
 
 def restore(objective: Objective, options: RestorationOptions, seed: int) -> str:
     """From an infeasible best plan: past rate limits only, run it slower (``_slow_down``); past
-    a joint limit only, its via points moved off it (``_pull_inside``); in collision, start again
+    a joint limit only, its via points moved off it (``_pull_inside``); grazing obstacles, the
+    nearest plan that holds them off (``_restore_grazing``); in collision still, start again
     along a planned route (``_restore_route``), and where it still collides, minimise with the
     obstacle term weighted up and polish there with the problem's weights; past a limit still,
     minimise with every criterion weighted down (the limit penalty, in effect, up) and settle

@@ -181,6 +181,54 @@ def test_pruned_fine_grid_equals_the_full_one(scenario):
         np.testing.assert_allclose(refined_minimum(pruned), refined_minimum(full), rtol=0, atol=10 * rounding)
 
 
+
+
+def test_the_capsule_bounds_by_branch_and_bound_are_every_capsules_to_the_bit():
+    """``distance.lower_bounds`` visits capsules by their balls' bounds and stops early; each
+    obstacle's bound and its exactness equal visiting every capsule (``_capsule_bounds``), on a
+    Panda among a sphere, boxes and a cylinder, turned, near and far, at random configurations."""
+    from numba import njit
+
+    from viapoint.env.core.distance import _capsule_bounds, capsule_ends, lower_bounds
+    from viapoint.env.core.kinematics import frames
+    from viapoint.env.core.structures import Model, Obstacles, new_data
+
+    @njit
+    def both(model, obstacles, poses, qs):
+        model, obstacles = Model(*model), Obstacles(*obstacles)
+        count = obstacles.kind.shape[0]
+        data = new_data(model, count)
+        fast, slow = np.empty((qs.shape[0], count)), np.empty((qs.shape[0], count))
+        fast_exact, slow_exact = np.zeros((qs.shape[0], count), np.bool_), np.zeros((qs.shape[0], count), np.bool_)
+        for r in range(qs.shape[0]):
+            frames(model, data, qs[r])
+            lower_bounds(model, obstacles, poses, data, fast[r], fast_exact[r])
+            capsule_ends(model, data)
+            for k in range(count):
+                best, _ = _capsule_bounds(model, obstacles, poses, data, k)
+                bound = best
+                for c in range(data.gaps.shape[0]):
+                    bound = min(bound, data.gaps[c])
+                slow[r, k], slow_exact[r, k] = bound, best <= bound
+        return fast, slow, fast_exact, slow_exact
+
+    obstacles = (Obstacle("sphere", (0.45, 0.1, 0.5), radius=0.08),
+                 Obstacle("box", (0.5, -0.3, 0.3), half_extents=(0.05, 0.2, 0.1), orientation=(0.2, 0.1, 0.3, 0.9)),
+                 Obstacle("box", (0.0, 0.0, -0.05), half_extents=(1.0, 1.0, 0.05)),
+                 Obstacle("cylinder", (0.3, 0.4, 0.4), radius=0.04, length=0.3, orientation=(0.5, 0.0, 0.0, 0.85)),
+                 Obstacle("box", (2.0, 2.0, 2.0), half_extents=(0.1, 0.1, 0.1)))
+    scene = Scene(CATALOGUE["franka-panda"], obstacles)
+    try:
+        evaluator = _evaluator(scene)
+        lo, hi = scene.joint_limits.T
+        qs = np.random.default_rng(14).uniform(lo, hi, (400, scene.dof))
+        centres = np.array([o.position for o in obstacles])
+        fast, slow, fast_exact, slow_exact = both(evaluator._model, evaluator._obstacles, evaluator.poses(centres), qs)
+        np.testing.assert_array_equal(fast, slow)
+        np.testing.assert_array_equal(fast_exact, slow_exact)
+        assert (fast < 0).any() and (fast > 0.3).any()  # in contact and far, both seen
+    finally:
+        scene.close()
 @pytest.mark.parametrize("scenario", ["paper-two-link", "iiwa-reach"])
 def test_refined_clearance_is_the_dense_grids_minimum(scenario):
     """Refining the collision grid ten times over gives exactly the minimum of the whole

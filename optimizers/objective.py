@@ -129,6 +129,7 @@ class Objective:
         self.best_z: np.ndarray | None = None
         self.best_objective = np.inf
         self._best_source: tuple = (None, 0)  # (batch or metrics, row) of the best point
+        self._verdict: tuple[np.ndarray, list[str]] | None = None  # (the best point, its violations)
         self.history: list[list[float]] = []
         self.history_seconds: list[float] = []
         self.first_feasible: tuple[int, float] | None = None
@@ -188,8 +189,14 @@ class Objective:
         return not self._violations(z, source, row)
 
     def best_violations(self) -> list[str]:
-        """What the dense-grid verdict finds wrong with the best point so far (not counted)."""
-        return ["none evaluated"] if self.best_z is None else self._violations(self.best_z, *self._best_source)
+        """What the dense-grid verdict finds wrong with the best point so far (not counted).  It is
+        judged once per best point (a new best is a new array): the restoration asks it at every
+        step, and on a 7-DoF scene each verdict is about 20 ms."""
+        if self.best_z is None:
+            return ["none evaluated"]
+        if self._verdict is None or self._verdict[0] is not self.best_z:
+            self._verdict = (self.best_z, self._violations(self.best_z, *self._best_source))
+        return list(self._verdict[1])
 
     def _score_once(self, z: np.ndarray) -> tuple[float, tuple]:
         """One counted evaluation of z outside the search (not taken as a best by itself)."""

@@ -24,7 +24,8 @@ __all__ = ["Frames", "Link", "RigidBodyModel", "quaternion_matrix", "rpy_matrix"
 
 def scipy_rotation():
     """scipy's ``Rotation`` class, imported on first use: ``scipy.spatial`` brings its k-d tree
-    and Qhull with it, a quarter of a second of every start-up that converts no rotation."""
+    and Qhull with it, a quarter of a second of ``import viapoint`` (an optimiser's run imports
+    it anyway, with ``scipy.optimize``)."""
     from scipy.spatial.transform import Rotation
 
     return Rotation

@@ -16,7 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from viapoint.env import Problem
-from viapoint.env.core.threads import kernel_threads, set_kernel_threads
+from viapoint.env.core.threads import kernel_threads, one_blas_thread, set_kernel_threads
 from viapoint.optimizers.scoring import safe_costs
 
 __all__ = ["die_with_parent", "evaluate_in_worker", "lower_priority", "problem_pool", "spawned_pool"]
@@ -47,6 +47,7 @@ def spawned_pool(workers: int, initializer=None, initargs: tuple = ()) -> Proces
 def _start_worker(parent: int, threads: int, initializer, initargs: tuple) -> None:
     die_with_parent()
     set_kernel_threads(threads)
+    one_blas_thread().__enter__()  # for the worker's life: its BLAS calls share the cores with others
     # A worker still starting when its parent died was handed to another parent before it
     # could ask for the signal: it leaves now (checked after asking, so nothing slips between).
     if os.getppid() != parent:

@@ -13,6 +13,7 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from viapoint.env import Problem
+from viapoint.env.core.threads import one_blas_thread
 from viapoint.optimizers.external import PREFIX, NevergradOptions, check_name, run_nevergrad
 from viapoint.optimizers.hybrid import CMAESBFGSOptions, Method, run_cmaes_bfgs, with_global_move
 from viapoint.optimizers.methods import (
@@ -226,6 +227,7 @@ def minimize(
     z0 = problem.layout.encode(problem.initial_x if x0 is None else x0)
     workers = _workers(problem, settings, z0, budget)
     with contextlib.ExitStack() as stack:
+        stack.enter_context(one_blas_thread())
         executor = stack.enter_context(problem_pool(problem, workers)) if workers > 1 else None
         objective = Objective(problem, budget, callback, executor, spec.box_penalty)
         try:

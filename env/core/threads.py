@@ -5,6 +5,13 @@ Each row of ``evaluate_trajectories`` is computed on its own (its distance guess
 per row), so splitting a batch changes no bit of any result.  A process that is itself one of
 several workers sharing the cores (``optimizers.pool``) sets its share with
 ``set_kernel_threads``.
+
+The BLAS libraries (numpy's and scipy's OpenBLAS) are held to one thread while an optimiser
+runs (``one_blas_thread``): their matrices here are at most a few dozen wide (SLSQP's
+subproblems, CMA-ES's eigendecomposition), where a second thread never pays, and where several
+processes share the cores, a BLAS call that waits for its other, descheduled thread stalls for a
+time slice (measured: SLSQP's subproblem calls of 0.03 ms took 10–45 ms on a loaded machine,
+40 % of an MBM run).
 """
 
 from __future__ import annotations
@@ -16,10 +23,11 @@ import os
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import AbstractContextManager
 
 import numpy as np
 
-__all__ = ["kernel_threads", "set_kernel_threads", "split_rows"]
+__all__ = ["kernel_threads", "one_blas_thread", "set_kernel_threads", "split_rows"]
 
 #: Fewest rows a thread is given: a chunk costs a dispatch and a hand-over (tens of µs), a row
 #: of a 7-DoF scene 0.3–1 ms.
@@ -50,6 +58,22 @@ def set_kernel_threads(threads: int | None) -> None:
     if threads is not None and threads < 1:
         raise ValueError(f"threads: must be >= 1, got {threads}")
     _threads = threads
+
+
+@functools.cache
+def _blas_controller():
+    # scanning the loaded libraries takes about 15 ms; a limit from the scan, 0.03 ms
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def one_blas_thread() -> AbstractContextManager:
+    """A context in which the BLAS libraries loaded at the first call run on one thread (the
+    previous limits come back at its exit).  The setting is the process's, not the thread's."""
+    import scipy.linalg  # noqa: F401  (scipy's own OpenBLAS, which SLSQP calls, is loaded with it)
+
+    return _blas_controller().limit(limits=1, user_api="blas")
 
 
 def _executor(threads: int) -> ThreadPoolExecutor:

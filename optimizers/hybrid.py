@@ -55,7 +55,7 @@ class CMAESBFGSOptions(BFGSStepOptions, RestorationOptions):
     tolfun: float = Field(1e-6, gt=0, description="CMA-ES stops a restart when its values differ by less")
     # measured on the default suite's 54 7-DoF instances, 2 seeds, budget 5000: a warm start of 5 %
     # (not the other methods' 40 %) and a search of 35 % of the rest leave the polish the most, and
-    # reach 1 % of the best known on 65 % of the runs against 53 % (README, "cmaes-bfgs's shares")
+    # reach 1 % of the best known on 56 % of the runs against 46 % (README, "cmaes-bfgs's shares")
     warm_share: float = Field(0.05, gt=0, lt=1, description="budget share of the obstacle-free warm start")
     search_share: float = Field(0.35, gt=0, lt=1, description="share of the budget left that a round's global "
                                 "phase may use")

@@ -235,3 +235,16 @@ def test_without_the_search_only_the_start_is_polished():
         assert polished.objective < start
         assert polished.evaluations < searched.evaluations / 3
         assert "after 1 round(s)" in polished.message
+
+
+def test_its_warm_start_takes_its_own_share_of_the_budget(two_link):
+    """cmaes-bfgs's obstacle-free stage takes 5 % of the budget (the other methods' 40 % left
+    its polish short: README, "cmaes-bfgs's shares"); the main stage starts right after it."""
+    from viapoint.optimizers.registry import WARM_STAGE
+
+    seen = []
+    minimize(two_link, "cmaes-bfgs", budget=2000, seed=0, callback=seen.append)
+    warm = [p for p in seen if p.stage == WARM_STAGE]
+    main = [p for p in seen if p.stage != WARM_STAGE]
+    assert warm and main and {p.stage_share for p in warm} == {0.05}
+    assert max(p.evaluations for p in warm) <= 1 + 100 < main[0].evaluations

@@ -181,8 +181,6 @@ def test_pruned_fine_grid_equals_the_full_one(scenario):
         np.testing.assert_allclose(refined_minimum(pruned), refined_minimum(full), rtol=0, atol=10 * rounding)
 
 
-
-
 def test_the_capsule_bounds_by_branch_and_bound_are_every_capsules_to_the_bit():
     """``distance.lower_bounds`` visits capsules by their balls' bounds and stops early; each
     obstacle's bound and its exactness equal visiting every capsule (``_capsule_bounds``), on a
@@ -229,6 +227,8 @@ def test_the_capsule_bounds_by_branch_and_bound_are_every_capsules_to_the_bit():
         assert (fast < 0).any() and (fast > 0.3).any()  # in contact and far, both seen
     finally:
         scene.close()
+
+
 @pytest.mark.parametrize("scenario", ["paper-two-link", "iiwa-reach"])
 def test_refined_clearance_is_the_dense_grids_minimum(scenario):
     """Refining the collision grid ten times over gives exactly the minimum of the whole

@@ -9,6 +9,7 @@ from viapoint.env import Problem
 from viapoint.optimizers import DEFAULT_OPTIMIZER, OPTIMIZERS, OptimizerChoice, SolveRequest, minimize
 from viapoint.optimizers.hybrid import MOVE_MINIMUM
 from viapoint.optimizers.objective import Objective
+from viapoint.optimizers.registry import WARM_STAGE
 
 
 def test_it_is_the_default_of_the_api_the_cli_and_the_service():
@@ -240,8 +241,6 @@ def test_without_the_search_only_the_start_is_polished():
 def test_its_warm_start_takes_its_own_share_of_the_budget(two_link):
     """cmaes-bfgs's obstacle-free stage takes 5 % of the budget (the other methods' 40 % left
     its polish short: README, "cmaes-bfgs's shares"); the main stage starts right after it."""
-    from viapoint.optimizers.registry import WARM_STAGE
-
     seen = []
     minimize(two_link, "cmaes-bfgs", budget=2000, seed=0, callback=seen.append)
     warm = [p for p in seen if p.stage == WARM_STAGE]

@@ -15,7 +15,7 @@ def test_a_run_holds_blas_to_one_thread_and_gives_the_limits_back(elbow):
     seen: list[list[int]] = []
     with threadpool_limits(limits=2, user_api="blas"):
         before = _blas_threads()
-        minimize(elbow, "cmaes-bfgs", budget=200, seed=0, callback=lambda _: seen.append(_blas_threads()) and None)
+        minimize(elbow, "cmaes-bfgs", budget=200, seed=0, callback=lambda _: seen.append(_blas_threads()))
         after = _blas_threads()
     assert len(before) >= 2 and set(before) == {2}  # numpy's OpenBLAS and scipy's
     assert seen and all(threads == [1] * len(before) for threads in seen)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator, MutableMapping
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -9,7 +10,44 @@ import numpy as np
 from viapoint.env.core.evaluator import RawBatch
 from viapoint.env.problem.spline import SampledMotion
 
-__all__ = ["BatchEvaluation", "Evaluation", "column_row"]
+__all__ = ["BatchEvaluation", "Evaluation", "LazyMetrics", "column_row"]
+
+
+class LazyMetrics(MutableMapping):
+    """A batch's metric arrays, formed by ``form`` when first read: an optimiser scores thousands
+    of candidates and reads the metrics of a few (its best, its reports), so most batches never
+    form theirs.  A copy (pickled, ``dict(...)``) is a plain dict."""
+
+    def __init__(self, form: Callable[[], dict]) -> None:
+        self._form: Callable[[], dict] | None = form
+        self._values: dict = {}
+
+    def _formed(self) -> dict:
+        if self._form is not None:
+            form, self._form = self._form, None
+            self._values = {**form(), **self._values}
+        return self._values
+
+    def __getitem__(self, name: str):
+        return self._formed()[name]
+
+    def __setitem__(self, name: str, value) -> None:
+        self._formed()[name] = value
+
+    def __delitem__(self, name: str) -> None:
+        del self._formed()[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._formed())
+
+    def __len__(self) -> int:
+        return len(self._formed())
+
+    def __reduce__(self):
+        return dict, (dict(self._formed()),)
+
+    def __repr__(self) -> str:
+        return f"LazyMetrics({self._formed()!r})"
 
 
 @dataclass(frozen=True)
@@ -37,7 +75,7 @@ class BatchEvaluation:
         objective: (B,) cost; ``INFEASIBLE_COST`` where a candidate is not a valid design.
         criteria, scaled: Per criterion name, (B,).
         penalty: (B,) limit penalty.
-        metrics: Per metric name, (B,) or (B, n) arrays (see ``Problem``).
+        metrics: Per metric name, (B,) or (B, n) arrays (see ``Problem``; a ``LazyMetrics``).
         valid: (B,) whether each row was a valid design vector.
         raw: The kernel's output (cost-grid motion and torques, fine-grid distances).
         x: (B, D) the design vectors as evaluated (see ``Problem.design``).
@@ -47,7 +85,7 @@ class BatchEvaluation:
     criteria: dict[str, np.ndarray]
     scaled: dict[str, np.ndarray]
     penalty: np.ndarray
-    metrics: dict[str, np.ndarray]
+    metrics: MutableMapping[str, np.ndarray]
     valid: np.ndarray
     raw: RawBatch
     x: np.ndarray
@@ -97,7 +135,7 @@ class BatchEvaluation:
 
         raw = RawBatch(*(getattr(self.raw, f.name)[rows] for f in fields(RawBatch)))
         return BatchEvaluation(self.objective[rows], pick(self.criteria), pick(self.scaled), self.penalty[rows],
-                               pick(self.metrics), self.valid[rows], raw, self.x[rows])
+                               LazyMetrics(lambda: pick(self.metrics)), self.valid[rows], raw, self.x[rows])
 
     def item(self, i: int) -> Evaluation:
         """Candidate ``i`` as an ``Evaluation`` with plain Python metrics."""

@@ -24,7 +24,7 @@ from viapoint.env.problem.criteria import (
     obstacle_criterion,
     validate_weights,
 )
-from viapoint.env.problem.evaluation import BatchEvaluation, Evaluation
+from viapoint.env.problem.evaluation import BatchEvaluation, Evaluation, LazyMetrics
 from viapoint.env.problem.gradient import CostTerms, clearance_gradients, design_gradient
 from viapoint.env.problem.layout import DesignLayout
 from viapoint.env.problem.limits import (
@@ -100,6 +100,10 @@ def robot_and_scene(scenario: Scenario) -> tuple[Scene, TrajectoryEvaluator]:
     return scene, evaluator
 
 
+#: The limits whose excess is read from a peak of the cost grid's summary (the torque rate's: from its secants).
+_PEAKED = ("velocity", "acceleration", "jerk", "torque")
+
+
 class KernelRun(NamedTuple):
     """One kernel call on a batch of design vectors."""
 
@@ -163,6 +167,7 @@ class Problem:
         self.robot = self.scenario.robot_spec()
         self.scene, self.evaluator = robot_and_scene(self.scenario)
         self._posed: tuple | None = None  # (the scene's obstacles, their centres, rotations)
+        self._coefficients: tuple | None = None  # (scaling, weights, weights asked, coefficients)
         self._reach = self.scene.reach()
         self.layout = DesignLayout(
             m, self.scene.joint_limits, self.scenario.duration_range(), self.scenario.min_gap_fraction
@@ -489,58 +494,64 @@ class Problem:
         ``goal_rotations`` (B, 3, 3) per row; default: the problem's)."""
         raw, times, positions = run.raw, run.times, run.positions
         summary = self.evaluator.summarize(raw, times, positions)
-        clearances, clearance, power_sq, work = summary.clearances, summary.clearance, summary.power_sq, summary.energy
-        peak_power, peak_torque = summary.peak_power, summary.peak_torque
-        lowest, highest, top_speed = summary.lowest, summary.highest, summary.top_speed
         offsets = raw.end_effector - (self.goal if goals is None else goals)
         ee_error = np.linalg.norm(offsets, axis=-1)
         duration = times[:, -1]
-        # rest to rest, the work is the potential-energy change plus what friction dissipates
-        # (>= 0: tau_f qd >= 0), so by Cauchy-Schwarz f3 >= (sum_i int |u_i qd_i| dt)^2 / (n T)
-        # >= dPE^2 / (n T), or with friction only max(dPE, 0)^2 / (n T)
-        lift = self.evaluator.potential_energy(positions[:, -1]) - self._start_energy
-        bound = (np.maximum(lift, 0.0) if self.scene.friction.any else lift)**2 / (self.dof * duration)
         positioning, relative = ee_error**2, None  # relative: R_goal^T R_tool, for a pose goal
         goal_rotations = self._goal_rotations(goal_rotations, len(times))
         if goal_rotations is not None:
             relative = np.einsum("bji,bjk->bik", goal_rotations, self.evaluator.tool_rotations(positions[:, -1]))
             positioning = positioning + self.goal_tolerance.orientation_weight * orientation_term(relative)
         criteria = {
-            "obstacle": obstacle_criterion(clearances, self.scenario.safety_distance),
+            "obstacle": obstacle_criterion(summary.clearances, self.scenario.safety_distance),
             "time": duration**2,
-            "power": power_sq,
+            "power": summary.power_sq,
             "position": positioning,
         }
         lo, hi = self.limits[:, 0], self.limits[:, 1]
-        excess = {"joint": np.maximum(np.maximum(highest - hi, lo - lowest), 0.0)}
-        peaks = {"velocity": top_speed, "acceleration": summary.top_acceleration, "jerk": summary.top_jerk,
-                 "torque": peak_torque}
+        excess = {"joint": np.maximum(np.maximum(summary.highest - hi, lo - summary.lowest), 0.0)}
+        peaks = {"velocity": summary.top_speed, "acceleration": summary.top_acceleration, "jerk": summary.top_jerk,
+                 "torque": summary.peak_torque}
         for name in self.actuator_limits.applied():
-            if name in peaks:
+            if name in _PEAKED:
                 excess[name] = relative_excess(peaks[name], self.actuator_limits[name])
         if self.actuator_limits["torque_rate"] is not None:  # the penalty's; the verdict's: ``_check_torque``
             secants = np.abs(grid_torque_rates(raw.torque, raw.t)).max(axis=-2)
             excess["torque_rate"] = relative_excess(secants, self.actuator_limits["torque_rate"])
+        metrics = LazyMetrics(lambda: self._metrics(summary, positions[:, -1], duration, offsets, ee_error, relative,
+                                                    excess))
+        return criteria, excess, metrics
+
+    def _metrics(self, summary, finals: np.ndarray, duration: np.ndarray, offsets: np.ndarray, ee_error: np.ndarray,
+                 relative: np.ndarray | None, excess: dict) -> dict:
+        """The metric arrays of ``_measure``'s batch (formed when first read: most evaluations of a
+        run are only scored)."""
+        work = summary.energy
+        # rest to rest, the work is the potential-energy change plus what friction dissipates
+        # (>= 0: tau_f qd >= 0), so by Cauchy-Schwarz f3 >= (sum_i int |u_i qd_i| dt)^2 / (n T)
+        # >= dPE^2 / (n T), or with friction only max(dPE, 0)^2 / (n T)
+        lift = self.evaluator.potential_energy(finals) - self._start_energy
+        bound = (np.maximum(lift, 0.0) if self.scene.friction.any else lift)**2 / (self.dof * duration)
         metrics = {
             "duration_s": duration,
             "energy_J": work,
             "mean_power_W": work / duration,
-            "peak_power_W": peak_power,
-            "peak_torque_Nm": peak_torque,
-            "peak_velocity_rad_s": top_speed,
+            "peak_power_W": summary.peak_power,
+            "peak_torque_Nm": summary.peak_torque,
+            "peak_velocity_rad_s": summary.top_speed,
             "peak_acceleration_rad_s2": summary.top_acceleration,
             "peak_jerk_rad_s3": summary.top_jerk,
-            "clearance_m": clearance,
-            "collision": clearance < 0,
+            "clearance_m": summary.clearance,
+            "collision": summary.clearance < 0,
             "ee_error_m": ee_error,
             "ee_axis_error_m": np.abs(offsets),
             "joint_limit_violation_rad": excess["joint"].max(axis=1),
             "potential_energy_change_J": lift,
             "f3_lower_bound": bound,
-            "f3_over_bound": np.divide(power_sq, bound, out=np.full_like(bound, np.nan), where=bound > 0),
+            "f3_over_bound": np.divide(summary.power_sq, bound, out=np.full_like(bound, np.nan), where=bound > 0),
         }
         for name in self.actuator_limits.applied():
-            if name in peaks:
+            if name in _PEAKED:
                 metrics[f"{name}_limit_violation"] = excess[name].max(axis=1)
         axis_angles = None
         if relative is not None:
@@ -548,16 +559,25 @@ class Problem:
             metrics["ee_orientation_error_rad"] = rotation_angle(relative)
             metrics["ee_axis_orientation_error_rad"] = axis_angles
         metrics["goal_error_ratio"] = self.goal_tolerance.error_ratio(offsets, axis_angles)
-        return criteria, excess, metrics
+        return metrics
 
     def coefficients(self, weights: Mapping[str, float] | None = None, references=None) -> np.ndarray:
         """Scale coefficients c_i = a_i / f_i^0 in criterion order, (4,) or (B, 4) for per-row references."""
-        weights = self.weights if weights is None else validate_weights(weights)
-        a = np.array([weights[k] for k in CRITERIA])
+        # every evaluation and gradient asks: the last answer on the problem's references is kept
+        # (read-only), for the same weights and the same ``Scaling`` (a new plan makes a new one)
+        key = (self.scaling, self.weights, None if weights is None else tuple(weights.items()))
+        kept = self._coefficients
+        if references is None and kept is not None and kept[0] is key[0] and kept[1] is key[1] \
+                and kept[2] == key[2]:
+            return kept[3]
+        a = np.array([(self.weights if weights is None else validate_weights(weights))[k] for k in CRITERIA])
+        f0 = references if references is not None else self.scaling.references
+        f0 = np.array([f0[k] for k in CRITERIA]) if isinstance(f0, Mapping) else f0
+        value = a / f0
         if references is None:
-            references = self.scaling.references
-        f0 = np.array([references[k] for k in CRITERIA]) if isinstance(references, Mapping) else references
-        return a / f0
+            value.flags.writeable = False
+            self._coefficients = (*key, value)
+        return value
 
     def evaluate_batch(
         self,

@@ -260,6 +260,26 @@ def test_batch_equals_one_by_one(elbow):
         assert batch.item(i).metrics["energy_J"] == pytest.approx(single.metrics["energy_J"], rel=1e-13)
 
 
+def test_a_batchs_metrics_are_formed_when_first_read_and_are_those_of_each_row(elbow, monkeypatch):
+    """Scoring forms no metric (an optimiser scores thousands of candidates and reads a few's);
+    reading one forms them all once, for every row as evaluated one by one, and a pickled copy
+    is a plain dict."""
+    import pickle
+
+    formed = []
+    metrics = Problem._metrics
+    monkeypatch.setattr(Problem, "_metrics", lambda self, *a: formed.append(1) or metrics(self, *a))
+    Z = np.random.default_rng(7).uniform(-1, 1, (4, elbow.layout.size))
+    batch = elbow.evaluate_batch_normalized(Z)
+    assert np.all(np.isfinite(batch.objective)) and not formed
+    energy = batch.metrics["energy_J"]
+    assert len(formed) == 1 and set(batch.metrics) >= {"energy_J", "clearance_m", "f3_lower_bound"}
+    for i, z in enumerate(Z):
+        assert energy[i] == pytest.approx(elbow.evaluate_normalized(z).metrics["energy_J"], rel=1e-13)
+    copy = pickle.loads(pickle.dumps(batch.metrics))
+    assert type(copy) is dict and copy.keys() == batch.metrics.keys() and len(formed) == 5
+
+
 def test_a_batch_split_among_threads_is_the_batch_run_on_one(iiwa, monkeypatch):
     """The kernel threads (``core.threads``) change no bit: rows, their order, every field."""
     from viapoint.env.core import evaluator as evaluator_module

@@ -83,7 +83,8 @@ def slsqp(objective: Objective, z0: np.ndarray, constraints: list[dict], options
     """SLSQP from ``z0`` in the box on the objective's exact gradient with ``constraints``, until
     it converges or the objective's budget ends; scipy's message."""
     try:
-        return str(minimize(objective.value_and_gradient, np.clip(z0, -1.0, 1.0), jac=True, method="SLSQP",
+        # the value alone at its line search's steps, the gradient where an iteration asks it
+        return str(minimize(objective.value, np.clip(z0, -1.0, 1.0), jac=objective.gradient, method="SLSQP",
                             bounds=[(-1.0, 1.0)] * len(z0), constraints=constraints,
                             options={"maxiter": 10**6, "ftol": options.gtol**2},
                             callback=lambda *_: objective.iteration_done()).message)

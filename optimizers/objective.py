@@ -20,7 +20,7 @@ from viapoint.env.problem.evaluation import BatchEvaluation
 from viapoint.optimizers.pool import evaluate_in_worker
 from viapoint.optimizers.scoring import safe_costs
 
-__all__ = ["BUDGET_SPENT", "MAIN_STAGE", "Objective", "Progress", "Stop"]
+__all__ = ["BUDGET_SPENT", "GRADIENT_EVALUATIONS", "MAIN_STAGE", "Objective", "Progress", "Stop"]
 
 log = logging.getLogger("viapoint.optimizers")
 
@@ -138,6 +138,7 @@ class Objective:
         self.weights = weights
         self.started = time.perf_counter()
         self.main_from = 0  # evaluations spent before the main stage (in preparatory ones)
+        self._scored: tuple | None = None  # (z, score, (batch, row)) of the last ``value``
 
     def _evaluate(self, Z: np.ndarray) -> tuple[np.ndarray, list]:
         """Scores of Z (inside the extended box), recording every in-box point, with each
@@ -274,11 +275,37 @@ class Objective:
         if self.budget - self.evaluations < 1 + GRADIENT_EVALUATIONS:
             raise Stop("budget")
         values, batches = self._evaluate(z[None])
+        return float(values[0]), self._gradient(z, float(values[0]), batches[0])
+
+    def value(self, z: Sequence[float]) -> float:
+        """The score at ``z``, one evaluation, remembered so that ``gradient`` at the same point
+        pays only for the adjoint: for methods that ask the gradient at few of the points they
+        score (SLSQP's line search asks the value alone at each of its steps)."""
+        z = np.array(z, dtype=float)
+        if self.evaluations >= self.budget:
+            raise Stop("budget")
+        values, batches = self._evaluate(z[None])
+        self._scored = (z, float(values[0]), batches[0])
+        return float(values[0])
+
+    def gradient(self, z: Sequence[float]) -> np.ndarray:
+        """The exact gradient at ``z``: ``GRADIENT_EVALUATIONS`` evaluations where ``value`` last
+        scored ``z``, else those of ``value_and_gradient``."""
+        z = np.asarray(z, dtype=float)
+        scored = self._scored
+        if scored is None or not np.array_equal(scored[0], z):
+            return self.value_and_gradient(z)[1]
+        if self.budget - self.evaluations < GRADIENT_EVALUATIONS:
+            raise Stop("budget")
+        return self._gradient(z, scored[1], scored[2])
+
+    def _gradient(self, z: np.ndarray, value: float, scored: tuple) -> np.ndarray:
+        """The adjoint gradient at z from its evaluation ``scored`` (``(batch, row)``), counted."""
         limit = 1.0 + BOX_EXTENSION
         held = np.clip(z, -limit, limit)
-        source, row = batches[0]
+        source, row = scored
         gradient = None
-        if isinstance(source, BatchEvaluation) and values[0] < INFEASIBLE_COST:
+        if isinstance(source, BatchEvaluation) and value < INFEASIBLE_COST:
             try:
                 gradient = self.problem.gradient_at_normalized(source.take([row]), held, weights=self.weights)
             except Exception as error:  # a broken gradient must never end the run
@@ -291,7 +318,7 @@ class Objective:
         gradient[held != z] = 0.0  # the map is held beyond the extension
         if self.box_penalty:
             gradient += 2.0 * BOX_PENALTY * (z - np.clip(z, -1.0, 1.0))
-        return float(values[0]), gradient
+        return gradient
 
     def _neighbour_gradient(self, z: np.ndarray, step: float) -> np.ndarray:
         """Central differences from the 2 D neighbours of z alone (z itself is evaluated)."""

@@ -10,8 +10,9 @@ from viapoint.env import Problem
 from viapoint.env.core.spline import spline_coefficients
 from viapoint.env.problem.limits import piece_peaks
 from viapoint.optimizers import minimize
-from viapoint.optimizers.constrained import limit_constraints, pressed_on_limits
-from viapoint.optimizers.objective import Objective
+from viapoint.optimizers.constrained import limit_constraint, limit_constraints, pressed_on_limits, slsqp
+from viapoint.optimizers.methods import QuasiNewtonOptions
+from viapoint.optimizers.objective import GRADIENT_EVALUATIONS, Objective
 
 POLISH = {"search": False, "warm_start": False}
 
@@ -73,6 +74,26 @@ def test_the_constrained_polish_keeps_the_limits_and_falls_back_to_bfgs_without_
         plain = minimize(study, "cmaes-bfgs", seed=0, budget=600, options={**POLISH, "constrained": False})
         constrained = minimize(study, "cmaes-bfgs", seed=0, budget=600, options=POLISH)
         np.testing.assert_array_equal(constrained.x, plain.x)
+
+
+def test_slsqp_asks_the_gradient_only_where_an_iteration_needs_it(monkeypatch):
+    """SLSQP's line search reads the value alone: its steps are scored at one evaluation each,
+    and the adjoint runs at the points its iterations start from (fewer than it scores)."""
+    asked = {"value": 0, "gradient": 0}
+    for name in asked:
+        method = getattr(Objective, name)
+
+        def counted(self, z, method=method, name=name):
+            asked[name] += 1
+            return method(self, z)
+
+        monkeypatch.setattr(Objective, name, counted)
+    with Problem("paper-two-link", variant="test1-limits") as problem:
+        objective = Objective(problem, budget=600)
+        slsqp(objective, problem.layout.encode(problem.initial_x), [limit_constraint(problem)], QuasiNewtonOptions())
+    assert 0 < asked["gradient"] < asked["value"]
+    assert objective.gradients == asked["gradient"]
+    assert objective.evaluations == asked["value"] + GRADIENT_EVALUATIONS * asked["gradient"]
 
 
 def test_a_plan_on_no_limit_is_run_faster_until_one_binds():

@@ -229,6 +229,20 @@ def test_an_exact_gradient_is_the_problems_and_counts_three_evaluations(two_link
     assert objective.value_and_gradient(beyond)[1][0] == 0.0
 
 
+def test_a_gradient_after_the_value_at_the_same_point_pays_only_for_the_adjoint(two_link):
+    objective = Objective(two_link, budget=100)
+    z = 0.5 * two_link.layout.encode(two_link.initial_x)
+    expected_value, expected = two_link.gradient_normalized(z)
+    assert objective.value(z) == expected_value
+    assert (objective.evaluations, objective.gradients) == (1, 0)
+    np.testing.assert_allclose(objective.gradient(z), expected, rtol=1e-12, atol=0)
+    assert (objective.evaluations, objective.gradients) == (3, 1)
+    elsewhere = 0.4 * two_link.layout.encode(two_link.initial_x)
+    np.testing.assert_allclose(objective.gradient(elsewhere), two_link.gradient_normalized(elsewhere)[1],
+                               rtol=1e-12, atol=0)
+    assert (objective.evaluations, objective.gradients) == (6, 2)  # not scored before: the point and the adjoint
+
+
 def test_a_stalled_quasi_newton_run_ends_when_its_window_fell_by_less_than_the_tolerance(monkeypatch):
     """The stall test: the run ends at the first gradient evaluation whose best cost is less
     than ``stall_tolerance`` of itself below the best ``stall_window`` gradient evaluations

@@ -23,6 +23,7 @@ from scipy.optimize import minimize
 
 from viapoint.env import Problem
 from viapoint.env.core.spline import spline_coefficients
+from viapoint.env.problem.evaluation import BatchEvaluation
 from viapoint.env.problem.limits import piece_peaks
 from viapoint.optimizers.methods import QuasiNewtonOptions, quasi_newton
 from viapoint.optimizers.objective import BUDGET_SPENT, Objective, Stop
@@ -43,17 +44,25 @@ def limit_constraints(problem: Problem) -> Callable[[np.ndarray], np.ndarray] | 
     """``g(Z) -> (B, C)``: ``1 - peak / limit`` of every piece, joint and limited quantity of
     ``CONSTRAINED_QUANTITIES`` at box points Z (B, D), as evaluated (on-goal projection
     included); >= 0 within the limits.  None where the problem limits none of them."""
-    limits = {name: problem.actuator_limits[name] for name in CONSTRAINED_QUANTITIES
-              if problem.actuator_limits[name] is not None}
-    if not limits:
+    if not _limits(problem):
         return None
 
     def margins(Z: np.ndarray) -> np.ndarray:
         _, _, peaks = _design_peaks(problem, np.atleast_2d(Z))
-        return np.concatenate([(1.0 - peaks[name] / limit).reshape(len(Z), -1) for name, limit in limits.items()],
-                              axis=1)
+        return _margins(problem, peaks)
 
     return margins
+
+
+def _limits(problem: Problem) -> dict[str, np.ndarray]:
+    return {name: problem.actuator_limits[name] for name in CONSTRAINED_QUANTITIES
+            if problem.actuator_limits[name] is not None}
+
+
+def _margins(problem: Problem, peaks: dict[str, np.ndarray]) -> np.ndarray:
+    """(B, C) ``1 - peak / limit`` of each piece's peaks (``limits.piece_peaks``)."""
+    return np.concatenate([(1.0 - peaks[name] / limit).reshape(len(peaks[name]), -1)
+                           for name, limit in _limits(problem).items()], axis=1)
 
 
 def _design_peaks(problem: Problem, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
@@ -64,19 +73,29 @@ def _design_peaks(problem: Problem, Z: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return X, times, piece_peaks(spline_coefficients(times, positions), times)
 
 
-def limit_constraint(problem: Problem) -> dict | None:
+def limit_constraint(problem: Problem, evaluated: Callable[[np.ndarray], BatchEvaluation | None] | None = None
+                     ) -> dict | None:
     """``limit_constraints`` as one of SLSQP's inequality constraints at a box point, with its
-    Jacobian by forward differences (one batched call); None where the problem limits none."""
+    Jacobian by forward differences (one batched call); None where the problem limits none.
+    ``evaluated(z)``, where it gives the batch that scored z (``Objective.evaluated``), spares
+    the constraint the design and spline that evaluation formed: SLSQP asks both at each step."""
     margins = limit_constraints(problem)
     if margins is None:
         return None
     steps = JACOBIAN_STEP * np.eye(problem.layout.size)
 
+    def value(z: np.ndarray) -> np.ndarray:
+        batch = None if evaluated is None else evaluated(z)
+        if batch is None:
+            return margins(z[None])[0]
+        times, _ = problem.layout.knots_batch(batch.x, problem.start)
+        return _margins(problem, piece_peaks(batch.raw.coefficients, times))[0]
+
     def jacobian(z: np.ndarray) -> np.ndarray:
         values = margins(np.vstack([z, z + steps]))
         return ((values[1:] - values[0]) / JACOBIAN_STEP).T
 
-    return {"type": "ineq", "fun": lambda z: margins(z[None])[0], "jac": jacobian}
+    return {"type": "ineq", "fun": value, "jac": jacobian}
 
 
 def slsqp(objective: Objective, z0: np.ndarray, constraints: list[dict], options: QuasiNewtonOptions) -> str:
@@ -98,7 +117,7 @@ def constrained_polish(objective: Objective, z0: np.ndarray, options: QuasiNewto
     """SLSQP from ``z0`` in the box on the objective's exact gradient, the problem's
     ``limit_constraints`` held; scipy's message.  Where the problem has no such limits, or the
     objective is a stage on other weights, BFGS (``methods.quasi_newton``) instead."""
-    constraint = limit_constraint(objective.problem)
+    constraint = limit_constraint(objective.problem, objective.evaluated)
     if constraint is None or objective.weights is not None:
         return quasi_newton(objective, z0, options, bounded=False)
     end = objective.budget

@@ -299,6 +299,18 @@ class Objective:
             raise Stop("budget")
         return self._gradient(z, scored[1], scored[2])
 
+    def evaluated(self, z: Sequence[float]) -> BatchEvaluation | None:
+        """The one-row batch in which ``value`` last scored ``z`` as it is (a trajectory, inside
+        the box's extension, evaluated here, not in a worker), else None."""
+        scored = self._scored
+        if scored is None or not np.array_equal(scored[0], z):
+            return None
+        source, row = scored[2]
+        if not isinstance(source, BatchEvaluation) or not source.valid[row] \
+                or not np.all(np.abs(scored[0]) <= 1.0 + BOX_EXTENSION):
+            return None
+        return source.take([row])
+
     def _gradient(self, z: np.ndarray, value: float, scored: tuple) -> np.ndarray:
         """The adjoint gradient at z from its evaluation ``scored`` (``(batch, row)``), counted."""
         limit = 1.0 + BOX_EXTENSION

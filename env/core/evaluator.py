@@ -46,7 +46,7 @@ from viapoint.env.robot.model import RigidBodyModel, quaternion_matrix
 from viapoint.env.robot.robots import RobotSpec, robot_urdf
 from viapoint.env.robot.scene import Obstacle
 
-__all__ = ["RawBatch", "TrajectoryEvaluator"]
+__all__ = ["RawBatch", "TrajectoryEvaluator", "unit_grid"]
 
 
 _KINDS = {"box": BOX, "cylinder": CYLINDER}
@@ -101,6 +101,14 @@ def _size(obstacle: Obstacle) -> tuple[float, float, float]:
     if obstacle.kind == "box":
         return half
     return (x, z, 0.0) if obstacle.kind == "cylinder" else (x, 0.0, 0.0)
+
+
+@functools.cache
+def unit_grid(samples: int) -> np.ndarray:
+    """The cost grid's instants as fractions of T, (samples,) from 0 to 1 (read-only: shared)."""
+    grid = np.linspace(0.0, 1.0, samples)
+    grid.flags.writeable = False
+    return grid
 
 
 def _floats(values, shape=None) -> np.ndarray:
@@ -225,7 +233,7 @@ class TrajectoryEvaluator:
         parts = split_rows(evaluate_trajectories, len(splines.times), lambda rows: (
             self._model, shapes, poses[rows], tuple(field[rows] for field in splines), grid))
         out = parts[0] if len(parts) == 1 else Samples(*(np.concatenate(field) for field in zip(*parts, strict=True)))
-        t = splines.times[:, -1:] * np.linspace(0.0, 1.0, samples)
+        t = splines.times[:, -1:] * unit_grid(int(samples))
         return RawBatch(t, out.q, out.qd, out.qdd, out.torque, out.distances, out.end_effector,
                         splines.coefficients)
 

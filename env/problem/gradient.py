@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from viapoint.env.core.evaluator import TrajectoryEvaluator
+from viapoint.env.core.evaluator import TrajectoryEvaluator, unit_grid
 from viapoint.env.core.structures import KnotAdjoint, Seeds, Spline
 from viapoint.env.problem.criteria import LIMIT_PENALTY
 from viapoint.env.problem.evaluation import BatchEvaluation
@@ -148,7 +148,7 @@ def _power_bar(raw, duration: float, power_criterion: float, c_power: float, tau
     """Add the power term's torque and velocity adjoints (trapezoid rule on the cost grid, as
     ``core.reductions.summarize``); returns its adjoint of T (the instants scale with it)."""
     samples = raw.q.shape[1]
-    spacing = np.diff(np.linspace(0.0, 1.0, samples)) * duration
+    spacing = np.diff(unit_grid(samples)) * duration
     trapezoid = np.zeros(samples)
     trapezoid[1:] += 0.5 * spacing
     trapezoid[:-1] += 0.5 * spacing

@@ -10,6 +10,7 @@ increasing knot times and joint values inside the limits.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -43,6 +44,14 @@ class DesignLayout:
     def size(self) -> int:
         m, n = self.via_points, self.dof
         return m + m * n + 1 + n
+
+    @cached_property
+    def _joint_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The columns of the via points' and the final configuration's joints, and each one's
+        lower limit and range (every decode asks)."""
+        m, n = self.via_points, self.dof
+        columns = np.r_[m : m + m * n, m + m * n + 1 : self.size]
+        return columns, np.tile(self.limits[:, 0], m + 1), np.tile(self.limits[:, 1] - self.limits[:, 0], m + 1)
 
     def names(self) -> list[str]:
         m, n = self.via_points, self.dof
@@ -96,10 +105,11 @@ class DesignLayout:
             lo, hi = self._time_room(j, previous)
             previous = lo + s[:, j - 1] * (hi - lo)
             fractions[:, j - 1] = previous
-        span = self.limits[:, 1] - self.limits[:, 0]
-        vias = self.limits[:, 0] + s[:, m : m + m * n].reshape(rows.shape[0], m, n) * span
-        final = self.limits[:, 0] + s[:, m + m * n + 1 :] * span
-        x = np.hstack([fractions * duration[:, None], vias.reshape(rows.shape[0], m * n), duration[:, None], final])
+        x = np.empty_like(s)
+        x[:, :m] = fractions * duration[:, None]
+        x[:, m + m * n] = duration
+        joints, low, span = self._joint_map
+        x[:, joints] = low + s[:, joints] * span
         return x if z.ndim == 2 else x[0]
 
     def decode_jacobian(self, z: np.ndarray) -> np.ndarray:

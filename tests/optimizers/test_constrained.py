@@ -58,6 +58,26 @@ def test_the_constraints_are_the_margins_the_verdict_reads():
         assert limit_constraints(study) is None
 
 
+def test_the_constraint_at_a_scored_point_reads_its_evaluation_and_is_the_same():
+    """SLSQP asks the constraint where it has just scored the cost: read from that evaluation's
+    design and spline, it is the one formed afresh, to the bit; at a point not scored, or not a
+    trajectory, it is formed afresh."""
+    with Problem("panda-table", variant="avoid") as problem:
+        objective = Objective(problem, budget=10)
+        constraint = limit_constraint(problem, objective.evaluated)
+        fresh = limit_constraints(problem)
+        z = np.clip(problem.layout.encode(problem.initial_x) + 0.1, -1, 1)
+        assert objective.evaluated(z) is None
+        objective.value(z)
+        assert objective.evaluated(z) is not None and objective.evaluated(z * 0.9) is None
+        np.testing.assert_array_equal(constraint["fun"](z), fresh(z[None])[0])
+        np.testing.assert_array_equal(constraint["fun"](z * 0.9), fresh((z * 0.9)[None])[0])
+        broken = z.copy()
+        broken[0] = np.nan
+        objective.value(broken)
+        assert objective.evaluated(broken) is None
+
+
 def test_the_constrained_polish_keeps_the_limits_and_falls_back_to_bfgs_without_them():
     """From the two-link arm's initial plan under its velocity limits (test1-limits), SLSQP ends
     on the limits, feasible and cheaper than it began; on the study arm, which has no limits,

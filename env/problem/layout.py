@@ -142,11 +142,10 @@ class DesignLayout:
         """Knot times (B, m + 2) and positions (B, m + 2, n) of design vectors X (B, D)."""
         m, n = self.via_points, self.dof
         rows = X.shape[0]
-        times = np.hstack([np.zeros((rows, 1)), X[:, :m], X[:, m + m * n : m + m * n + 1]])
-        positions = np.concatenate(
-            [np.broadcast_to(start, (rows, 1, n)), X[:, m : m + m * n].reshape(rows, m, n),
-             X[:, m + m * n + 1 :].reshape(rows, 1, n)], axis=1,
-        )
+        times, positions = np.empty((rows, m + 2)), np.empty((rows, m + 2, n))
+        times[:, 0], times[:, 1:-1], times[:, -1] = 0.0, X[:, :m], X[:, m + m * n]
+        positions[:, 0], positions[:, 1:-1] = start, X[:, m : m + m * n].reshape(rows, m, n)
+        positions[:, -1] = X[:, m + m * n + 1 :]
         return times, positions
 
     def scales(self) -> np.ndarray:

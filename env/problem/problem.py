@@ -484,10 +484,9 @@ class Problem:
                         rotations: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Per-row obstacle centres (rows, K, 3) and rotations (rows, K, 3, 3), defaulting to now's."""
         count = len(self.scene.obstacles)
-        centres = np.broadcast_to(self.obstacle_centres() if centres is None else centres, (rows, count, 3))
-        rotations = np.broadcast_to(self.obstacle_rotations() if rotations is None else rotations,
-                                    (rows, count, 3, 3))
-        return centres, rotations
+        centres = self.obstacle_centres() if centres is None else np.asarray(centres)
+        rotations = self.obstacle_rotations() if rotations is None else np.asarray(rotations)
+        return _per_row(centres, rows, (count, 3)), _per_row(rotations, rows, (count, 3, 3))
 
     def _measure(self, run: KernelRun, goals: np.ndarray | None = None, goal_rotations: np.ndarray | None = None):
         """Criteria, limit excesses and metric arrays of a kernel run (``goals`` (B, 3) and
@@ -945,6 +944,16 @@ class Problem:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _per_row(values: np.ndarray, rows: int, shape: tuple[int, ...]) -> np.ndarray:
+    """``values`` of ``shape`` (or already (rows, *shape)) as (rows, *shape), read-only: a view
+    (one row: without ``broadcast_to``'s cost, which every evaluation paid twice)."""
+    if rows == 1 and values.shape == shape:
+        view = values[None]
+        view.flags.writeable = False
+        return view
+    return np.broadcast_to(values, (rows, *shape))
 
 
 def _rebuild(scenario, variant, weights, via_points, samples, final, held_duration=None) -> Problem:

@@ -39,7 +39,8 @@ from viapoint.optimizers.restoration import ROUTE_SEED, RestorationOptions, rest
 
 Method = Callable[[Objective, np.ndarray, BaseModel, int], str]
 
-__all__ = ["HARD_RESERVE_FACTOR", "MOVE_MINIMUM", "CMAESBFGSOptions", "Method", "run_cmaes_bfgs", "with_global_move"]
+__all__ = ["HARD_RESERVE_FACTOR", "MOVE_MINIMUM", "RESERVE_MINIMUM", "CMAESBFGSOptions", "Method", "run_cmaes_bfgs",
+           "with_global_move"]
 
 #: Times the restoration's reserve is kept where the first search's best point collides and no
 #: planned route, or its polish, gets out of it.
@@ -54,15 +55,17 @@ class CMAESBFGSOptions(BFGSStepOptions, RestorationOptions):
     warm_sigma: float = Field(0.25, gt=0, le=1, description="sigma0 factor after the warm start")
     tolfun: float = Field(1e-6, gt=0, description="CMA-ES stops a restart when its values differ by less")
     # measured on the default suite's 54 7-DoF instances, 2 seeds, budget 5000: a warm start of 5 %
-    # (not the other methods' 40 %) and a search of 35 % of the rest leave the polish the most, and
-    # reach 1 % of the best known on 56 % of the runs against 46 % (README, "cmaes-bfgs's shares")
+    # (not the other methods' 40 %) and a search of 25 % of the rest leave the polish the most
+    # (README, "cmaes-bfgs's shares")
     warm_share: float = Field(0.05, gt=0, lt=1, description="budget share of the obstacle-free warm start")
-    search_share: float = Field(0.35, gt=0, lt=1, description="share of the budget left that a round's global "
+    search_share: float = Field(0.25, gt=0, lt=1, description="share of the budget left that a round's global "
                                 "phase may use")
     searches: int = Field(3, ge=1, le=20, description="CMA-ES restarts a round's global phase is shared among")
     polish_starts: int = Field(3, ge=1, le=20, description="distinct basins polished per round")
     basin_distance: float = Field(0.05, gt=0, le=2, description="box distance (max norm) between distinct basins")
     rounds: int = Field(4, ge=1, le=50, description="most rounds of search and polish")
+    polish_reserve: bool = Field(True, description="where the rounds end feasible, spend the restoration's "
+                                 "reserve on one more polish from the best plan")
     search: bool = Field(True, description="the global search; off, the start alone is polished (and restored), "
                          "as the ramp knots' polish is")
     constrained: bool = Field(True, description="where the arm has velocity, acceleration or jerk limits, polish "
@@ -126,6 +129,34 @@ def _polish_route(objective: Objective, route: np.ndarray, options: CMAESBFGSOpt
     return message
 
 
+#: Fewest evaluations left for which the reserve's polish is worth starting.
+RESERVE_MINIMUM = 100
+
+
+def _polish_reserve(objective: Objective, options: CMAESBFGSOptions) -> str:
+    """The restoration's reserve, unneeded where the rounds end feasible, spent on one more polish
+    from the best plan (a fresh one: its quasi-Newton model starts anew there); where that ends
+    on a cheaper plan the verdict rejects, the run settles on the feasible one again.  What it
+    did, for the run's message ("" where too little is left)."""
+    feasible, total = objective.best_z, objective.budget
+    if feasible is None or total - objective.evaluations < RESERVE_MINIMUM:
+        return ""
+    objective.budget = total - 1  # for the settling
+    try:
+        polished = constrained_polish(objective, feasible, options) if options.constrained else \
+            quasi_newton(objective, feasible, options, bounded=False)
+        note = f"; the reserve polished: {polished}"
+    except Stop as stop:
+        if stop.reason != "budget":
+            raise
+        note = "; the reserve polished until it was spent"
+    finally:
+        objective.budget = total
+    if objective.best_violations() and objective.settle_on(feasible):
+        note += ", then settled on the feasible plan it started from"
+    return note
+
+
 def run_cmaes_bfgs(objective: Objective, z0: np.ndarray, options: CMAESBFGSOptions, seed: int) -> str:
     """Rounds of CMA-ES search and BFGS polish while a round improves the best, with a share of
     the budget kept back to restore feasibility (see the module)."""
@@ -165,10 +196,13 @@ def run_cmaes_bfgs(objective: Objective, z0: np.ndarray, options: CMAESBFGSOptio
             raise
     finally:
         objective.budget = total
+    reserve = ""
     if restoring and objective.best_violations():
         message = restore(objective, options, seed) or message
+    elif restoring and options.polish_reserve:
+        reserve = _polish_reserve(objective, options)
     polished_route = f"; the first polish started from {how}" if how else ""
-    return f"{message} (after {rounds} round(s) of search and polish{polished_route})"
+    return f"{message} (after {rounds} round(s) of search and polish{polished_route}){reserve}"
 
 
 #: Fewest evaluations left for which a local method's global move is worth making (a few

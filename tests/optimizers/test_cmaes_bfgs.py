@@ -247,3 +247,38 @@ def test_its_warm_start_takes_its_own_share_of_the_budget(two_link):
     main = [p for p in seen if p.stage != WARM_STAGE]
     assert warm and main and {p.stage_share for p in warm} == {0.05}
     assert max(p.evaluations for p in warm) <= 1 + 100 < main[0].evaluations
+
+
+def test_where_the_rounds_end_feasible_the_reserve_is_spent_on_one_more_polish():
+    """The restoration's reserve, unneeded on a feasible plan, polishes the best plan once more:
+    the same run up to there (one seed), then more evaluations and a cost no higher."""
+    with Problem("paper-elbow", variant="test2") as problem:
+        kept = minimize(problem, "cmaes-bfgs", seed=0, options={"polish_reserve": False})
+        spent = minimize(problem, "cmaes-bfgs", seed=0)
+        assert kept.evaluations < spent.evaluations and "reserve" not in kept.message
+        assert spent.objective <= kept.objective and "; the reserve polished: " in spent.message
+        for result in (kept, spent):
+            assert problem.judge(problem.report(result.x), problem.evaluate(result.x)).feasible
+
+
+def test_a_reserve_polish_ending_on_an_infeasible_plan_settles_on_the_feasible_one(monkeypatch):
+    """Should the reserve's polish end on a plan the verdict rejects (a cheaper one, a little past
+    a limit), the run keeps the feasible plan it had."""
+    import viapoint.optimizers.hybrid as hybrid
+
+    with Problem("paper-elbow", variant="test2") as problem:
+        kept = minimize(problem, "cmaes-bfgs", seed=0, options={"polish_reserve": False})
+        broken = problem.layout.encode(problem.initial_x)
+        broken[problem.layout.via_points] = 1.0 + 1e-3  # the first via point's first joint past its limit
+        real, reserve_end = hybrid.constrained_polish, OPTIMIZERS["cmaes-bfgs"].default_budget - 1
+
+        def polish_to_a_broken_plan(objective, z0, options):
+            if objective.weights is None and objective.budget == reserve_end:  # the reserve's polish
+                return objective.adopt(broken, "ended past a joint limit")
+            return real(objective, z0, options)
+
+        monkeypatch.setattr(hybrid, "constrained_polish", polish_to_a_broken_plan)
+        settled = minimize(problem, "cmaes-bfgs", seed=0)
+        assert settled.message.endswith("; the reserve polished: ended past a joint limit, then settled on the "
+                                        "feasible plan it started from")
+        np.testing.assert_array_equal(settled.x, kept.x)

@@ -9,6 +9,7 @@ import pytest
 from viapoint.env import Problem
 from viapoint.env.core.spline import spline_coefficients
 from viapoint.env.problem.limits import piece_peaks
+from viapoint.env.problem.verdict import RELATIVE_TOLERANCE
 from viapoint.optimizers import minimize
 from viapoint.optimizers.constrained import limit_constraint, limit_constraints, pressed_on_limits, slsqp
 from viapoint.optimizers.methods import QuasiNewtonOptions
@@ -89,7 +90,7 @@ def test_the_constrained_polish_keeps_the_limits_and_falls_back_to_bfgs_without_
         verdict = problem.judge(problem.report(result.x), problem.evaluate(result.x))
         assert verdict.feasible, verdict.summary()
         peak = np.max(np.asarray(problem.report(result.x).metrics["peak_velocity_rad_s"]) / 0.25)
-        assert 0.99 < peak <= 1.0 + 1e-6  # pressed on the limit, within it
+        assert 0.99 < peak <= 1.0 + RELATIVE_TOLERANCE  # pressed on the limit, within the verdict's tolerance
     with Problem("paper-elbow", variant="test2") as study:
         plain = minimize(study, "cmaes-bfgs", seed=0, budget=600, options={**POLISH, "constrained": False})
         constrained = minimize(study, "cmaes-bfgs", seed=0, budget=600, options=POLISH)

@@ -8,10 +8,13 @@ line searches cross that valley in a dozen evaluations each ("precision loss"). 
 takes each piece's peak (``limits.piece_peaks``) as an inequality constraint instead and
 walks along the limits.  The constraints read only the spline (no dynamics, no distances):
 their Jacobian is a forward difference of one batched call, and their evaluations are not
-counted in the budget.  The torque and torque-rate limits, which need the dynamics, stay in
-the penalty.  After SLSQP, a plan that presses on no spline limit is run uniformly faster
-until it does, where that lowers the cost (``pressed_on_limits``; pressed before SLSQP too, the
-plans of the four avoid variants, 3 seeds each, were as often costlier as cheaper).
+counted in the budget.  SLSQP's line search reads the value alone: its steps are scored at
+one evaluation each (``Objective.value``), the adjoint runs where an iteration asks the
+gradient, and the constraint at a point just scored reads that evaluation's design and spline.
+The torque and torque-rate limits, which need the dynamics, stay in the penalty.  After
+SLSQP, a plan that presses on no spline limit is run uniformly faster until it does, where
+that lowers the cost (``pressed_on_limits``; pressed before SLSQP too, the plans of the four
+avoid variants, 3 seeds each, were as often costlier as cheaper).
 """
 
 from __future__ import annotations

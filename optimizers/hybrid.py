@@ -13,8 +13,9 @@ collision, its basins are routes through an obstacle, and the first polish start
 planned collision-free route instead (``route``: the straight line to a clear solution of the
 goal, else RRT-Connect), in another basin than any the search found; where the polish from
 the route ends infeasible too, or no route is found, the restoration's reserve is doubled.
-Where the best plan is not feasible, ``restoration`` restores it.  Every random choice comes
-from the seed.
+Where the best plan is not feasible, ``restoration`` restores it; where it is, the reserve
+kept for that polishes it once more (``polish_reserve``).  Every random choice comes from the
+seed.
 """
 
 from __future__ import annotations

@@ -47,12 +47,13 @@ def limit_constraints(problem: Problem) -> Callable[[np.ndarray], np.ndarray] | 
     """``g(Z) -> (B, C)``: ``1 - peak / limit`` of every piece, joint and limited quantity of
     ``CONSTRAINED_QUANTITIES`` at box points Z (B, D), as evaluated (on-goal projection
     included); >= 0 within the limits.  None where the problem limits none of them."""
-    if not _limits(problem):
+    limits = _limits(problem)
+    if not limits:
         return None
 
     def margins(Z: np.ndarray) -> np.ndarray:
         _, _, peaks = _design_peaks(problem, np.atleast_2d(Z))
-        return _margins(problem, peaks)
+        return _margins(peaks, limits)
 
     return margins
 
@@ -62,10 +63,10 @@ def _limits(problem: Problem) -> dict[str, np.ndarray]:
             if problem.actuator_limits[name] is not None}
 
 
-def _margins(problem: Problem, peaks: dict[str, np.ndarray]) -> np.ndarray:
-    """(B, C) ``1 - peak / limit`` of each piece's peaks (``limits.piece_peaks``)."""
+def _margins(peaks: dict[str, np.ndarray], limits: dict[str, np.ndarray]) -> np.ndarray:
+    """(B, C) ``1 - peak / limit`` of each piece's peaks (``limits.piece_peaks``) under ``limits``."""
     return np.concatenate([(1.0 - peaks[name] / limit).reshape(len(peaks[name]), -1)
-                           for name, limit in _limits(problem).items()], axis=1)
+                           for name, limit in limits.items()], axis=1)
 
 
 def _design_peaks(problem: Problem, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
@@ -85,6 +86,7 @@ def limit_constraint(problem: Problem, evaluated: Callable[[np.ndarray], BatchEv
     margins = limit_constraints(problem)
     if margins is None:
         return None
+    limits = _limits(problem)
     steps = JACOBIAN_STEP * np.eye(problem.layout.size)
 
     def value(z: np.ndarray) -> np.ndarray:
@@ -92,7 +94,7 @@ def limit_constraint(problem: Problem, evaluated: Callable[[np.ndarray], BatchEv
         if batch is None:
             return margins(z[None])[0]
         times, _ = problem.layout.knots_batch(batch.x, problem.start)
-        return _margins(problem, piece_peaks(batch.raw.coefficients, times))[0]
+        return _margins(piece_peaks(batch.raw.coefficients, times), limits)[0]
 
     def jacobian(z: np.ndarray) -> np.ndarray:
         values = margins(np.vstack([z, z + steps]))

@@ -130,6 +130,12 @@ def _polish_route(objective: Objective, route: np.ndarray, options: CMAESBFGSOpt
     return message
 
 
+def _polish(objective: Objective, start: np.ndarray, options: CMAESBFGSOptions) -> str:
+    """The polish from ``start``: SLSQP with the spline's limits held (``constrained``), else BFGS."""
+    return constrained_polish(objective, start, options) if options.constrained else \
+        quasi_newton(objective, start, options, bounded=False)
+
+
 #: Fewest evaluations left for which the reserve's polish is worth starting.
 RESERVE_MINIMUM = 100
 
@@ -144,8 +150,7 @@ def _polish_reserve(objective: Objective, options: CMAESBFGSOptions) -> str:
         return ""
     objective.budget = total - 1  # for the settling
     try:
-        polished = constrained_polish(objective, feasible, options) if options.constrained else \
-            quasi_newton(objective, feasible, options, bounded=False)
+        polished = _polish(objective, feasible, options)
         note = f"; the reserve polished: {polished}"
     except Stop as stop:
         if stop.reason != "budget":
@@ -188,8 +193,7 @@ def run_cmaes_bfgs(objective: Objective, z0: np.ndarray, options: CMAESBFGSOptio
                 else:
                     message = _polish_route(objective, route, options, total - reserve, hard_end)
             for start in starts:
-                message = constrained_polish(objective, start, options) if options.constrained else \
-                    quasi_newton(objective, start, options, bounded=False)
+                message = _polish(objective, start, options)
             if not options.search or objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):
                 break
     except Stop as stop:

@@ -282,18 +282,16 @@ class Objective:
         pays only for the adjoint: for methods that ask the gradient at few of the points they
         score (SLSQP's line search asks the value alone at each of its steps)."""
         z = np.array(z, dtype=float)
-        if self.evaluations >= self.budget:
-            raise Stop("budget")
-        values, batches = self._evaluate(z[None])
-        self._scored = (z, float(values[0]), batches[0])
-        return float(values[0])
+        score, source = self.scored(z)
+        self._scored = (z, score, source)
+        return score
 
     def gradient(self, z: Sequence[float]) -> np.ndarray:
         """The exact gradient at ``z``: ``GRADIENT_EVALUATIONS`` evaluations where ``value`` last
         scored ``z``, else those of ``value_and_gradient``."""
         z = np.asarray(z, dtype=float)
-        scored = self._scored
-        if scored is None or not np.array_equal(scored[0], z):
+        scored = self._scored_at(z)
+        if scored is None:
             return self.value_and_gradient(z)[1]
         if self.budget - self.evaluations < GRADIENT_EVALUATIONS:
             raise Stop("budget")
@@ -302,14 +300,19 @@ class Objective:
     def evaluated(self, z: Sequence[float]) -> BatchEvaluation | None:
         """The one-row batch in which ``value`` last scored ``z`` as it is (a trajectory, inside
         the box's extension, evaluated here, not in a worker), else None."""
-        scored = self._scored
-        if scored is None or not np.array_equal(scored[0], z):
+        scored = self._scored_at(z)
+        if scored is None:
             return None
         source, row = scored[2]
         if not isinstance(source, BatchEvaluation) or not source.valid[row] \
                 or not np.all(np.abs(scored[0]) <= 1.0 + BOX_EXTENSION):
             return None
         return source.take([row])
+
+    def _scored_at(self, z) -> tuple | None:
+        """``(z, score, (batch, row))`` where ``value`` last scored ``z``, else None."""
+        scored = self._scored
+        return scored if scored is not None and np.array_equal(scored[0], z) else None
 
     def _gradient(self, z: np.ndarray, value: float, scored: tuple) -> np.ndarray:
         """The adjoint gradient at z from its evaluation ``scored`` (``(batch, row)``), counted."""

@@ -8,9 +8,10 @@ line searches cross that valley in a dozen evaluations each ("precision loss"). 
 takes each piece's peak (``limits.piece_peaks``) as an inequality constraint instead and
 walks along the limits.  The constraints read only the spline (no dynamics, no distances):
 their Jacobian is a forward difference of one batched call, and their evaluations are not
-counted in the budget.  SLSQP's line search reads the value alone: its steps are scored at
-one evaluation each (``Objective.value``), the adjoint runs where an iteration asks the
-gradient, and the constraint at a point just scored reads that evaluation's design and spline.
+counted in the budget.  SLSQP is driven one request at a time (``stepped``, ``polishes``): its
+line search's steps are scored at one evaluation each, the adjoint runs where an iteration asks
+the gradient, the constraints at a point just scored are read off that evaluation's designs and
+splines, and the polishes of several starts run side by side, their requests in one batch.
 The torque and torque-rate limits, which need the dynamics, stay in the penalty.  After
 SLSQP, a plan that presses on no spline limit is run uniformly faster until it does, where
 that lowers the cost (``pressed_on_limits``; pressed before SLSQP too, the plans of the four
@@ -19,20 +20,20 @@ avoid variants, 3 seeds each, were as often costlier as cheaper).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
-from scipy.optimize import minimize
 
 from viapoint.env import Problem
 from viapoint.env.core.spline import spline_coefficients
 from viapoint.env.problem.evaluation import BatchEvaluation
 from viapoint.env.problem.limits import piece_peaks
 from viapoint.optimizers.methods import QuasiNewtonOptions, quasi_newton
-from viapoint.optimizers.objective import BUDGET_SPENT, Objective, Stop
+from viapoint.optimizers.objective import BUDGET_SPENT, Objective
+from viapoint.optimizers.polishes import Constraints, polish_side_by_side
 
 __all__ = ["CONSTRAINED_QUANTITIES", "JACOBIAN_STEP", "ORDERS", "constrained_polish", "limit_constraint",
-           "limit_constraints", "pressed_on_limits", "slsqp"]
+           "limit_constraints", "polish_constraints", "pressed_on_limits", "slsqp"]
 
 #: The limits the polish holds as constraints, those exact on the spline's pieces, with their
 #: order in T: run uniformly 1 / s times faster, a plan's velocities grow by s, its
@@ -77,58 +78,60 @@ def _design_peaks(problem: Problem, Z: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return X, times, piece_peaks(spline_coefficients(times, positions), times)
 
 
-def limit_constraint(problem: Problem, evaluated: Callable[[np.ndarray], BatchEvaluation | None] | None = None
-                     ) -> dict | None:
-    """``limit_constraints`` as one of SLSQP's inequality constraints at a box point, with its
-    Jacobian by forward differences (one batched call); None where the problem limits none.
-    ``evaluated(z)``, where it gives the batch that scored z (``Objective.evaluated``), spares
-    the constraint the design and spline that evaluation formed: SLSQP asks both at each step."""
+def limit_constraint(problem: Problem) -> dict | None:
+    """``limit_constraints`` as one of scipy SLSQP's inequality constraints at a box point, with its
+    Jacobian by forward differences (one batched call); None where the problem limits none."""
     margins = limit_constraints(problem)
     if margins is None:
         return None
-    limits = _limits(problem)
     steps = JACOBIAN_STEP * np.eye(problem.layout.size)
-
-    def value(z: np.ndarray) -> np.ndarray:
-        batch = None if evaluated is None else evaluated(z)
-        if batch is None:
-            return margins(z[None])[0]
-        times, _ = problem.layout.knots_batch(batch.x, problem.start)
-        return _margins(piece_peaks(batch.raw.coefficients, times), limits)[0]
 
     def jacobian(z: np.ndarray) -> np.ndarray:
         values = margins(np.vstack([z, z + steps]))
         return ((values[1:] - values[0]) / JACOBIAN_STEP).T
 
-    return {"type": "ineq", "fun": value, "jac": jacobian}
+    return {"type": "ineq", "fun": lambda z: margins(z[None])[0], "jac": jacobian}
 
 
-def slsqp(objective: Objective, z0: np.ndarray, constraints: list[dict], options: QuasiNewtonOptions) -> str:
-    """SLSQP from ``z0`` in the box on the objective's exact gradient with ``constraints``, until
-    it converges or the objective's budget ends; scipy's message."""
-    try:
-        # the value alone at its line search's steps, the gradient where an iteration asks it
-        return str(minimize(objective.value, np.clip(z0, -1.0, 1.0), jac=objective.gradient, method="SLSQP",
-                            bounds=[(-1.0, 1.0)] * len(z0), constraints=constraints,
-                            options={"maxiter": 10**6, "ftol": options.gtol**2},
-                            callback=lambda *_: objective.iteration_done()).message)
-    except Stop as stop:
-        if stop.reason != "budget":
-            raise
-    return BUDGET_SPENT
+def polish_constraints(problem: Problem) -> Constraints | None:
+    """``limit_constraints`` for ``polishes``: also read off an evaluation's rows (the design and
+    spline it formed: SLSQP asks the constraints where it has just scored the cost); None where
+    the problem limits none of them."""
+    margins = limit_constraints(problem)
+    if margins is None:
+        return None
+    limits = _limits(problem)
+
+    def from_batch(batch: BatchEvaluation) -> np.ndarray:
+        times, _ = problem.layout.knots_batch(batch.x, problem.start)
+        return _margins(piece_peaks(batch.raw.coefficients, times), limits)
+
+    count = margins(np.zeros((1, problem.layout.size))).shape[1]
+    return Constraints(count, margins, from_batch, JACOBIAN_STEP)
 
 
-def constrained_polish(objective: Objective, z0: np.ndarray, options: QuasiNewtonOptions) -> str:
-    """SLSQP from ``z0`` in the box on the objective's exact gradient, the problem's
-    ``limit_constraints`` held; scipy's message.  Where the problem has no such limits, or the
-    objective is a stage on other weights, BFGS (``methods.quasi_newton``) instead."""
-    constraint = limit_constraint(objective.problem, objective.evaluated)
-    if constraint is None or objective.weights is not None:
-        return quasi_newton(objective, z0, options, bounded=False)
+def slsqp(objective: Objective, starts: Sequence[np.ndarray], constraints: Constraints | None,
+          options: QuasiNewtonOptions, race: int | None = None) -> str:
+    """SLSQP in the box on the objective's exact gradient with ``constraints``, from each of
+    ``starts`` side by side (``polishes``), until each converges, is left behind (``race``) or
+    the objective's budget ends; scipy's message of the polish that ended cheapest."""
+    polishes = polish_side_by_side(objective, starts, constraints, options.gtol**2, race)
+    return min(polishes, key=lambda polish: polish.best).message or BUDGET_SPENT
+
+
+def constrained_polish(objective: Objective, starts: Sequence[np.ndarray], options: QuasiNewtonOptions,
+                       race: int | None = None) -> str:
+    """SLSQP in the box on the objective's exact gradient from each of ``starts`` side by side,
+    the problem's ``limit_constraints`` held; the message of the cheapest.  Where the problem has
+    no such limits, or the objective is a stage on other weights, BFGS (``methods.quasi_newton``)
+    from each in turn instead."""
+    constraints = polish_constraints(objective.problem)
+    if constraints is None or objective.weights is not None:
+        return [quasi_newton(objective, z0, options, bounded=False) for z0 in starts][-1]
     end = objective.budget
     objective.budget = end - 2  # for the press after SLSQP
     try:
-        message = slsqp(objective, z0, [constraint], options)
+        message = slsqp(objective, starts, constraints, options, race)
     finally:
         objective.budget = end
     if objective.best_z is not None:

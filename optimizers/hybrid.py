@@ -63,6 +63,8 @@ class CMAESBFGSOptions(BFGSStepOptions, RestorationOptions):
                                 "phase may use")
     searches: int = Field(3, ge=1, le=20, description="CMA-ES restarts a round's global phase is shared among")
     polish_starts: int = Field(3, ge=1, le=20, description="distinct basins polished per round")
+    race: int | None = Field(None, ge=1, le=100_000, description="values each of a round's polishes is given "
+                             "before all but the cheapest are dropped (None: each runs to its end)")
     basin_distance: float = Field(0.05, gt=0, le=2, description="box distance (max norm) between distinct basins")
     rounds: int = Field(4, ge=1, le=50, description="most rounds of search and polish")
     polish_reserve: bool = Field(True, description="where the rounds end feasible, spend the restoration's "
@@ -130,10 +132,12 @@ def _polish_route(objective: Objective, route: np.ndarray, options: CMAESBFGSOpt
     return message
 
 
-def _polish(objective: Objective, start: np.ndarray, options: CMAESBFGSOptions) -> str:
-    """The polish from ``start``: SLSQP with the spline's limits held (``constrained``), else BFGS."""
-    return constrained_polish(objective, start, options) if options.constrained else \
-        quasi_newton(objective, start, options, bounded=False)
+def _polish(objective: Objective, starts: list[np.ndarray], options: CMAESBFGSOptions) -> str:
+    """The polish from each of ``starts``: SLSQP with the spline's limits held (``constrained``),
+    from all of them side by side, else BFGS from each in turn; the message of one."""
+    if options.constrained:
+        return constrained_polish(objective, starts, options, options.race)
+    return [quasi_newton(objective, start, options, bounded=False) for start in starts][-1]
 
 
 #: Fewest evaluations left for which the reserve's polish is worth starting.
@@ -150,7 +154,7 @@ def _polish_reserve(objective: Objective, options: CMAESBFGSOptions) -> str:
         return ""
     objective.budget = total - 1  # for the settling
     try:
-        polished = _polish(objective, feasible, options)
+        polished = _polish(objective, [feasible], options)
         note = f"; the reserve polished: {polished}"
     except Stop as stop:
         if stop.reason != "budget":
@@ -192,8 +196,7 @@ def run_cmaes_bfgs(objective: Objective, z0: np.ndarray, options: CMAESBFGSOptio
                     objective.budget = hard_end
                 else:
                     message = _polish_route(objective, route, options, total - reserve, hard_end)
-            for start in starts:
-                message = _polish(objective, start, options)
+            message = _polish(objective, starts, options)
             if not options.search or objective.best_objective >= before - RESTART_GAIN * max(1.0, abs(before)):
                 break
     except Stop as stop:

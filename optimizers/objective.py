@@ -138,7 +138,6 @@ class Objective:
         self.weights = weights
         self.started = time.perf_counter()
         self.main_from = 0  # evaluations spent before the main stage (in preparatory ones)
-        self._scored: tuple | None = None  # (z, score, (batch, row)) of the last ``value``
 
     def _evaluate(self, Z: np.ndarray) -> tuple[np.ndarray, list]:
         """Scores of Z (inside the extended box), recording every in-box point, with each
@@ -236,6 +235,13 @@ class Objective:
             self.first_feasible = (self.evaluations, self.wall_time) if self._feasible(z, *source) else None
         return message
 
+    def scored_rows(self, Z: np.ndarray) -> tuple[np.ndarray, list]:
+        """The scores of box points Z (B, D) in one batch, as many of the first as the budget has
+        room for, with each one's ``(batch, row)``, counted (a cheaper point becomes the best):
+        for methods that read more of an evaluation, or batch several searches' requests."""
+        room = max(self.budget - self.evaluations, 0)
+        return self._evaluate(Z[:room]) if room else (np.zeros(0), [])
+
     def scored(self, z: Sequence[float]) -> tuple[float, tuple]:
         """The score of box point z and its ``(batch, row)``, counted as one evaluation (a cheaper
         point becomes the best, as any evaluation's), for methods that read more of it."""
@@ -275,47 +281,11 @@ class Objective:
         if self.budget - self.evaluations < 1 + GRADIENT_EVALUATIONS:
             raise Stop("budget")
         values, batches = self._evaluate(z[None])
-        return float(values[0]), self._gradient(z, float(values[0]), batches[0])
+        return float(values[0]), self.adjoint(z, float(values[0]), batches[0])
 
-    def value(self, z: Sequence[float]) -> float:
-        """The score at ``z``, one evaluation, remembered so that ``gradient`` at the same point
-        pays only for the adjoint: for methods that ask the gradient at few of the points they
-        score (SLSQP's line search asks the value alone at each of its steps)."""
-        z = np.array(z, dtype=float)
-        score, source = self.scored(z)
-        self._scored = (z, score, source)
-        return score
-
-    def gradient(self, z: Sequence[float]) -> np.ndarray:
-        """The exact gradient at ``z``: ``GRADIENT_EVALUATIONS`` evaluations where ``value`` last
-        scored ``z``, else those of ``value_and_gradient``."""
-        z = np.asarray(z, dtype=float)
-        scored = self._scored_at(z)
-        if scored is None:
-            return self.value_and_gradient(z)[1]
-        if self.budget - self.evaluations < GRADIENT_EVALUATIONS:
-            raise Stop("budget")
-        return self._gradient(z, scored[1], scored[2])
-
-    def evaluated(self, z: Sequence[float]) -> BatchEvaluation | None:
-        """The one-row batch in which ``value`` last scored ``z`` as it is (a trajectory, inside
-        the box's extension, evaluated here, not in a worker), else None."""
-        scored = self._scored_at(z)
-        if scored is None:
-            return None
-        source, row = scored[2]
-        if not isinstance(source, BatchEvaluation) or not source.valid[row] \
-                or not np.all(np.abs(scored[0]) <= 1.0 + BOX_EXTENSION):
-            return None
-        return source.take([row])
-
-    def _scored_at(self, z) -> tuple | None:
-        """``(z, score, (batch, row))`` where ``value`` last scored ``z``, else None."""
-        scored = self._scored
-        return scored if scored is not None and np.array_equal(scored[0], z) else None
-
-    def _gradient(self, z: np.ndarray, value: float, scored: tuple) -> np.ndarray:
-        """The adjoint gradient at z from its evaluation ``scored`` (``(batch, row)``), counted."""
+    def adjoint(self, z: np.ndarray, value: float, scored: tuple) -> np.ndarray:
+        """The exact gradient at z from its evaluation ``scored`` (``(batch, row)``, score ``value``),
+        counted as ``GRADIENT_EVALUATIONS`` (where the evaluation failed: central differences)."""
         limit = 1.0 + BOX_EXTENSION
         held = np.clip(z, -limit, limit)
         source, row = scored

@@ -272,10 +272,10 @@ def test_a_reserve_polish_ending_on_an_infeasible_plan_settles_on_the_feasible_o
         broken[problem.layout.via_points] = 1.0 + 1e-3  # the first via point's first joint past its limit
         real, reserve_end = hybrid.constrained_polish, OPTIMIZERS["cmaes-bfgs"].default_budget - 1
 
-        def polish_to_a_broken_plan(objective, z0, options):
+        def polish_to_a_broken_plan(objective, starts, options, race=None):
             if objective.weights is None and objective.budget == reserve_end:  # the reserve's polish
                 return objective.adopt(broken, "ended past a joint limit")
-            return real(objective, z0, options)
+            return real(objective, starts, options, race)
 
         monkeypatch.setattr(hybrid, "constrained_polish", polish_to_a_broken_plan)
         settled = minimize(problem, "cmaes-bfgs", seed=0)

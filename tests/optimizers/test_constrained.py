@@ -11,7 +11,13 @@ from viapoint.env.core.spline import spline_coefficients
 from viapoint.env.problem.limits import piece_peaks
 from viapoint.env.problem.verdict import RELATIVE_TOLERANCE
 from viapoint.optimizers import minimize
-from viapoint.optimizers.constrained import limit_constraint, limit_constraints, pressed_on_limits, slsqp
+from viapoint.optimizers.constrained import (
+    limit_constraint,
+    limit_constraints,
+    polish_constraints,
+    pressed_on_limits,
+    slsqp,
+)
 from viapoint.optimizers.methods import QuasiNewtonOptions
 from viapoint.optimizers.objective import GRADIENT_EVALUATIONS, Objective
 
@@ -59,24 +65,22 @@ def test_the_constraints_are_the_margins_the_verdict_reads():
         assert limit_constraints(study) is None
 
 
-def test_the_constraint_at_a_scored_point_reads_its_evaluation_and_is_the_same():
-    """SLSQP asks the constraint where it has just scored the cost: read from that evaluation's
-    design and spline, it is the one formed afresh, to the bit; at a point not scored, or not a
-    trajectory, it is formed afresh."""
+def test_the_constraints_read_off_an_evaluation_are_those_formed_afresh():
+    """SLSQP asks the constraints where it has just scored the cost: read off that evaluation's
+    designs and splines (three rows in one batch), they are the ones formed afresh, to the bit;
+    the scipy form of the same constraints has the same values and a Jacobian of them."""
     with Problem("panda-table", variant="avoid") as problem:
-        objective = Objective(problem, budget=10)
-        constraint = limit_constraint(problem, objective.evaluated)
-        fresh = limit_constraints(problem)
-        z = np.clip(problem.layout.encode(problem.initial_x) + 0.1, -1, 1)
-        assert objective.evaluated(z) is None
-        objective.value(z)
-        assert objective.evaluated(z) is not None and objective.evaluated(z * 0.9) is None
-        np.testing.assert_array_equal(constraint["fun"](z), fresh(z[None])[0])
-        np.testing.assert_array_equal(constraint["fun"](z * 0.9), fresh((z * 0.9)[None])[0])
-        broken = z.copy()
-        broken[0] = np.nan
-        objective.value(broken)
-        assert objective.evaluated(broken) is None
+        constraints, fresh = polish_constraints(problem), limit_constraints(problem)
+        rng = np.random.default_rng(2)
+        Z = np.clip(problem.layout.encode(problem.initial_x) + rng.normal(0, 0.1, (3, problem.layout.size)), -1, 1)
+        batch = problem.evaluate_batch_normalized(Z, clip=False)
+        np.testing.assert_array_equal(constraints.from_batch(batch), fresh(Z))
+        assert constraints.count == fresh(Z).shape[1]
+        scipy_form = limit_constraint(problem)
+        np.testing.assert_array_equal(scipy_form["fun"](Z[0]), fresh(Z[:1])[0])
+        step = 1e-7 * np.eye(problem.layout.size)[3]
+        np.testing.assert_allclose(scipy_form["jac"](Z[0])[:, 3], (fresh((Z[0] + step)[None])[0] - fresh(Z[:1])[0])
+                                   / 1e-7, rtol=1e-12, atol=1e-9)
 
 
 def test_the_constrained_polish_keeps_the_limits_and_falls_back_to_bfgs_without_them():
@@ -100,21 +104,22 @@ def test_the_constrained_polish_keeps_the_limits_and_falls_back_to_bfgs_without_
 def test_slsqp_asks_the_gradient_only_where_an_iteration_needs_it(monkeypatch):
     """SLSQP's line search reads the value alone: its steps are scored at one evaluation each,
     and the adjoint runs at the points its iterations start from (fewer than it scores)."""
-    asked = {"value": 0, "gradient": 0}
+    asked = {"scored_rows": 0, "adjoint": 0}
     for name in asked:
         method = getattr(Objective, name)
 
-        def counted(self, z, method=method, name=name):
-            asked[name] += 1
-            return method(self, z)
+        def counted(self, z, *rest, method=method, name=name):
+            asked[name] += 1 if name == "adjoint" else len(z)
+            return method(self, z, *rest)
 
         monkeypatch.setattr(Objective, name, counted)
     with Problem("paper-two-link", variant="test1-limits") as problem:
         objective = Objective(problem, budget=600)
-        slsqp(objective, problem.layout.encode(problem.initial_x), [limit_constraint(problem)], QuasiNewtonOptions())
-    assert 0 < asked["gradient"] < asked["value"]
-    assert objective.gradients == asked["gradient"]
-    assert objective.evaluations == asked["value"] + GRADIENT_EVALUATIONS * asked["gradient"]
+        slsqp(objective, [problem.layout.encode(problem.initial_x)], polish_constraints(problem),
+              QuasiNewtonOptions())
+    assert 0 < asked["adjoint"] < asked["scored_rows"]
+    assert objective.gradients == asked["adjoint"]
+    assert objective.evaluations == asked["scored_rows"] + GRADIENT_EVALUATIONS * asked["adjoint"]
 
 
 def test_a_plan_on_no_limit_is_run_faster_until_one_binds():

@@ -229,18 +229,19 @@ def test_an_exact_gradient_is_the_problems_and_counts_three_evaluations(two_link
     assert objective.value_and_gradient(beyond)[1][0] == 0.0
 
 
-def test_a_gradient_after_the_value_at_the_same_point_pays_only_for_the_adjoint(two_link):
-    objective = Objective(two_link, budget=100)
+def test_the_adjoint_of_a_scored_row_pays_for_itself_alone(two_link):
+    """A method that scores points in its own batches (``scored_rows``, as many as the budget has
+    room for) and asks the gradient at one of them pays only for the adjoint there."""
+    objective = Objective(two_link, budget=6)
     z = 0.5 * two_link.layout.encode(two_link.initial_x)
     expected_value, expected = two_link.gradient_normalized(z)
-    assert objective.value(z) == expected_value
-    assert (objective.evaluations, objective.gradients) == (1, 0)
-    np.testing.assert_allclose(objective.gradient(z), expected, rtol=1e-12, atol=0)
-    assert (objective.evaluations, objective.gradients) == (3, 1)
-    elsewhere = 0.4 * two_link.layout.encode(two_link.initial_x)
-    np.testing.assert_allclose(objective.gradient(elsewhere), two_link.gradient_normalized(elsewhere)[1],
-                               rtol=1e-12, atol=0)
-    assert (objective.evaluations, objective.gradients) == (6, 2)  # not scored before: the point and the adjoint
+    scores, sources = objective.scored_rows(np.vstack([0.9 * z, z]))
+    assert scores[1] == expected_value and (objective.evaluations, objective.gradients) == (2, 0)
+    np.testing.assert_allclose(objective.adjoint(z, scores[1], sources[1]), expected, rtol=1e-12, atol=0)
+    assert (objective.evaluations, objective.gradients) == (4, 1)
+    scores, _ = objective.scored_rows(np.vstack([z, z, z, z]))
+    assert len(scores) == 2 and objective.evaluations == 6  # the budget's room, the first ones
+    assert len(objective.scored_rows(z[None])[0]) == 0
 
 
 def test_a_stalled_quasi_newton_run_ends_when_its_window_fell_by_less_than_the_tolerance(monkeypatch):

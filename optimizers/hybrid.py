@@ -62,6 +62,10 @@ class CMAESBFGSOptions(BFGSStepOptions, RestorationOptions):
     search_share: float = Field(0.25, gt=0, lt=1, description="share of the budget left that a round's global "
                                 "phase may use")
     searches: int = Field(3, ge=1, le=20, description="CMA-ES restarts a round's global phase is shared among")
+    # measured on the default suite (README, "cmaes-bfgs's branches"): the plan to the goal's IK
+    # solution of least obstacle-free f3 is often not in the cheapest basin once obstacles count
+    branches: int = Field(1, ge=0, le=7, description="the first round's restarts after the first start in turn "
+                          "from the study's plans to the goal's next IK solutions (by obstacle-free f3), this many")
     polish_starts: int = Field(3, ge=1, le=20, description="distinct basins polished per round")
     race: int | None = Field(None, ge=1, le=100_000, description="values each of a round's polishes is given "
                              "before all but the cheapest are dropped (None: each runs to its end)")
@@ -92,21 +96,24 @@ def _distinct(basins: list[tuple[float, np.ndarray]], count: int, distance: floa
 
 
 def _search(objective: Objective, start: np.ndarray, options: CMAESBFGSOptions, seed: int, round_: int,
-            until: int) -> list[tuple[float, np.ndarray]]:
+            until: int, others: list[np.ndarray] = ()) -> list[tuple[float, np.ndarray]]:
     """CMA-ES with IPOP restarts around ``start`` until ``until`` evaluations, each restart given
     at most a ``1 / searches`` share of them: each restart's best point.
 
     Every restart starts from ``start`` again, its population doubled and (after the first)
     at the full ``sigma0``: a restart from the best point so far would only search its basin
     again, which the polish does better.  The first starts at ``sigma0 * warm_sigma`` after a
-    warm start (near the obstacle-free route); a round after the first doubles the populations."""
+    warm start (near the obstacle-free route); a round after the first doubles the populations.
+    With ``others``, the restarts after the first start from them in turn (and from ``start``
+    again after the last)."""
     base = (options.popsize or default_popsize(len(start))) * 2**round_
     warmed = round_ == 0 and objective.evaluations > 1
     basins, restart, share = [], 0, (until - objective.evaluations) // options.searches
+    origins = [start, *others]
     while objective.evaluations + base * 2**restart <= until:
         sigma = options.sigma0 * (options.warm_sigma if warmed and restart == 0 else 1.0)
         strategy = cma.CMAEvolutionStrategy(
-            np.arcsin(np.clip(start, -1.0, 1.0)), sigma,
+            np.arcsin(np.clip(origins[restart % len(origins)], -1.0, 1.0)), sigma,
             {"popsize": base * 2**restart, "seed": seed + 1 + 1000 * (restart + 50 * round_),
              "tolfun": options.tolfun, "verbose": -9})
         cma_generations(objective, strategy, min(until, objective.evaluations + share))
@@ -114,6 +121,13 @@ def _search(objective: Objective, start: np.ndarray, options: CMAESBFGSOptions, 
             basins.append((float(strategy.result.fbest), np.sin(strategy.result.xbest)))
         restart += 1
     return basins
+
+
+def _other_branches(objective: Objective, options: CMAESBFGSOptions) -> list[np.ndarray]:
+    """The box points of the study's plans to the goal's next ``branches`` IK solutions after the
+    initial design's (``Problem.initial_designs``)."""
+    problem = objective.problem
+    return [problem.layout.encode(x) for x in problem.initial_designs[1 : 1 + options.branches]]
 
 
 def _polish_route(objective: Objective, route: np.ndarray, options: CMAESBFGSOptions, rounds_end: int,
@@ -183,7 +197,8 @@ def run_cmaes_bfgs(objective: Objective, z0: np.ndarray, options: CMAESBFGSOptio
             remaining = objective.budget - objective.evaluations
             until = objective.evaluations + int(options.search_share * remaining)
             start = z0 if round_ == 0 else objective.best_z
-            basins = _search(objective, start, options, seed, round_, until) if options.search else []
+            others = _other_branches(objective, options) if round_ == 0 and restoring else []
+            basins = _search(objective, start, options, seed, round_, until, others) if options.search else []
             basins.append((objective.best_objective, objective.best_z))
             starts = _distinct(basins, options.polish_starts, options.basin_distance)
             # where the search found nothing off the obstacles, its basins are routes through them:

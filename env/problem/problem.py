@@ -183,7 +183,8 @@ class Problem:
                                             goal.orientation_tolerance if self.goal_rotation is not None else None)
         self.start = self._start_configuration()
         self._start_energy = float(self.evaluator.potential_energy(self.start[None])[0])  # the start is fixed
-        self.scaling, self.initial_x = self.plan(self.goal)
+        self.scaling, self.initial_designs = self._plans(self.goal)
+        self.initial_x = self.initial_designs[0]
         self.duration_range = self._duration_range()
         self.layout = replace(self.layout, duration_range=self.duration_range)
 
@@ -262,7 +263,8 @@ class Problem:
         """
         goal = np.asarray(goal, dtype=float)
         rotation = self._goal_rotations(None if rotation is None else np.asarray(rotation, dtype=float))
-        self.scaling, self.initial_x = self.plan(goal, rotation)
+        self.scaling, self.initial_designs = self._plans(goal, rotation)
+        self.initial_x = self.initial_designs[0]
         self.goal, self.goal_rotation = goal, rotation
 
     def hold_duration(self, duration: float | None) -> None:
@@ -293,7 +295,8 @@ class Problem:
         samples = self._arguments[4]
         view.samples = int(samples if samples is not None else
                            cost_grid_samples(self.scenario.samples, self.scenario.min_gap_fraction, via_points))
-        view.initial_x = view._initial_design(self.initial_x[-self.dof:])
+        view.initial_designs = np.array([view._initial_design(x[-self.dof:]) for x in self.initial_designs])
+        view.initial_x = view.initial_designs[0]
         return view
 
     @property
@@ -359,6 +362,13 @@ class Problem:
         so the cheapest obstacle-free one is the one of lowest power criterion f3.
         It does not depend on the weights, so every variant shares it.
         """
+        scaling, designs = self._plans(goal, rotation)
+        return scaling, designs[0]
+
+    def _plans(self, goal: np.ndarray, rotation: np.ndarray | None = None) -> tuple[Scaling, np.ndarray]:
+        """``plan``'s scale references, and its initial designs (C, D) to each of the goal's
+        distinct IK solutions, by their obstacle-free f3, least first: the first is ``plan``'s
+        (the others start a search in the other basins of the goal's IK set, ``initial_designs``)."""
         rotation = self._goal_rotations(rotation)
         seeds = [self.start]
         if self.scenario.goal.ik_seed is not None:
@@ -372,14 +382,15 @@ class Problem:
         designs = np.array([self._initial_design(q) for q in finals])
         run = self._run(designs, self.samples, 1, goals=goal, goal_rotations=rotation)
         powers = self._measure(run, goal, rotation)[0]["power"]
-        best = int(np.argmin(powers))
+        order = np.argsort(powers, kind="stable")
+        best = int(order[0])
         references = {
             "obstacle": 1.0 / self.scenario.clearance_ref**2,
             "time": self.time_scale(designs[best][-self.dof:]) ** 2,
             "power": float(powers[best]) or 1.0,
             "position": self.goal_tolerance.position_scale**2,
         }
-        return Scaling(self.weights, references), designs[best]
+        return Scaling(self.weights, references), designs[order]
 
     def goal_configurations(self, goal: np.ndarray, rotation: np.ndarray | None = None,
                             seeds: Sequence[np.ndarray] = (), wanted: int | None = _MAX_CANDIDATES) -> np.ndarray:

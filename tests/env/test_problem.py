@@ -44,6 +44,26 @@ def test_initial_trajectory_is_the_clamped_cubic_with_via_points_on_it(elbow):
     np.testing.assert_allclose(dh_end_effector(elbow.robot.dh, final), elbow.goal, atol=1e-9)
 
 
+def test_the_initial_designs_reach_each_ik_solution_by_obstacle_free_power(iiwa, elbow):
+    """One initial design per distinct IK solution of the goal, each the clamped cubic from the
+    start over T_ref, in the order of their obstacle-free f3 (the dynamics
+    on the cost grid, not the code's order): the first is the initial design, which sets f3's
+    scale; a view on other via points has the same trajectories."""
+    for problem in (iiwa, elbow):
+        designs = problem.initial_designs
+        np.testing.assert_array_equal(designs[0], problem.initial_x)
+        finals = designs[:, -problem.dof:]
+        assert len(designs) >= 2 and len(np.unique(np.round(finals, 6), axis=0)) == len(designs)
+        for final in finals:
+            np.testing.assert_allclose(problem.end_effector(final), problem.goal, atol=1e-9)
+        powers = problem.evaluate_batch(designs, weights={"obstacle": 0.0}).criteria["power"]
+        assert np.all(np.diff(powers) >= 0) and powers[0] == pytest.approx(problem.scaling.references["power"])
+    view = iiwa.with_via_points(3)
+    for design, viewed in zip(iiwa.initial_designs, view.initial_designs, strict=True):
+        t = np.linspace(0.0, iiwa.scenario.reference_duration, 7)
+        np.testing.assert_allclose(view.spline(viewed).sample(t).q, iiwa.spline(design).sample(t).q, atol=1e-12)
+
+
 def test_initial_scaled_time_and_power_terms_are_one(two_link, elbow):
     for problem in (two_link, elbow):
         evaluation = problem.evaluate(problem.initial_x)

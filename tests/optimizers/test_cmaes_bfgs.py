@@ -226,6 +226,32 @@ def test_where_the_search_ends_in_a_collision_and_no_route_is_found_the_restorat
     assert abs((total - at_doubled) - 2 * reserve) <= 6
 
 
+def test_the_first_rounds_second_restart_starts_from_the_goals_next_ik_solution(monkeypatch):
+    """The first round's restarts start from the run's start, then from the study's plan to the
+    goal's next IK solution (``branches: 1``), then from the start again; later rounds from
+    the best plan so far.  With ``branches: 0`` every first-round restart starts from the start."""
+    import viapoint.optimizers.hybrid as hybrid
+
+    origins = []
+    strategy = hybrid.cma.CMAEvolutionStrategy
+
+    def recorded(x0, sigma, options):
+        origins.append(np.sin(np.asarray(x0)))
+        return strategy(x0, sigma, options)
+
+    monkeypatch.setattr(hybrid.cma, "CMAEvolutionStrategy", recorded)
+    with Problem("iiwa-reach", variant="balanced") as problem:
+        other = problem.layout.encode(problem.initial_designs[1])
+        for branches in (1, 0):
+            origins.clear()
+            minimize(problem, "cmaes-bfgs", seed=0, budget=1500, options={"branches": branches, "warm_start": False})
+            start = problem.layout.encode(problem.initial_x)
+            assert len(origins) >= 3
+            np.testing.assert_allclose(origins[0], start, atol=1e-12)
+            np.testing.assert_allclose(origins[1], other if branches else start, atol=1e-12)
+            np.testing.assert_allclose(origins[2], start, atol=1e-12)
+
+
 def test_without_the_search_only_the_start_is_polished():
     """``search: false`` (the ramp knots' polish): BFGS from the start and nothing else, so far
     fewer evaluations than the search and polish, and never worse than the start."""

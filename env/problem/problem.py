@@ -131,6 +131,13 @@ class Problem:
             cost is far better conditioned) or ``"free"`` (used as it is; the
             position term alone pulls it to the goal).
 
+    Attributes:
+        initial_x: The initial design: the study's clamped cubic from the start to the goal's IK
+            solution of least obstacle-free f3 over T_ref (see ``plan``).
+        initial_designs: (C, D) the same plan to each of the goal's distinct IK solutions, in
+            the order of their obstacle-free f3 (the first is ``initial_x``): starts for a search
+            in the other basins of the goal's IK set.
+
     Raises:
         ScenarioError: If the variant is unknown or the start/goal cannot be reached.
         ValueError: If weights, via_points or samples are out of range.

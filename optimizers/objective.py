@@ -20,7 +20,7 @@ from viapoint.env.problem.evaluation import BatchEvaluation
 from viapoint.optimizers.pool import evaluate_in_worker
 from viapoint.optimizers.scoring import safe_costs
 
-__all__ = ["BUDGET_SPENT", "GRADIENT_EVALUATIONS", "MAIN_STAGE", "Objective", "Progress", "Stop"]
+__all__ = ["BOX_EXTENSION", "BUDGET_SPENT", "GRADIENT_EVALUATIONS", "MAIN_STAGE", "Objective", "Progress", "Stop"]
 
 log = logging.getLogger("viapoint.optimizers")
 

@@ -4,22 +4,18 @@ COCO and Dolan-More do.
 A run reaches target ``f_best (1 + eps)`` of its instance at the first evaluation
 (and second) where its best cost so far is at or below it, provided its result is
 feasible: an infeasible plan reaches nothing, however cheap.  ``f_best`` is the
-best-known reference (``references``) or the best feasible result of the runs at
+best-known reference (``references.py``) or the best feasible result of the runs at
 hand, whichever is lower.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from viapoint.experiments.config import Job
-from viapoint.experiments.suite import SUITES, Instance, SuiteConfig, instances
+from viapoint.experiments.suite import Instance, SuiteConfig, instances
 from viapoint.optimizers import OptimizerChoice, SolveRequest, optimizer_spec
 
 __all__ = [
@@ -28,13 +24,9 @@ __all__ = [
     "BenchmarkJob",
     "Run",
     "benchmark_jobs",
-    "best_known",
-    "load_references",
     "motion_of",
     "performance_profile",
-    "references_path",
     "runs_of",
-    "update_references",
 ]
 
 #: Target precisions: f_best (1 + eps).
@@ -61,52 +53,6 @@ def benchmark_jobs(suite: SuiteConfig, optimizers: list[str], budget: int, seeds
                                        optimizer=OptimizerChoice(name=name), seed=seed, budget=budget)
                 out.append(BenchmarkJob(instance, Job(request)))
     return out
-
-
-# -- best-known references ---------------------------------------------------------------
-
-def references_path(suite_name_or_path: str | Path) -> Path:
-    """A suite's references file: beside its YAML (``default.yaml`` -> ``default.references.json``)."""
-    path = Path(suite_name_or_path)
-    return path.with_suffix(".references.json") if path.is_file() else SUITES / f"{suite_name_or_path}.references.json"
-
-
-def load_references(path: Path) -> dict[str, dict]:
-    """``{instance: {"objective": f, "run": {...}}}``; empty when there is no file yet."""
-    if not path.is_file():
-        return {}
-    return json.loads(path.read_text())["instances"]
-
-
-def update_references(path: Path, suite: SuiteConfig, results: list[dict]) -> int:
-    """Keep, per instance, the lowest objective of a feasible result; returns how many instances improved."""
-    references = load_references(path)
-    improved = set()
-    for result in results:
-        name, objective = result["variant"], float(result["objective"])
-        if not result["feasible"] or objective >= references.get(name, {}).get("objective", np.inf):
-            continue
-        request = result["request"]
-        references[name] = {"objective": objective, "run": {
-            "optimizer": request["optimizer"], "seed": request["seed"], "budget": request["budget"],
-            "evaluations": result["evaluations"], "viapoint": result["versions"].get("viapoint"),
-            "found": time.strftime("%Y-%m-%d")}}
-        improved.add(name)
-    document = {"suite": suite.name, "note": "best feasible objective per instance by any run so far; "
-                "viapoint benchmark --update-references adds a run's", "instances": dict(sorted(references.items()))}
-    temporary = path.with_suffix(".tmp")
-    temporary.write_text(json.dumps(document, indent=1) + "\n")
-    os.replace(temporary, path)
-    return len(improved)
-
-
-def best_known(references: dict[str, dict], results: list[dict]) -> dict[str, float]:
-    """f_best per instance: the reference or the runs' best feasible objective, the lower."""
-    best = {name: float(entry["objective"]) for name, entry in references.items()}
-    for result in results:
-        if result["feasible"]:
-            best[result["variant"]] = min(best.get(result["variant"], np.inf), float(result["objective"]))
-    return best
 
 
 # -- runtimes ----------------------------------------------------------------------------

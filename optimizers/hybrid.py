@@ -125,9 +125,12 @@ def _search(objective: Objective, start: np.ndarray, options: CMAESBFGSOptions, 
 
 def _other_branches(objective: Objective, options: CMAESBFGSOptions) -> list[np.ndarray]:
     """The box points of the study's plans to the goal's next ``branches`` IK solutions after the
-    initial design's (``Problem.initial_designs``)."""
-    problem = objective.problem
-    return [problem.layout.encode(x) for x in problem.initial_designs[1 : 1 + options.branches]]
+    initial design's (``Problem.initial_designs``), run in the nearest duration the layout allows
+    (a held duration: ``Problem.hold_duration``)."""
+    layout = objective.problem.layout
+    low, high = layout.duration_range
+    return [layout.encode(layout.retimed(x, float(np.clip(layout.split(x)[2], low, high))))
+            for x in objective.problem.initial_designs[1 : 1 + options.branches]]
 
 
 def _polish_route(objective: Objective, route: np.ndarray, options: CMAESBFGSOptions, rounds_end: int,

@@ -502,21 +502,31 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 1 if failures else 0
 
 
+def _check_references(suite, path: Path) -> int:
+    """``benchmark --check-references``: each reference's plan evaluated again; 1 where one no
+    longer costs its objective or passes the verdict."""
+    from viapoint.experiments.references import check_references, load_references
+
+    checks = check_references(suite, load_references(path))
+    for check in checks:
+        if check.status != "reproduced":
+            print(f"{check.status:12s} {check.instance}: {check.objective:.10g} on file, {check.today:.10g} today")
+    counts = {status: sum(check.status == status for check in checks)
+              for status in ("reproduced", "changed", "infeasible", "unverifiable")}
+    print(f"{path}: " + ", ".join(f"{count} {status}" for status, count in counts.items()))
+    return 1 if counts["changed"] or counts["infeasible"] else 0
+
+
 def _cmd_benchmark(args: argparse.Namespace) -> int:
-    from viapoint.experiments.benchmark import (
-        EPSILONS,
-        benchmark_jobs,
-        best_known,
-        load_references,
-        references_path,
-        runs_of,
-        update_references,
-    )
+    from viapoint.experiments.benchmark import EPSILONS, benchmark_jobs, runs_of
     from viapoint.experiments.benchmark_report import write_benchmark_report
+    from viapoint.experiments.references import best_known, load_references, references_path, update_references
     from viapoint.experiments.runner import run_jobs
     from viapoint.experiments.suite import load_suite
 
     suite = load_suite(args.suite)
+    if args.check_references:
+        return _check_references(suite, references_path(args.suite))
     optimizers = list(dict.fromkeys(o.strip() for o in args.optimizers.split(",") if o.strip()))
     planned = benchmark_jobs(suite, optimizers, args.budget, args.seeds, args.quick)
     out = Path(args.out or Path("results") / f"benchmark-{suite.name}{'-quick' if args.quick else ''}")
@@ -658,6 +668,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--api-key", help="the service's API key (or VIAPOINT_API_KEY)")
     bench.add_argument("--update-references", action="store_true",
                        help="record this run's better feasible objectives in the suite's references file")
+    bench.add_argument("--check-references", action="store_true",
+                       help="run nothing: evaluate each reference's plan again on the suite's problems as they "
+                       "are now, and say which no longer cost their objective (exit 1) or have no plan on file")
     bench.set_defaults(handler=_cmd_benchmark)
 
     serve = commands.add_parser("serve", help="run the HTTP job service")

@@ -15,14 +15,12 @@ import yaml
 from viapoint.experiments.benchmark import (
     EPSILONS,
     Run,
-    best_known,
-    load_references,
     motion_of,
     performance_profile,
     runs_of,
-    update_references,
 )
 from viapoint.experiments.benchmark_report import _motions, ecdf, median_to_target
+from viapoint.experiments.references import best_known, load_references, update_references
 from viapoint.experiments.suite import load_suite
 
 
@@ -32,7 +30,7 @@ def _result(instance, optimizer, history, feasible=True, seed=0, first=None, eva
             "history_seconds": [0.01 * e for e, _ in history], "wall_time_s": 1.0,
             "evaluations": evaluations or history[-1][0], "first_feasible": first,
             "request": {"optimizer": {"name": optimizer, "options": {}}, "seed": seed, "budget": 100},
-            "versions": {"viapoint": "test"}}
+            "versions": {"viapoint": "test"}, "design_vector": [0.0]}
 
 
 def test_a_target_is_reached_at_the_first_improvement_below_it_and_never_by_an_infeasible_plan():

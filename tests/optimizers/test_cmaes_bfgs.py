@@ -250,6 +250,13 @@ def test_the_first_rounds_second_restart_starts_from_the_goals_next_ik_solution(
             np.testing.assert_allclose(origins[0], start, atol=1e-12)
             np.testing.assert_allclose(origins[1], other if branches else start, atol=1e-12)
             np.testing.assert_allclose(origins[2], start, atol=1e-12)
+        problem.hold_duration(3.0)  # the branch's plan (over T_ref, 4 s) runs in the held duration
+        origins.clear()
+        held = minimize(problem, "cmaes-bfgs", seed=0, budget=600, options={"warm_start": False},
+                        x0=problem.layout.retimed(problem.initial_x, 3.0))
+        assert problem.layout.split(held.x)[2] == 3.0
+        np.testing.assert_allclose(problem.layout.decode(origins[1])[problem.layout.via_points * (problem.dof + 1)],
+                                   3.0, rtol=1e-12)
 
 
 def test_without_the_search_only_the_start_is_polished():

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from tests.service.conftest import Server, wait_for
-from viapoint.experiments.benchmark import best_known, runs_of
+from viapoint.experiments.benchmark import runs_of
+from viapoint.experiments.references import best_known
 
 pytestmark = pytest.mark.browser
 

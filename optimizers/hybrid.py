@@ -5,9 +5,12 @@ converges slowly in their narrow valleys; BFGS on the exact gradient converges i
 hundred evaluations, but only to the basin it starts in, often the collision basin of
 the obstacle-free route.  So: the obstacle-free warm start (as the other methods), CMA-ES
 with IPOP restarts for a share of the budget (each restart's best point a candidate
-basin), the polish from the best distinct basins (on an arm with velocity, acceleration or
-jerk limits SLSQP with the spline's peaks of them as constraints, ``constrained.py``; BFGS
-elsewhere), and rounds of both, each restart's population
+basin; in the first round the second restart starts from the study's plan to the goal's next
+inverse-kinematics solution, ``branches``: the solution of least obstacle-free f3 is often
+not in the cheapest basin once the obstacles count), the polish from the best distinct basins
+side by side (on an arm with velocity, acceleration or jerk limits SLSQP with the spline's
+peaks of them as constraints, ``constrained.py`` and ``polishes.py``; BFGS elsewhere), and
+rounds of both, each restart's population
 doubled, while a round still improves the best.  Where the first search's best point is in
 collision, its basins are routes through an obstacle, and the first polish starts from a
 planned collision-free route instead (``route``: the straight line to a clear solution of the

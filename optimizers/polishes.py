@@ -16,7 +16,7 @@ goes to the one that leads.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -51,7 +51,7 @@ class Polish:
     scored: tuple | None = None
     best: float = np.inf
     values: int = 0
-    message: str | None = field(default=None)
+    message: str | None = None
 
     @property
     def running(self) -> bool:

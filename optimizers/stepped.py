@@ -37,7 +37,8 @@ class SteppedSLSQP:
     ``wants`` is ``"value"`` (the objective and the constraints at ``point``: ``tell_value``),
     ``"gradient"`` (their gradient and Jacobian there: ``tell_gradient``) or None once it has
     ended, with scipy's ``message``.  ``iterations`` counts the major iterations; ``iterated``
-    says whether the last answer completed one.
+    says whether one was completed since the caller last cleared it (an answer to a value and
+    one to a gradient can both come in one step of several routines).
 
     Args:
         x0: The start (clipped into the box, as scipy does).
@@ -104,7 +105,7 @@ class SteppedSLSQP:
                  self._multipliers, self._lower, self._upper, self._buffer, self._indices)
         mode = self._state["mode"]
         self.iterations = self._state["iter"]
-        self.iterated = self.iterations > before
+        self.iterated = self.iterated or self.iterations > before  # cleared by whoever reports it
         if abs(mode) == 1:
             self.wants = "value" if mode == 1 else "gradient"
         else:

@@ -80,9 +80,11 @@ def test_polishes_side_by_side_each_walk_their_path_alone_in_one_batch_a_step(mo
             return scored_rows(self, Z)
 
         monkeypatch.setattr(Objective, "scored_rows", recorded)
-        objective = Objective(problem, budget=10**6)
+        reports = []
+        objective = Objective(problem, budget=10**6, callback=reports.append)
         together = polish_side_by_side(objective, starts, constraints, FTOL)
     assert [(polish.best, polish.message) for polish in together] == [(best, message) for best, message, _ in alone]
+    assert len(reports) == sum(polish.routine.iterations for polish in together)  # each iteration heard once
     assert objective.evaluations == sum(evaluations for *_, evaluations in alone)
     assert max(rows) == 3 and objective.best_objective == min(best for best, *_ in alone)
     assert all(message == "Optimization terminated successfully" for _, message, _ in alone)

@@ -215,10 +215,12 @@ def test_where_the_search_ends_in_a_collision_and_no_route_is_found_the_restorat
 
     monkeypatch.setattr(hybrid, "restore", recorded)
     name = "mbm-cage/cage_panda/balanced/2"
+    # without the branch restart: with it this run ends feasible, no restoration needed (cage 2 is solved)
+    options = {"branches": 0}
     with next(i for i in instances(load_suite("mbm")) if i.name == name).problem() as problem:
-        doubled = minimize(problem, "cmaes-bfgs", budget=4000, seed=0)
+        doubled = minimize(problem, "cmaes-bfgs", budget=4000, seed=0, options=options)
         monkeypatch.setattr(hybrid, "HARD_RESERVE_FACTOR", 1)
-        usual = minimize(problem, "cmaes-bfgs", budget=4000, seed=0)
+        usual = minimize(problem, "cmaes-bfgs", budget=4000, seed=0, options=options)
     (at_doubled, total, before), (at_usual, _, _) = starts
     assert "collision" in before and "planned route" not in doubled.message + usual.message
     reserve = total - at_usual  # the rounds spend their budget to within one gradient (3 evaluations)

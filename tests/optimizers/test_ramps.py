@@ -65,11 +65,10 @@ def test_ramps_apply_only_to_limited_arms_weighing_time_on_three_via_points_or_m
 @pytest.mark.slow  # ~15 s: two runs of 4,000 evaluations, one on a 201-sample cost grid
 def test_with_ramp_knots_the_plan_runs_near_its_paths_fastest_timing(iiwa_avoid):
     """iiwa-reach avoid (3 via points): planned on one and polished with ramp knots (SLSQP, the
-    limits held as constraints, in both), within 10 % of its path's time-optimal duration,
-    feasible and cheaper than the search on all three, on the default budget.  (That search
-    ended 8 % above its own path's fastest timing while SLSQP's line search paid for a gradient
-    at every step; with the value alone it ends 2 % above, as near as the ramped plan, which is
-    still the cheaper: 3.03 against 4.84.)"""
+    limits held as constraints, in both), within 5 % of its path's time-optimal duration and
+    feasible, on the default budget; the search on all three ends within 10 %, further from it.
+    (Since the branch restart the search on all three ends cheaper on this seed, 2.52 against
+    2.81, and costlier on seeds 1 and 2, 3.70 against 2.31 and 2.84 against 1.88: README.)"""
     plain = minimize(iiwa_avoid, "cmaes-bfgs", seed=0, options={"ramps": False})
     ramped = minimize(iiwa_avoid, "cmaes-bfgs", seed=0)
     ratios = {}
@@ -77,7 +76,7 @@ def test_with_ramp_knots_the_plan_runs_near_its_paths_fastest_timing(iiwa_avoid)
         ratios[name] = iiwa_avoid.layout.split(result.x)[2] / retime_plan(iiwa_avoid, result.x).duration_s
     verdict = iiwa_avoid.judge(iiwa_avoid.report(ramped.x), iiwa_avoid.evaluate(ramped.x))
     assert verdict.feasible, verdict.summary()
-    assert ratios["ramped"] <= 1.1 and ratios["plain"] <= 1.1
-    assert ramped.objective < plain.objective
+    assert ratios["ramped"] <= 1.05 and ratios["plain"] <= 1.1
+    assert ratios["ramped"] < ratios["plain"]
     assert "then polished with ramp knots" in ramped.message
     assert ramped.evaluations <= 4000 and ramped.history[-1][1] == pytest.approx(ramped.objective)

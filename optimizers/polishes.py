@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from viapoint.env.problem.evaluation import BatchEvaluation
-from viapoint.optimizers.objective import BOX_EXTENSION, BUDGET_SPENT, GRADIENT_EVALUATIONS, Objective
+from viapoint.optimizers.objective import BOX_EXTENSION, BUDGET_SPENT, GRADIENT_EVALUATIONS, Objective, Stop
 from viapoint.optimizers.stepped import SteppedSLSQP
 
 __all__ = ["LEFT_BEHIND", "Constraints", "Polish", "polish_side_by_side"]
@@ -94,16 +94,20 @@ def _tell_gradients(objective: Objective, polishes: list[Polish], constraints: C
     told = []
     for polish in polishes:
         z = polish.routine.point
-        if polish.scored is None or not np.array_equal(polish.scored[0], z):
-            if objective.budget - objective.evaluations < 1 + GRADIENT_EVALUATIONS:
-                polish.message = BUDGET_SPENT
-                continue
-            scores, sources = objective.scored_rows(z[None])
-            polish.scored, polish.best = (z, float(scores[0]), sources[0]), min(polish.best, float(scores[0]))
-        if objective.budget - objective.evaluations < GRADIENT_EVALUATIONS:
+        try:
+            if polish.scored is not None and np.array_equal(polish.scored[0], z):
+                if objective.budget - objective.evaluations < GRADIENT_EVALUATIONS:
+                    raise Stop("budget")
+                gradient = objective.adjoint(z, polish.scored[1], polish.scored[2])
+            else:  # SLSQP asks the gradient where it last asked the value: a safeguard
+                value, gradient = objective.value_and_gradient(z)
+                polish.best = min(polish.best, value)
+        except Stop as stop:
+            if stop.reason != "budget":
+                raise
             polish.message = BUDGET_SPENT
             continue
-        told.append((polish, objective.adjoint(z, polish.scored[1], polish.scored[2])))
+        told.append((polish, gradient))
     if not told:
         return
     jacobians = _jacobians([polish.routine.point for polish, _ in told], constraints)
